@@ -1,0 +1,162 @@
+"""Transports behind one interface: a python-can bus.
+
+CAN goes through python-can itself (socketcan, slcan, pcan, virtual, ...); serial is one more python-can
+bus, `SerialBus`, speaking the link's COBS+CRC framing over pyserial. Everything above this module sees
+only `can.BusABC`, so the link code is the same whichever wire the EM sits on.
+"""
+
+from __future__ import annotations
+
+import collections
+import fcntl
+import os
+import select
+import termios
+import time
+import tty
+from typing import Protocol
+from urllib.parse import parse_qsl
+
+import can
+import serial
+
+from fsw_link.framing import Deframer, encode_frame
+from fsw_link.stats import LinkStats
+
+DEFAULT_BAUD = 115200
+
+
+class TransportError(ValueError):
+    """A transport spec that cannot be opened, with the reason."""
+
+
+class Port(Protocol):
+    """The part of a pyserial port the serial bus uses (a pty master is no pyserial port, see PtyMaster)."""
+
+    def fileno(self) -> int: ...
+    def read(self, size: int) -> bytes: ...
+    def write(self, data: bytes) -> int | None: ...
+    @property
+    def in_waiting(self) -> int: ...
+    def close(self) -> None: ...
+
+
+class SerialBus(can.BusABC):
+    """CAN frames over a serial line, framed as COBS([id][len][data][CRC]) + 0x00."""
+
+    def __init__(self, channel: str | Port, baudrate: int = DEFAULT_BAUD, stats: LinkStats | None = None, **kwargs):
+        if isinstance(channel, str):
+            try:
+                self.port: Port = serial.Serial(channel, baudrate=baudrate, timeout=0)
+            except (serial.SerialException, ValueError) as exc:
+                raise TransportError(f"serial port {channel}: {exc}") from exc
+            name = channel
+        else:
+            self.port, name = channel, f"fd{channel.fileno()}"
+        self.stats = stats if stats is not None else LinkStats()
+        self._deframer = Deframer(self.stats)
+        self._pending: collections.deque[tuple[int, bool, bytes]] = collections.deque()
+        self.channel_info = f"serial {name}"
+        super().__init__(channel=name, **kwargs)
+
+    def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
+        deadline = None if timeout is None else time.monotonic() + timeout
+        while not self._pending:
+            remaining = None if deadline is None else max(0.0, deadline - time.monotonic())
+            try:
+                ready, _, _ = select.select([self.port], [], [], remaining)
+                if not ready:
+                    return None, False
+                data = self.port.read(max(1, self.port.in_waiting))
+            except (OSError, serial.SerialException) as exc:
+                raise can.CanOperationError(f"{self.channel_info}: {exc}") from exc
+            self._pending.extend(self._deframer.feed(data))
+        can_id, extended, data = self._pending.popleft()
+        message = can.Message(timestamp=time.time(), arbitration_id=can_id, is_extended_id=extended,
+                              data=data, is_fd=len(data) > 8, channel=self.channel_info)
+        return message, False
+
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        try:
+            self.port.write(encode_frame(msg.arbitration_id, msg.data, msg.is_extended_id))
+        except (OSError, serial.SerialException) as exc:
+            raise can.CanOperationError(f"{self.channel_info}: {exc}") from exc
+
+    def fileno(self) -> int:
+        return self.port.fileno()
+
+    def shutdown(self) -> None:
+        super().shutdown()
+        self.port.close()
+
+
+class PtyMaster:
+    """The master end of a pty pair as a `Port`; it keeps the slave open so reads never hit EIO."""
+
+    def __init__(self) -> None:
+        self._fd, self._slave_fd = os.openpty()
+        tty.setraw(self._slave_fd, termios.TCSANOW)  # no echo, no line editing before the far side opens it
+        self.slave_path = os.ttyname(self._slave_fd)
+
+    def fileno(self) -> int:
+        return self._fd
+
+    def read(self, size: int) -> bytes:
+        return os.read(self._fd, size)
+
+    def write(self, data: bytes) -> int:
+        view = memoryview(data)
+        while view:
+            select.select([], [self._fd], [])
+            view = view[os.write(self._fd, view):]
+        return len(data)
+
+    @property
+    def in_waiting(self) -> int:
+        return int.from_bytes(fcntl.ioctl(self._fd, termios.FIONREAD, b"\0\0\0\0"), "little")
+
+    def close(self) -> None:
+        for fd in (self._fd, self._slave_fd):
+            try:
+                os.close(fd)
+            except OSError:
+                pass
+
+
+def open_pty(stats: LinkStats | None = None) -> tuple[SerialBus, str]:
+    """A serial bus on a fresh pty master, and the slave path the far side opens (`serial:<path>`)."""
+    master = PtyMaster()
+    return SerialBus(master, stats=stats), master.slave_path
+
+
+def open_transport(spec: str, stats: LinkStats | None = None) -> can.BusABC:
+    """Open a transport from a spec string.
+
+    `can:INTERFACE[:CHANNEL][?key=value&...]`, e.g. `can:virtual:tsat`, `can:socketcan:vcan0`,
+    `can:slcan:/dev/ttyACM0@115200`, `can:pcan:PCAN_USBBUS1?bitrate=500000`; keys are passed to
+    `can.Bus` (numbers converted). `serial:PORT[?baudrate=N]`, e.g. `serial:/dev/pts/5`.
+    `stats` is used by the serial bus for its byte-level counters.
+    """
+    kind, _, rest = spec.partition(":")
+    target, _, query = rest.partition("?")
+    options = {k: _number(v) for k, v in parse_qsl(query, strict_parsing=bool(query))}
+    if kind == "serial" and target:
+        return SerialBus(target, baudrate=int(options.pop("baudrate", DEFAULT_BAUD)), stats=stats, **options)
+    if kind == "can" and target:
+        interface, _, channel = target.partition(":")
+        if interface == "virtual":
+            options.setdefault("receive_own_messages", False)
+        try:
+            return can.Bus(interface=interface, channel=channel or None, **options)
+        except (can.CanError, OSError, ValueError, ImportError, NotImplementedError) as exc:
+            raise TransportError(f"{spec}: {exc}") from exc
+    raise TransportError(f"{spec!r}: expected can:INTERFACE[:CHANNEL] or serial:PORT")
+
+
+def _number(text: str) -> int | float | str:
+    for kind in (int, float):
+        try:
+            return kind(text)
+        except ValueError:
+            pass
+    return text
