@@ -1,0 +1,403 @@
+"""Synthetic camera: the EM's bottom plate as the rig camera below it sees it.
+
+It lets the real vision pipeline run with no camera, and gives it footage whose truth is known
+exactly.  The model, in the order light takes through it:
+
+* Plate: a light-grey square (the EM's -Z face, 100 mm) with four ink dots near the corners,
+  red, green, yellow, blue, counter-clockwise about +Z from the +X corner.  The thesis (5.1.1)
+  says only "near the corners"; we read "+X corner" as the first corner met turning
+  counter-clockwise from +X, i.e. red at (+a, +a), green (-a, +a), yellow (-a, -a), blue (+a, -a).
+  The plate may sit slightly off the rotation axis (``plate_offset_mm``).
+* Rotation about SBF-Z by ``theta``.  The camera looks *up*, so a counter-clockwise turn seen
+  from +Z is clockwise in the image: the camera angle (counter-clockwise in the displayed image
+  of the plate's +X axis) is ``mount_yaw_deg - theta``.  That sign and zero are the camera's
+  calibration, not a law: :meth:`SyntheticCamera.camera_angle_deg` gives the truth for it.
+* Pinhole camera at ``plate_distance_mm`` with Brown radial distortion (k1, k2) about the image
+  centre; the rotation axis is ``axis_offset_mm`` off the optical axis.
+* Exposure of ``exposure_s`` centred on ``t`` (motion blur by temporal supersampling of the dots).
+* Lighting gain and white balance (optionally ramped), vignetting, additive specular glare
+  spots, dark out-of-focus cables occluding part of the view, black frames (camera blackout),
+  Gaussian read noise, 8-bit quantisation.
+
+Frames are BGR uint8, as OpenCV would deliver them.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+
+Colour = tuple[float, float, float]
+
+
+@dataclass(frozen=True)
+class Dot:
+    """One ink dot: colour name, centre in the plate frame (SBF x, y, mm), BGR colour."""
+
+    name: str
+    x_mm: float
+    y_mm: float
+    bgr: Colour
+
+
+def _standard_dots() -> tuple[Dot, ...]:
+    a = 38.0  # mm from the plate centre along x and y: 12 mm from each edge of the 100 mm face
+    return (
+        Dot("red", a, a, (40.0, 45.0, 205.0)),
+        Dot("green", -a, a, (70.0, 165.0, 45.0)),
+        Dot("yellow", -a, -a, (45.0, 200.0, 215.0)),
+        Dot("blue", a, -a, (195.0, 95.0, 35.0)),
+    )
+
+
+@dataclass(frozen=True)
+class Glare:
+    """A specular highlight (Gaussian, additive, saturating) fixed in the image for t0 <= t < t1."""
+
+    u: float
+    v: float
+    radius_px: float = 22.0
+    intensity: float = 230.0
+    t0: float = 0.0
+    t1: float = math.inf
+
+
+@dataclass(frozen=True)
+class Occluder:
+    """A dark cable between camera and plate: a thick soft-edged segment in image pixels."""
+
+    u0: float
+    v0: float
+    u1: float
+    v1: float
+    width_px: float = 30.0
+    t0: float = 0.0
+    t1: float = math.inf
+
+
+@dataclass(frozen=True)
+class LightRamp:
+    """Lighting change: gain and white balance go linearly from the base values to these."""
+
+    t0: float
+    t1: float
+    gain_end: float
+    white_balance_end: Colour = (1.0, 1.0, 1.0)
+
+
+@dataclass(frozen=True)
+class CameraConfig:
+    """Everything the renderer needs; defaults are a plausible 640x480 lab camera 250 mm below."""
+
+    width: int = 640
+    height: int = 480
+    fps: float = 30.0
+    focal_px: float = 760.0  # ~45 deg horizontal field of view at 640 px
+    plate_distance_mm: float = 250.0  # -> 3.04 px/mm on the plate
+    dist_k1: float = -0.08
+    dist_k2: float = 0.02
+    axis_offset_mm: tuple[float, float] = (3.5, -2.5)  # rotation axis vs optical axis, image-right / image-up
+    plate_offset_mm: tuple[float, float] = (0.6, -0.4)  # plate centre vs rotation axis, plate frame
+    mount_yaw_deg: float = 0.0  # camera angle of the plate's +X axis at theta = 0
+    plate_half_mm: float = 50.0
+    dot_radius_mm: float = 5.0
+    plate_bgr: Colour = (205.0, 210.0, 212.0)
+    background_bgr: Colour = (30.0, 32.0, 34.0)
+    cable_bgr: Colour = (18.0, 18.0, 20.0)
+    dots: tuple[Dot, ...] = field(default_factory=_standard_dots)
+    exposure_s: float = 0.012
+    gain: float = 1.0
+    white_balance: Colour = (1.0, 1.0, 1.0)
+    vignetting: float = 0.3  # fractional fall-off of light at the image corners
+    noise_sigma: float = 2.0  # read noise, DN
+    light_ramp: LightRamp | None = None
+    glare: tuple[Glare, ...] = ()
+    occluders: tuple[Occluder, ...] = ()
+    blackouts: tuple[tuple[float, float], ...] = ()
+    seed: int = 0
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any], origin: str = "camera config") -> CameraConfig:
+        """Build from a plain mapping (e.g. a TOML table); unknown or ill-typed keys name themselves."""
+        names = {f.name: f for f in dataclasses.fields(cls)}
+        kwargs: dict[str, Any] = {}
+        for key, value in d.items():
+            if key not in names:
+                raise ValueError(f"{origin}: unknown key {key!r} (known: {', '.join(sorted(names))})")
+            try:
+                kwargs[key] = _convert(key, value)
+            except (TypeError, ValueError, KeyError) as exc:
+                raise ValueError(f"{origin}: bad value for {key!r}: {exc}") from None
+        cfg = cls(**kwargs)
+        cfg.validate(origin)
+        return cfg
+
+    @classmethod
+    def from_toml(cls, path: str | Path, table: str | None = None) -> CameraConfig:
+        with open(path, "rb") as f:
+            data = tomllib.load(f)
+        if table is not None:
+            data = data.get(table, {})
+        return cls.from_dict(data, origin=f"{path}" + (f" [{table}]" if table else ""))
+
+    def replace(self, **changes: Any) -> CameraConfig:
+        cfg = dataclasses.replace(self, **changes)
+        cfg.validate("camera config")
+        return cfg
+
+    def validate(self, origin: str) -> None:
+        checks = {
+            "width": self.width >= 16,
+            "height": self.height >= 16,
+            "fps": self.fps > 0,
+            "focal_px": self.focal_px > 0,
+            "plate_distance_mm": self.plate_distance_mm > 0,
+            "dot_radius_mm": self.dot_radius_mm > 0,
+            "exposure_s": self.exposure_s >= 0,
+            "noise_sigma": self.noise_sigma >= 0,
+            "vignetting": 0 <= self.vignetting < 1,
+            "gain": self.gain >= 0,
+            "dots": len(self.dots) >= 1,
+        }
+        for key, ok in checks.items():
+            if not ok:
+                raise ValueError(f"{origin}: {key!r} out of range: {getattr(self, key)!r}")
+
+    @property
+    def px_per_mm(self) -> float:
+        return self.focal_px / self.plate_distance_mm
+
+
+def _convert(key: str, value: Any) -> Any:
+    """Turn TOML-ish values (lists, tables) into the dataclass field types."""
+    if key == "dots":
+        return tuple(Dot(d["name"], float(d["x_mm"]), float(d["y_mm"]), _colour(d["bgr"])) for d in value)
+    if key == "glare":
+        return tuple(Glare(**{k: float(v) for k, v in g.items()}) for g in value)
+    if key == "occluders":
+        return tuple(Occluder(**{k: float(v) for k, v in o.items()}) for o in value)
+    if key == "light_ramp":
+        return LightRamp(
+            float(value["t0"]), float(value["t1"]), float(value["gain_end"]),
+            _colour(value.get("white_balance_end", (1.0, 1.0, 1.0))),
+        )
+    if key == "blackouts":
+        return tuple((float(a), float(b)) for a, b in value)
+    if key in ("axis_offset_mm", "plate_offset_mm"):
+        x, y = value
+        return (float(x), float(y))
+    if key.endswith("_bgr") or key == "white_balance":
+        return _colour(value)
+    if key in ("width", "height", "seed"):
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise TypeError(f"expected an integer, got {value!r}")
+        return value
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise TypeError(f"expected a number, got {value!r}")
+    return float(value)
+
+
+def _colour(value: Any) -> Colour:
+    b, g, r = (float(c) for c in value)
+    return (b, g, r)
+
+
+def _rot(a: float) -> np.ndarray:
+    c, s = math.cos(a), math.sin(a)
+    return np.array([[c, -s], [s, c]])
+
+
+class SyntheticCamera:
+    """Renders frames for a given truth angle; deterministic for (config.seed, call sequence)."""
+
+    def __init__(self, cfg: CameraConfig | None = None) -> None:
+        self.cfg = cfg = cfg or CameraConfig()
+        self._rng = np.random.default_rng(cfg.seed)
+        h, w = cfg.height, cfg.width
+        self._cx, self._cy = (w - 1) / 2.0, (h - 1) / 2.0
+        u, v = np.meshgrid(np.arange(w, dtype=np.float64), np.arange(h, dtype=np.float64))
+        xu, yu = self._undistort((u - self._cx) / cfg.focal_px, (v - self._cy) / cfg.focal_px)
+        # Plate-plane coordinates of every pixel, mm, y up, relative to the rotation axis.
+        self._qx = (xu * cfg.plate_distance_mm - cfg.axis_offset_mm[0]).astype(np.float32)
+        self._qy = (-yu * cfg.plate_distance_mm - cfg.axis_offset_mm[1]).astype(np.float32)
+        r2 = ((u - self._cx) ** 2 + (v - self._cy) ** 2) / (self._cx**2 + self._cy**2)
+        self._vignette = (1.0 - cfg.vignetting * r2).astype(np.float32)
+        self._glare_maps = [self._glare_map(g, u, v) for g in cfg.glare]
+        self._occluder_maps = [self._occluder_map(o, u, v) for o in cfg.occluders]
+
+    # --- geometry -------------------------------------------------------------------------
+    def _undistort(self, xd: np.ndarray, yd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Invert the Brown radial model by fixed-point iteration (converges fast for mild k)."""
+        k1, k2 = self.cfg.dist_k1, self.cfg.dist_k2
+        xu, yu = xd.copy(), yd.copy()
+        for _ in range(20):
+            r2 = xu * xu + yu * yu
+            f = 1.0 + k1 * r2 + k2 * r2 * r2
+            xu, yu = xd / f, yd / f
+        return xu, yu
+
+    def project(self, qx: float, qy: float) -> tuple[float, float]:
+        """Plate-plane point (mm, y up, relative to the axis) -> distorted pixel (u, v)."""
+        cfg = self.cfg
+        xu = (qx + cfg.axis_offset_mm[0]) / cfg.plate_distance_mm
+        yu = -(qy + cfg.axis_offset_mm[1]) / cfg.plate_distance_mm
+        r2 = xu * xu + yu * yu
+        f = 1.0 + cfg.dist_k1 * r2 + cfg.dist_k2 * r2 * r2
+        return self._cx + cfg.focal_px * xu * f, self._cy + cfg.focal_px * yu * f
+
+    def camera_angle_deg(self, theta_rad: float) -> float:
+        """Truth for the encoder: counter-clockwise image angle of the plate's +X axis."""
+        return self.cfg.mount_yaw_deg - math.degrees(theta_rad)
+
+    def _plate_to_q(self, x_mm: float, y_mm: float, theta: float) -> np.ndarray:
+        """Plate-frame point -> plate-plane coordinates: rotate by theta, mirror (seen from below)."""
+        ox, oy = self.cfg.plate_offset_mm
+        p = _rot(theta) @ np.array([x_mm + ox, y_mm + oy])
+        return _rot(math.radians(self.cfg.mount_yaw_deg)) @ np.array([p[0], -p[1]])
+
+    def _dot_q(self, dot: Dot, theta: float) -> np.ndarray:
+        return self._plate_to_q(dot.x_mm, dot.y_mm, theta)
+
+    def dot_pixel(self, name: str, theta_rad: float) -> tuple[float, float]:
+        """Where the centre of the named dot appears in the image (distorted pixels)."""
+        dot = next(d for d in self.cfg.dots if d.name == name)
+        q = self._dot_q(dot, theta_rad)
+        return self.project(float(q[0]), float(q[1]))
+
+    def axis_pixel(self) -> tuple[float, float]:
+        return self.project(0.0, 0.0)
+
+    def visible_dots(self, theta_rad: float, t: float) -> list[str]:
+        """Dots wholly inside the frame and clear of every active cable (truth for 'can it see')."""
+        if self.is_blackout(t):
+            return []
+        cfg = self.cfg
+        r_px = cfg.dot_radius_mm * cfg.px_per_mm
+        seen = []
+        for dot in cfg.dots:
+            u, v = self.dot_pixel(dot.name, theta_rad)
+            inside = r_px + 1 <= u <= cfg.width - 2 - r_px and r_px + 1 <= v <= cfg.height - 2 - r_px
+            hidden = any(
+                o.t0 <= t < o.t1 and _segment_distance(u, v, o) < o.width_px / 2 + r_px + 2 for o in cfg.occluders
+            )
+            if inside and not hidden:
+                seen.append(dot.name)
+        return seen
+
+    def is_blackout(self, t: float) -> bool:
+        return any(a <= t < b for a, b in self.cfg.blackouts)
+
+    # --- rendering ------------------------------------------------------------------------
+    def render(self, theta_rad: float, omega_rad_s: float = 0.0, t: float = 0.0) -> np.ndarray:
+        """One HxWx3 uint8 BGR frame; theta is the truth angle about SBF-Z at mid-exposure."""
+        cfg = self.cfg
+        noise = self._noise()
+        if self.is_blackout(t):
+            return np.clip(noise + 3.0, 0, 255).astype(np.uint8)
+        img = self._plate_image(theta_rad)
+        self._draw_dots(img, theta_rad, omega_rad_s)
+        for occ, amap in zip(cfg.occluders, self._occluder_maps):
+            if occ.t0 <= t < occ.t1:
+                img *= 1.0 - amap[..., None]
+                img += amap[..., None] * np.asarray(cfg.cable_bgr, np.float32)
+        gain, wb = self._lighting(t)
+        img *= self._vignette[..., None]
+        img *= (gain * np.asarray(wb, np.float32)).astype(np.float32)
+        for g, gmap in zip(cfg.glare, self._glare_maps):
+            if g.t0 <= t < g.t1:
+                img += gmap[..., None]
+        img += noise
+        np.clip(img, 0, 255, out=img)
+        return (img + 0.5).astype(np.uint8)
+
+    def _noise(self) -> np.ndarray:
+        """Read noise with the configured sigma: triangular (sum of two uniforms), 3x cheaper than
+        Gaussian and indistinguishable to a centroid."""
+        shape = (self.cfg.height, self.cfg.width, 3)
+        n = self._rng.random(shape, dtype=np.float32)
+        n += self._rng.random(shape, dtype=np.float32)
+        n -= np.float32(1.0)
+        n *= np.float32(self.cfg.noise_sigma * math.sqrt(6.0))
+        return n
+
+    def _lighting(self, t: float) -> tuple[float, Colour]:
+        cfg, ramp = self.cfg, self.cfg.light_ramp
+        if ramp is None:
+            return cfg.gain, cfg.white_balance
+        s = min(1.0, max(0.0, (t - ramp.t0) / max(ramp.t1 - ramp.t0, 1e-9)))
+        gain = cfg.gain + s * (ramp.gain_end - cfg.gain)
+        wb = tuple(a + s * (b - a) for a, b in zip(cfg.white_balance, ramp.white_balance_end))
+        return gain, wb  # type: ignore[return-value]
+
+    def _plate_image(self, theta: float) -> np.ndarray:
+        """The plate square over the dark background (float32 BGR), edges anti-aliased.
+
+        Drawn as a polygon with each side sampled so lens distortion bends it; the edge's exact
+        shape does not matter to the encoder, only the dots do, so this is the fast path."""
+        cfg = self.cfg
+        base = np.empty((cfg.height, cfg.width, 3), np.uint8)
+        base[:] = np.asarray(cfg.background_bgr).round().astype(np.uint8)
+        h = cfg.plate_half_mm
+        s = np.linspace(-h, h, 17)[:-1]
+        corners = [(h, -h, 0, 1), (h, h, -1, 0), (-h, h, 0, -1), (-h, -h, 1, 0)]
+        pts = []
+        for x0, y0, dx, dy in corners:
+            for si in s + h:
+                q = self._plate_to_q(x0 + dx * si, y0 + dy * si, theta)
+                pts.append(self.project(float(q[0]), float(q[1])))
+        poly = np.round(np.asarray(pts) * 16).astype(np.int32)
+        colour = tuple(float(c) for c in np.asarray(cfg.plate_bgr).round())
+        cv2.fillPoly(base, [poly], colour, cv2.LINE_AA, 4)
+        return base.astype(np.float32)
+
+    def _draw_dots(self, img: np.ndarray, theta: float, omega: float) -> None:
+        """Composite each dot in a window around it, averaging coverage over the exposure."""
+        cfg = self.cfg
+        k = cfg.px_per_mm
+        r_mm = cfg.dot_radius_mm
+        reach = math.hypot(cfg.plate_half_mm, cfg.plate_half_mm) * k
+        blur_px = abs(omega) * cfg.exposure_s * reach
+        n = max(1, math.ceil(blur_px / 0.25))
+        offsets = (np.arange(n) + 0.5) / n - 0.5 if n > 1 else np.zeros(1)
+        thetas = theta + offsets * omega * cfg.exposure_s
+        margin = r_mm * k * 1.2 + blur_px + 4
+        for dot in cfg.dots:
+            centres = [self._dot_q(dot, th) for th in thetas]
+            u, v = self.project(float(centres[n // 2][0]), float(centres[n // 2][1]))
+            u0, u1 = max(0, int(u - margin)), min(cfg.width, int(u + margin) + 2)
+            v0, v1 = max(0, int(v - margin)), min(cfg.height, int(v + margin) + 2)
+            if u0 >= u1 or v0 >= v1:
+                continue
+            qx, qy = self._qx[v0:v1, u0:u1], self._qy[v0:v1, u0:u1]
+            cov = np.zeros(qx.shape, np.float32)
+            for q in centres:
+                d = np.sqrt((qx - np.float32(q[0])) ** 2 + (qy - np.float32(q[1])) ** 2)
+                cov += np.clip(0.5 + (r_mm - d) * np.float32(k), 0, 1)
+            cov /= n
+            win = img[v0:v1, u0:u1]
+            win += cov[..., None] * (np.asarray(dot.bgr, np.float32) - win)
+
+    def _glare_map(self, g: Glare, u: np.ndarray, v: np.ndarray) -> np.ndarray:
+        return (g.intensity * np.exp(-((u - g.u) ** 2 + (v - g.v) ** 2) / (2 * (g.radius_px / 2) ** 2))).astype(
+            np.float32
+        )
+
+    def _occluder_map(self, o: Occluder, u: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """Opacity of a cable: 1 on the core, a 4 px soft (out-of-focus) edge."""
+        d = _segment_distance(u, v, o)
+        return np.clip((o.width_px / 2 - d) / 4.0 + 0.5, 0, 1).astype(np.float32)
+
+
+def _segment_distance(u: Any, v: Any, o: Occluder) -> Any:
+    """Distance from pixel(s) (u, v) to the occluder's centre-line segment."""
+    du, dv = o.u1 - o.u0, o.v1 - o.v0
+    length2 = du * du + dv * dv or 1e-12
+    s = np.clip(((u - o.u0) * du + (v - o.v0) * dv) / length2, 0.0, 1.0)
+    return np.hypot(u - (o.u0 + s * du), v - (o.v0 + s * dv))
