@@ -7,6 +7,9 @@ each carrying the same seq. A user with a different FSW edits the DBC, never thi
 
 from __future__ import annotations
 
+import math
+import random
+import struct
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -132,6 +135,20 @@ class Dictionary:
             frames.append(can.Message(arbitration_id=message.frame_id, is_extended_id=message.is_extended_frame,
                                       data=payload, is_fd=len(payload) > 8))
         return frames
+
+    def sample(self, name: str, rng: random.Random) -> dict[str, float]:
+        """Random values that every signal of `name` carries exactly, to exercise a link end to end."""
+        values: dict[str, float] = {}
+        for s in self.spec(name).message.signals:
+            if s.name in (SEQ, FRAME):
+                continue
+            if s.is_float:
+                wide = rng.uniform(max(s.minimum, -1e3), min(s.maximum, 1e3))
+                values[s.name] = struct.unpack("<f", struct.pack("<f", wide))[0]
+            else:
+                raw = rng.randint(math.ceil((s.minimum - s.offset) / s.scale), math.floor((s.maximum - s.offset) / s.scale))
+                values[s.name] = s.conversion.raw_to_scaled(raw, False)
+        return values
 
     def assembler(self, stats: LinkStats | None = None) -> RecordAssembler:
         return RecordAssembler(self, stats if stats is not None else LinkStats())
