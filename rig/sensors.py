@@ -48,7 +48,9 @@ class SunSensors:
         self._rng = rng
         self._half = 0.5 * size_m
         self._cos_fov = math.cos(cfg.fov_half_angle_deg * _DEG)
+        # An n-bit ADC over full scale FS has steps FS / 2^n and tops out at code 2^n - 1.
         self._lsb = cfg.adc_full_scale_mV / 2 ** cfg.adc_bits if cfg.adc_bits > 0 else 0.0
+        self._top = (2 ** cfg.adc_bits - 1) * self._lsb if cfg.adc_bits > 0 else cfg.adc_full_scale_mV
         self._start = cfg.offnormal_start_deg * _DEG
         self._span = max(90.0 * _DEG - self._start, 1e-9)
         r = 1.0 / math.sqrt(2.0)
@@ -96,7 +98,7 @@ class SunSensors:
                 extra = cfg.offnormal_noise_mV * (beta - self._start) / self._span
                 sigma = math.sqrt(sigma * sigma + extra * extra)
             v = signal + cfg.ambient_bias_mV + sigma * float(noise[f])
-            out.append(quantize(min(cfg.adc_full_scale_mV, max(0.0, v)), self._lsb))
+            out.append(min(self._top, quantize(max(0.0, v), self._lsb)))
         return out
 
 
