@@ -6,9 +6,9 @@ next 0x00: a burst of noise costs at most the one frame it runs into.
 
 from __future__ import annotations
 
+import binascii
 import struct
 
-import crc
 from cobs import cobs
 
 from fsw_link.stats import LinkStats
@@ -19,11 +19,17 @@ _HEADER = struct.Struct("<IB")
 _CRC_SIZE = 2
 _MIN_RAW = _HEADER.size + _CRC_SIZE
 MAX_ENCODED = _MIN_RAW + MAX_DATA + (_MIN_RAW + MAX_DATA) // 254 + 1  # longest COBS body, delimiter excluded
-_CRC16 = crc.Calculator(crc.Crc16.IBM_3740, optimized=True)  # IBM-3740 is CRC-16/CCITT-FALSE (0x1021, init 0xFFFF)
+CRC_INIT = 0xFFFF
 
 
 def crc16(data: bytes) -> int:
-    return _CRC16.checksum(data)
+    """CRC-16/CCITT-FALSE (poly 0x1021, init 0xFFFF, no reflection, no final xor).
+
+    binascii.crc_hqx is that CRC when started at 0xFFFF and runs in C, about 170 times faster than the
+    `crc` package's table in pure Python, which made the CRC 60 % of the serial receive time; the tests
+    check it against the `crc` package's CRC-16/CCITT-FALSE (IBM-3740) configuration.
+    """
+    return binascii.crc_hqx(data, CRC_INIT)
 
 
 def encode_frame(can_id: int, data: bytes, extended: bool = False) -> bytes:

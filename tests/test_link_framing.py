@@ -3,6 +3,7 @@
 import random
 import struct
 
+import crc
 from cobs import cobs
 
 from fsw_link import Deframer, LinkStats, encode_frame
@@ -11,6 +12,11 @@ from fsw_link.framing import MAX_ENCODED, crc16
 
 def test_crc_is_ccitt_false():
     assert crc16(b"123456789") == 0x29B1  # the catalogue check value of CRC-16/CCITT-FALSE
+    reference = crc.Calculator(crc.Crc16.IBM_3740)  # the crc package's name for CRC-16/CCITT-FALSE
+    rng = random.Random(1)
+    for size in range(80):
+        data = rng.randbytes(size)
+        assert crc16(data) == reference.checksum(data)
 
 
 def test_frame_layout_is_cobs_of_id_len_data_crc_then_zero():

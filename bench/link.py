@@ -1,0 +1,91 @@
+"""Decoded telemetry records per second: the link over the virtual bus and a pty, against the peer,
+cantools' bare decode of the same frames (no transport, no sequencing, no checks), in one run.
+
+    .venv/bin/python -m bench.link [--records N]
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import random
+import threading
+import time
+
+from fsw_link import Dictionary, Link, encode_frame, open_pty, open_transport
+
+
+def telemetry_frames(dictionary: Dictionary, records: int):
+    rng = random.Random(0)
+    names = itertools.islice(itertools.cycle(dictionary.telemetry), records)
+    return [f for seq, name in enumerate(names) for f in dictionary.encode(name, dictionary.sample(name, rng), seq)]
+
+
+def cantools_bare(dictionary: Dictionary, frames) -> float:
+    decode = dictionary.db.decode_message
+    start = time.perf_counter()
+    for frame in frames:
+        decode(frame.arbitration_id, frame.data, decode_choices=False)
+    return time.perf_counter() - start
+
+
+def assembler_only(dictionary: Dictionary, frames, records: int) -> float:
+    push = dictionary.assembler().push
+    start = time.perf_counter()
+    got = sum(push(frame) is not None for frame in frames)
+    elapsed = time.perf_counter() - start
+    assert got == records, got
+    return elapsed
+
+
+def receive(link: Link, records: int, start: float) -> float:
+    for got, _ in enumerate(link.records(timeout=2.0), 1):
+        if got == records:
+            return time.perf_counter() - start
+    raise RuntimeError(f"only {got} of {records} records arrived; {link.health()}")
+
+
+def over_virtual_bus(dictionary: Dictionary, frames, records: int) -> float:
+    sender, receiver = open_transport("can:virtual:bench"), Link(open_transport("can:virtual:bench"), dictionary)
+    for frame in frames:  # the virtual bus queues without bound: time the receiving end alone
+        sender.send(frame)
+    try:
+        return receive(receiver, records, time.perf_counter())
+    finally:
+        sender.shutdown()
+        receiver.close()
+
+
+def over_pty(dictionary: Dictionary, frames, records: int) -> float:
+    bus, slave = open_pty()
+    receiver = Link(open_transport(f"serial:{slave}"), dictionary)
+    wire = b"".join(encode_frame(f.arbitration_id, f.data) for f in frames)
+    writer = threading.Thread(target=bus.port.write, args=(wire,))  # os.write leaves the GIL to the reader
+    start = time.perf_counter()
+    writer.start()
+    try:
+        return receive(receiver, records, start)
+    finally:
+        writer.join()
+        bus.shutdown()
+        receiver.close()
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--records", type=int, default=20_000)
+    records = parser.parse_args().records
+    dictionary = Dictionary.load()
+    frames = telemetry_frames(dictionary, records)
+    print(f"{records} telemetry records ({', '.join(dictionary.telemetry)}), {len(frames)} frames, "
+          f"{len(frames) / records:.2f} frames/record")
+    peer = records / cantools_bare(dictionary, frames)
+    print(f"{'cantools bare decode (peer)':34s} {peer:10.0f} records/s")
+    for label, run in (("link assembler, no transport", assembler_only), ("link over python-can virtual bus", over_virtual_bus),
+                       ("link over pty (COBS+CRC, pyserial)", over_pty)):
+        rate = records / run(dictionary, frames, records)
+        print(f"{label:34s} {rate:10.0f} records/s   ratio to peer {rate / peer:5.2f}")
+
+
+if __name__ == "__main__":
+    main()
