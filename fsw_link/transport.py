@@ -139,7 +139,10 @@ def open_transport(spec: str, stats: LinkStats | None = None) -> can.BusABC:
     """
     kind, _, rest = spec.partition(":")
     target, _, query = rest.partition("?")
-    options = {k: _number(v) for k, v in parse_qsl(query, strict_parsing=bool(query))}
+    try:
+        options = {k: _number(v) for k, v in parse_qsl(query, strict_parsing=bool(query))}
+    except ValueError as exc:
+        raise TransportError(f"{spec!r}: options must be key=value&...: {exc}") from exc
     if kind == "serial" and target:
         return SerialBus(target, baudrate=int(options.pop("baudrate", DEFAULT_BAUD)), stats=stats, **options)
     if kind == "can" and target:

@@ -179,3 +179,10 @@ def test_can_survives_a_hundred_thousand_random_frames(ends):
     assert (stats.unknown_ids, stats.malformed_lengths, stats.frames_good) == \
         (expected["unknown"], expected["length"], expected["good"])
     assert stats.out_of_sequence > 0 and stats.out_of_range > 0  # random payloads on known ids, caught
+
+
+@pytest.mark.parametrize("spec", ["bogus", "can:", "serial:", "can:virtual:x?bitrate", "can:nosuch:0",
+                                  "serial:/dev/no-such-port"])
+def test_bad_transport_specs_say_why(spec):
+    with pytest.raises(TransportError, match=r"\S"):
+        open_transport(spec)
