@@ -122,6 +122,45 @@ def scenario_camera(
     return SyntheticCamera(cfg.replace(**effects) if effects else cfg), traj
 
 
+def render_scenario(
+    scenario: str, duration: float = 3.0, base: CameraConfig | None = None,
+    width: int | None = None, height: int | None = None,
+) -> tuple[list[np.ndarray], list[tuple], float]:
+    """All frames of a scenario, their ground-truth rows (TRUTH_COLUMNS) and the frame rate."""
+    cam, traj = scenario_camera(scenario, duration, base, width, height)
+    frames, rows = [], []
+    for i in range(int(round(duration * cam.cfg.fps))):
+        t = i / cam.cfg.fps
+        theta, omega = traj(t)
+        frames.append(cam.render(theta, omega, t))
+        rows.append((
+            i, f"{t:.6f}", f"{math.degrees(theta):.6f}", f"{math.degrees(omega):.6f}",
+            f"{cam.camera_angle_deg(theta):.6f}", len(cam.visible_dots(theta, t)), int(cam.is_blackout(t)),
+        ))
+    return frames, rows, cam.cfg.fps
+
+
+def write_video(out: str | Path, frames: list[np.ndarray], fps: float, codec: str = "ffv1") -> None:
+    if codec not in CODECS:
+        raise ValueError(f"unknown codec {codec!r}; choose from {', '.join(CODECS)}")
+    h, w = frames[0].shape[:2]
+    writer = cv2.VideoWriter(str(out), cv2.VideoWriter_fourcc(*CODECS[codec]), fps, (w, h))
+    if not writer.isOpened():
+        raise RuntimeError(f"OpenCV cannot write {codec} video to {out} (this build lacks the encoder or the path)")
+    try:
+        for frame in frames:
+            writer.write(frame)
+    finally:
+        writer.release()
+
+
+def write_truth(path: str | Path, rows: list[tuple]) -> None:
+    with open(path, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(TRUTH_COLUMNS)
+        w.writerows(rows)
+
+
 def write_clip(
     out: str | Path,
     scenario: str,
@@ -135,28 +174,10 @@ def write_clip(
     out = Path(out)
     if codec not in CODECS:
         raise ValueError(f"unknown codec {codec!r}; choose from {', '.join(CODECS)}")
-    cam, traj = scenario_camera(scenario, duration, base, width, height)
-    cfg = cam.cfg
-    writer = cv2.VideoWriter(str(out), cv2.VideoWriter_fourcc(*CODECS[codec]), cfg.fps, (cfg.width, cfg.height))
-    if not writer.isOpened():
-        raise RuntimeError(f"OpenCV cannot write {codec} video to {out} (this build lacks the encoder or the path)")
+    frames, rows, fps = render_scenario(scenario, duration, base, width, height)
+    write_video(out, frames, fps, codec)
     truth_path = out.with_suffix(".csv")
-    n = int(round(duration * cfg.fps))
-    try:
-        with open(truth_path, "w", newline="") as f:
-            w = csv.writer(f)
-            w.writerow(TRUTH_COLUMNS)
-            for i in range(n):
-                t = i / cfg.fps
-                theta, omega = traj(t)
-                frame = cam.render(theta, omega, t)
-                writer.write(frame)
-                w.writerow((
-                    i, f"{t:.6f}", f"{math.degrees(theta):.6f}", f"{math.degrees(omega):.6f}",
-                    f"{cam.camera_angle_deg(theta):.6f}", len(cam.visible_dots(theta, t)), int(cam.is_blackout(t)),
-                ))
-    finally:
-        writer.release()
+    write_truth(truth_path, rows)
     return truth_path
 
 
