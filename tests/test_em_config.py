@@ -4,7 +4,7 @@ import pytest
 
 from rig.em import (CommandTable, FswConfigError, FswState, GroundCommand, fsw_gnd_cmd, load_command_script,
                     load_fswparam, read_fswcmd, tsat_gnc)
-from rig.em.guidance import ATT_QUAT, BODY_RATES, CONTROL, THRUSTLEVEL
+from rig.em.guidance import ATT_QUAT, BODY_RATES, CONTROL, ESTIMATOR, THRUSTLEVEL
 
 
 def test_defaults_load_and_are_consistent():
@@ -90,9 +90,12 @@ thrust = {thruster = 1, level = 0.25}
 [[command]]
 time = 20.0
 control = false
+[[command]]
+time = 30.0
+estimator = false
 """)
     cmds = load_command_script(f, load_fswparam())
-    assert [c.num for c in cmds] == [ATT_QUAT, BODY_RATES, THRUSTLEVEL, CONTROL]
+    assert [c.num for c in cmds] == [ATT_QUAT, BODY_RATES, THRUSTLEVEL, CONTROL, ESTIMATOR]
     assert cmds[2].intarg == 1 and cmds[2].dubargs[0] == 0.25 and cmds[3].intarg == 0
     bad = tmp_path / "bad.toml"
     bad.write_text("[[command]]\ntime = 1\natt_quat = [0, 0, 1]\n")
@@ -126,3 +129,15 @@ def test_control_off_holds_ground_commanded_thrust():
         tsat_gnc(fsw, p, table)
     assert fsw.time == 1.5 and fsw.time_cntr == 3
     assert np.allclose(fsw.thr_cmd, [0.5, 0.0]) and np.allclose(fsw.M_tot, [0, 0, 0.5e-6])
+
+
+def test_estimator_off_passes_measurements_through():
+    p = load_fswparam()
+    fsw = FswState.initial(p)
+    table = CommandTable([GroundCommand(0.0, ESTIMATOR, 0)])
+    fsw.sunsensor_raw = np.array([0, 0, 0, 42.0, 0, 0])
+    fsw.gy_gyro_out = np.array([0, 0, 0.01, 0, 0, 0])
+    tsat_gnc(fsw, p, table)  # the command executes after attitude determination ran with the filter
+    tsat_gnc(fsw, p, table)
+    assert not fsw.use_attitude_kf
+    assert np.allclose(fsw.att_quat, fsw.att_quat_meas) and np.allclose(fsw.body_rates, [0, 0, 0.01])

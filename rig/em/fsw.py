@@ -29,7 +29,7 @@ def gnc_attitude_determination(fsw: FswState, param: FswParam) -> None:
         if q_meas is None:
             fsw.count("triad_degenerate")
     fsw.att_quat_meas = _IDENTITY.copy() if q_meas is None else q_meas
-    if not param.use_attitude_kf:
+    if not fsw.use_attitude_kf:
         fsw.att_quat, fsw.body_rates = fsw.att_quat_meas.copy(), fsw.body_rates_meas.copy()
         return
     res = gnc_attitude_kf(np.concatenate((fsw.att_quat, fsw.body_rates)), fsw.Q_kf, q_meas,

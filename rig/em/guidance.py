@@ -2,15 +2,16 @@
 
 Command numbers: 1 THRUSTLEVEL (int arg thruster, dubarg1 level 0..1) and 2 ATT_QUAT (dubargs q1..q4, scalar last)
 are the C listing's. Added, because the thesis's procedures need them and Table 4.1 already commands body rates:
-3 BODY_RATES (dubargs wx, wy, wz in rad/s) and 4 CONTROL (int arg 1 = run the control law, 0 = hold the
-ground-commanded thrust levels).
+3 BODY_RATES (dubargs wx, wy, wz in rad/s), 4 CONTROL (int arg 1 = run the control law, 0 = hold the
+ground-commanded thrust levels) and 5 ESTIMATOR (int arg: use_attitude_kf 1/0). The link dictionary
+(fsw_link/tsat.dbc) carries the same numbers.
 
 Two file formats are read:
 - the thesis's fswcmd table: whitespace-separated records ``label time num intarg d1 d2 d3 d4``. Like the C's
   ``fscanf`` loop, a record may wrap over lines (the thesis's own sample does).
 - a readable TOML script, one ``[[command]]`` per entry with ``time`` and exactly one of
   ``thrust = {thruster = 0, level = 0.5}``, ``att_quat = [q1, q2, q3, q4]``, ``body_rates = [wx, wy, wz]``,
-  ``control = true``.
+  ``control = true``, ``estimator = false``.
 Times are FSW mission time (seconds since the FSW started), as ``fsw->time``.
 """
 from __future__ import annotations
@@ -25,8 +26,9 @@ import numpy as np
 from .fswparam import FswConfigError, FswParam
 from .state import FswState
 
-THRUSTLEVEL, ATT_QUAT, BODY_RATES, CONTROL = 1, 2, 3, 4
-COMMAND_NAMES = {THRUSTLEVEL: "thrust", ATT_QUAT: "att_quat", BODY_RATES: "body_rates", CONTROL: "control"}
+THRUSTLEVEL, ATT_QUAT, BODY_RATES, CONTROL, ESTIMATOR = 1, 2, 3, 4, 5
+COMMAND_NAMES = {THRUSTLEVEL: "thrust", ATT_QUAT: "att_quat", BODY_RATES: "body_rates", CONTROL: "control",
+                 ESTIMATOR: "estimator"}
 
 
 @dataclass(frozen=True)
@@ -53,7 +55,8 @@ class CommandTable:
         return len(self.commands)
 
 
-def _check_command(cmd: GroundCommand, param: FswParam | None, where: str) -> GroundCommand:
+def check_command(cmd: GroundCommand, param: FswParam | None, where: str) -> GroundCommand:
+    """The command, if the FSW can execute it; else FswConfigError naming ``where`` (files and link alike)."""
     if cmd.num not in COMMAND_NAMES:
         raise FswConfigError(f"{where}: unknown command number {cmd.num} (known: {sorted(COMMAND_NAMES)})")
     if not np.isfinite(cmd.time) or not all(np.isfinite(cmd.dubargs)):
@@ -65,8 +68,8 @@ def _check_command(cmd: GroundCommand, param: FswParam | None, where: str) -> Gr
             raise FswConfigError(f"{where}: thrust level {cmd.dubargs[0]} outside 0..1")
     if cmd.num == ATT_QUAT and np.linalg.norm(cmd.dubargs) < 0.5:
         raise FswConfigError(f"{where}: attitude quaternion {cmd.dubargs} is not near unit length")
-    if cmd.num == CONTROL and cmd.intarg not in (0, 1):
-        raise FswConfigError(f"{where}: control flag must be 0 or 1, got {cmd.intarg}")
+    if cmd.num in (CONTROL, ESTIMATOR) and cmd.intarg not in (0, 1):
+        raise FswConfigError(f"{where}: {COMMAND_NAMES[cmd.num]} flag must be 0 or 1, got {cmd.intarg}")
     return cmd
 
 
@@ -85,7 +88,7 @@ def read_fswcmd(text: str, name: str = "<fswcmd>", param: FswParam | None = None
         except ValueError:
             raise FswConfigError(f"{where}: expected 'label time num intarg d1 d2 d3 d4', got {' '.join(rec)!r}") \
                 from None
-        out.append(_check_command(cmd, param, where))
+        out.append(check_command(cmd, param, where))
     return out
 
 
@@ -113,7 +116,7 @@ def _script_command(entry: Any, where: str) -> GroundCommand:
             return GroundCommand(float(t), BODY_RATES, 0, (*(float(v) for v in val), 0.0), key)
         if not isinstance(val, bool):
             raise ValueError
-        return GroundCommand(float(t), CONTROL, int(val), (0.0, 0.0, 0.0, 0.0), key)
+        return GroundCommand(float(t), CONTROL if key == "control" else ESTIMATOR, int(val), (0.0, 0.0, 0.0, 0.0), key)
     except (TypeError, ValueError, KeyError):
         raise FswConfigError(f"{where}.{key}: malformed value {val!r}") from None
 
@@ -136,7 +139,7 @@ def load_command_script(path: str | Path, param: FswParam | None = None) -> list
     entries = doc.get("command", [])
     if not isinstance(entries, list):
         raise FswConfigError(f"{path}: command: expected [[command]] entries")
-    return [_check_command(_script_command(e, f"{path}: command[{i}]"), param, f"{path}: command[{i}]")
+    return [check_command(_script_command(e, f"{path}: command[{i}]"), param, f"{path}: command[{i}]")
             for i, e in enumerate(entries)]
 
 
@@ -156,6 +159,8 @@ def fsw_gnd_cmd(fsw: FswState, table: CommandTable, param: FswParam) -> list[Gro
             fsw.body_rates_cmd = np.array(cmd.dubargs[:3])
         elif cmd.num == CONTROL:
             fsw.control_enabled = bool(cmd.intarg)
+        elif cmd.num == ESTIMATOR:
+            fsw.use_attitude_kf = bool(cmd.intarg)
         table.executed[i] = True
         done.append(cmd)
     return done

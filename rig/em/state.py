@@ -34,6 +34,7 @@ class FswState:
     att_quat_cmd: np.ndarray = field(default_factory=lambda: np.array([0.0, 0.0, 0.0, 1.0]))
     body_rates_cmd: np.ndarray = field(default_factory=lambda: _zeros(3))
     control_enabled: bool = True
+    use_attitude_kf: bool = True
     # control law and command preparation
     integ_term: np.ndarray = field(default_factory=lambda: _zeros(3))
     torque_cmd: np.ndarray = field(default_factory=lambda: _zeros(3))
@@ -49,7 +50,8 @@ class FswState:
         """State after initialize_fsw: estimate, covariance and commands from fswparam."""
         return cls(att_quat=param.att_quat0.copy(), body_rates=param.body_rates0.copy(), Q_kf=param.Q0_kf.copy(),
                    att_quat_cmd=param.att_quat_cmd0.copy(), body_rates_cmd=param.body_rates_cmd0.copy(),
-                   control_enabled=param.control_enabled, thr_cmd=np.zeros(param.num_thr))
+                   control_enabled=param.control_enabled, use_attitude_kf=param.use_attitude_kf,
+                   thr_cmd=np.zeros(param.num_thr))
 
     def count(self, name: str) -> None:
         self.events[name] = self.events.get(name, 0) + 1

@@ -1,0 +1,164 @@
+"""The EM's flight computer around tsat_gnc: its sensor registers, its own clock, its link records.
+
+Transport-free, so the same object runs behind the bridge (rig/em/node.py) and directly on a TruthSim
+(rig/em/sim_loop.py). Sensor values are face-indexed (3.1.1), as the rig publishes them and the link injects them;
+the EM's harness swap of panels 0 and 3 (5.1.3) is the rig's business (rig/em_config.py), since the FSW's own
+remap turns harness channels back into faces.
+"""
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass
+
+import numpy as np
+
+from rig.em_config import N_FACES, EMConfig
+
+from .fsw import tsat_gnc
+from .fswparam import FswParam
+from .guidance import CommandTable, GroundCommand, check_command
+from .state import FswState
+
+TLM_RECORDS = ("TLM_STATUS", "TLM_SENSORS", "TLM_MEASUREMENT", "TLM_ESTIMATE", "TLM_GUIDANCE", "TLM_CONTROL")
+N_THR_TLM = 8  # thr_cmd[8] of fswstate (A.8)
+FAULT_THRUST_ALLOC = 1  # TLM_STATUS fault bit (tsat.dbc)
+
+
+@dataclass(frozen=True)
+class EmClock:
+    """The flight computer's oscillator: local = offset_s + (1 + drift) * testbed time.
+
+    A real EM boots at an arbitrary moment and its crystal runs off by tens of ppm; the link estimates both.
+    """
+    offset_s: float = 0.0
+    drift: float = 0.0
+
+    def local(self, t_testbed: float) -> float:
+        return self.offset_s + (1.0 + self.drift) * t_testbed
+
+    def testbed(self, t_local: float) -> float:
+        return (t_local - self.offset_s) / (1.0 + self.drift)
+
+
+class SensorLatch:
+    """The sensor registers the FSW reads at the start of a cycle: latest value of each fitted sensor, unless the
+    testbed has injected that channel over the link (INJ_SUN / INJ_GYRO / INJ_MAG with active = 1)."""
+
+    def __init__(self, em: EMConfig):
+        self.fitted = frozenset(em.fitted_faces)
+        self.sun = np.zeros(N_FACES)
+        self.gyro = np.zeros(N_FACES)
+        self.mag = np.array([0.0, 0.0, 0.0])
+        self._inj_sun: dict[int, float] = {}
+        self._inj_gyro: dict[int, float] = {}
+        self._inj_mag: np.ndarray | None = None
+        self.ignored_unfitted = 0  # readings of sensors the EM does not have (it cannot see them)
+
+    def hardware(self, kind: str, face: int, value: float | Iterable[float]) -> None:
+        """A reading from the rig's physical sensor (or its simulation standing in for hardware)."""
+        if kind == "mag":
+            self.mag = np.asarray(value, dtype=float)
+        elif face in self.fitted:
+            (self.sun if kind == "sun" else self.gyro)[face] = float(value)  # type: ignore[arg-type]
+        else:
+            self.ignored_unfitted += 1
+
+    def inject(self, kind: str, face: int, value: float | Iterable[float], active: bool) -> None:
+        table = self._inj_sun if kind == "sun" else self._inj_gyro
+        if kind == "mag":
+            self._inj_mag = np.asarray(value, dtype=float) if active else None
+        elif active:
+            table[face] = float(value)  # type: ignore[arg-type]
+        else:
+            table.pop(face, None)
+
+    def read(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(sunsensor_raw[6] mV, gy_gyro_out[6] rad/s, B_magnetometer[3] T); channels with nothing behind read 0."""
+        sun, gyro = self.sun.copy(), self.gyro.copy()
+        for face, v in self._inj_sun.items():
+            sun[face] = v
+        for face, v in self._inj_gyro.items():
+            gyro[face] = v
+        return sun, gyro, (self.mag if self._inj_mag is None else self._inj_mag).copy()
+
+
+class EmComputer:
+    """FSW state, command table, sensor latch and clock of one EM; ``cycle()`` is one tsat_gnc at its due time."""
+
+    def __init__(self, param: FswParam, em: EMConfig | None = None, commands: Iterable[GroundCommand] = (),
+                 clock: EmClock = EmClock(), t_boot: float = 0.0):
+        self.param = param
+        self.clock = clock
+        self.fsw = FswState.initial(param)
+        self.table = CommandTable(list(commands))
+        self.latch = SensorLatch(em or EMConfig())
+        self._boot_local = clock.local(t_boot)
+        self.rejected: dict[str, int] = {}
+        self._last_cmd_num = 0
+        self._n_executed = 0
+
+    def next_cycle_t(self) -> float:
+        """Testbed time at which the EM's own clock reaches the next cycle."""
+        return self.clock.testbed(self._boot_local + self.fsw.time_cntr * self.param.cyc_period)
+
+    def cycle(self) -> list[GroundCommand]:
+        fsw = self.fsw
+        fsw.sunsensor_raw, fsw.gy_gyro_out, fsw.B_magnetometer = self.latch.read()
+        done = tsat_gnc(fsw, self.param, self.table)
+        if done:
+            self._n_executed += len(done)
+            self._last_cmd_num = done[-1].num
+        return done
+
+    @property
+    def thr_cmd(self) -> list[float]:
+        return [float(c) for c in self.fsw.thr_cmd]
+
+    def handle(self, name: str, values: Mapping[str, float]) -> None:
+        """Apply one record from the testbed: a ground command or a sensor injection. A record the FSW cannot use
+        (unknown face, bad command) is counted in ``rejected`` and dropped, as the flight software would."""
+        try:
+            if name == "CMD_GROUND":
+                cmd = GroundCommand(values["ground_cmd_time"], int(values["ground_cmd_num"]),
+                                    int(values["ground_cmd_intarg"]),
+                                    tuple(float(values[f"ground_cmd_dubarg{i}"]) for i in range(1, 5)), "link")
+                self.table.add(check_command(cmd, self.param, "CMD_GROUND"))
+            elif name in ("INJ_SUN", "INJ_GYRO"):
+                face = int(values["face"])
+                if not 0 <= face < N_FACES:
+                    raise ValueError(f"face {face}")
+                key = "sunsensor_raw" if name == "INJ_SUN" else "gy_gyro_out"
+                self.latch.inject("sun" if name == "INJ_SUN" else "gyro", face, values[key], bool(values["active"]))
+            elif name == "INJ_MAG":
+                self.latch.inject("mag", -1, [values[f"B_magnetometer_{i}"] for i in range(3)], bool(values["active"]))
+            else:
+                raise ValueError("not a testbed record")
+        except (KeyError, ValueError) as exc:
+            key = f"{name}: {exc.__class__.__name__}"
+            self.rejected[key] = self.rejected.get(key, 0) + 1
+
+    def telemetry(self) -> list[tuple[str, dict[str, float]]]:
+        """This cycle's telemetry records in the link dictionary's names (fsw_link/tsat.dbc)."""
+        f, p = self.fsw, self.param
+        thr = np.zeros(N_THR_TLM)
+        thr[:len(f.thr_cmd)] = f.thr_cmd[:N_THR_TLM]
+
+        def arr(prefix: str, a: Iterable[float]) -> dict[str, float]:
+            return {f"{prefix}_{i}": float(v) for i, v in enumerate(a)}
+
+        return [
+            ("TLM_STATUS", {"fsw_time": f.time, "time_cntr": float(f.time_cntr % 65536),
+                            "mode": float(f.control_enabled), "use_attitude_kf": float(f.use_attitude_kf),
+                            "gnd_cmd_executed": float(self._n_executed % 65536),
+                            "last_gnd_cmd_num": float(self._last_cmd_num),
+                            "fault": float(FAULT_THRUST_ALLOC if f.thr_fault else 0)}),
+            ("TLM_SENSORS", {**arr("sunsensor_raw", f.sunsensor_raw), **arr("gy_gyro_out", f.gy_gyro_out),
+                             **arr("B_magnetometer", f.B_magnetometer)}),
+            ("TLM_MEASUREMENT", {**arr("sunvec_meas", f.sunvec_meas), **arr("att_quat_meas", f.att_quat_meas),
+                                 **arr("body_rates_meas", f.body_rates_meas),
+                                 "valid_sunvec_meas": float(f.valid_sunvec_meas)}),
+            ("TLM_ESTIMATE", {**arr("att_quat", f.att_quat), **arr("body_rates", f.body_rates),
+                              "Q_kf_trace": float(np.trace(f.Q_kf))}),
+            ("TLM_GUIDANCE", {**arr("att_quat_cmd", f.att_quat_cmd), **arr("body_rates_cmd", f.body_rates_cmd)}),
+            ("TLM_CONTROL", {**arr("torque_cmd", f.torque_cmd), **arr("thr_cmd", thr)}),
+        ]

@@ -1,0 +1,66 @@
+"""The virtual EM flown on the rig's TruthSim in-process (no bus): the thesis's tests of 5.2 and 5.3.1.
+
+Figures printed here are quoted in rig/em/README.md (run with -s to see them).
+"""
+import numpy as np
+import pytest
+
+from rig import RigConfig, TruthSim
+from rig.em import load_fswparam, quat_z
+from rig.em.computer import EmClock, EmComputer
+from rig.em.sim_loop import fly
+
+ALL_FACES = (0, 1, 2, 3, 4, 5)
+
+
+def rig(seed, **tables):
+    return RigConfig.from_dict({"sim": {"seed": seed}, **tables})
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_static_attitude_determination_converges(seed):
+    # 5.2.1: face 3 toward the lamp (rig angle 0, lamp at azimuth 180), field along +Z, 2 Hz, 5 min, darkroom
+    # (air, no thrusters), arbitrary initial estimate: 120 deg and 0.5 deg/s off; EM clock 3 s off, 20 ppm fast
+    cfg = rig(seed, disturbances={"vacuum": False})
+    p = load_fswparam().with_(att_quat0=quat_z(np.radians(120.0)), body_rates0=[0.0, 0.0, np.radians(0.5)],
+                              control_enabled=False)
+    log = fly(TruthSim(cfg), EmComputer(p, cfg.em, clock=EmClock(3.0, 20e-6)), 300.0)
+    t_conv = log.converged_after(att_deg=1.0, rate_deg_s=0.05)
+    print(f"\nstatic AD seed {seed}: converged after {t_conv} s (thesis ~100 s); final errors "
+          f"{log.att_err_deg[-1]:.3f} deg, {log.rate_err_deg_s[-1]:.4f} deg/s")
+    assert len(log.t) == 600  # 2 Hz for 5 min
+    assert t_conv is not None and t_conv < 200.0
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_rate_nulling_from_2_deg_s(seed):
+    # 5.3.1 in the chamber: 2 deg/s about Z, command zero rate and the lamp-facing attitude; the testbed injects
+    # the sensors the EM lacks, so the FSW uses all six sun sensors; thrusters are the rig's (1e-6 N m, 0.15 s rise)
+    cfg = rig(seed, initial={"rate_deg_s": 2.0})
+    p = load_fswparam().with_(ss_channels_used=ALL_FACES)
+    log = fly(TruthSim(cfg), EmComputer(p, cfg.em), 600.0, inject_missing=True)
+    last = log.t > log.t[-1] - 120.0
+    held = log.settled_after((np.abs(log.rate_deg_s) < 0.05) & (np.abs(log.angle_deg - log.angle_deg[-1]) < 1.0))
+    print(f"\nrate nulling seed {seed}: max swing {log.angle_deg.max():.1f} deg, rate < 0.05 deg/s and attitude "
+          f"held within 1 deg from {held} s; last 2 min |rate| <= {np.abs(log.rate_deg_s[last]).max():.4f} deg/s, "
+          f"angle {log.angle_deg[last].min():.2f}..{log.angle_deg[last].max():.2f} deg")
+    assert abs(log.rate_deg_s[0]) > 1.9
+    assert np.all(np.abs(log.rate_deg_s[last]) < 0.05)
+    assert np.ptp(log.angle_deg[last]) < 2.0
+    assert np.any(log.thr_cmd[:, 1] > 0.99)  # it really braked at full thrust
+
+
+@pytest.mark.parametrize("rate_deg_s", [2.0, 5.0, 10.0])
+def test_constant_rotation_with_em_sensors_does_not_converge(rate_deg_s):
+    # 5.2.3 / 6.1.4, the thesis's known weakness, kept as the baseline a better filter will be measured against:
+    # only sun sensors 3 and 4, the UKF updates only on a full quaternion and TRIAD snaps to a face normal when a
+    # single sensor sees the lamp, so the estimate never settles.
+    cfg = rig(0, initial={"rate_deg_s": rate_deg_s}, disturbances={"vacuum": False})
+    p = load_fswparam().with_(control_enabled=False)
+    log = fly(TruthSim(cfg), EmComputer(p, cfg.em), 300.0)
+    late = log.t > 200.0
+    print(f"\nconstant rotation {rate_deg_s} deg/s: valid sun {log.valid_sun.mean():.0%} of cycles, last 100 s "
+          f"attitude error median {np.median(log.att_err_deg[late]):.1f} deg, rate error median "
+          f"{np.median(log.rate_err_deg_s[late]):.3f} deg/s")
+    assert log.converged_after() is None
+    assert np.median(log.att_err_deg[late]) > 5.0
