@@ -1,0 +1,113 @@
+"""Zenoh session set-up for the three deployments of the testbed.
+
+- embedded (the default): every node is a Zenoh peer on loopback. The first node to start binds the rendezvous
+  endpoint (tcp/127.0.0.1:7447 unless told otherwise); later ones listen on a free loopback port and connect to it,
+  and gossip then links every peer to every other, so the first one may exit without cutting the rest apart.
+- router: `hil router --listen tcp/0.0.0.0:7447`, a Python session in router mode (no separate zenohd binary).
+- client: `--connect tcp/HOST:7447` on any `hil` command joins a router elsewhere.
+
+Multicast scouting is always off: the testbed never talks to an address it was not given. A Zenoh JSON5 file
+(`--zenoh-config`) is loaded first, so TLS, access control and anything else Zenoh supports pass straight through;
+the explicit options above then override it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import socket
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Literal
+
+import zenoh
+
+log = logging.getLogger(__name__)
+
+Mode = Literal["peer", "client", "router"]
+EMBEDDED_ENDPOINT = "tcp/127.0.0.1:7447"
+
+
+@dataclass
+class Deployment:
+    """How a node joins the bus. `Deployment()` is the embedded default."""
+
+    mode: Mode = "peer"
+    connect: list[str] = field(default_factory=list)
+    listen: list[str] = field(default_factory=list)
+    config_file: Path | None = None
+    rendezvous: str = EMBEDDED_ENDPOINT
+
+    @property
+    def embedded(self) -> bool:
+        return self.mode == "peer" and not self.connect and not self.listen
+
+    def zenoh_config(self, listen: list[str] | None = None, connect: list[str] | None = None) -> zenoh.Config:
+        """The zenoh.Config of this deployment (optionally with explicit endpoints, used by the embedded fallback)."""
+        conf = zenoh.Config.from_file(str(self.config_file)) if self.config_file else zenoh.Config()
+        conf.insert_json5("mode", json.dumps(self.mode))
+        conf.insert_json5("scouting/multicast/enabled", "false")
+        listen = self.listen if listen is None else listen
+        connect = self.connect if connect is None else connect
+        if listen or self.mode != "client":
+            # A peer or router with no listen endpoint would bind every interface; keep it on loopback.
+            conf.insert_json5("listen/endpoints", json.dumps(listen or ["tcp/127.0.0.1:0"]))
+        if connect:
+            conf.insert_json5("connect/endpoints", json.dumps(connect))
+        return conf
+
+    def open(self) -> zenoh.Session:
+        """Open a Zenoh session for this deployment."""
+        if not self.embedded:
+            return zenoh.open(self.zenoh_config())
+        try:
+            return zenoh.open(self.zenoh_config(listen=[self.rendezvous]))
+        except zenoh.ZError as exc:
+            if "in use" not in str(exc):
+                raise
+        return zenoh.open(self.zenoh_config(listen=["tcp/127.0.0.1:0"], connect=[self.rendezvous]))
+
+    @classmethod
+    def from_args(cls, args: argparse.Namespace) -> "Deployment":
+        """Build from the common `hil` options (see add_arguments)."""
+        connect = list(getattr(args, "connect", None) or [])
+        listen = list(getattr(args, "listen", None) or [])
+        mode = getattr(args, "mode", None) or ("client" if connect and not listen else "peer")
+        cfg = getattr(args, "zenoh_config", None)
+        rendezvous = getattr(args, "rendezvous", None) or EMBEDDED_ENDPOINT
+        return cls(mode=mode, connect=connect, listen=listen, config_file=Path(cfg) if cfg else None,
+                   rendezvous=rendezvous)
+
+    def to_args(self) -> list[str]:
+        """The command-line options that reproduce this deployment in a child process."""
+        out = ["--mode", self.mode]
+        for e in self.connect:
+            out += ["--connect", e]
+        for e in self.listen:
+            out += ["--listen", e]
+        if self.config_file:
+            out += ["--zenoh-config", str(self.config_file)]
+        if self.rendezvous != EMBEDDED_ENDPOINT:
+            out += ["--rendezvous", self.rendezvous]
+        return out
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The options every `hil` command takes to choose its deployment and rig."""
+    g = parser.add_argument_group("bus")
+    g.add_argument("--rig", default="rig1", help="rig id: the key space tsat/<rig>/** (default rig1)")
+    g.add_argument("--connect", action="append", metavar="ENDPOINT",
+                   help="join a router, e.g. tcp/HOST:7447 (client mode unless --mode says otherwise)")
+    g.add_argument("--listen", action="append", metavar="ENDPOINT", help="listen on ENDPOINT, e.g. tcp/127.0.0.1:0")
+    g.add_argument("--mode", choices=("peer", "client", "router"), help="Zenoh mode (default peer, client with --connect)")
+    g.add_argument("--zenoh-config", metavar="FILE.json5", help="a Zenoh JSON5 config (TLS, access control, ...)")
+    g.add_argument("--rendezvous", metavar="ENDPOINT",
+                   help=f"embedded mode's loopback meeting point (default {EMBEDDED_ENDPOINT})")
+
+
+def free_loopback_port() -> int:
+    """A TCP port on 127.0.0.1 free right now (tests and the supervisor use it for a private rendezvous)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]

@@ -1,0 +1,185 @@
+"""The key-expression scheme, in one place, with the rig id as a parameter so several rigs share one network.
+
+Layout under `tsat/<rig>/`:
+
+    truth/attitude                 the selected truth (camera or simulation; each sample says which)
+    sensor/{sun,gyro}/<face>       the selected value of a sensor channel (what the EM and the recorder use)
+    sensor/mag
+    sim/...                        the truth simulator's own value of the same channel (always published)
+    hw/...                         the hardware's value of the same channel (from the EM or the camera)
+    vision/angle, vision/frame     the camera encoder's measurement and its annotated JPEG
+    camera/frame                   raw frames from a camera source (the synthetic camera over the bus)
+    em/telemetry/<record>          decoded EM telemetry records (status, sensors, attitude, control)
+    em/cmd, em/inject              ground commands and sensor injections to the EM
+    actuator/thrusters[/cmd]       thruster state, and the flight computer's thruster commands to the rig
+    lamp, lamp/cmd, fault          rig lamp state and commands, fault injections
+    session/{event,procedure,operator}
+    routing/<channel>              the sensor-source map
+    health/<node>, alive/<node>    heartbeats and liveliness tokens
+    clock, clock/request           the fast-mode clock and its time-advance requests
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+from bridge import messages as m
+
+Origin = Literal["hw", "sim"] | None
+PREFIX = "tsat"
+DEFAULT_RIG = "rig1"
+EM_RECORDS = ("status", "sensors", "attitude", "control")
+
+
+@dataclass(frozen=True)
+class Keys:
+    """Key expressions of one rig."""
+
+    rig: str = DEFAULT_RIG
+
+    def __post_init__(self) -> None:
+        if not self.rig or any(c in self.rig for c in "/*$?#"):
+            raise ValueError(f"rig id {self.rig!r} must be a non-empty key chunk without / * $ ? #")
+
+    def _k(self, *parts: object) -> str:
+        return "/".join((PREFIX, self.rig, *map(str, parts)))
+
+    @staticmethod
+    def _origin(origin: Origin) -> tuple[str, ...]:
+        return (origin,) if origin else ()
+
+    @property
+    def all(self) -> str:
+        return self._k("**")
+
+    def truth(self, origin: Origin = None) -> str:
+        return self._k(*self._origin(origin), "truth", "attitude")
+
+    def sun(self, face: int | str, origin: Origin = None) -> str:
+        return self._k(*self._origin(origin), "sensor", "sun", face)
+
+    def gyro(self, face: int | str, origin: Origin = None) -> str:
+        return self._k(*self._origin(origin), "sensor", "gyro", face)
+
+    def mag(self, origin: Origin = None) -> str:
+        return self._k(*self._origin(origin), "sensor", "mag")
+
+    def channel(self, channel: str, origin: Origin = None) -> str:
+        """The key of a routed channel by name: `truth`, `mag`, `sun/<face>` or `gyro/<face>`."""
+        if channel == "truth":
+            return self.truth(origin)
+        if channel == "mag":
+            return self.mag(origin)
+        kind, _, face = channel.partition("/")
+        if kind in ("sun", "gyro") and face.isdigit():
+            return self._k(*self._origin(origin), "sensor", kind, face)
+        raise ValueError(f"unknown channel {channel!r}: expected truth, mag, sun/<face> or gyro/<face>")
+
+    @property
+    def vision_angle(self) -> str:
+        return self._k("vision", "angle")
+
+    @property
+    def vision_frame(self) -> str:
+        return self._k("vision", "frame")
+
+    @property
+    def camera_frame(self) -> str:
+        return self._k("camera", "frame")
+
+    def em_telemetry(self, record: str = "*") -> str:
+        return self._k("em", "telemetry", record)
+
+    @property
+    def em_cmd(self) -> str:
+        return self._k("em", "cmd")
+
+    @property
+    def em_inject(self) -> str:
+        return self._k("em", "inject")
+
+    @property
+    def thrusters(self) -> str:
+        return self._k("actuator", "thrusters")
+
+    @property
+    def thruster_cmd(self) -> str:
+        return self._k("actuator", "thrusters", "cmd")
+
+    @property
+    def lamp(self) -> str:
+        return self._k("lamp")
+
+    @property
+    def lamp_cmd(self) -> str:
+        return self._k("lamp", "cmd")
+
+    @property
+    def fault(self) -> str:
+        return self._k("fault")
+
+    def session(self, what: str = "event") -> str:
+        return self._k("session", what)
+
+    def routing(self, channel: str = "**") -> str:
+        return self._k("routing", channel)
+
+    def health(self, node: str = "*") -> str:
+        return self._k("health", node)
+
+    def alive(self, node: str = "*") -> str:
+        return self._k("alive", node)
+
+    @property
+    def clock(self) -> str:
+        return self._k("clock")
+
+    @property
+    def clock_request(self) -> str:
+        return self._k("clock", "request")
+
+    def relative(self, key: str) -> str:
+        """`key` without the `tsat/<rig>/` prefix (a topic name for the recorder and dashboard)."""
+        head = f"{PREFIX}/{self.rig}/"
+        return key[len(head):] if key.startswith(head) else key
+
+
+def message_type_for(key: str) -> type[m.Msg] | None:
+    """The message type a key carries by the scheme above, or None where a key may carry several."""
+    parts = key.split("/")[2:]
+    if parts and parts[0] in ("sim", "hw"):
+        parts = parts[1:]
+    table: dict[tuple[str, ...], type[m.Msg]] = {
+        ("truth", "attitude"): m.TruthAttitude,
+        ("sensor", "mag"): m.Magnetometer,
+        ("vision", "angle"): m.VisionAngle,
+        ("vision", "frame"): m.CameraFrame,
+        ("camera", "frame"): m.CameraFrame,
+        ("em", "telemetry", "status"): m.EmStatus,
+        ("em", "telemetry", "sensors"): m.EmSensors,
+        ("em", "telemetry", "attitude"): m.EmAttitude,
+        ("em", "telemetry", "control"): m.EmControl,
+        ("em", "cmd"): m.GroundCommand,
+        ("em", "inject"): m.SensorInjection,
+        ("actuator", "thrusters"): m.ThrusterState,
+        ("actuator", "thrusters", "cmd"): m.ThrusterCommand,
+        ("lamp",): m.Lamp,
+        ("lamp", "cmd"): m.LampCommand,
+        ("fault",): m.FaultInjection,
+        ("session", "event"): m.SessionEvent,
+        ("session", "procedure"): m.ProcedureStatus,
+        ("session", "operator"): m.OperatorCommand,
+        ("clock",): m.Clock,
+        ("clock", "request"): m.ClockRequest,
+    }
+    t = tuple(parts)
+    if t in table:
+        return table[t]
+    if len(t) == 3 and t[0] == "sensor":
+        return {"sun": m.SunSensor, "gyro": m.Gyro}.get(t[1])
+    if len(t) == 2 and t[0] == "health":
+        return m.NodeHealth
+    if len(t) >= 2 and t[0] == "routing":
+        return m.SourceSelection
+    return None

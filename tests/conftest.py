@@ -1,0 +1,78 @@
+"""Shared fixtures: private Zenoh deployments on loopback (random ports, multicast scouting off) and `hil` runs."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Callable
+
+import pytest
+
+from bridge import Deployment, Node, free_loopback_port
+
+ROOT = Path(__file__).resolve().parents[1]
+ARTIFACTS = ROOT / "test-artifacts"
+
+
+@pytest.fixture
+def endpoint() -> str:
+    """A fresh loopback endpoint nobody listens on yet."""
+    return f"tcp/127.0.0.1:{free_loopback_port()}"
+
+
+@pytest.fixture
+def deployment(endpoint: str) -> Deployment:
+    """The embedded deployment, with a private rendezvous so tests never meet another run's nodes."""
+    return Deployment(rendezvous=endpoint)
+
+
+@pytest.fixture
+def make_node(deployment: Deployment) -> Callable[..., Node]:
+    """Open nodes on the test's private bus; all are closed at teardown."""
+    nodes: list[Node] = []
+
+    def make(name: str, **kw) -> Node:
+        node = Node(name, kw.pop("deployment", deployment), **kw)
+        nodes.append(node)
+        return node
+
+    yield make
+    for n in reversed(nodes):
+        n.close()
+
+
+def hil_argv(*args: str) -> list[str]:
+    return [sys.executable, "-m", "bridge.cli", *args]
+
+
+def run_hil(*args: str, timeout: float = 60, **kw) -> subprocess.CompletedProcess:
+    """Run `hil ARGS` to completion in a child process."""
+    return subprocess.run(hil_argv(*args), capture_output=True, text=True, timeout=timeout, cwd=ROOT, **kw)
+
+
+def spawn_hil(*args: str, **kw) -> subprocess.Popen:
+    """Start `hil ARGS` in a child process (the caller stops it)."""
+    return subprocess.Popen(hil_argv(*args), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT, **kw)
+
+
+def wait_for(pred: Callable[[], object], timeout: float = 10.0, every: float = 0.05) -> object:
+    """Poll `pred` until it is truthy; fail the test with the timeout otherwise."""
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        v = pred()
+        if v:
+            return v
+        time.sleep(every)
+    raise AssertionError(f"condition not met within {timeout} s")
+
+
+@pytest.fixture(scope="session")
+def artifacts() -> Path:
+    ARTIFACTS.mkdir(exist_ok=True)
+    return ARTIFACTS
+
+
+os.environ.setdefault("PYTHONUNBUFFERED", "1")

@@ -1,0 +1,147 @@
+"""The bridge on real Zenoh sessions over loopback: round trips, a router relaying between client processes,
+malformed payloads counted without losing the next message, and `hil list` following nodes' liveliness."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+import zenoh
+
+from bridge import Deployment, Node, SimClock, SimClockMaster
+from bridge import messages as m
+from conftest import ROOT, run_hil, spawn_hil, wait_for
+from msg_examples import all_examples
+
+
+def test_every_message_type_round_trips_over_zenoh(make_node) -> None:
+    pub, sub = make_node("pub"), make_node("sub")
+    got: list[tuple[str, m.Msg]] = []
+    sub.subscribe(sub.keys.all, lambda msg, k: got.append((k, msg)))
+    time.sleep(0.3)
+    sent = all_examples()
+    for i, msg in enumerate(sent):
+        pub.publish(pub.keys.session(f"probe{i}"), msg)
+    wait_for(lambda: len([g for g in got if "/session/probe" in g[0]]) >= len(sent))
+    received = {k: v for k, v in got if "/session/probe" in k}
+    for i, msg in enumerate(sent):
+        assert received[pub.keys.session(f"probe{i}")] == msg
+    assert pub.counters["msgs_out"] >= len(sent) and sub.counters["decode_errors"] == 0
+
+
+def test_malformed_payload_counted_and_next_delivered(make_node) -> None:
+    node = make_node("victim")
+    got: list[m.SunSensor] = []
+    node.subscribe(node.keys.sun(1), lambda msg, _k: got.append(msg), m.SunSensor)
+    events: list[m.SessionEvent] = []
+    watcher = make_node("watcher")
+    watcher.subscribe(watcher.keys.session("event"), lambda e, _k: events.append(e), m.SessionEvent)
+    raw = zenoh.open(Deployment(connect=[node.deployment.rendezvous], mode="peer").zenoh_config())
+    try:
+        time.sleep(0.3)
+        raw.put(node.keys.sun(1), b"\x00\xffnot json")
+        raw.put(node.keys.sun(1), m.encode(m.Gyro(t=1.0, face=1, rate_rad_s=0.1)))  # right JSON, wrong type
+        good = m.SunSensor(t=2.0, face=1, voltage_mv=41.5)
+        raw.put(node.keys.sun(1), m.encode(good))
+        wait_for(lambda: got)
+    finally:
+        raw.close()
+    assert got == [good]
+    assert node.counters["decode_errors"] == 2
+    wait_for(lambda: any(e.kind == "decode_error" and e.node == "victim" for e in events))
+
+
+PUBLISHER = """
+import sys, time
+from bridge import Deployment, Node, messages as m
+node = Node("talker", Deployment(mode="client", connect=[sys.argv[1]]))
+for i in range(200):
+    node.publish(node.keys.truth("sim"), m.TruthAttitude(t=float(i), q=(0, 0, 0, 1), w=(0, 0, 0), angle_deg=i, rate_deg_s=0))
+    time.sleep(0.05)
+node.close()
+"""
+
+
+def test_router_relays_between_client_processes(endpoint: str) -> None:
+    router = spawn_hil("router", "--listen", endpoint)
+    talker = None
+    try:
+        assert "listening" in router.stdout.readline()
+        talker = subprocess.Popen([sys.executable, "-c", PUBLISHER, endpoint], cwd=ROOT)
+        out = run_hil("echo", "sim/truth/attitude", "--count", "3", "--json", "--connect", endpoint, "--timeout", "30")
+        assert out.returncode == 0, out.stderr
+        lines = [json.loads(x) for x in out.stdout.splitlines()]
+        assert len(lines) == 3
+        assert all(x["type"] == "truth.attitude" and x["key"] == "tsat/rig1/sim/truth/attitude" for x in lines)
+        assert lines[1]["t"] > lines[0]["t"]
+    finally:
+        for p in (talker, router):
+            if p:
+                p.kill()
+                p.wait()
+
+
+STANDALONE = """
+import sys, time
+from bridge import Deployment, Node
+node = Node("doomed", Deployment(rendezvous=sys.argv[1]), heartbeat_s=0.2)
+node.count("widgets", 7)
+print("up", flush=True)
+time.sleep(600)
+"""
+
+
+def test_hil_list_follows_liveliness_through_sigkill(deployment: Deployment) -> None:
+    host = Node("host", deployment)  # holds the rendezvous, as the supervisor would
+    victim = subprocess.Popen([sys.executable, "-c", STANDALONE, deployment.rendezvous], cwd=ROOT,
+                              stdout=subprocess.PIPE, text=True)
+    try:
+        assert victim.stdout.readline().strip() == "up"
+        listing = lambda: json.loads(run_hil("list", "--json", "--wait", "0.6",
+                                             "--rendezvous", deployment.rendezvous).stdout)
+        nodes = wait_for(lambda: (lambda n: n if "doomed" in n and n["doomed"] else None)(listing()), timeout=15)
+        assert nodes["doomed"]["counters"]["widgets"] == 7
+        assert "host" in nodes
+        os.kill(victim.pid, signal.SIGKILL)
+        victim.wait()
+        t0 = time.monotonic()
+        wait_for(lambda: "doomed" not in listing(), timeout=10)
+        assert time.monotonic() - t0 < 5
+    finally:
+        victim.kill()
+        host.close()
+
+
+def test_fast_clock_is_lockstep(make_node) -> None:
+    """The master never passes a time a participant still needs: each participant sees every one of its
+    requested instants, in order, and the master's steps are gated by the slowest one."""
+    master_node, a_node, b_node = make_node("rig"), make_node("em"), make_node("vision")
+    master = SimClockMaster(master_node, participants=["em", "vision"])
+    seen: dict[str, list[float]] = {"em": [], "vision": []}
+
+    def follower(node: Node, period: float, work_s: float) -> None:
+        clock = SimClock(node)
+        t = 0.0
+        while t < 2.0 - 1e-9:
+            t = round(t + period, 9)
+            assert clock.wait_until(t)
+            seen[node.name].append(clock.now())
+            time.sleep(work_s)
+
+    threads = [threading.Thread(target=follower, args=(a_node, 0.5, 0.05)),
+               threading.Thread(target=follower, args=(b_node, 0.1, 0.0))]
+    for th in threads:
+        th.start()
+    steps = [round(0.01 * i, 9) for i in range(1, 201)]
+    for t in steps:
+        assert master.wait_until(t)
+    for th in threads:
+        th.join(10)
+    master.stop()
+    assert [round(x, 6) for x in seen["em"]] == [0.5, 1.0, 1.5, 2.0]
+    assert [round(x, 6) for x in seen["vision"]] == [round(0.1 * i, 6) for i in range(1, 21)]
