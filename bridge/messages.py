@@ -85,6 +85,7 @@ class VisionAngle(Msg, tag="vision.angle"):
     residual_px: float | None = None
     lost: bool = False
     reason: str = ""
+    camera_angle_deg: float | None = None  # before the calibration's map to SBF-Z: CCW as the camera looking up sees it
 
 
 class CameraFrame(Msg, tag="camera.frame"):

@@ -20,7 +20,7 @@ from rig.camera import CameraConfig, Glare, LightRamp, Occluder, SyntheticCamera
 
 Trajectory = Callable[[float], tuple[float, float]]  # t -> (theta rad, omega rad/s)
 
-CODECS = {"ffv1": "FFV1", "mjpg": "MJPG"}  # lossless, and what cheap USB cameras send
+CODECS = {"ffv1": "FFV1", "huffyuv": "HFYU", "mjpg": "MJPG"}  # two lossless (HuffYUV is 8x faster), and what USB cameras send
 TRUTH_COLUMNS = (
     "frame_index", "t_seconds", "theta_deg", "omega_deg_s", "camera_angle_deg", "visible_dots", "blackout",
 )

@@ -1,0 +1,138 @@
+"""The encoder on the bus: frames in, `VisionAngle` at the camera rate and throttled annotated JPEGs out.
+
+Frames come from any `FrameSource`; from the bus (`camera/frame`, e.g. the rig's synthetic camera) they are
+queued by the subscriber and processed in order.  In real time the queue is short and drops the oldest frame
+(counted): a late angle is worth less than a current one.  In fast mode nothing is dropped and frames are
+processed as they come; each message carries its frame's capture time, so the recording has the same shape.
+
+The published angle is the EM's rotation about SBF-Z (`Calibration.sbf_angle_deg`, sign -1 by default: the
+camera looks up); the camera's own counter-clockwise angle is in `camera_angle_deg`.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+
+import cv2
+import numpy as np
+
+from bridge import messages as m
+from bridge.node import Node
+from vision.calibration import Calibration
+from vision.sources import Frame, FrameSource, QueueSource
+from vision.tracker import Measurement, Tracker
+
+log = logging.getLogger(__name__)
+COLOURS_BGR = {"red": (0, 0, 255), "green": (0, 200, 0), "yellow": (0, 220, 255), "blue": (255, 80, 0)}
+
+
+def frame_from_message(msg: m.CameraFrame) -> Frame:
+    """Decode a bus camera frame; a bad one becomes a Frame with `error`, never an exception."""
+    t, i = msg.t, msg.frame_index
+    if msg.encoding == "raw-bgr8":
+        expected = msg.width * msg.height * 3
+        if len(msg.data) != expected or expected == 0:
+            return Frame(i, t, None, f"raw frame of {len(msg.data)} bytes, expected {msg.width}x{msg.height}x3")
+        return Frame(i, t, np.frombuffer(msg.data, np.uint8).reshape(msg.height, msg.width, 3))
+    if msg.encoding in ("jpeg", "png"):
+        image = cv2.imdecode(np.frombuffer(msg.data, np.uint8), cv2.IMREAD_COLOR)
+        if image is None:
+            return Frame(i, t, None, f"undecodable {msg.encoding} frame ({len(msg.data)} bytes)")
+        return Frame(i, t, image)
+    return Frame(i, t, None, f"unknown frame encoding {msg.encoding!r}")
+
+
+def bus_source(node: Node, fast: bool) -> QueueSource:
+    """Camera frames from the bus as a FrameSource (ends when the node closes the queue)."""
+    source = QueueSource("bus camera/frame", maxsize=0 if fast else 4, timeout=0.5)
+    node.subscribe(node.keys.camera_frame, lambda msg, _k: source.put(frame_from_message(msg)), m.CameraFrame)
+    return source
+
+
+def annotate(image: np.ndarray, meas: Measurement, centre: tuple[float, float] | None) -> np.ndarray:
+    """The frame with the fit drawn: trusted dots ringed in their colour, rejected ones crossed in grey."""
+    out = image.copy()
+    for name, (u, v) in meas.positions.items():
+        cv2.circle(out, (round(u), round(v)), 18, COLOURS_BGR.get(name, (255, 255, 255)), 2, cv2.LINE_AA)
+    for u, v in meas.rejected.values():
+        p = (round(u), round(v))
+        cv2.drawMarker(out, p, (128, 128, 128), cv2.MARKER_TILTED_CROSS, 24, 2, cv2.LINE_AA)
+    if centre is not None:
+        cv2.drawMarker(out, (round(centre[0]), round(centre[1])), (255, 255, 255), cv2.MARKER_CROSS, 16, 1)
+    text = (f"#{meas.frame_index} LOST: {meas.reason}" if meas.lost else
+            f"#{meas.frame_index} {meas.angle_deg:9.3f} deg  q={meas.quality:.2f}  dots={len(meas.dots)}")
+    cv2.putText(out, text, (8, 22), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (0, 0, 0), 3, cv2.LINE_AA)
+    cv2.putText(out, text, (8, 22), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (255, 255, 255), 1, cv2.LINE_AA)
+    return out
+
+
+class EncoderNode:
+    """One tracker publishing on one node."""
+
+    def __init__(self, node: Node, calibration: Calibration | None = None, jpeg_hz: float = 5.0,
+                 jpeg_quality: int = 80) -> None:
+        self.node, self.calibration = node, calibration or Calibration({}, {})
+        self.tracker = Tracker(calibration)
+        self._jpeg_period = 1.0 / jpeg_hz if jpeg_hz > 0 else float("inf")
+        self._jpeg_quality = jpeg_quality
+        self._last_jpeg_t = float("-inf")
+        self._lost_reason: str | None = "starting"
+
+    def process(self, frame: Frame) -> m.VisionAngle:
+        """Track one frame and publish its angle (and a JPEG when one is due)."""
+        meas = self.tracker.update(frame)
+        cal = self.calibration
+        msg = m.VisionAngle(
+            t=frame.t, source="vision", frame_index=frame.index,
+            angle_deg=None if meas.lost else cal.sbf_angle_deg(meas.angle_deg),
+            rate_deg_s=None if meas.rate_deg_s is None else cal.sbf_sign * meas.rate_deg_s,
+            quality=meas.quality, dots=len(meas.dots), residual_px=None if meas.lost else meas.residual_px,
+            lost=meas.lost, reason=meas.reason or "", camera_angle_deg=meas.angle_deg,
+        )
+        self.node.publish(self.node.keys.vision_angle, msg)
+        self.node.count("frames")
+        self._report_transition(meas)
+        if frame.image is not None and frame.t - self._last_jpeg_t >= self._jpeg_period:
+            self._publish_jpeg(frame, meas)
+        return msg
+
+    def _report_transition(self, meas: Measurement) -> None:
+        if meas.lost:
+            self.node.count("frames_lost")
+            if self._lost_reason is None:
+                self.node.event("warning", "vision_lost", f"camera encoder lost the plate: {meas.reason}",
+                                frame_index=meas.frame_index)
+            self._lost_reason = meas.reason
+        elif self._lost_reason is not None:
+            self.node.event("info", "vision_tracking", f"camera encoder tracking ({len(meas.dots)} dots) after: "
+                            f"{self._lost_reason}", frame_index=meas.frame_index)
+            self._lost_reason = None
+
+    def _publish_jpeg(self, frame: Frame, meas: Measurement) -> None:
+        ok, buf = cv2.imencode(".jpg", annotate(frame.image, meas, self.tracker.centre_px),
+                               [cv2.IMWRITE_JPEG_QUALITY, self._jpeg_quality])
+        if not ok:
+            self.node.count("jpeg_errors")
+            return
+        h, w = frame.image.shape[:2]
+        self.node.publish(self.node.keys.vision_frame, m.CameraFrame(
+            t=frame.t, source="vision", frame_index=frame.index, width=w, height=h, encoding="jpeg",
+            data=buf.tobytes(), annotated=True))
+        self._last_jpeg_t = frame.t
+
+    def run(self, source: FrameSource, stop: threading.Event) -> int:
+        """Process until the source ends or `stop` is set; a failing frame is counted, never fatal."""
+        while not stop.is_set():
+            frame = source.read()
+            if frame is None:
+                if isinstance(source, QueueSource):
+                    continue  # a quiet bus is not the end; read() timed out
+                return 0
+            try:
+                self.process(frame)
+            except Exception as exc:  # a bug on one frame must not stop the truth sensor
+                self.node.count("frame_errors")
+                log.exception("vision: frame %s failed", frame.index)
+                self.node.event("error", "vision_frame_error", f"frame {frame.index} failed: {exc}")
+        return 0
