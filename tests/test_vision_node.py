@@ -1,0 +1,89 @@
+"""The encoder node on a private loopback bus: every frame gets an answer, bad frames are `lost` with a reason,
+garbage payloads are counted, and the node keeps tracking afterwards."""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+
+import cv2
+import numpy as np
+import zenoh
+
+from bridge import Deployment
+from bridge import messages as m
+from conftest import wait_for
+from rig.camera import CameraConfig, SyntheticCamera
+from vision.node import EncoderNode, bus_source
+
+
+def jpeg_frame(cam: SyntheticCamera, i: int, theta: float) -> m.CameraFrame:
+    ok, buf = cv2.imencode(".jpg", cam.render(theta, 0.0, i / 30), [cv2.IMWRITE_JPEG_QUALITY, 95])
+    return m.CameraFrame(t=i / 30, source="sim", frame_index=i, width=cam.cfg.width, height=cam.cfg.height,
+                         encoding="jpeg", data=buf.tobytes())
+
+
+def test_encoder_node_answers_every_frame_and_survives_bad_ones(make_node):
+    cam = SyntheticCamera(CameraConfig().replace(width=320, height=240, focal_px=380.0))
+    rig, watcher, vision = make_node("rig"), make_node("watcher"), make_node("vision")
+    angles: list[m.VisionAngle] = []
+    jpegs: list[m.CameraFrame] = []
+    watcher.subscribe(watcher.keys.vision_angle, lambda msg, _k: angles.append(msg), m.VisionAngle)
+    watcher.subscribe(watcher.keys.vision_frame, lambda msg, _k: jpegs.append(msg), m.CameraFrame)
+    source = bus_source(vision, fast=True)
+    encoder = EncoderNode(vision, jpeg_hz=10.0)
+    stop = threading.Event()
+    worker = threading.Thread(target=encoder.run, args=(source, stop), daemon=True)
+    worker.start()
+    raw = zenoh.open(Deployment(connect=[vision.deployment.rendezvous]).zenoh_config())
+    time.sleep(0.5)  # let the sessions meet
+    theta = lambda i: 0.2 + math.radians(10.0) * i / 30  # noqa: E731
+    sent = []
+    for i in range(4):
+        sent.append(jpeg_frame(cam, i, theta(i)))
+    sent.append(m.CameraFrame(t=4 / 30, frame_index=4, width=320, height=240, encoding="raw-bgr8", data=b"\x01" * 99))
+    sent.append(m.CameraFrame(t=5 / 30, frame_index=5, width=320, height=240, encoding="jpeg", data=b"\xff\xd8junk"))
+    for i in range(6, 10):
+        sent.append(jpeg_frame(cam, i, theta(i)))
+    try:
+        for i, msg in enumerate(sent):
+            rig.publish(rig.keys.camera_frame, msg)
+            if i == 5:
+                raw.put(rig.keys.camera_frame, b"{not a frame")
+        wait_for(lambda: len(angles) >= len(sent), timeout=20)
+        wait_for(lambda: vision.counters["decode_errors"] == 1)
+    finally:
+        raw.close()
+        stop.set()
+        worker.join(timeout=5)
+    by_index = {a.frame_index: a for a in angles}
+    assert sorted(by_index) == list(range(10))
+    assert "raw frame of 99 bytes" in by_index[4].reason and by_index[4].lost and by_index[4].angle_deg is None
+    assert "undecodable jpeg" in by_index[5].reason and by_index[5].angle_deg is None
+    for i in (0, 1, 2, 3, 6, 7, 8, 9):
+        a = by_index[i]
+        assert not a.lost and a.source == "vision" and a.t == sent[i].t
+        # Published angle is about SBF-Z: the camera's mirrored angle mapped back (sign -1, zero 0).
+        assert abs(a.angle_deg - math.degrees(theta(i))) < 0.1
+        assert a.camera_angle_deg == -a.angle_deg
+    assert vision.counters["frames_lost"] == 2
+    wait_for(lambda: jpegs)
+    image = cv2.imdecode(np.frombuffer(jpegs[0].data, np.uint8), cv2.IMREAD_COLOR)
+    assert jpegs[0].annotated and image.shape == (240, 320, 3)
+
+
+def test_hil_vision_run_publishes_a_clip(make_node, endpoint, tmp_path):
+    from conftest import run_hil
+    from rig.camera_clip import write_clip
+
+    clip = tmp_path / "c.avi"
+    write_clip(clip, "spin10", duration=1.0, codec="mjpg", width=320, height=240)
+    watcher = make_node("watcher")
+    angles: list[m.VisionAngle] = []
+    watcher.subscribe(watcher.keys.vision_angle, lambda msg, _k: angles.append(msg), m.VisionAngle)
+    done = run_hil("vision", "run", "--source", str(clip), "--rendezvous", endpoint, "--jpeg-hz", "0", timeout=60)
+    assert done.returncode == 0, done.stdout + done.stderr
+    wait_for(lambda: len(angles) == 30)
+    assert all(not a.lost for a in angles)
+    assert abs(angles[-1].angle_deg - (5.0 + 10.0 * 29 / 30)) < 0.1  # SBF-Z truth of the spin10 scenario
