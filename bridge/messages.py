@@ -111,6 +111,8 @@ class EmStatus(Msg, tag="em.status"):
     estimator: int
     flags: int
     seq: int = 0
+    gnd_cmd_executed: int = 0  # ground commands executed so far (fsw_link's TLM_STATUS)
+    last_gnd_cmd: int = 0  # number of the last one executed
 
 
 class EmSensors(Msg, tag="em.sensors"):
@@ -165,11 +167,13 @@ class GroundCommand(Msg, tag="cmd.ground"):
 class SensorInjection(Msg, tag="cmd.inject"):
     """A sensor value the testbed feeds the EM over the link, for a channel the EM lacks (5.1.2, 5.1.3).
 
-    `channel` is `sun`, `gyro` or `mag`; `values` holds one voltage (mV), one rate (rad/s) or a field (T, 3)."""
+    `channel` is `sun`, `gyro` or `mag`; `values` holds one voltage (mV), one rate (rad/s) or a field (T, 3).
+    `active` False tells the EM to go back to its own sensor."""
 
     channel: str
     face: int
     values: list[float]
+    active: bool = True
 
 
 class ThrusterCommand(Msg, tag="actuator.cmd"):

@@ -83,6 +83,11 @@ class Link:
         return {**self.stats.as_dict(), "clock_offset_s": self.clock_sync.offset,
                 "clock_drift": self.clock_sync.drift, "clock_resets": self.clock_sync.resets}
 
+    def replace_transport(self, transport: can.BusABC) -> None:
+        """Carry on over a new transport (reopened after a failure); counters and sequence numbers go on."""
+        self.transport.shutdown()
+        self.transport = transport
+
     def close(self) -> None:
         self.transport.shutdown()
 

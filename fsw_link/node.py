@@ -1,0 +1,124 @@
+"""The link as a node on the bridge: EM telemetry out as bridge messages, ground commands and injections in.
+
+`LinkNode(node, transport).run(stop)` works over any already-open transport, so the embedded testbed can run
+the virtual EM and the link in one process on a python-can virtual bus; `hil link` opens the transport itself.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import threading
+import time
+from collections.abc import Callable
+
+import can
+
+from bridge import messages as m
+from bridge.node import Node
+from fsw_link.bridge_map import BridgeMap, MapError
+from fsw_link.dictionary import DictionaryError
+from fsw_link.link import Link
+from fsw_link.stats import LinkStats
+
+log = logging.getLogger(__name__)
+REPORT_S = 1.0  # counters to the heartbeat, and one summary event of new link errors, at most this often
+RETRY_S = 1.0  # wait after a transport failure before reading again (or reopening)
+ERROR_COUNTERS = ("bytes_discarded", "crc_failures", "unknown_ids", "malformed_lengths", "error_frames",
+                  "out_of_sequence", "out_of_range", "records_skipped")
+
+
+class LinkNode:
+    """One EM link on one rig's key space.
+
+    `source` tags the published telemetry (`hw` for the real EM, `sim` for the virtual one). `reopen`, if
+    given, opens a fresh transport after a failure (a USB adapter unplugged and back), counting into the
+    link's stats, e.g. `lambda stats: open_transport(spec, stats)`.
+    """
+
+    def __init__(self, node: Node, transport: can.BusABC, bridge_map: BridgeMap | None = None, source: str = "hw",
+                 reopen: Callable[[LinkStats], can.BusABC] | None = None):
+        self.node = node
+        self.map = bridge_map if bridge_map is not None else BridgeMap.load()
+        self.link = Link(transport, self.map.dictionary, clock=lambda: node.now())
+        self._cycle = self.map.cycle(source)
+        self._reopen = reopen
+        self._send_lock = threading.Lock()
+        self._reported = dict.fromkeys(ERROR_COUNTERS, 0)
+        self._last_event: dict[str, float] = {}
+        node.subscribe(node.keys.em_cmd, self._on_command, m.GroundCommand)
+        node.subscribe(node.keys.em_inject, self._on_injection, m.SensorInjection)
+
+    # --- testbed -> EM ---------------------------------------------------------------------------------------------
+
+    def _on_command(self, msg: m.GroundCommand, _key: str) -> None:
+        self._send(lambda: self.map.ground_command(msg), f"ground command {msg.command}")
+
+    def _on_injection(self, msg: m.SensorInjection, _key: str) -> None:
+        self._send(lambda: self.map.injection(msg), f"{msg.channel} injection")
+
+    def _send(self, build: Callable[[], tuple[str, dict[str, float]]], what: str) -> None:
+        try:
+            name, values = build()
+            with self._send_lock:
+                self.link.send(name, values)
+        except (MapError, DictionaryError) as exc:
+            self.node.count("link_commands_rejected")
+            self._event("warning", "link_command_rejected", f"{what} not sent: {exc}")
+        except can.CanError as exc:
+            self._event("error", "link_send_failed", f"{what} not sent: {exc}")
+
+    # --- EM -> testbed ---------------------------------------------------------------------------------------------
+
+    def run(self, stop: threading.Event) -> None:
+        """Publish telemetry until `stop` is set."""
+        next_report = time.monotonic() + REPORT_S
+        while not stop.is_set():
+            try:
+                record = self.link.recv(timeout=0.1)
+            except can.CanError as exc:
+                self._transport_failed(exc, stop)
+                continue
+            if record is not None:
+                for name, msg in self._cycle.push(record):
+                    self.node.publish(self.node.keys.em_telemetry(name), msg)
+            if time.monotonic() >= next_report:
+                self.report()
+                next_report = time.monotonic() + REPORT_S
+        self.report()
+
+    def _transport_failed(self, exc: can.CanError, stop: threading.Event) -> None:
+        self.node.count("link_transport_errors")
+        self._event("error", "link_transport_failed", f"link transport failed: {exc}")
+        if stop.wait(RETRY_S) or self._reopen is None:
+            return
+        try:
+            transport = self._reopen(self.link.stats)
+        except (ValueError, can.CanError, OSError) as reopen_exc:
+            log.warning("link: reopening the transport failed: %s", reopen_exc)
+            return
+        with self._send_lock:
+            self.link.replace_transport(transport)
+        self.node.event("info", "link_transport_reopened", f"link transport reopened: {transport.channel_info}")
+
+    def report(self) -> None:
+        """Link counters into the node's heartbeat, and one event summing up the errors since the last report."""
+        health = self.link.health()
+        for name, value in health.items():
+            if not math.isnan(value):  # no clock estimate before the first status record
+                self.node.counters[f"link_{name}"] = value
+        new = {k: health[k] - self._reported[k] for k in ERROR_COUNTERS if health[k] > self._reported[k]}
+        if new:
+            self._reported.update({k: health[k] for k in new})
+            text = ", ".join(f"+{v:g} {k}" for k, v in new.items())
+            self.node.event("warning", "link_errors", f"link: {text}", **new)
+
+    def _event(self, severity: m.Severity, kind: str, text: str) -> None:
+        """An event, at most one per kind per REPORT_S (a 100 Hz injection failing must not flood the log)."""
+        now = time.monotonic()
+        if now - self._last_event.get(kind, -math.inf) >= REPORT_S:
+            self._last_event[kind] = now
+            self.node.event(severity, kind, text)
+
+    def close(self) -> None:
+        self.link.close()
