@@ -1,0 +1,210 @@
+"""Sensor-source routing: for every sensor channel and for the truth angle, choose hardware or simulation.
+
+Each channel has two inputs and one output on the bus:
+
+    hw/sensor/sun/<f>  (the EM's own sensor; on the embedded testbed, the rig emulating that hardware)
+    sim/sensor/sun/<f> (the truth simulator's model of the same sensor)      -->  sensor/sun/<f>  (selected)
+
+and for the truth, `vision/angle` (the camera encoder, as hw) and `sim/truth/attitude` -> `truth/attitude`.
+The selected stream is what the dashboard and the recorder call the channel, each sample keeping its `source`.
+Whenever a channel's selected source is the simulation, every selected sample is also sent to the EM as a
+`SensorInjection` (`em/inject`, through the link), so the EM flies on it in place of the sensor it lacks or lost;
+when the hardware is back the link is told to stop injecting (`active=False`).
+
+Modes: `hw` and `sim` are fixed; `auto` uses the hardware while it is present and healthy and fails over to the
+simulation when it goes silent (no good sample for `stale_s` of testbed time, checked on every simulated sample) or
+out of its limits, and back after `recover_samples` good hardware samples in a row. `stale_s` defaults to 0.2 s,
+under the EM's 0.5 s control cycle, so a switch happens within one cycle. Every switch is a SessionEvent and a
+SourceSelection on `routing/<channel>`; an operator changes a channel's mode with a SourceSelection on
+`routing/set/<channel>`.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+from dataclasses import dataclass, field
+from typing import Callable, Literal
+
+from bridge import messages as m
+from bridge.node import Node
+
+Mode = Literal["hw", "sim", "auto"]
+SENSOR_CHANNELS = tuple([f"sun/{f}" for f in range(6)] + [f"gyro/{f}" for f in range(6)] + ["mag"])
+CHANNELS = ("truth",) + SENSOR_CHANNELS
+GYRO_RANGE_RAD_S = math.radians(20.0)  # ADIS16251 (thesis 2.1.3)
+SUN_MAX_MV = 1000.0  # well above the 400 mV full Sun (2.1.2): anything beyond is a broken channel
+MAG_MAX_T = 1e-3  # a thousand times the Earth's field
+
+
+def within_limits(msg: m.Msg) -> str:
+    """Why a hardware sample cannot be trusted, or '' if it can."""
+    if isinstance(msg, m.TruthAttitude):
+        return "" if math.isfinite(msg.angle_deg) else "non-finite angle"
+    if isinstance(msg, m.VisionAngle):
+        return f"camera lost: {msg.reason or 'no angle'}" if msg.lost or msg.angle_deg is None else ""
+    if isinstance(msg, m.SunSensor):
+        ok = math.isfinite(msg.voltage_mv) and -50.0 <= msg.voltage_mv <= SUN_MAX_MV
+        return "" if ok else f"sun sensor reads {msg.voltage_mv} mV"
+    if isinstance(msg, m.Gyro):
+        ok = math.isfinite(msg.rate_rad_s) and abs(msg.rate_rad_s) <= GYRO_RANGE_RAD_S and not msg.saturated
+        return "" if ok else f"gyro reads {msg.rate_rad_s} rad/s (saturated={msg.saturated})"
+    if isinstance(msg, m.Magnetometer):
+        ok = all(math.isfinite(b) for b in msg.b_tesla) and math.hypot(*msg.b_tesla) <= MAG_MAX_T
+        return "" if ok else f"field {msg.b_tesla} T out of range"
+    return ""
+
+
+def vision_to_truth(msg: m.VisionAngle) -> m.TruthAttitude:
+    """The camera's Z angle as a truth sample (the camera sees no x/y tilt, so those are taken as zero)."""
+    half = math.radians(msg.angle_deg or 0.0) / 2
+    return m.TruthAttitude(t=msg.t, source="vision", q=(0.0, 0.0, math.sin(half), math.cos(half)),
+                           w=(0.0, 0.0, math.radians(msg.rate_deg_s or 0.0)), angle_deg=msg.angle_deg or 0.0,
+                           rate_deg_s=msg.rate_deg_s or 0.0)
+
+
+def injection_for(channel: str, msg: m.Msg, active: bool = True) -> m.SensorInjection | None:
+    """The link's sensor injection carrying a selected sample to the EM (None for the truth channel)."""
+    if isinstance(msg, m.SunSensor):
+        return m.SensorInjection(t=msg.t, source=msg.source, channel="sun", face=msg.face,
+                                 values=[msg.voltage_mv], active=active)
+    if isinstance(msg, m.Gyro):
+        return m.SensorInjection(t=msg.t, source=msg.source, channel="gyro", face=msg.face,
+                                 values=[msg.rate_rad_s], active=active)
+    if isinstance(msg, m.Magnetometer):
+        return m.SensorInjection(t=msg.t, source=msg.source, channel="mag", face=0,
+                                 values=list(msg.b_tesla), active=active)
+    return None
+
+
+@dataclass
+class ChannelRoute:
+    """The state of one channel's source selection."""
+
+    channel: str
+    mode: Mode
+    selected: Literal["hw", "sim"]
+    last_good_hw_t: float = -math.inf
+    good_run: int = 0
+    switches: int = 0
+    last_hw: m.Msg | None = field(default=None, repr=False)
+
+
+@dataclass(frozen=True)
+class RoutingConfig:
+    """Per-channel modes and the failover thresholds."""
+
+    modes: dict[str, Mode]
+    stale_s: float = 0.2
+    recover_samples: int = 3
+
+    def __post_init__(self) -> None:
+        for ch, mode in self.modes.items():
+            if ch not in CHANNELS:
+                raise ValueError(f"sources: unknown channel {ch!r} (expected one of {', '.join(CHANNELS)})")
+            if mode not in ("hw", "sim", "auto"):
+                raise ValueError(f"sources.{ch}: mode must be hw, sim or auto, not {mode!r}")
+
+    @classmethod
+    def for_em(cls, fitted_faces: tuple[int, ...], truth: Mode = "auto", **kw) -> "RoutingConfig":
+        """The testbed default: the EM's fitted sensors `auto`, the rest (and the fed field) `sim`."""
+        modes: dict[str, Mode] = {"truth": truth, "mag": "sim"}
+        for f in range(6):
+            modes[f"sun/{f}"] = modes[f"gyro/{f}"] = "auto" if f in fitted_faces else "sim"
+        return cls(modes=modes, **kw)
+
+
+class Router:
+    """Selects, republishes and injects every channel; one instance serves a rig."""
+
+    def __init__(self, node: Node, config: RoutingConfig) -> None:
+        self.node = node
+        self.config = config
+        self._lock = threading.Lock()
+        # An `auto` channel starts on the simulation and takes the hardware once it has proved healthy.
+        self.routes = {ch: ChannelRoute(ch, mode, "hw" if mode == "hw" else "sim")
+                       for ch, mode in ((c, config.modes.get(c, "sim")) for c in CHANNELS)}
+        k = node.keys
+        for ch in SENSOR_CHANNELS:
+            node.subscribe(k.channel(ch, "hw"), self._handler(ch, "hw"))
+            node.subscribe(k.channel(ch, "sim"), self._handler(ch, "sim"))
+        node.subscribe(k.vision_angle, self._on_vision, m.VisionAngle)
+        node.subscribe(k.truth("sim"), self._handler("truth", "sim"), m.TruthAttitude)
+        node.subscribe(k.routing("set/**"), self._on_set, m.SourceSelection)
+
+    def _handler(self, channel: str, origin: str) -> Callable[[m.Msg, str], None]:
+        return lambda msg, _k: self.on_sample(channel, origin, msg)
+
+    def _on_vision(self, msg: m.VisionAngle, _key: str) -> None:
+        problem = within_limits(msg)
+        self.on_sample("truth", "hw", vision_to_truth(msg) if not problem else msg, problem)
+
+    def on_sample(self, channel: str, origin: str, msg: m.Msg, problem: str | None = None) -> None:
+        """Route one input sample (called from the subscriptions; public so it can be driven directly)."""
+        route = self.routes[channel]
+        out: list[tuple[str, m.Msg]] = []
+        with self._lock:
+            if origin == "hw":
+                problem = within_limits(msg) if problem is None else problem
+                if problem:
+                    route.good_run = 0
+                    if route.mode == "auto" and route.selected == "hw":
+                        self._switch(route, "sim", problem, msg.t)
+                    return
+                route.last_good_hw_t = msg.t
+                route.good_run += 1
+                route.last_hw = msg
+                if route.mode == "auto" and route.selected == "sim" and route.good_run >= self.config.recover_samples:
+                    self._switch(route, "hw", f"hardware healthy for {route.good_run} samples", msg.t)
+                    inj = injection_for(channel, msg, active=False)
+                    if inj:
+                        out.append((self.node.keys.em_inject, inj))
+                if route.selected == "hw" and route.mode != "sim":
+                    out.append((self.node.keys.channel(channel), msg))
+            else:
+                if (route.mode == "auto" and route.selected == "hw"
+                        and msg.t - route.last_good_hw_t > self.config.stale_s):
+                    silent = msg.t - route.last_good_hw_t
+                    why = "no hardware sample yet" if math.isinf(silent) else f"hardware silent for {silent:.2f} s"
+                    self._switch(route, "sim", why, msg.t)
+                if route.selected == "sim":
+                    out.append((self.node.keys.channel(channel), msg))
+                    inj = injection_for(channel, msg)
+                    if inj:
+                        out.append((self.node.keys.em_inject, inj))
+        for key, msg_out in out:
+            self.node.publish(key, msg_out)
+
+    def _switch(self, route: ChannelRoute, to: Literal["hw", "sim"], reason: str, t: float) -> None:
+        before, route.selected = route.selected, to
+        route.switches += 1
+        route.good_run = 0 if to == "sim" else route.good_run
+        self.node.count("source_switches")
+        self.node.event("warning" if to == "sim" else "info", "source_switch",
+                        f"{route.channel}: {before} -> {to} ({reason})", channel=route.channel,
+                        selected=to, previous=before, reason=reason, t=t)
+        self._announce(route, reason, t)
+
+    def _announce(self, route: ChannelRoute, reason: str, t: float) -> None:
+        self.node.publish(self.node.keys.routing(route.channel),
+                          m.SourceSelection(t=t, source="sim", channel=route.channel, mode=route.mode,
+                                            selected=route.selected, reason=reason))
+
+    def _on_set(self, msg: m.SourceSelection, _key: str) -> None:
+        route = self.routes.get(msg.channel)
+        if route is None:
+            self.node.event("warning", "routing_refused", f"no such channel {msg.channel!r}")
+            return
+        with self._lock:
+            route.mode = msg.mode
+            if msg.mode != "auto":
+                route.selected = msg.mode
+            self.node.event("info", "source_mode", f"{msg.channel}: mode {msg.mode} ({msg.reason or 'operator'})",
+                            channel=msg.channel, mode=msg.mode)
+            self._announce(route, msg.reason or "operator", msg.t)
+
+    def announce_all(self) -> None:
+        """Publish the whole source map (periodically, so a dashboard that joins late sees it)."""
+        with self._lock:
+            for route in self.routes.values():
+                self._announce(route, "", self.node.now())

@@ -1,0 +1,154 @@
+"""Start the testbed's nodes as separate processes, restart one that dies, report it.
+
+Separate processes because a node that crashes, hangs on a device or is killed must not take the others down, and
+because the GIL would otherwise make the truth simulator's deadline hostage to the camera encoder. Each child is a
+`hil` subcommand with this testbed's bus options appended; its output goes to `<log_dir>/<name>.log`. A child that
+exits while the testbed runs is restarted after a back-off that doubles per crash (0.5 s up to 10 s) and resets
+once it has stayed up for 30 s; each death and restart is a SessionEvent, so it is in the recording.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from bridge.deployment import Deployment
+from bridge.node import Node
+
+
+@dataclass
+class NodeSpec:
+    """One supervised node: its name and the `hil` arguments that run it."""
+
+    name: str
+    argv: list[str]
+    restart: bool = True
+    stop_timeout_s: float = 10.0
+    env: dict[str, str] = field(default_factory=dict)
+
+
+@dataclass
+class _Child:
+    spec: NodeSpec
+    proc: subprocess.Popen | None = None
+    started: float = 0.0
+    backoff_s: float = 0.5
+    restarts: int = 0
+    next_start: float = 0.0
+    log: object = None
+
+
+class Supervisor:
+    """Runs a set of NodeSpecs on one deployment and rig until `stop()`."""
+
+    BACKOFF_MAX_S = 10.0
+    STABLE_S = 30.0
+
+    def __init__(self, node: Node, log_dir: Path) -> None:
+        self.node = node
+        self.log_dir = log_dir
+        self.log_dir.mkdir(parents=True, exist_ok=True)
+        self._children: dict[str, _Child] = {}
+        self._stop = threading.Event()
+        self._lock = threading.Lock()
+        self._watch = threading.Thread(target=self._watch_loop, name="supervisor", daemon=True)
+
+    def argv(self, spec: NodeSpec) -> list[str]:
+        dep: Deployment = self.node.deployment
+        return [sys.executable, "-m", "bridge.cli", *spec.argv, "--rig", self.node.keys.rig, *dep.to_args()]
+
+    def add(self, spec: NodeSpec) -> None:
+        with self._lock:
+            child = self._children[spec.name] = _Child(spec)
+            self._spawn(child)
+
+    def start(self) -> None:
+        self._watch.start()
+
+    def _spawn(self, child: _Child) -> None:
+        child.log = open(self.log_dir / f"{child.spec.name}.log", "ab", buffering=0)
+        env = {**os.environ, "PYTHONUNBUFFERED": "1", **child.spec.env}
+        child.proc = subprocess.Popen(self.argv(child.spec), stdout=child.log, stderr=subprocess.STDOUT,
+                                      stdin=subprocess.DEVNULL, env=env, start_new_session=True)
+        child.started = time.monotonic()
+        self.node.count("nodes_started")
+
+    def pid(self, name: str) -> int | None:
+        child = self._children.get(name)
+        return child.proc.pid if child and child.proc and child.proc.poll() is None else None
+
+    def restarts(self, name: str) -> int:
+        return self._children[name].restarts
+
+    def _watch_loop(self) -> None:
+        while not self._stop.wait(0.1):
+            with self._lock:
+                for child in self._children.values():
+                    self._check(child)
+
+    def _check(self, child: _Child) -> None:
+        now = time.monotonic()
+        if child.proc is not None:
+            code = child.proc.poll()
+            if code is None:
+                if now - child.started > self.STABLE_S:
+                    child.backoff_s = 0.5
+                return
+            child.proc = None
+            child.log.close()
+            how = f"signal {signal.Signals(-code).name}" if code < 0 else f"exit code {code}"
+            if not child.spec.restart:
+                self.node.event("info" if code == 0 else "error", "node_exited",
+                                f"node {child.spec.name} ended ({how})", node_name=child.spec.name, code=code)
+                return
+            self.node.count("node_deaths")
+            child.next_start = now + child.backoff_s
+            self.node.event("error", "node_died", f"node {child.spec.name} died ({how}); restarting in "
+                            f"{child.backoff_s:.1f} s", node_name=child.spec.name, code=code)
+            child.backoff_s = min(child.backoff_s * 2, self.BACKOFF_MAX_S)
+            return
+        if child.spec.restart and now >= child.next_start and child.next_start > 0:
+            child.next_start = 0.0
+            child.restarts += 1
+            self._spawn(child)
+            self.node.event("warning", "node_restarted", f"node {child.spec.name} restarted "
+                            f"(restart {child.restarts})", node_name=child.spec.name, restarts=child.restarts)
+
+    def wait(self, name: str, timeout: float | None = None) -> int | None:
+        """Wait for one non-restarting node to finish; its exit code (None on timeout)."""
+        end = None if timeout is None else time.monotonic() + timeout
+        while end is None or time.monotonic() < end:
+            child = self._children[name]
+            with self._lock:
+                if child.proc is None and not child.spec.restart:
+                    return 0
+                if child.proc is not None and child.proc.poll() is not None and not child.spec.restart:
+                    return child.proc.returncode
+            if self._stop.wait(0.1):
+                return None
+        return None
+
+    def stop(self, order: list[str] | None = None) -> None:
+        """Stop every node with SIGTERM (SIGKILL after its timeout), in `order` first, then the rest."""
+        self._stop.set()
+        if self._watch.is_alive():
+            self._watch.join(2)
+        names = list(order or []) + [n for n in self._children if n not in (order or [])]
+        for name in names:
+            child = self._children.get(name)
+            if not child or child.proc is None:
+                continue
+            if child.proc.poll() is None:
+                child.proc.send_signal(signal.SIGTERM)
+                try:
+                    child.proc.wait(child.spec.stop_timeout_s)
+                except subprocess.TimeoutExpired:
+                    child.proc.kill()
+                    child.proc.wait()
+            child.log.close()

@@ -1,0 +1,146 @@
+"""The testbed as a whole: its configuration (TESTBED.toml) and the set of nodes that make it up.
+
+One config describes a testbed on one machine or across several: the rig id, the Zenoh deployment, the EM link,
+the camera, the sensor-source map, where recordings go and the dashboard. `hil demo` builds the embedded,
+all-simulated default in code; `hil up --config` reads a file (see `testbed.example.toml`); `hil node NAME` runs one
+node of it on this machine (multi-machine set-ups run `hil router` on one machine and nodes on the others).
+"""
+
+from __future__ import annotations
+
+import time
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from bridge.deployment import Deployment
+from bridge.routing import CHANNELS, RoutingConfig
+from bridge.supervisor import NodeSpec
+
+NODE_NAMES = ("rig", "em", "link", "vision", "route", "record", "session", "dashboard")
+EM_FITTED_FACES = (2, 3, 4)  # thesis 5.1.2: the EM carries sun sensors and gyros on +Z, -X, -Y only
+
+
+class TestbedConfigError(ValueError):
+    """A malformed testbed config; the message names the file and the key."""
+
+
+@dataclass
+class TestbedConfig:
+    __test__ = False  # not a pytest test class
+    rig: str = "rig1"
+    deployment: Deployment = field(default_factory=Deployment)
+    em_link: str = "virtual"  # "virtual": the virtual EM with its link on a python-can virtual bus
+    em_args: list[str] = field(default_factory=list)
+    camera: str = "synthetic"  # "synthetic": the rig renders; else a vision source spec (device, file, ...)
+    calibration: str | None = None
+    routing: RoutingConfig = field(default_factory=lambda: RoutingConfig.for_em(EM_FITTED_FACES))
+    recordings: Path = Path("recordings")
+    record: bool = True
+    dashboard_host: str = "127.0.0.1"
+    dashboard_port: int = 8080
+    dashboard_token: str | None = None
+    nodes: tuple[str, ...] = NODE_NAMES
+    fast: bool = False
+    seed: int = 1
+    rig_config: str | None = None
+    source: Path | None = None
+
+    @classmethod
+    def load(cls, path: str | Path) -> "TestbedConfig":
+        path = Path(path)
+        try:
+            doc = tomllib.loads(path.read_text())
+        except FileNotFoundError:
+            raise TestbedConfigError(f"{path}: no such testbed config") from None
+        except tomllib.TOMLDecodeError as exc:
+            raise TestbedConfigError(f"{path}: not valid TOML: {exc}") from None
+        return cls.from_dict(doc, path)
+
+    @classmethod
+    def from_dict(cls, doc: dict[str, Any], path: Path) -> "TestbedConfig":
+        def get(table: str, key: str, kind: type | tuple[type, ...], default: Any) -> Any:
+            sect = doc.get(table, {}) if table else doc
+            if not isinstance(sect, dict):
+                raise TestbedConfigError(f"{path}: [{table}] must be a table")
+            value = sect.get(key, default)
+            if value is not None and not isinstance(value, kind):
+                name = f"{table}.{key}" if table else key
+                raise TestbedConfigError(f"{path}: {name} must be {getattr(kind, '__name__', kind)}, got {value!r}")
+            return value
+
+        known = {"rig", "seed", "fast", "zenoh", "em", "camera", "sources", "routing", "recorder", "dashboard", "nodes"}
+        for key in doc:
+            if key not in known:
+                raise TestbedConfigError(f"{path}: unknown key {key!r} (expected one of {', '.join(sorted(known))})")
+        zcfg = get("zenoh", "config", str, None)
+        dep = Deployment(mode=get("zenoh", "mode", str, "peer"), connect=list(get("zenoh", "connect", list, [])),
+                         listen=list(get("zenoh", "listen", list, [])),
+                         config_file=(path.parent / zcfg) if zcfg else None)
+        if dep.mode not in ("peer", "client", "router"):
+            raise TestbedConfigError(f"{path}: zenoh.mode must be peer, client or router, not {dep.mode!r}")
+        modes = get("", "sources", dict, {})
+        base = RoutingConfig.for_em(tuple(get("em", "fitted_faces", list, list(EM_FITTED_FACES))))
+        merged = {**base.modes, **modes}
+        try:
+            routing = RoutingConfig(modes=merged, stale_s=float(get("routing", "stale_s", (int, float), 0.2)),
+                                    recover_samples=int(get("routing", "recover_samples", int, 3)))
+        except ValueError as exc:
+            raise TestbedConfigError(f"{path}: {exc}") from None
+        nodes = tuple(get("nodes", "run", list, list(NODE_NAMES)))
+        for n in nodes:
+            if n not in NODE_NAMES:
+                raise TestbedConfigError(f"{path}: nodes.run: unknown node {n!r} (known: {', '.join(NODE_NAMES)})")
+        cal = get("camera", "calibration", str, None)
+        return cls(rig=get("", "rig", str, "rig1"), deployment=dep, em_link=get("em", "link", str, "virtual"),
+                   em_args=list(get("em", "args", list, [])), camera=str(get("camera", "source", (str, int), "synthetic")),
+                   calibration=str(path.parent / cal) if cal else None, routing=routing,
+                   recordings=path.parent / get("recorder", "dir", str, "recordings"),
+                   record=get("recorder", "enabled", bool, True),
+                   dashboard_host=get("dashboard", "host", str, "127.0.0.1"),
+                   dashboard_port=get("dashboard", "port", int, 8080),
+                   dashboard_token=get("dashboard", "token", str, None), nodes=nodes,
+                   fast=get("", "fast", bool, False), seed=get("", "seed", int, 1),
+                   rig_config=get("em", "rig_config", str, None), source=path)
+
+    def session_file(self) -> Path:
+        return self.recordings / time.strftime("session-%Y%m%d-%H%M%S.mcap")
+
+    def routing_args(self) -> list[str]:
+        args = ["--stale-s", str(self.routing.stale_s), "--recover-samples", str(self.routing.recover_samples)]
+        for ch in CHANNELS:
+            args += ["--source", f"{ch}={self.routing.modes.get(ch, 'sim')}"]
+        return args
+
+    def specs(self, session_file: Path | None = None, participants: tuple[str, ...] = ()) -> list[NodeSpec]:
+        """The supervised nodes of this testbed (those named in `nodes`)."""
+        fast = ["--fast"] if self.fast else []
+        rig_cfg = ["--config", self.rig_config] if self.rig_config else []
+        out: dict[str, NodeSpec] = {}
+        clocked = [n for n in ("em", "vision", "session") if n in self.nodes and
+                   (n != "em" or self.em_link == "virtual") and (n != "vision" or self.camera == "synthetic")]
+        clocked += list(participants)
+        out["rig"] = NodeSpec("rig", ["rig", "run", "--seed", str(self.seed), *fast, *rig_cfg,
+                                      *(["--participants", ",".join(clocked)] if self.fast else []),
+                                      *([] if self.camera == "synthetic" else ["--no-camera"])])
+        if self.em_link == "virtual":
+            out["em"] = NodeSpec("em", ["em", "--can", "virtual:tsat", "--with-link", *fast, *self.em_args,
+                                        *(["--rig-config", self.rig_config] if self.rig_config else [])])
+        else:
+            kind, _, rest = self.em_link.partition(":")
+            out["link"] = NodeSpec("link", ["link", f"--{kind}", rest])
+        vision_src = "bus" if self.camera == "synthetic" else self.camera
+        out["vision"] = NodeSpec("vision", ["vision", "run", "--source", vision_src,
+                                            *(["--clock", "sim"] if self.fast else []),
+                                            *(["--calibration", self.calibration] if self.calibration else [])])
+        out["route"] = NodeSpec("route", ["route", *self.routing_args(), *fast])
+        if self.record and session_file is not None:
+            out["record"] = NodeSpec("record", ["record", "--out", str(session_file)], stop_timeout_s=20)
+        out["session"] = NodeSpec("session", ["session-manager", *fast])
+        dash = ["dashboard", "--host", self.dashboard_host, "--port", str(self.dashboard_port)]
+        if self.dashboard_token:
+            dash += ["--token", self.dashboard_token]
+        out["dashboard"] = NodeSpec("dashboard", dash)
+        wanted = set(self.nodes) | ({"link"} if "em" in self.nodes and self.em_link != "virtual" else set())
+        return [spec for name, spec in out.items() if name in wanted]

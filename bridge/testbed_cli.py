@@ -1,0 +1,224 @@
+"""`hil demo`, `hil up`, `hil node`, `hil route`: the testbed as a user meets it."""
+
+from __future__ import annotations
+
+import argparse
+import getpass
+import os
+import socket
+import sys
+import threading
+import time
+from pathlib import Path
+
+from bridge import messages as m
+from bridge.clock import SimClock
+from bridge.deployment import Deployment
+from bridge.lifecycle import stop_on_signals
+from bridge.node import Node
+from bridge.routing import CHANNELS, Router, RoutingConfig
+from bridge.supervisor import Supervisor
+from bridge.testbed import NODE_NAMES, TestbedConfig, TestbedConfigError
+
+STOP_ORDER = ["session", "dashboard", "vision", "em", "link", "rig", "route", "record"]
+START_ORDER = ["record", "route", "dashboard", "session", "vision", "em", "link", "rig"]
+FINAL_STATES = ("passed", "failed", "aborted", "error")
+
+
+def cmd_route(args: argparse.Namespace) -> int:
+    """The sensor-source router as a node."""
+    modes = {}
+    for item in args.source or []:
+        ch, _, mode = item.partition("=")
+        modes[ch] = mode
+    try:
+        config = RoutingConfig(modes=modes, stale_s=args.stale_s, recover_samples=args.recover_samples)
+    except ValueError as exc:
+        print(f"hil route: {exc}", file=sys.stderr)
+        return 2
+    stop = stop_on_signals()
+    with Node(args.name, Deployment.from_args(args), rig=args.rig) as node:
+        if args.fast:
+            node.now = SimClock(node, participant=False).now
+        router = Router(node, config)
+        while not stop.wait(1.0):
+            router.announce_all()
+    return 0
+
+
+def _port_free(endpoint: str) -> bool:
+    host, _, port = endpoint.removeprefix("tcp/").rpartition(":")
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        return s.connect_ex((host.strip("[]"), int(port))) != 0
+
+
+def run_testbed(cfg: TestbedConfig, out: Path | None, procedure: str | None, params: dict[str, str],
+                duration: float | None, log_dir: Path | None = None) -> int:
+    """Start every node of `cfg` under a supervisor, run a procedure or wait, then stop them all in order."""
+    dep = cfg.deployment
+    if dep.embedded and not _port_free(dep.rendezvous):
+        print(f"hil: {dep.rendezvous} is taken: another testbed is running on this machine. Stop it, or give "
+              f"this one its own bus with --rendezvous tcp/127.0.0.1:PORT", file=sys.stderr)
+        return 2
+    session_file = (out or cfg.session_file()) if cfg.record else None
+    if session_file:
+        session_file.parent.mkdir(parents=True, exist_ok=True)
+    stop = stop_on_signals()
+    node = Node("supervisor", dep, rig=cfg.rig)
+    clock = SimClock(node, participant=False) if cfg.fast else None
+    if clock:
+        node.now = clock.now
+    statuses: list[m.ProcedureStatus] = []
+    done = threading.Event()
+
+    def on_status(msg: m.ProcedureStatus, _k: str) -> None:
+        print(f"[{msg.t:8.2f}] {msg.procedure}: {msg.step} {msg.state}"
+              f"{' -> ' + msg.verdict if msg.verdict else ''} {msg.detail}", flush=True)
+        statuses.append(msg)
+        if procedure and msg.procedure == procedure and msg.state in FINAL_STATES:
+            done.set()
+
+    node.subscribe(node.keys.session("procedure"), on_status, m.ProcedureStatus)
+    sup = Supervisor(node, log_dir or (session_file.parent if session_file else Path("recordings")) / "logs")
+    specs = {s.name: s for s in cfg.specs(session_file)}
+    for name in START_ORDER:
+        if name in specs:
+            sup.add(specs[name])
+            if name == "record":
+                _wait_alive(node, "record", 20)
+    sup.start()
+    if "dashboard" in specs:
+        print(f"dashboard: http://{cfg.dashboard_host}:{cfg.dashboard_port}", flush=True)
+    if session_file:
+        print(f"session: {session_file}", flush=True)
+    mode = "fast (lockstep sim clock)" if cfg.fast else "real time"
+    print(f"testbed {cfg.rig} up in {mode}: {', '.join(specs)}; Ctrl-C stops it", flush=True)
+    code = 0
+    try:
+        if procedure:
+            if not _wait_alive(node, "session", 60):
+                print("hil: the session manager did not come up", file=sys.stderr)
+                return 1
+            node.publish(node.keys.session("operator"), m.OperatorCommand(
+                t=node.now(), source="sim", action="start_procedure",
+                args={"name": procedure, "params": params}, operator=getpass.getuser()))
+            while not (done.is_set() or stop.is_set()):
+                done.wait(0.2)
+            final = next((s for s in reversed(statuses) if s.state in FINAL_STATES), None)
+            print(f"verdict: {final.verdict if final else 'none (stopped)'}", flush=True)
+            code = 0 if final and final.verdict == "pass" else 1
+        else:
+            start = None
+            while not stop.is_set():
+                now = clock.now() if clock else time.time()
+                start = now if start is None else start
+                if duration is not None and now - start >= duration:
+                    break
+                stop.wait(0.1)
+    finally:
+        sup.stop(STOP_ORDER)
+        node.close()
+        if session_file:
+            print(f"session recorded: {session_file}", flush=True)
+    return code
+
+
+def _wait_alive(node: Node, name: str, timeout: float) -> bool:
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if any(r.ok for r in node.session.liveliness().get(node.keys.alive(name), timeout=1.0)):
+            return True
+        time.sleep(0.2)
+    return False
+
+
+def _params(items: list[str] | None) -> dict[str, str]:
+    out = {}
+    for item in items or []:
+        k, sep, v = item.partition("=")
+        if not sep:
+            raise SystemExit(f"hil: --param wants k=v, got {item!r}")
+        out[k] = v
+    return out
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    """The whole embedded, all-simulated testbed on this machine."""
+    nodes = tuple(n for n in NODE_NAMES if n != "link" and not (args.no_dashboard and n == "dashboard"))
+    cfg = TestbedConfig(rig=args.rig, deployment=Deployment.from_args(args), fast=args.fast, seed=args.seed,
+                        dashboard_port=args.port, nodes=nodes, recordings=Path(args.recordings))
+    return run_testbed(cfg, Path(args.out) if args.out else None, args.procedure, _params(args.param), args.duration)
+
+
+def cmd_up(args: argparse.Namespace) -> int:
+    """The testbed described by a config file (the real rig: hardware where it exists, simulation for the rest)."""
+    try:
+        cfg = TestbedConfig.load(args.config)
+    except TestbedConfigError as exc:
+        print(f"hil up: {exc}", file=sys.stderr)
+        return 2
+    if args.connect or args.listen or args.mode:
+        cfg.deployment = Deployment.from_args(args)
+    return run_testbed(cfg, Path(args.out) if args.out else None, args.procedure, _params(args.param), args.duration)
+
+
+def cmd_node(args: argparse.Namespace) -> int:
+    """One node of a testbed config, in the foreground (multi-machine set-ups)."""
+    try:
+        cfg = TestbedConfig.load(args.config) if args.config else TestbedConfig()
+    except TestbedConfigError as exc:
+        print(f"hil node: {exc}", file=sys.stderr)
+        return 2
+    cfg.deployment = Deployment.from_args(args)
+    cfg.rig = args.rig
+    cfg.nodes = (args.name,)
+    out = Path(args.out) if args.out else cfg.session_file()
+    specs = cfg.specs(out)
+    if not specs:
+        print(f"hil node: {args.name} is not part of this testbed", file=sys.stderr)
+        return 2
+    spec = specs[0]
+    argv = [sys.executable, "-m", "bridge.cli", *spec.argv, "--rig", cfg.rig, *cfg.deployment.to_args()]
+    os.execv(sys.executable, argv)
+    return 0  # not reached
+
+
+def _common_run(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--procedure", help="run this procedure (see `hil procedures`), then stop")
+    p.add_argument("--param", action="append", metavar="K=V", help="procedure parameter (repeatable)")
+    p.add_argument("--duration", type=float, help="stop after S seconds of testbed time (default: until Ctrl-C)")
+    p.add_argument("--out", help="session recording (default recordings/session-<time>.mcap)")
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("demo", help="the whole simulated testbed on this machine (the main command)",
+                       description="Starts the rig truth simulator, the virtual EM behind the link on a python-can "
+                                   "virtual bus, the synthetic camera feeding the vision encoder, source routing, "
+                                   "the recorder and the dashboard; prints the dashboard URL and the session file.")
+    _common_run(p)
+    p.add_argument("--fast", action="store_true", help="fast mode: lockstep sim clock, as fast as the machine allows")
+    p.add_argument("--seed", type=int, default=1, help="random seed of the simulation (default 1)")
+    p.add_argument("--no-dashboard", action="store_true", help="run without the web dashboard")
+    p.add_argument("--port", type=int, default=8080, help="dashboard port (default 8080)")
+    p.add_argument("--recordings", default="recordings", help="folder for session recordings and node logs")
+    p.set_defaults(func=cmd_demo)
+
+    p = sub.add_parser("up", help="the testbed described by a TESTBED.toml (see bridge/testbed.example.toml)")
+    p.add_argument("--config", required=True, help="testbed config")
+    _common_run(p)
+    p.set_defaults(func=cmd_up)
+
+    p = sub.add_parser("node", help="run one node of a testbed on this machine (multi-machine set-ups)")
+    p.add_argument("name", choices=NODE_NAMES)
+    p.add_argument("--config", help="testbed config (default: the embedded defaults)")
+    p.add_argument("--out", help="recording file, for the record node")
+    p.set_defaults(func=cmd_node)
+
+    p = sub.add_parser("route", help="the sensor-source router (hw | sim | auto per channel)")
+    p.add_argument("--source", action="append", metavar="CHANNEL=MODE",
+                   help=f"channel mode; channels: {', '.join(CHANNELS)}; modes hw, sim, auto (default sim)")
+    p.add_argument("--stale-s", type=float, default=0.2, help="hardware silent this long -> simulation (auto)")
+    p.add_argument("--recover-samples", type=int, default=3, help="good hardware samples before switching back")
+    p.add_argument("--fast", action="store_true", help="follow the fast-mode sim clock")
+    p.add_argument("--name", default="route", help="node name (default route)")
+    p.set_defaults(func=cmd_route)
