@@ -122,6 +122,12 @@ class CameraConfig:
     occluders: tuple[Occluder, ...] = ()
     blackouts: tuple[tuple[float, float], ...] = ()
     seed: int = 0
+    # The plate's face: the ink dots, or (for the benchmark's peer) an ArUco marker printed mirrored so
+    # that it reads correctly from below, centred on the plate, its x axis along the plate's +X.
+    plate: str = "dots"
+    aruco_dictionary: str = "DICT_4X4_50"
+    aruco_id: int = 7
+    aruco_size_mm: float = 80.0
 
     @classmethod
     def from_dict(cls, d: dict[str, Any], origin: str = "camera config") -> CameraConfig:
@@ -165,6 +171,9 @@ class CameraConfig:
             "vignetting": 0 <= self.vignetting < 1,
             "gain": self.gain >= 0,
             "dots": len(self.dots) >= 1,
+            "plate": self.plate in ("dots", "aruco"),
+            "aruco_dictionary": hasattr(cv2.aruco, self.aruco_dictionary),
+            "aruco_size_mm": 0 < self.aruco_size_mm <= 2 * self.plate_half_mm,
         }
         for key, ok in checks.items():
             if not ok:
@@ -195,7 +204,9 @@ def _convert(key: str, value: Any) -> Any:
         return (float(x), float(y))
     if key.endswith("_bgr") or key == "white_balance":
         return _colour(value)
-    if key in ("width", "height", "seed"):
+    if key in ("plate", "aruco_dictionary"):
+        return str(value)
+    if key in ("width", "height", "seed", "aruco_id"):
         if isinstance(value, bool) or not isinstance(value, int):
             raise TypeError(f"expected an integer, got {value!r}")
         return value
@@ -231,6 +242,7 @@ class SyntheticCamera:
         self._vignette = (1.0 - cfg.vignetting * r2).astype(np.float32)
         self._glare_maps = [self._glare_map(g, u, v) for g in cfg.glare]
         self._occluder_maps = [self._occluder_map(o, u, v) for o in cfg.occluders]
+        self._marker: np.ndarray | None = None
 
     # --- geometry -------------------------------------------------------------------------
     def _undistort(self, xd: np.ndarray, yd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -302,7 +314,10 @@ class SyntheticCamera:
         if self.is_blackout(t):
             return np.clip(noise + 3.0, 0, 255).astype(np.uint8)
         img = self._plate_image(theta_rad)
-        self._draw_dots(img, theta_rad, omega_rad_s)
+        if cfg.plate == "aruco":
+            self._draw_marker(img, theta_rad, omega_rad_s)
+        else:
+            self._draw_dots(img, theta_rad, omega_rad_s)
         for occ, amap in zip(cfg.occluders, self._occluder_maps):
             if occ.t0 <= t < occ.t1:
                 img *= 1.0 - amap[..., None]
@@ -383,6 +398,43 @@ class SyntheticCamera:
             cov /= n
             win = img[v0:v1, u0:u1]
             win += cov[..., None] * (np.asarray(dot.bgr, np.float32) - win)
+
+    def marker_texture(self) -> np.ndarray:
+        """The marker as printed (white quiet zone included is the plate), float32 0..1, 8 texels/mm."""
+        cfg = self.cfg
+        side = int(round(cfg.aruco_size_mm * 8))
+        dictionary = cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, cfg.aruco_dictionary))
+        return cv2.aruco.generateImageMarker(dictionary, cfg.aruco_id, side).astype(np.float32) / 255.0
+
+    def _draw_marker(self, img: np.ndarray, theta: float, omega: float) -> None:
+        """Texture-map the marker (as the camera sees it, un-mirrored), averaged over the exposure."""
+        cfg = self.cfg
+        if self._marker is None:
+            self._marker = self.marker_texture()
+        tex, size = self._marker, cfg.aruco_size_mm
+        n = max(1, math.ceil(abs(omega) * cfg.exposure_s * size * cfg.px_per_mm / 0.5))
+        ink = np.zeros(self._qx.shape, np.float32)
+        inside = np.zeros(self._qx.shape, np.float32)
+        for k in range(n):
+            th = theta + (((k + 0.5) / n - 0.5) * omega * cfg.exposure_s if n > 1 else 0.0)
+            # Marker centre sits at the plate centre; camera angle of the marker's x axis = mount_yaw - theta.
+            centre = self._plate_to_q(0.0, 0.0, th)
+            phi = math.radians(cfg.mount_yaw_deg) - th
+            c, s = math.cos(phi), math.sin(phi)
+            dx, dy = self._qx - np.float32(centre[0]), self._qy - np.float32(centre[1])
+            mx, my = c * dx + s * dy, -s * dx + c * dy
+            scale = tex.shape[1] / size
+            map_x = ((mx + size / 2) * scale - 0.5).astype(np.float32)
+            map_y = ((size / 2 - my) * scale - 0.5).astype(np.float32)
+            ink += cv2.remap(tex, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=1.0)
+            inside += 1.0
+        ink /= inside
+        ink = cv2.GaussianBlur(ink, (0, 0), 0.6)  # optics: the texture is finer than the pixels
+        plate = np.asarray(cfg.plate_bgr, np.float32)
+        dark = np.float32(0.12)
+        shade = dark + (1.0 - dark) * ink
+        on_plate = img.sum(axis=2) > plate.sum() * 0.5
+        img[on_plate] *= shade[on_plate][:, None]
 
     def _glare_map(self, g: Glare, u: np.ndarray, v: np.ndarray) -> np.ndarray:
         return (g.intensity * np.exp(-((u - g.u) ** 2 + (v - g.v) ** 2) / (2 * (g.radius_px / 2) ** 2))).astype(

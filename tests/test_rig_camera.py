@@ -86,3 +86,15 @@ def test_config_rejects_unknown_and_bad_keys():
     with pytest.raises(ValueError, match="'width'"):
         CameraConfig.from_dict({"width": "wide"})
     assert CameraConfig.from_dict({"width": 320, "axis_offset_mm": [1, 2]}).axis_offset_mm == (1.0, 2.0)
+
+
+def test_aruco_plate_reads_correctly_from_below_at_the_camera_angle():
+    cam = SyntheticCamera(CameraConfig(plate="aruco", noise_sigma=0.0))
+    detector = cv2.aruco.ArucoDetector(cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_4X4_50))
+    for theta in (0.0, 0.7, -2.0):
+        corners, ids, _ = detector.detectMarkers(cam.render(theta))
+        assert ids is not None and ids.ravel().tolist() == [cam.cfg.aruco_id]
+        c = corners[0].reshape(4, 2)
+        top = c[1] - c[0]  # the marker's x axis: first to second corner
+        angle = math.degrees(math.atan2(-top[1], top[0]))
+        assert (angle - cam.camera_angle_deg(theta) + 180) % 360 - 180 == pytest.approx(0.0, abs=0.5)

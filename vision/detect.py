@@ -62,10 +62,11 @@ def plate_white_balance(image: np.ndarray) -> WhiteBalance:
 
     The plate is the large bright surface (about 30 % of a frame); dots cover a few percent
     of it, so the per-channel median over the brightest fifth of a sparse probe is the
-    plate's colour."""
-    probe = image[::8, ::8].reshape(-1, 3)
+    plate's colour.  A 1/16 probe (1200 pixels at 640x480) is plenty and costs ~50 us."""
+    probe = image[::16, ::16].reshape(-1, 3)
     level = probe.max(axis=1)
-    bright = probe[level >= np.percentile(level, 80)]
+    k = int(0.8 * (len(level) - 1))
+    bright = probe[level >= np.partition(level, k)[k]]
     if len(bright) < 8:
         return (1.0, 1.0, 1.0)
     med = np.median(bright, axis=0).astype(float)
@@ -78,7 +79,7 @@ def plate_white_balance(image: np.ndarray) -> WhiteBalance:
 def _balance(image: np.ndarray, gains: WhiteBalance) -> np.ndarray:
     if gains == (1.0, 1.0, 1.0):
         return image
-    return cv2.multiply(image, (*gains, 0.0), dtype=cv2.CV_8U)
+    return cv2.transform(image, np.diag(np.asarray(gains, np.float32)))  # saturating, 10x cv2.multiply
 
 
 def _hue_mask(h: np.ndarray, centre: float, tol: float) -> np.ndarray:
@@ -117,24 +118,25 @@ class DotDetector:
         x, y, bw, bh = (int(stats[k, i]) for i in range(4))
         comp = labels[y : y + bh, x : x + bw] == k
         s = sat[y : y + bh, x : x + bw].astype(np.float32)
-        core = float(np.percentile(s[comp], 90))
+        vals = s[comp]
+        q = int(0.9 * (len(vals) - 1))
+        core = float(np.partition(vals, q)[q])  # 90th percentile: the ink's own saturation
         lo, hi = self.p.edge_band[0] * core, self.p.edge_band[1] * core
-        wgt = np.where(comp, np.clip((s - np.float32(lo)) / np.float32(max(hi - lo, 1.0)), 0, 1), np.float32(0.0))
-        total = float(wgt.sum())
+        wgt = np.clip((s - np.float32(lo)) * np.float32(1.0 / max(hi - lo, 1.0)), 0, 1)
+        wgt[~comp] = 0
+        mom = cv2.moments(wgt)
+        total = mom["m00"]
         if total <= 0:
             return None
-        ys, xs = np.mgrid[0:bh, 0:bw].astype(np.float32)
-        cx, cy = float((wgt * xs).sum() / total), float((wgt * ys).sum() / total)
-        dx, dy = xs - cx, ys - cy
-        mxx, myy, mxy = (float((wgt * m).sum() / total) for m in (dx * dx, dy * dy, dx * dy))
+        cx, cy = mom["m10"] / total, mom["m01"] / total
+        mxx, myy, mxy = mom["mu20"] / total, mom["mu02"] / total, mom["mu11"] / total
         tr, det = mxx + myy, mxx * myy - mxy * mxy
         disc = max(tr * tr / 4 - det, 0.0) ** 0.5
         major, minor = tr / 2 + disc, max(tr / 2 - disc, 0.0)
-        area = total
         clipped = (x == 0 or y == 0 or x + bw == u1 - u0 or y + bh == v1 - v0)
-        hues = hue[y : y + bh, x : x + bw][comp].astype(np.float32) * (2 * np.pi / HUE_RANGE)
-        mean_hue = float(np.angle(np.exp(1j * hues).mean()) * HUE_RANGE / (2 * np.pi)) % HUE_RANGE
-        return Blob(colour.name, u0 + x + cx, v0 + y + cy, area, (minor / major) ** 0.5 if major > 0 else 0.0,
+        d = (hue[y : y + bh, x : x + bw][comp].astype(np.int16) - int(round(colour.hue)) + 90) % 180 - 90
+        mean_hue = (colour.hue + float(d.mean())) % HUE_RANGE
+        return Blob(colour.name, u0 + x + cx, v0 + y + cy, total, (minor / major) ** 0.5 if major > 0 else 0.0,
                     clipped, mean_hue)
 
     def acquire(self, image: np.ndarray, gains: WhiteBalance = (1.0, 1.0, 1.0)) -> dict[str, list[Blob]]:

@@ -1,0 +1,127 @@
+"""Camera encoder benchmark: colour-dot tracker vs OpenCV ArUco marker pose, same frames, same run, one core.
+
+For each scenario the synthetic camera renders the same trajectory twice at 640x480, once with the dot plate and
+once with an ArUco marker plate (same camera, lighting, noise, blur), optionally through JPEG as a USB camera
+would send it.  Each method is timed per frame on one core (detection + fit: for the dots the whole
+`Tracker.update`, frame checks included; for ArUco `detectMarkers` with sub-pixel corners + `solvePnP` IPPE_SQUARE
+with the true intrinsics and distortion) and scored against the ground truth.
+
+    .venv/bin/python bench/vision.py [--seconds 2] [--repeat 3] [--scenarios static,spin10,spin45,slew,lighting-ramp]
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import sys
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from rig.camera import CameraConfig  # noqa: E402
+from rig.camera_clip import scenario_camera  # noqa: E402
+from vision import Frame, Tracker  # noqa: E402
+
+
+def render(scenario: str, seconds: float, plate: str) -> tuple[list[np.ndarray], np.ndarray, CameraConfig]:
+    cam, traj = scenario_camera(scenario, seconds, CameraConfig(plate=plate))
+    n = int(round(seconds * cam.cfg.fps))
+    frames, truth = [], []
+    for i in range(n):
+        t = i / cam.cfg.fps
+        theta, omega = traj(t)
+        frames.append(cam.render(theta, omega, t))
+        truth.append(cam.camera_angle_deg(theta))
+    return frames, np.array(truth), cam.cfg
+
+
+def through_jpeg(frames: list[np.ndarray], quality: int = 90) -> list[np.ndarray]:
+    return [cv2.imdecode(cv2.imencode(".jpg", f, [cv2.IMWRITE_JPEG_QUALITY, quality])[1], cv2.IMREAD_COLOR)
+            for f in frames]
+
+
+def best_of(repeat: int, run, *args) -> tuple[list[float | None], float]:
+    """Fastest of `repeat` full passes: the machine is shared, the minimum is the method's own cost."""
+    runs = [run(*args) for _ in range(repeat)]
+    return runs[0][0], min(dt for _, dt in runs)
+
+
+def run_dots(frames: list[np.ndarray], fps: float) -> tuple[list[float | None], float]:
+    tracker = Tracker()
+    out, start = [], time.perf_counter()
+    for i, image in enumerate(frames):
+        m = tracker.update(Frame(i, i / fps, image))
+        out.append(m.angle_deg)
+    return out, time.perf_counter() - start
+
+
+def run_aruco(frames: list[np.ndarray], cfg: CameraConfig) -> tuple[list[float | None], float]:
+    params = cv2.aruco.DetectorParameters()
+    params.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_SUBPIX
+    detector = cv2.aruco.ArucoDetector(cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, cfg.aruco_dictionary)),
+                                       params)
+    k = np.array([[cfg.focal_px, 0, (cfg.width - 1) / 2], [0, cfg.focal_px, (cfg.height - 1) / 2], [0, 0, 1]])
+    dist = np.array([cfg.dist_k1, cfg.dist_k2, 0.0, 0.0, 0.0])
+    h = cfg.aruco_size_mm / 2
+    obj = np.array([[-h, h, 0], [h, h, 0], [h, -h, 0], [-h, -h, 0]], np.float32)
+    out, unwrap, start = [], None, time.perf_counter()
+    for image in frames:
+        corners, ids, _ = detector.detectMarkers(cv2.cvtColor(image, cv2.COLOR_BGR2GRAY))
+        hit = [c for c, i in zip(corners, ids.ravel() if ids is not None else []) if i == cfg.aruco_id]
+        if not hit:
+            out.append(None)
+            continue
+        ok, rvec, _ = cv2.solvePnP(obj, hit[0].reshape(4, 2), k, dist, flags=cv2.SOLVEPNP_IPPE_SQUARE)
+        r, _ = cv2.Rodrigues(rvec)
+        angle = math.degrees(math.atan2(-r[1, 0], r[0, 0]))  # marker x axis, counter-clockwise on the display
+        unwrap = angle if unwrap is None else unwrap + ((angle - unwrap + 180) % 360 - 180)
+        out.append(unwrap if ok else None)
+    return out, time.perf_counter() - start
+
+
+def score(angles: list[float | None], truth: np.ndarray) -> tuple[float, float, int]:
+    got = np.array([np.nan if a is None else a for a in angles])
+    ok = ~np.isnan(got)
+    err = got[ok] - truth[ok]
+    err -= 360 * np.round(err / 360)
+    if not ok.any():
+        return math.nan, math.nan, len(got)
+    return float(np.sqrt(np.mean(err**2))), float(np.abs(err).max()), int((~ok).sum())
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--seconds", type=float, default=2.0)
+    ap.add_argument("--scenarios", default="static,spin10,spin45,slew,lighting-ramp")
+    ap.add_argument("--repeat", type=int, default=3, help="timing passes per method (the fastest counts)")
+    args = ap.parse_args()
+    cv2.setNumThreads(1)
+    if hasattr(os, "sched_setaffinity"):
+        os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
+    print(f"640x480, {args.seconds:g} s at 30 fps per scenario, one core (cv2 threads 1, pinned)")
+    print(f"{'scenario':<22}{'frames':<8}{'method':<8}{'fps':>8}{'RMS deg':>10}{'max deg':>10}{'lost':>6}")
+    totals = {"dots": [0, 0.0], "aruco": [0, 0.0]}
+    for scenario in args.scenarios.split(","):
+        dot_frames, truth, cfg = render(scenario, args.seconds, "dots")
+        aruco_frames, _, acfg = render(scenario, args.seconds, "aruco")
+        for label, dots, aruco in (("raw", dot_frames, aruco_frames),
+                                   ("jpeg90", through_jpeg(dot_frames), through_jpeg(aruco_frames))):
+            for method, (angles, dt) in (("dots", best_of(args.repeat, run_dots, dots, cfg.fps)),
+                                         ("aruco", best_of(args.repeat, run_aruco, aruco, acfg))):
+                rms, worst, lost = score(angles, truth)
+                totals[method][0] += len(angles)
+                totals[method][1] += dt
+                print(f"{scenario + '/' + label:<22}{len(angles):<8}{method:<8}{len(angles) / dt:8.0f}"
+                      f"{rms:10.4f}{worst:10.4f}{lost:6d}")
+    fps = {k: n / t for k, (n, t) in totals.items()}
+    print(f"overall: dots {fps['dots']:.0f} fps, ArUco {fps['aruco']:.0f} fps, ratio {fps['dots'] / fps['aruco']:.2f}x")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
