@@ -1,7 +1,10 @@
 """Decoded telemetry records per second: the link over the virtual bus and a pty, against the peer,
 cantools' bare decode of the same frames (no transport, no sequencing, no checks), in one run.
 
-    .venv/bin/python -m bench.link [--records N]
+    .venv/bin/python -m bench.link [--records N] [--repeat K]
+
+Each figure is the best of K runs (default 3): the machine is shared, and the best run is the one least
+disturbed by other work.
 """
 
 from __future__ import annotations
@@ -74,16 +77,18 @@ def over_pty(dictionary: Dictionary, frames, records: int) -> float:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--records", type=int, default=20_000)
-    records = parser.parse_args().records
+    parser.add_argument("--repeat", type=int, default=3)
+    args = parser.parse_args()
+    records = args.records
     dictionary = Dictionary.load()
     frames = telemetry_frames(dictionary, records)
     print(f"{records} telemetry records ({', '.join(dictionary.telemetry)}), {len(frames)} frames, "
           f"{len(frames) / records:.2f} frames/record")
-    peer = records / cantools_bare(dictionary, frames)
+    peer = records / min(cantools_bare(dictionary, frames) for _ in range(args.repeat))
     print(f"{'cantools bare decode (peer)':34s} {peer:10.0f} records/s")
     for label, run in (("link assembler, no transport", assembler_only), ("link over python-can virtual bus", over_virtual_bus),
                        ("link over pty (COBS+CRC, pyserial)", over_pty)):
-        rate = records / run(dictionary, frames, records)
+        rate = records / min(run(dictionary, frames, records) for _ in range(args.repeat))
         print(f"{label:34s} {rate:10.0f} records/s   ratio to peer {rate / peer:5.2f}")
 
 

@@ -59,14 +59,13 @@ class RecordSpec:
     frames: int
     frame_signals: list[tuple[str, ...]]  # signal names carried by each frame index, without seq/frame
     limits: list[tuple[str, float, float]] = field(default_factory=list)  # signals whose raw range exceeds [min|max]
+    name: str = field(init=False)
+    length: int = field(init=False)
+    is_telemetry: bool = field(init=False)
 
-    @property
-    def name(self) -> str:
-        return self.message.name
-
-    @property
-    def is_telemetry(self) -> bool:
-        return EM_NODE in self.message.senders
+    def __post_init__(self) -> None:
+        self.name, self.length = self.message.name, self.message.length
+        self.is_telemetry = EM_NODE in self.message.senders
 
 
 class Dictionary:
@@ -223,30 +222,33 @@ class RecordAssembler:
         if spec is None:
             stats.unknown_ids += 1
             return None
-        if len(frame.data) != spec.message.length:
+        if len(frame.data) != spec.length:
             stats.malformed_lengths += 1
             return None
         stats.frames_good += 1
+        name = spec.name
         try:
-            decoded = spec.message.decode(bytes(frame.data), decode_choices=False)
+            decoded = spec.message.decode_simple(bytes(frame.data), decode_choices=False)
         except cantools.database.DecodeError:  # a frame index the record does not have
-            self._abandon(spec.name)
+            self._abandon(name)
             return None
-        seq = int(decoded.pop(SEQ))
-        index = int(decoded.pop(FRAME, 0))
-        partial = self._partial.get(spec.name)
+        seq = decoded.pop(SEQ)
+        index = decoded.pop(FRAME, 0)
+        partials = self._partial
+        partial = partials.get(name)
         if index == 0:
             if partial is not None:  # the previous record never got its last frame
                 stats.out_of_sequence += 1
-            partial = self._partial[spec.name] = _Partial(seq, 0, {})
+            partial = partials[name] = _Partial(seq, 0, decoded)
         elif partial is None or partial.seq != seq or partial.next_index != index:
-            self._abandon(spec.name)
+            self._abandon(name)
             return None
-        partial.values.update(decoded)
+        else:
+            partial.values.update(decoded)
         partial.next_index += 1
         if partial.next_index < spec.frames:
             return None
-        del self._partial[spec.name]
+        del partials[name]
         return self._publish(spec, partial, t)
 
     def _abandon(self, name: str) -> None:

@@ -186,3 +186,24 @@ def test_can_survives_a_hundred_thousand_random_frames(ends):
 def test_bad_transport_specs_say_why(spec):
     with pytest.raises(TransportError, match=r"\S"):
         open_transport(spec)
+
+
+def test_em_clock_offset_and_drift_show_in_link_health():
+    """An EM clock running 200 ppm slow and 5 s behind testbed time, seen through its status records."""
+    spec = f"can:virtual:link-test-{next(_channels)}"
+    testbed_time = [0.0]
+    em = Link(open_transport(spec), DICTIONARY)
+    ground = Link(open_transport(spec), DICTIONARY, clock=lambda: testbed_time[0])
+    rng = random.Random(14)
+    try:
+        for k in range(400):
+            fsw_time = 0.5 * k
+            em.send("TLM_STATUS", {**DICTIONARY.sample("TLM_STATUS", rng), "fsw_time": fsw_time})
+            testbed_time[0] = 5.0 + fsw_time * (1 + 200e-6) + rng.uniform(0.001, 0.003)  # latency jitter
+            assert ground.recv(timeout=1.0) is not None
+        health = ground.health()
+        assert health["clock_drift"] == pytest.approx(200e-6, abs=20e-6)
+        assert health["clock_offset_s"] == pytest.approx(5.0 + 199.5 * 200e-6 + 0.002, abs=1e-3)
+    finally:
+        em.close()
+        ground.close()
