@@ -136,7 +136,8 @@ class TestbedConfig:
                                             *(["--calibration", self.calibration] if self.calibration else [])])
         out["route"] = NodeSpec("route", ["route", *self.routing_args(), *fast])
         if self.record and session_file is not None:
-            out["record"] = NodeSpec("record", ["record", "--out", str(session_file)], stop_timeout_s=20)
+            out["record"] = NodeSpec("record", ["record", "--name", "record", "--out", str(session_file)],
+                                     stop_timeout_s=20)
         out["session"] = NodeSpec("session", ["session-manager", *fast])
         dash = ["dashboard", "--host", self.dashboard_host, "--port", str(self.dashboard_port)]
         if self.dashboard_token:
