@@ -8,6 +8,7 @@ each carrying the same seq. A user with a different FSW edits the DBC, never thi
 from __future__ import annotations
 
 import math
+import numbers
 import random
 import struct
 from collections.abc import Mapping
@@ -120,16 +121,22 @@ class Dictionary:
         missing = [s for s in self.signals(name) if s not in values]
         if missing:
             raise DictionaryError(f"record {name} lacks signals: {', '.join(missing)}")
+        checked: dict[str, float] = {}
+        for signal in self.signals(name):
+            value = values[signal]
+            if not isinstance(value, numbers.Real) or not math.isfinite(value):  # numpy scalars are Real too
+                raise DictionaryError(f"record {name}: signal {signal} must be a finite number, got {value!r}")
+            checked[signal] = float(value)  # cantools takes anything but int and float for a named choice
         message = spec.message
         frames = []
         for index, names in enumerate(spec.frame_signals):
-            data = {s: values[s] for s in names}
+            data: dict[str, float] = {s: checked[s] for s in names}
             data[SEQ] = seq % SEQ_MODULO
             if spec.frames > 1:
                 data[FRAME] = index
             try:
                 payload = message.encode(data, strict=True, padding=True)
-            except (cantools.database.EncodeError, ValueError, TypeError) as exc:
+            except (cantools.database.EncodeError, ValueError) as exc:  # out of the DBC range
                 raise DictionaryError(f"record {name} frame {index}: {exc}") from exc
             frames.append(can.Message(arbitration_id=message.frame_id, is_extended_id=message.is_extended_frame,
                                       data=payload, is_fd=len(payload) > 8))

@@ -51,12 +51,15 @@ def test_physical_values_survive_within_half_a_step(dictionary):
     assert record.values["Q_kf_trace"] == pytest.approx(1.25e-3, rel=1e-7)
 
 
-def test_encode_names_missing_and_out_of_range_signals(dictionary):
+def test_encode_names_missing_non_finite_and_out_of_range_signals(dictionary):
     values = dictionary.sample("INJ_SUN", random.Random(1))
     with pytest.raises(DictionaryError, match="INJ_SUN lacks signals: face"):
         dictionary.encode("INJ_SUN", {k: v for k, v in values.items() if k != "face"})
     with pytest.raises(DictionaryError, match="INJ_SUN"):
         dictionary.encode("INJ_SUN", {**values, "face": 9})
+    for bad in (float("nan"), float("inf"), "41"):
+        with pytest.raises(DictionaryError, match="signal sunsensor_raw must be a finite number"):
+            dictionary.encode("INJ_SUN", {**values, "sunsensor_raw": bad})
     with pytest.raises(DictionaryError, match="no record 'NOPE'"):
         dictionary.encode("NOPE", {})
 
@@ -116,3 +119,10 @@ def test_clock_sync_recovers_offset_and_drift_through_latency_jitter():
     assert sync.to_testbed(1000.0) == pytest.approx(offset + (1 + drift) * 1000.0 + 0.003, abs=0.5e-3)
     sync.update(3.0, 10.0)  # EM rebooted: its clock went back
     assert sync.resets == 1 and sync.offset == pytest.approx(7.0)
+
+
+def test_numpy_scalars_encode_like_python_numbers(dictionary):
+    np = pytest.importorskip("numpy")
+    values = {"face": np.int64(2), "active": np.uint8(1), "sunsensor_raw": np.float32(3.5)}
+    [record], _ = assemble(dictionary, dictionary.encode("INJ_SUN", values))
+    assert record.values == {"face": 2, "active": 1, "sunsensor_raw": 3.5}
