@@ -86,8 +86,9 @@ def main() -> None:
           f"{len(frames) / records:.2f} frames/record")
     peer = records / min(cantools_bare(dictionary, frames) for _ in range(args.repeat))
     print(f"{'cantools bare decode (peer)':34s} {peer:10.0f} records/s")
-    for label, run in (("link assembler, no transport", assembler_only), ("link over python-can virtual bus", over_virtual_bus),
-                       ("link over pty (COBS+CRC, pyserial)", over_pty)):
+    runs = (("link assembler, no transport", assembler_only), ("link over python-can virtual bus", over_virtual_bus),
+            ("link over pty (COBS+CRC, pyserial)", over_pty))
+    for label, run in runs:
         rate = records / min(run(dictionary, frames, records) for _ in range(args.repeat))
         print(f"{label:34s} {rate:10.0f} records/s   ratio to peer {rate / peer:5.2f}")
 

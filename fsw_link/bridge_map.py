@@ -141,8 +141,8 @@ class BridgeMap:
         record = _record(self.dictionary, spec["record"], f"{where} record")
         signals = {k: v for k, v in spec.items() if k != "record"}
         if not required <= set(signals) <= required | set(optional):
-            raise MapError(f"{where}: needs {', '.join(sorted(required))}"
-                           f"{' and may have ' + ', '.join(sorted(optional)) if optional else ''}, got {', '.join(sorted(signals))}")
+            may = f" and may have {', '.join(sorted(optional))}" if optional else ""
+            raise MapError(f"{where}: needs {', '.join(sorted(required))}{may}, got {', '.join(sorted(signals))}")
         for key, names in signals.items():
             for name in names if isinstance(names, list) else [names]:
                 if not isinstance(name, str) or not _expand(self.dictionary, record, name):
@@ -157,7 +157,8 @@ class BridgeMap:
             try:
                 tm.build(records, 0.0, "hw")
             except msgspec.ValidationError as exc:
-                raise MapError(f"{self.path}: [telemetry.{tm.name}] does not fit {tm.msg_type.__name__}: {exc}") from None
+                where = f"{self.path}: [telemetry.{tm.name}]"
+                raise MapError(f"{where} does not fit {tm.msg_type.__name__}: {exc}") from None
         if not isinstance(self.command.signals["args"], list) or len(self.command.signals["args"]) != DOUBLE_ARGS:
             raise MapError(f"{self.path}: [command] args must list {DOUBLE_ARGS} signals (the fswcmd double args)")
 

@@ -16,7 +16,7 @@ from fsw_link.transport import DEFAULT_BAUD, TransportError, open_transport
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("link", help="run the EM link: EM telemetry onto the bus, ground commands and injections to the EM",
+    p = sub.add_parser("link", help="run the EM link: telemetry onto the bus, ground commands and injections to the EM",
                        description="Bridge the EM's CAN or serial link and the testbed bus (see fsw_link/README.md).")
     wire = p.add_mutually_exclusive_group(required=True)
     wire.add_argument("--can", metavar="INTERFACE[:CHANNEL]",

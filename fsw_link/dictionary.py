@@ -109,7 +109,8 @@ class Dictionary:
     def signals(self, name: str) -> list[str]:
         return [s for names in self.spec(name).frame_signals for s in names]
 
-    def encode(self, record: Record | str, values: Mapping[str, float] | None = None, seq: int = 0) -> list[can.Message]:
+    def encode(self, record: Record | str, values: Mapping[str, float] | None = None,
+               seq: int = 0) -> list[can.Message]:
         """A record (or a name and its values) as the frames that carry it, in sending order."""
         if isinstance(record, Record):
             name, values = record.name, record.values
@@ -152,7 +153,8 @@ class Dictionary:
                 wide = rng.uniform(max(s.minimum, -1e3), min(s.maximum, 1e3))
                 values[s.name] = struct.unpack("<f", struct.pack("<f", wide))[0]
             else:
-                raw = rng.randint(math.ceil((s.minimum - s.offset) / s.scale), math.floor((s.maximum - s.offset) / s.scale))
+                lowest, highest = ((limit - s.offset) / s.scale for limit in (s.minimum, s.maximum))
+                raw = rng.randint(math.ceil(lowest), math.floor(highest))
                 values[s.name] = s.conversion.raw_to_scaled(raw, False)
         return values
 

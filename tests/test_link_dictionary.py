@@ -24,8 +24,8 @@ def test_dictionary_covers_telemetry_commands_and_every_sensor_injection(diction
     sensors = dictionary.signals("TLM_SENSORS")
     assert [f"sunsensor_raw_{i}" for i in range(6)] + [f"gy_gyro_out_{i}" for i in range(6)] == sensors[:12]
     # the thesis's ground command row: time, command number, int arg, 4 double args (A.7)
-    assert {"ground_cmd_time", "ground_cmd_num", "ground_cmd_intarg"} | {f"ground_cmd_dubarg{i}" for i in (1, 2, 3, 4)} \
-        == set(dictionary.signals("CMD_GROUND"))
+    row = {"ground_cmd_time", "ground_cmd_num", "ground_cmd_intarg"} | {f"ground_cmd_dubarg{i}" for i in (1, 2, 3, 4)}
+    assert row == set(dictionary.signals("CMD_GROUND"))
 
 
 def test_every_record_round_trips_exactly_through_frames(dictionary):

@@ -34,7 +34,8 @@ class Listener:
 
     def __init__(self, node):
         self.node, self.telemetry, self.events = node, {}, []
-        node.subscribe(node.keys.em_telemetry("*"), lambda msg, k: self.telemetry.setdefault(k.rsplit("/", 1)[-1], []).append(msg))
+        node.subscribe(node.keys.em_telemetry("*"),
+                       lambda msg, k: self.telemetry.setdefault(k.rsplit("/", 1)[-1], []).append(msg))
         node.subscribe(node.keys.session("event"), lambda msg, _k: self.events.append(msg), m.SessionEvent)
 
 
