@@ -6,7 +6,7 @@ would send it.  Each method is timed per frame on one core (detection + fit: for
 `Tracker.update`, frame checks included; for ArUco `detectMarkers` with sub-pixel corners + `solvePnP` IPPE_SQUARE
 with the true intrinsics and distortion) and scored against the ground truth.
 
-    .venv/bin/python bench/vision.py [--seconds 2] [--repeat 3] [--scenarios static,spin10,spin45,slew,lighting-ramp]
+    .venv/bin/python bench/vision.py [--seconds 2] [--repeat 3] [--scenarios static,spin10,...]
 """
 
 from __future__ import annotations
@@ -97,7 +97,7 @@ def score(angles: list[float | None], truth: np.ndarray) -> tuple[float, float, 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--seconds", type=float, default=2.0)
-    ap.add_argument("--scenarios", default="static,spin10,spin45,slew,lighting-ramp")
+    ap.add_argument("--scenarios", default="static,spin10,spin45,slew,lighting-ramp,occlusion,glare,blackout")
     ap.add_argument("--repeat", type=int, default=3, help="timing passes per method (the fastest counts)")
     args = ap.parse_args()
     cv2.setNumThreads(1)

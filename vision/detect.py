@@ -36,6 +36,7 @@ class DetectorParams:
     max_area_px: float = 20000.0
     area_tolerance: float = 0.15  # trusted dot area within this fraction of the expected
     min_roundness: float = 0.8  # minor/major second-moment ratio of a trusted dot
+    max_highlight: float = 0.15  # plate near a trusted dot no brighter than this over its level (clean: < 0.1)
 
 
 @dataclass(frozen=True)
@@ -47,9 +48,10 @@ class Blob:
     roundness: float  # sqrt(minor/major) of the weighted second moments; 1 for a disc
     clipped: bool  # touches the search window or the image border: its centroid is suspect
     hue: float
+    glare: float = 0.0  # brightest plate pixels near the dot over their median, minus 1: a highlight
 
     def trustworthy(self, expected_area: float | None, p: DetectorParams) -> bool:
-        if self.clipped or self.roundness < p.min_roundness:
+        if self.clipped or self.roundness < p.min_roundness or self.glare > p.max_highlight:
             return False
         return expected_area is None or abs(self.area / expected_area - 1.0) <= p.area_tolerance
 
@@ -80,6 +82,22 @@ def _balance(image: np.ndarray, gains: WhiteBalance) -> np.ndarray:
     if gains == (1.0, 1.0, 1.0):
         return image
     return cv2.transform(image, np.diag(np.asarray(gains, np.float32)))  # saturating, 10x cv2.multiply
+
+
+def _highlight(val: np.ndarray, plate: np.ndarray) -> float:
+    """How far the brightest plate pixels in a window stand above the plate's level there.
+
+    A specular highlight near a dot desaturates its near side and drags the centroid away;
+    the plate around it shows the highlight plainly.  Dark pixels (background, cable) are left
+    out, so only the lit plate sets the level."""
+    v = val[plate]
+    if v.size < 16:
+        return 0.0
+    k98 = int(0.98 * (v.size - 1))
+    top = float(np.partition(v, k98)[k98])
+    lit = v[v >= 0.5 * top]
+    level = float(np.median(lit))
+    return top / level - 1.0 if level > 0 else 0.0
 
 
 def _hue_mask(h: np.ndarray, centre: float, tol: float) -> np.ndarray:
@@ -137,7 +155,7 @@ class DotDetector:
         d = (hue[y : y + bh, x : x + bw][comp].astype(np.int16) - int(round(colour.hue)) + 90) % 180 - 90
         mean_hue = (colour.hue + float(d.mean())) % HUE_RANGE
         return Blob(colour.name, u0 + x + cx, v0 + y + cy, total, (minor / major) ** 0.5 if major > 0 else 0.0,
-                    clipped, mean_hue)
+                    clipped, mean_hue, _highlight(val, sat < self.p.s_floor))
 
     def acquire(self, image: np.ndarray, gains: WhiteBalance = (1.0, 1.0, 1.0)) -> dict[str, list[Blob]]:
         """Search the whole frame (at half resolution) for dot candidates, refined at full."""

@@ -17,6 +17,7 @@ class RigidFit:
     angle: float  # rad, rotation taking the template to the measurement
     translation: np.ndarray  # (2,), where the template origin lands
     residuals: np.ndarray  # (n,) px, per point
+    scale: float = 1.0  # fitted only with `with_scale`
 
     @property
     def rms(self) -> float:
@@ -48,7 +49,7 @@ def rigid_fit(template: np.ndarray, measured: np.ndarray, weights: np.ndarray | 
     scale = math.hypot(cross, dot) / float(w @ (a**2).sum(axis=1)) if with_scale else 1.0
     translation = mc - scale * (r @ tc)
     residuals = np.linalg.norm(measured - (scale * (template @ r.T) + translation), axis=1)
-    return RigidFit(angle, translation, residuals)
+    return RigidFit(angle, translation, residuals, scale)
 
 
 def rotation_centre(angles: np.ndarray, translations: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:

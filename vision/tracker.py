@@ -27,7 +27,7 @@ import numpy as np
 from vision.calibration import Calibration
 from vision.detect import Blob, DetectorParams, DotDetector, plate_white_balance
 from vision.fit import RigidFit, rigid_fit, rotation, rotation_centre
-from vision.plate import STANDARD_DOTS, DotColour, nominal_layout
+from vision.plate import STANDARD_DOTS, nominal_layout
 from vision.sources import Frame
 
 
@@ -87,10 +87,12 @@ class Tracker:
             self._size = calibration.image_size
             if calibration.centre_px is not None:
                 self._centre = np.array(_yup(*calibration.centre_px))
-        self._self_calibrating = calibration is None
+        self._learn_pattern = calibration is None
+        self._learn_centre = self._centre is None
+        self._last_rate = 0.0  # rad/s, the rate before a dropout: carries the turn count across it
         self._shapes: list[np.ndarray] = []  # de-rotated full-plate shapes (self-calibration)
         self._areas: list[float] = []
-        self._poses: list[tuple[float, np.ndarray]] = []  # (raw angle, translation) for the centre
+        self._poses: deque[tuple[float, np.ndarray]] = deque(maxlen=720)  # (angle, translation), 0.5 deg apart
         self._last: tuple[float, float, RigidFit, int] | None = None  # (t, unwrapped rad, fit, frame index)
         self._history: deque[tuple[float, float]] = deque()
         self._prev_probe: np.ndarray | None = None
@@ -107,7 +109,7 @@ class Tracker:
         if self._template is None:
             self._bootstrap(blobs)
             if self._template is None:
-                return self._lost(frame, "no pattern yet: waiting for a frame showing all four dots",
+                return self._lost(frame, "no pattern yet: waiting for three dots of the standard plate",
                                   rejected=blobs)
         trusted, rejected = self._trusted(blobs)
         if len(trusted) < 2:
@@ -262,16 +264,25 @@ class Tracker:
             unwrapped = fit.angle
         else:
             t_last, angle_last, _, _ = self._last
-            predicted = angle_last + (self._rate() or 0.0) * (frame.t - t_last)
+            rate = self._rate()
+            travel = (self._last_rate if rate is None else rate) * (frame.t - t_last)
+            if abs(travel) > math.pi / 2:
+                # Past a quarter turn unseen, an unexpected acceleration could put us on the wrong turn.
+                self._count("turn count uncertain after dropout")
+            predicted = angle_last + travel
             unwrapped = predicted + _wrap(fit.angle - predicted)
         self._last = (frame.t, unwrapped, fit, frame.index)
         self._history.append((frame.t, unwrapped))
         while self._history and self._history[0][0] < frame.t - self.p.rate_window_s:
             self._history.popleft()
-        if self._self_calibrating:
-            self._learn(fit, used)
+        if self._learn_pattern:
+            self._refine_pattern(fit, used)
+        if self._learn_centre:
+            self._find_centre(fit, used)
         q = (len(used) / len(self.names)) / (1.0 + (fit.rms / 0.1) ** 2)
         rate = self._rate()
+        if rate is not None:
+            self._last_rate = rate
         return Measurement(
             frame.index, frame.t, math.degrees(unwrapped), None if rate is None else math.degrees(rate), q,
             tuple(n for n in self.names if n in used), fit.rms, None,
@@ -298,20 +309,27 @@ class Tracker:
 
     # --- self-calibration ----------------------------------------------------------------
     def _bootstrap(self, blobs: dict[str, Blob]) -> None:
-        """Take the pattern from a frame showing the whole standard plate."""
+        """Take the pattern from a frame showing at least three dots of the standard plate.
+
+        A dot not (yet) trusted, say behind glare, is placed where the standard layout puts it;
+        the first frames that show all four replace it with its measured place."""
         good = {n: b for n, b in blobs.items() if b.trustworthy(None, self.p.detector)}
-        if len(good) < len(self.names):
+        seen = [n for n in self.names if n in good]
+        if len(seen) < 3:
             return
-        nominal = nominal_layout(tuple(c for c in self.detector.colours if isinstance(c, DotColour)))
-        meas = np.array([_yup(good[n].u, good[n].v) for n in self.names])
-        nom = np.array([nominal[n] for n in self.names])
-        fit = rigid_fit(nom, meas, with_scale=True)
+        nominal = nominal_layout(self.detector.colours)
+        meas = np.array([_yup(good[n].u, good[n].v) for n in seen])
+        fit = rigid_fit(np.array([nominal[n] for n in seen]), meas, with_scale=True)
         size = float(np.sqrt(((meas - meas.mean(axis=0)) ** 2).sum(axis=1).mean()))
         if fit.rms > self.p.layout_tolerance * size:
             self._count("not the standard plate")
             return
-        centred = meas - meas.mean(axis=0)
-        self._template = centred @ rotation(fit.angle)  # rotate back by the plate's angle: zero = standard
+        r = rotation(fit.angle)
+        placed = np.array([
+            _yup(good[n].u, good[n].v) if n in good else fit.scale * (r @ np.array(nominal[n])) + fit.translation
+            for n in self.names
+        ])
+        self._template = (placed - placed.mean(axis=0)) @ r  # rotated back by the plate's angle: zero = standard
         self._area = float(np.median([b.area for b in good.values()]))
         self._adapt_hues(good)
 
@@ -322,32 +340,40 @@ class Tracker:
             colours.append(replace(c, hue=blobs[c.name].hue) if c.name in blobs else c)
         self.detector.colours = tuple(colours)
 
-    def _learn(self, fit: RigidFit, used: dict[str, Blob]) -> None:
-        """Refine the pattern (average of de-rotated full-plate shapes) and find the centre."""
-        if len(used) == len(self.names) and len(self._shapes) < self.p.template_frames:
-            meas = np.array([_yup(used[n].u, used[n].v) for n in self.names])
-            shape = (meas - fit.translation) @ rotation(fit.angle)
-            if self._centre is None:
-                shape = shape - shape.mean(axis=0)
-            self._shapes.append(shape)
-            self._areas.append(float(np.median([b.area for b in used.values()])))
-            mean_shape = np.mean(self._shapes, axis=0)
-            if self._centre is None:
-                nominal = nominal_layout()
-                zero = rigid_fit(np.array([nominal[n] for n in self.names]), mean_shape, with_scale=True).angle
-                mean_shape = mean_shape @ rotation(zero)
-            self._template = mean_shape
-            self._area = float(np.median(self._areas))
-        if self._centre is None and len(used) >= 2:
-            angle = fit.angle if not self._poses else self._poses[-1][0] + _wrap(fit.angle - self._poses[-1][0])
-            self._poses.append((angle, fit.translation.copy()))
-            angles = np.array([a for a, _ in self._poses])
-            if math.degrees(angles.max() - angles.min()) >= self.p.centre_span_deg:
-                c, o, _ = rotation_centre(angles, np.array([tr for _, tr in self._poses]))
-                self._template = self._template + o
-                self._centre = c
-                self._shapes = [s + o for s in self._shapes]
+    def _refine_pattern(self, fit: RigidFit, used: dict[str, Blob]) -> None:
+        """Average the first full-plate shapes (de-rotated by their fits) into the pattern, re-zeroed on the
+        standard layout while the origin is still the pattern's centroid."""
+        if len(used) != len(self.names) or len(self._shapes) >= self.p.template_frames:
+            return
+        meas = np.array([_yup(used[n].u, used[n].v) for n in self.names])
+        shape = (meas - fit.translation) @ rotation(fit.angle)
+        if self._centre is None:
+            shape = shape - shape.mean(axis=0)
+        self._shapes.append(shape)
+        self._areas.append(float(np.median([b.area for b in used.values()])))
+        mean_shape = np.mean(self._shapes, axis=0)
+        if self._centre is None:
+            nominal = nominal_layout(self.detector.colours)
+            zero = rigid_fit(np.array([nominal[n] for n in self.names]), mean_shape, with_scale=True).angle
+            mean_shape = mean_shape @ rotation(zero)
+        self._template = mean_shape
+        self._area = float(np.median(self._areas))
 
+    def _find_centre(self, fit: RigidFit, used: dict[str, Blob]) -> None:
+        """Once the plate has turned enough, solve for the axis and move the pattern's origin onto it."""
+        angle = fit.angle if not self._poses else self._poses[-1][0] + _wrap(fit.angle - self._poses[-1][0])
+        if self._poses and abs(angle - self._poses[-1][0]) < math.radians(0.5):
+            return  # keep poses spread in angle: a resting plate adds nothing, memory stays bounded
+        self._poses.append((angle, fit.translation.copy()))
+        angles = np.array([a for a, _ in self._poses])
+        if math.degrees(angles.max() - angles.min()) < self.p.centre_span_deg:
+            return
+        c, o, _ = rotation_centre(angles, np.array([tr for _, tr in self._poses]))
+        self._template = self._template + o
+        self._centre = c
+        self._shapes = [s + o for s in self._shapes]
+        self._learn_centre = False
+        self._poses.clear()
 
 def _wrap(a: float) -> float:
     return (a + math.pi) % (2 * math.pi) - math.pi
