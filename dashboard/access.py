@@ -1,0 +1,117 @@
+"""Who may command the testbed from the page, and the one gate every command passes.
+
+viser has no authentication and by default listens on every address, so the dashboard sets both itself:
+- it binds 127.0.0.1 unless told otherwise;
+- when it listens on any non-loopback address (or is given a token anyway) every control needs the operator token:
+  a page signs in by typing it, and a page that has not signed in sees everything but each command it tries is
+  refused, counted and logged. Without `--token` such a dashboard makes one up and prints it, never starting open.
+The check is on the server, per viser client, so nothing a browser sends can skip it.
+
+Every command, sent or refused, becomes a SessionEvent naming who sent it (the operator name the page gave and its
+viser client id), and so lands in the recording.
+"""
+
+from __future__ import annotations
+
+import hmac
+import ipaddress
+import secrets
+import threading
+from typing import Callable
+
+import msgspec
+
+from bridge import messages as m
+from bridge.node import Node
+
+
+def is_loopback(host: str) -> bool:
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False  # a host name: it may resolve to anything, so treat it as beyond loopback
+
+
+class Access:
+    """The operator token and which viser clients have signed in with it."""
+
+    def __init__(self, host: str, token: str | None) -> None:
+        self.required = token is not None or not is_loopback(host)
+        self.token = token if token is not None else (secrets.token_urlsafe(12) if self.required else None)
+        self._operators: dict[int, str] = {}
+        self._lock = threading.Lock()
+
+    def sign_in(self, client_id: int, name: str, token: str) -> bool:
+        ok = self.token is not None and hmac.compare_digest(token.encode(), self.token.encode())
+        if ok:
+            with self._lock:
+                self._operators[client_id] = name or "operator"
+        return ok
+
+    def forget(self, client_id: int) -> None:
+        with self._lock:
+            self._operators.pop(client_id, None)
+
+    def operator(self, client_id: int, name: str) -> str | None:
+        """`name (client N)` if that client may command, else None."""
+        if self.required:
+            with self._lock:
+                signed = self._operators.get(client_id)
+            if signed is None:
+                return None
+            name = signed
+        return f"{name or 'operator'} (client {client_id})"
+
+
+class Commander:
+    """Publishes operator commands on the bus, each through Access and each logged as a SessionEvent."""
+
+    def __init__(self, node: Node, access: Access, now: Callable[[], float]) -> None:
+        self.node, self.access, self.now = node, access, now
+
+    def send(self, client_id: int, name: str, what: str, key: str,
+             build: Callable[[float, str], m.Msg]) -> bool:
+        """Publish `build(t, operator)` on `key` if the client may command; log it either way."""
+        who = self.access.operator(client_id, name)
+        if who is None:
+            self.node.count("commands_refused")
+            self.node.event("warning", "command_refused",
+                            f"refused {what} from client {client_id} ({name or 'no name'}): no operator token",
+                            client=client_id, command=what)
+            return False
+        msg = build(self.now(), who)
+        self.node.publish(key, msg)
+        self.node.count("commands_sent")
+        self.node.event("info", "operator_command", f"{who}: {what}", operator=who, command=what,
+                        key=self.node.keys.relative(key), message=m.to_builtins(msg))
+        return True
+
+    def operator_command(self, client_id: int, name: str, action: str, **args: object) -> bool:
+        label = action + (f" {args['name']}" if "name" in args else "")
+        return self.send(client_id, name, label, self.node.keys.session("operator"),
+                         lambda t, who: m.OperatorCommand(t=t, source="sim", action=action, args=dict(args),
+                                                          operator=who))
+
+    def lamp(self, client_id: int, name: str, cmd: m.LampCommand) -> bool:
+        what = f"lamp {cmd.mode} az {cmd.azimuth_deg:g} rate {cmd.rate_deg_s:g} {'on' if cmd.on else 'off'}"
+        return self.send(client_id, name, what, self.node.keys.lamp_cmd, lambda t, _who: _restamp(cmd, t))
+
+    def fault(self, client_id: int, name: str, target: str, kind: str, value: float, duration_s: float) -> bool:
+        """A fault from now on for `duration_s` of testbed time (0: until cleared with kind `clear`)."""
+        what = f"fault {kind} on {target} ({value:g}" + (f", {duration_s:g} s)" if duration_s > 0 else ")")
+        return self.send(client_id, name, what, self.node.keys.fault, lambda t, _who: m.FaultInjection(
+            t=t, source="sim", target=target, kind=kind, value=value, t_start=t,
+            t_end=t + duration_s if duration_s > 0 else None))
+
+    def source(self, client_id: int, name: str, channel: str, mode: str) -> bool:
+        selected = mode if mode in ("hw", "sim") else "sim"  # the router ignores `selected` for auto
+        return self.send(client_id, name, f"source {channel} -> {mode}", self.node.keys.routing(f"set/{channel}"),
+                         lambda t, who: m.SourceSelection(t=t, source="sim", channel=channel, mode=mode,
+                                                          selected=selected, reason=f"operator {who}"))
+
+
+def _restamp(msg: m.Msg, t: float) -> m.Msg:
+    """The same command stamped with the testbed time at which it is sent."""
+    return msgspec.structs.replace(msg, t=t)

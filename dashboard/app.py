@@ -1,0 +1,262 @@
+"""The dashboard node: a viser web app that shows the testbed live and sends the operator's commands.
+
+Bus callbacks only append to Telemetry/Status; one refresh thread pushes the scene, the plots, the camera frame and
+the status board to the pages at `update_hz`. What every page shares (scene, status, camera) is built once on the
+server; what a page chooses for itself (the plot window, the controls it is typing into) is built per client.
+
+Testbed time: the dashboard has no clock of its own; it takes the latest `t` seen on the bus as "now" (plots end
+there, and commands are stamped with it), so it follows a fast-mode run exactly as a real-time one.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import getpass
+import logging
+import math
+import threading
+import time
+
+import cv2
+import numpy as np
+import viser
+
+from bridge import messages as m
+from bridge.deployment import Deployment
+from bridge.node import Node
+from dashboard.access import Access, Commander, is_loopback
+from dashboard.config import DashboardConfig
+from dashboard.controls import Controls
+from dashboard.plots import plot_specs, uplot_options, window_data
+from dashboard.scene import RigScene
+from dashboard.status import Status, esc
+from dashboard.telemetry import Telemetry
+
+log = logging.getLogger(__name__)
+CAMERA_MIN_INTERVAL_S = 0.2   # the camera pane refreshes at up to 5 Hz: enough to see the dots, cheap to send
+STATUS_INTERVAL_S = 1.0       # the status board re-renders at least this often (node ages), else on change
+
+
+class _Page:
+    """What one connected client has of its own: its plot window, its plots and its controls."""
+
+    def __init__(self, dash: "Dashboard", client: viser.ClientHandle) -> None:
+        self.client = client
+        cfg = dash.cfg
+        labels = {f"{w:g} s": w for w in cfg.windows_s}
+        with dash.plots_tab:
+            self.window = client.gui.add_dropdown("Time window", tuple(labels),
+                                                  initial_value=f"{cfg.default_window_s:g} s")
+            self.window_s = cfg.default_window_s
+
+            def set_window(_e: viser.GuiEvent) -> None:
+                self.window_s = labels[self.window.value]
+
+            self.window.on_update(set_window)
+            self.plots = [client.gui.add_uplot(tuple(np.zeros(2) for _ in range(len(spec.series) + 1)),
+                                               **uplot_options(spec)) for spec in dash.specs]
+        with dash.controls_tab:
+            self.controls = Controls(client, dash.commander, cfg,
+                                     getpass.getuser() if not dash.access.required else "")
+
+    def show(self, data: list[tuple[np.ndarray, ...]] | None) -> None:
+        if data is None:
+            return
+        for handle, d in zip(self.plots, data):
+            handle.data = d
+
+
+class Dashboard:
+    """The web app on one rig's bus. `url` says where to point a browser; `close()` stops it."""
+
+    def __init__(self, cfg: DashboardConfig, deployment: Deployment | None = None, rig: str = "rig1",
+                 host: str | None = None, port: int | None = None, token: str | None = None,
+                 name: str = "dashboard") -> None:
+        self.cfg = cfg
+        self.host = host or cfg.host
+        self.access = Access(self.host, token)
+        self.telemetry = Telemetry(cfg.history_s)
+        self.status = Status(cfg.event_lines)
+        self.specs = plot_specs(len(cfg.thrusters))
+        self.node = Node(name, deployment, rig)
+        self.node.now = self.now
+        self.commander = Commander(self.node, self.access, self.now)
+        self._pages: dict[int, _Page] = {}
+        self._pages_lock = threading.Lock()
+        self._frame: m.CameraFrame | None = None
+        self._frame_shown = -1
+        self._camera_at = 0.0
+        self._status_version = -1
+        self._status_at = 0.0
+
+        self.server = viser.ViserServer(host=self.host, port=cfg.port if port is None else port,
+                                        label=f"TSat HIL · {rig}", verbose=False)
+        # A share tunnel would publish the testbed on the internet through viser's relay: never.
+        self.server.request_share_url = lambda *a, **k: None  # type: ignore[method-assign]
+        self.server.gui.configure_theme(show_share_button=False, control_width="large", show_logo=False)
+        self.server.initial_camera.position = (0.28, -0.32, 0.18)
+        self.server.initial_camera.look_at = (0.0, 0.0, -0.02)
+        self.scene = RigScene(self.server.scene, cfg)
+        self._build_shared_gui()
+        self.server.on_client_connect(self._on_connect)
+        self.server.on_client_disconnect(self._on_disconnect)
+        self._subscribe()
+
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._refresh_loop, name="dashboard-refresh", daemon=True)
+        self._thread.start()
+
+    # --- wiring -------------------------------------------------------------------------------------------------
+
+    @property
+    def port(self) -> int:
+        return self.server.get_port()
+
+    @property
+    def url(self) -> str:
+        host = "127.0.0.1" if self.host in ("0.0.0.0", "::") else self.host
+        return f"http://{host}:{self.port}"
+
+    def now(self) -> float:
+        t = self.telemetry.t_latest
+        return t if math.isfinite(t) else time.time()
+
+    def _subscribe(self) -> None:
+        k, tm, st, sub = self.node.keys, self.telemetry, self.status, self.node.subscribe
+        sub(k.truth(), tm.on_truth, m.TruthAttitude)
+        sub(k.em_telemetry("attitude"), tm.on_em_attitude, m.EmAttitude)
+        sub(k.em_telemetry("control"), tm.on_em_control, m.EmControl)
+        sub(k.em_telemetry("sensors"), tm.on_em_sensors, m.EmSensors)
+        sub(k.sun("*"), tm.on_sun, m.SunSensor)
+        sub(k.gyro("*"), tm.on_gyro, m.Gyro)
+        sub(k.thrusters, tm.on_thrusters, m.ThrusterState)
+        sub(k.lamp, tm.on_lamp, m.Lamp)
+        sub(k.vision_angle, tm.on_vision, m.VisionAngle)
+        sub(k.vision_frame, self._on_frame, m.CameraFrame)
+        sub(k.health("*"), st.on_health, m.NodeHealth)
+        sub(k.routing("**"), st.on_source, m.SourceSelection)
+        sub(k.session("procedure"), st.on_procedure, m.ProcedureStatus)
+        sub(k.session("event"), st.on_event, m.SessionEvent)
+
+    def _build_shared_gui(self) -> None:
+        gui = self.server.gui
+        plots = gui.add_panel()
+        self.plots_tab = plots.add_tab("Plots", viser.Icon.CHART_LINE)
+        plots.dock_left()
+        plots.set_width(520)
+        tabs = gui.add_tab_group()
+        with tabs.add_tab("Status", viser.Icon.HEART_RATE_MONITOR):
+            self.procedure_md = gui.add_markdown(self.status.procedure_markdown())
+            self.nodes_md = gui.add_markdown(self.status.nodes_markdown())
+            self.events_md = gui.add_markdown(self.status.events_markdown())
+        with tabs.add_tab("Camera", viser.Icon.CAMERA):
+            self.camera_md = gui.add_markdown("**Camera encoder:** no measurement yet")
+            self.camera_img = gui.add_image(np.full((120, 160, 3), 30, np.uint8), label="annotated camera frame",
+                                            format="jpeg", jpeg_quality=85)
+        self.controls_tab = tabs.add_tab("Controls", viser.Icon.ADJUSTMENTS)
+        if self.access.required:
+            with self.controls_tab:
+                gui.add_markdown("Commands need the operator token (this dashboard listens beyond loopback).")
+
+    def _on_connect(self, client: viser.ClientHandle) -> None:
+        page = _Page(self, client)
+        with self._pages_lock:
+            self._pages[client.client_id] = page
+        self.node.count("clients_connected")
+        self._status_version = -1  # show the current source map to the new page too
+
+    def _on_disconnect(self, client: viser.ClientHandle) -> None:
+        with self._pages_lock:
+            self._pages.pop(client.client_id, None)
+        self.access.forget(client.client_id)
+
+    def _on_frame(self, msg: m.CameraFrame, _key: str) -> None:
+        self._frame = msg
+
+    # --- refresh ------------------------------------------------------------------------------------------------
+
+    def _refresh_loop(self) -> None:
+        period = 1.0 / self.cfg.update_hz
+        due = time.monotonic()
+        while not self._stop.wait(max(0.0, due - time.monotonic())):
+            due += period
+            if due < time.monotonic():  # fell behind: skip the missed refreshes rather than burst
+                self.node.count("loop_overruns")
+                due = time.monotonic() + period
+            try:
+                self.refresh()
+            except Exception:  # one bad refresh must not stop the page
+                self.node.count("refresh_errors")
+                log.exception("dashboard refresh failed")
+
+    def refresh(self) -> None:
+        """Push the latest state to every page (called by the refresh thread; public for tests and benchmarks)."""
+        with self._pages_lock:
+            pages = list(self._pages.values())
+        tm = self.telemetry
+        with tm.lock:
+            data = {w: window_data(tm, self.specs, w, self.cfg.max_points) for w in {p.window_s for p in pages}}
+            scene = dataclasses.replace(tm.scene)
+            vision = tm.vision_latest
+        for p in pages:
+            p.show(data[p.window_s])
+        self.scene.update(scene)
+        now = time.monotonic()
+        if self.status.version != self._status_version or now - self._status_at > STATUS_INTERVAL_S:
+            self._status_version, self._status_at = self.status.version, now
+            self.procedure_md.content = self.status.procedure_markdown()
+            self.nodes_md.content = self.status.nodes_markdown()
+            self.events_md.content = self.status.events_markdown()
+            sources = dict(self.status.sources)
+            for p in pages:
+                p.controls.show_sources(sources)
+        if vision is not None and now - self._camera_at > CAMERA_MIN_INTERVAL_S:
+            self._show_camera(vision)
+            self._camera_at = now
+        self.node.count("refreshes")
+
+    def _show_camera(self, v: m.VisionAngle) -> None:
+        if v.lost or v.angle_deg is None:
+            text = f"**Camera encoder: LOST** ({esc(v.reason or 'no angle')}) · dots {v.dots} · quality {v.quality:.2f}"
+        else:
+            res = f" · residual {v.residual_px:.2f} px" if v.residual_px is not None else ""
+            text = (f"**Camera encoder:** {v.angle_deg:.2f}° · {v.rate_deg_s or 0.0:.2f} °/s · "
+                    f"quality **{v.quality:.2f}** · dots {v.dots}{res}")
+        self.camera_md.content = text
+        frame = self._frame
+        if frame is None or frame.frame_index == self._frame_shown:
+            return
+        image = decode_frame(frame)
+        if image is None:
+            self.node.count("camera_frames_undecodable")
+            return
+        self.camera_img.image = image
+        self._frame_shown = frame.frame_index
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=2)
+        self.server.stop()
+        self.node.close()
+
+    def __enter__(self) -> "Dashboard":
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def decode_frame(frame: m.CameraFrame) -> np.ndarray | None:
+    """RGB pixels of a camera frame (jpeg, png or raw-bgr8), or None if it does not decode."""
+    if frame.encoding == "raw-bgr8":
+        if len(frame.data) != frame.width * frame.height * 3:
+            return None
+        bgr = np.frombuffer(frame.data, np.uint8).reshape(frame.height, frame.width, 3)
+    else:
+        bgr = cv2.imdecode(np.frombuffer(frame.data, np.uint8), cv2.IMREAD_COLOR)
+        if bgr is None:
+            return None
+    return np.ascontiguousarray(bgr[..., ::-1])
+
+
+__all__ = ["Dashboard", "decode_frame", "is_loopback"]

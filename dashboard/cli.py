@@ -1,0 +1,40 @@
+"""`hil dashboard`: the web dashboard as a node (started by `hil demo`, or alone to watch a running testbed)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from bridge.deployment import Deployment
+from bridge.lifecycle import stop_on_signals
+from dashboard.app import Dashboard
+from dashboard.config import ConfigError, load_config
+
+
+def cmd_dashboard(args: argparse.Namespace) -> int:
+    try:
+        cfg = load_config(args.config)
+    except ConfigError as exc:
+        print(f"hil dashboard: {exc}", file=sys.stderr)
+        return 2
+    stop = stop_on_signals()
+    with Dashboard(cfg, Deployment.from_args(args), rig=args.rig, host=args.host, port=args.port,
+                   token=args.token, name=args.name) as dash:
+        print(f"dashboard: {dash.url}", flush=True)
+        if dash.access.required:
+            shown = "(as given with --token)" if args.token else dash.access.token
+            print(f"dashboard: listening on {dash.host}: commands need the operator token {shown}", flush=True)
+        stop.wait()
+    return 0
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("dashboard", help="the web dashboard (viser): live 3D view, plots, status and controls",
+                       description="Serves the dashboard and prints its URL. Listens on 127.0.0.1 unless --host "
+                                   "says otherwise; on any other address every command needs the operator token.")
+    p.add_argument("--host", help="address to listen on (default from the config: 127.0.0.1)")
+    p.add_argument("--port", type=int, help="port (default from the config: 8080; the next free one if taken)")
+    p.add_argument("--token", help="operator token (made up and printed if listening beyond loopback without one)")
+    p.add_argument("--config", help="dashboard TOML overriding dashboard/dashboard.toml")
+    p.add_argument("--name", default="dashboard", help="node name on the bus (default dashboard)")
+    p.set_defaults(func=cmd_dashboard)

@@ -1,0 +1,81 @@
+"""The live plots: what each shows, and the window of data it is given.
+
+x is seconds before the latest testbed time on the bus (so a fast-mode run scrolls like a real-time one). Each
+window is computed once per refresh and shared by every page showing that window.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from dashboard.telemetry import N_FACES, Telemetry, Trace
+
+FACE_COLOURS = ("#d62728", "#2ca02c", "#1f77b4", "#ff7f0e", "#9467bd", "#17becf")
+Columns = list[np.ndarray]
+
+
+def _col(trace: Trace | None, column: int, grid: np.ndarray) -> np.ndarray:
+    rows = trace.at(grid) if trace is not None else None
+    return np.zeros(len(grid)) if rows is None else rows[:, column]
+
+
+def _series(label: str, colour: str, dashed: bool = False) -> dict:
+    """A uPlot series: commanded values dashed, measured ones solid."""
+    return {"label": label, "stroke": colour, "width": 1.5, **({"dash": [6, 4]} if dashed else {})}
+
+
+@dataclass(frozen=True)
+class PlotSpec:
+    title: str
+    series: tuple[dict, ...]
+    columns: Callable[[Telemetry, np.ndarray], Columns]
+
+
+def plot_specs(n_thrusters: int) -> tuple[PlotSpec, ...]:
+    """Every plot of the page; the thruster plot has a commanded and an actual series per configured thruster."""
+
+    def thrusters(tm: Telemetry, g: np.ndarray) -> Columns:
+        n = tm.n_thrusters
+        out = []
+        for kind in (0, 1):  # commanded, actual
+            out += [_col(tm.thrusters, kind * n + i, g) if i < n else np.zeros(len(g)) for i in range(n_thrusters)]
+        return out
+
+    colour = [FACE_COLOURS[i % len(FACE_COLOURS)] for i in range(n_thrusters)]
+    faces = tuple(_series(f"face {f}", FACE_COLOURS[f]) for f in range(N_FACES))
+    return (
+        PlotSpec("Attitude-determination error (deg)", (_series("AD error", "#d62728"),),
+                 lambda tm, g: [_col(tm.estimate, 2, g)]),
+        PlotSpec("Rate-determination error (deg/s)", (_series("rate error", "#9467bd"),),
+                 lambda tm, g: [_col(tm.estimate, 3, g)]),
+        PlotSpec("Angle about Z (deg)", (_series("truth", "#222222"), _series("estimate", "#1f77b4"),
+                                         _series("commanded", "#2ca02c", dashed=True)),
+                 lambda tm, g: [_col(tm.truth, 0, g), _col(tm.estimate, 0, g), _col(tm.command, 0, g)]),
+        PlotSpec("Sun sensors (mV)", faces, lambda tm, g: [_col(tm.sun[f], 0, g) for f in range(N_FACES)]),
+        PlotSpec("Gyro rates (deg/s)", faces, lambda tm, g: [_col(tm.gyro[f], 0, g) for f in range(N_FACES)]),
+        PlotSpec("Thrusters (fraction of full)",
+                 tuple(_series(f"cmd {i}", colour[i], dashed=True) for i in range(n_thrusters))
+                 + tuple(_series(f"actual {i}", colour[i]) for i in range(n_thrusters)), thrusters),
+        PlotSpec("Filter covariance trace", (_series("trace P", "#8c564b"),),
+                 lambda tm, g: [_col(tm.estimate, 4, g)]),
+    )
+
+
+def window_data(tm: Telemetry, specs: tuple[PlotSpec, ...], span_s: float, points: int
+                ) -> list[tuple[np.ndarray, ...]] | None:
+    """For each plot, (x, y...) over the last `span_s` (call with tm.lock held); None before any data."""
+    grid = tm.grid(span_s, points)
+    if grid is None:
+        return None
+    x = grid - tm.t_latest
+    return [(x, *spec.columns(tm, grid)) for spec in specs]
+
+
+def uplot_options(spec: PlotSpec) -> dict:
+    """Keyword arguments of GuiApi.add_uplot for one plot (its data is set on the first refresh)."""
+    return dict(series=({"label": "s"}, *spec.series), title=spec.title, scales={"x": {"time": False}},
+                axes=({"label": "s before latest"}, {"size": 64}), aspect=2.2,
+                legend={"show": True, "live": False})

@@ -1,0 +1,133 @@
+"""The 3D view: the EM at its true attitude, a ghost at the estimate, the lamp, the sun vectors, thruster plumes and
+the encoder camera under the rig, all in the lab frame (Z up, metres).
+
+Quaternions on the bus are scalar last and rotate the lab frame into SBF with Markley's attitude matrix
+A(q) (v_sbf = A v_lab). A(q) is the transpose of the Hamilton rotation matrix of the same four numbers, so the
+body-to-lab orientation viser wants (Hamilton, wxyz) is simply (q[3], q[0], q[1], q[2]).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import viser
+
+from bridge import messages as m
+from dashboard.config import DashboardConfig
+from dashboard.telemetry import Scene
+
+FACE_LABELS = ("+X 0", "+Y 1", "+Z 2", "-X 3", "-Y 4", "-Z 5")
+FACE_NORMALS = ((1, 0, 0), (0, 1, 0), (0, 0, 1), (-1, 0, 0), (0, -1, 0), (0, 0, -1))
+# The standard dot plate (vision/plate.py, rig/camera.py): red, green, yellow, blue counter-clockwise about SBF+Z
+# from the +X/+Y corner, seen from above; the camera below sees them mirrored.
+PLATE_DOTS = (("red", 45.0, (220, 30, 30)), ("green", 135.0, (30, 170, 60)),
+              ("yellow", 225.0, (235, 200, 20)), ("blue", 315.0, (40, 80, 220)))
+SUN_ACTUAL_RGB = (255, 150, 0)
+SUN_MEASURED_RGB = (0, 170, 220)
+PLUME_RGB = (150, 90, 255)
+
+
+def wxyz(q: m.Quat) -> tuple[float, float, float, float]:
+    """viser's body-to-lab orientation of a scalar-last lab -> SBF quaternion (see the module docstring)."""
+    return (q[3], q[0], q[1], q[2])
+
+
+class RigScene:
+    """Scene nodes shared by every client, moved by `update` from the latest telemetry."""
+
+    def __init__(self, scene: viser.SceneApi, cfg: DashboardConfig) -> None:
+        self.cfg = cfg
+        s = cube = cfg.cube_m
+        half = s / 2
+        scene.set_up_direction("+z")
+        scene.add_grid("/floor", width=2.4, height=2.4, cell_size=0.1, section_size=0.5,
+                       position=(0.0, 0.0, -cfg.camera_below_m - 0.05))
+        self.em = scene.add_frame("/em", show_axes=True, axes_length=0.09, axes_radius=0.002)
+        scene.add_box("/em/body", color=(185, 190, 200), dimensions=(cube, cube, cube), opacity=0.9)
+        for label, n in zip(FACE_LABELS, FACE_NORMALS):
+            scene.add_label(f"/em/face{label[-1]}", label, position=tuple(0.62 * s * c for c in n),
+                            font_screen_scale=0.8, anchor="center-center")
+        plate_z = -half - 0.002
+        scene.add_cylinder("/em/plate", radius=0.45 * s, height=0.003, color=(245, 245, 245),
+                           position=(0.0, 0.0, plate_z))  # viser's cylinder axis is Z
+        for name, az, rgb in PLATE_DOTS:
+            r = 0.3 * s
+            scene.add_icosphere(f"/em/plate_{name}", radius=0.06 * s, color=rgb, subdivisions=2,
+                                position=(r * math.cos(math.radians(az)), r * math.sin(math.radians(az)), plate_z - 0.002))
+        self.plumes = []
+        for i, th in enumerate(cfg.thrusters):
+            p = np.asarray(th.position_m, dtype=np.float32)
+            self.plumes.append(scene.add_arrows(f"/em/plume{i}", points=np.stack([p, p])[None], colors=PLUME_RGB,
+                                                shaft_radius=0.006, head_radius=0.012, head_length=0.02,
+                                                visible=False))
+        self.sun_measured = scene.add_arrows("/em/sun_measured", points=np.zeros((1, 2, 3), np.float32),
+                                             colors=SUN_MEASURED_RGB, shaft_radius=0.003, head_radius=0.008,
+                                             head_length=0.02, visible=False)
+        self.ghost = scene.add_box("/estimate", color=(60, 120, 255), dimensions=(cube, cube, cube),
+                                   opacity=0.25, visible=False)
+        self.lamp = scene.add_icosphere("/lamp", radius=0.03, color=(255, 230, 120), visible=False)
+        self.lamp_label = scene.add_label("/lamp/label", "lamp", position=(0.0, 0.0, 0.07), anchor="bottom-center")
+        self.lamp_beam = scene.add_arrows("/lamp_beam", points=np.zeros((1, 2, 3), np.float32), colors=(255, 230, 120),
+                                          shaft_radius=0.004, head_radius=0.012, head_length=0.03, visible=False)
+        self.sun_actual = scene.add_arrows("/sun_actual", points=np.zeros((1, 2, 3), np.float32),
+                                           colors=SUN_ACTUAL_RGB, shaft_radius=0.003, head_radius=0.008,
+                                           head_length=0.02, visible=False)
+        scene.add_camera_frustum("/camera", fov=math.radians(60), aspect=4 / 3, scale=0.05, color=(40, 40, 40),
+                                 thickness=0.002,
+                                 position=(0.0, 0.0, -cfg.camera_below_m))  # looks along its +Z: up at the plate
+        scene.add_label("/camera/label", "camera", position=(0.0, 0.0, -0.03), anchor="top-center")
+        scene.add_label("/legend", "sun: actual (orange) / measured (cyan) · blue ghost: estimate",
+                        position=(0.0, 0.0, 0.2), anchor="bottom-center")
+        self._last: dict[str, object] = {}
+
+    def _changed(self, key: str, value: object) -> bool:
+        if self._last.get(key) == value:
+            return False
+        self._last[key] = value
+        return True
+
+    def update(self, s: Scene) -> None:
+        """Move what moved since the last call (each change is a message to every client)."""
+        if s.q_true is not None and self._changed("q_true", s.q_true):
+            self.em.wxyz = wxyz(s.q_true)
+        if s.q_est is not None and self._changed("q_est", s.q_est):
+            self.ghost.wxyz = wxyz(s.q_est)
+            self.ghost.visible = True
+        if self._changed("sun", (s.sun_body, s.sun_valid)):
+            if s.sun_body is not None and s.sun_valid:
+                v = np.asarray(s.sun_body, dtype=np.float32)
+                v = v / max(float(np.linalg.norm(v)), 1e-9) * self.cfg.sun_arrow_m
+                self.sun_measured.points = np.stack([np.zeros(3, np.float32), v])[None]
+            self.sun_measured.visible = bool(s.sun_body is not None and s.sun_valid)
+        if s.lamp is not None and self._changed("lamp", (s.lamp.position_m, s.lamp.on)):
+            self._update_lamp(s.lamp)
+        if self._changed("thrust", s.thrust):
+            self._update_plumes(s.thrust)
+
+    def _update_lamp(self, lamp: m.Lamp) -> None:
+        pos = np.asarray(lamp.position_m, dtype=np.float32)
+        dist = float(np.linalg.norm(pos))
+        self.lamp.position = tuple(pos)
+        self.lamp.color = (255, 230, 120) if lamp.on else (90, 90, 90)
+        self.lamp.visible = True
+        self.lamp_label.text = f"lamp {'on' if lamp.on else 'off'} · az {lamp.azimuth_deg:.0f}°"
+        if dist < 1e-6:
+            return
+        toward = -pos / dist
+        self.lamp_beam.points = np.stack([pos + 0.06 * toward, pos + 0.35 * dist * toward])[None]
+        self.lamp_beam.visible = lamp.on
+        self.sun_actual.points = np.stack([np.zeros(3, np.float32), -toward * self.cfg.sun_arrow_m])[None]
+        self.sun_actual.visible = lamp.on
+
+    def _update_plumes(self, thrust: tuple[float, ...]) -> None:
+        for i, (handle, th) in enumerate(zip(self.plumes, self.cfg.thrusters)):
+            level = thrust[i] if i < len(thrust) else 0.0
+            if level < 0.01:
+                handle.visible = False
+                continue
+            p = np.asarray(th.position_m, dtype=np.float32)
+            d = np.asarray(th.direction, dtype=np.float32)
+            d = d / float(np.linalg.norm(d))
+            handle.points = np.stack([p, p - d * self.cfg.plume_m * min(level, 1.0)])[None]
+            handle.visible = True

@@ -1,0 +1,119 @@
+"""The dashboard's pure parts: derived errors, traces and windows, configuration, the access rule."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from bridge import messages as m
+from dashboard.access import Access, is_loopback
+from dashboard.config import ConfigError, load_config
+from dashboard.plots import plot_specs, window_data
+from dashboard.telemetry import Telemetry, Trace, attitude_error_deg
+
+
+def qz(deg: float) -> m.Quat:
+    """Lab -> SBF quaternion (scalar last) of the body turned by `deg` about Z."""
+    h = math.radians(deg) / 2
+    return (0.0, 0.0, math.sin(h), math.cos(h))
+
+
+def qx(deg: float) -> m.Quat:
+    h = math.radians(deg) / 2
+    return (math.sin(h), 0.0, 0.0, math.cos(h))
+
+
+@pytest.mark.parametrize("true, est, err", [(10, 15, 5), (15, 10, -5), (179, -179, 2), (-179, 179, -2), (0, 0, 0)])
+def test_attitude_error_is_signed_estimate_minus_truth_about_z(true, est, err):
+    assert attitude_error_deg(qz(true), qz(est)) == pytest.approx(err, abs=1e-9)
+
+
+def test_attitude_error_counts_tilt_on_the_3dof_sim():
+    assert abs(attitude_error_deg((0, 0, 0, 1), qx(3.0))) == pytest.approx(3.0)
+
+
+def truth(t: float, angle: float, rate: float) -> m.TruthAttitude:
+    return m.TruthAttitude(t=t, q=qz(angle), w=(0.0, 0.0, math.radians(rate)), angle_deg=angle, rate_deg_s=rate)
+
+
+def estimate(t: float, angle: float, rate: float, cov: float = 0.1) -> m.EmAttitude:
+    return m.EmAttitude(t=t, fsw_time=t, q_meas=qz(angle), q_meas_valid=True, q_est=qz(angle),
+                        w_est=(0.0, 0.0, math.radians(rate)), cov_trace=cov)
+
+
+def test_errors_are_taken_against_the_truth_at_the_estimates_time():
+    tm = Telemetry(history_s=60)
+    for k in range(1001):  # 100 Hz for 10 s, turning at 2 deg/s
+        tm.on_truth(truth(k / 100, 2.0 * k / 100, 2.0))
+    tm.on_em_attitude(estimate(5.0, 10.5, 2.25))      # truth at t=5 is 10 deg, 2 deg/s
+    _, row = tm.estimate.latest()
+    assert row[2] == pytest.approx(0.5, abs=1e-6)     # AD error
+    assert row[3] == pytest.approx(0.25, abs=1e-6)    # rate error
+
+
+def test_estimated_angle_is_unwrapped_into_the_truths_turn():
+    tm = Telemetry(history_s=60)
+    tm.on_truth(truth(0.0, 370.0, 0.0))
+    tm.on_em_attitude(estimate(0.0, 12.0, 0.0))       # the filter's quaternion only knows 12 deg
+    assert tm.estimate.latest()[1][0] == pytest.approx(372.0)
+    tm.on_em_attitude(estimate(0.5, -170.0, 0.0))     # and it then keeps counting turns on its own
+    assert tm.estimate.latest()[1][0] == pytest.approx(550.0)
+
+
+def test_trace_keeps_the_history_beyond_its_first_capacity_and_holds_samples():
+    tr = Trace(1, history_s=5.0, capacity=8)
+    for k in range(100):
+        tr.append(k * 0.1, (float(k),))
+    got = tr.at(np.array([5.0, 5.05, 9.9, 100.0]))[:, 0]
+    assert list(got) == [50.0, 50.0, 99.0, 99.0]
+    assert len(tr) < 100                              # rows older than the history are dropped as it fills
+    tr.append(1.0, (-1.0,))                           # out of order: refused, the plot stays a function of time
+    assert tr.latest()[1][0] == 99.0
+
+
+def test_windows_end_at_the_latest_testbed_time_with_a_fixed_number_of_points():
+    tm = Telemetry(history_s=60)
+    assert window_data(tm, plot_specs(2), 10.0, 50) is None
+    for k in range(300):
+        tm.on_truth(truth(1000.0 + k / 100, float(k), 0.0))
+    data = window_data(tm, plot_specs(2), 10.0, 50)
+    assert all(len(col) == 50 for plot in data for col in plot)
+    x, truth_angle = data[2][0], data[2][1]
+    assert x[-1] == 0.0 and x[0] == pytest.approx(-10.0)
+    assert truth_angle[-1] == 299.0
+    assert len(data[5]) == 1 + 4                      # thrusters: commanded and actual for each of two
+
+
+def test_config_errors_name_the_key_and_the_file(tmp_path):
+    bad = tmp_path / "dash.toml"
+    bad.write_text("[server]\nupdate_hz = -3\n")
+    with pytest.raises(ConfigError, match=r"dash.toml: server.update_hz: must be > 0"):
+        load_config(bad)
+    bad.write_text("[[thrusters]]\nposition_m = [0, 0]\ndirection = [0, 1, 0]\n")
+    with pytest.raises(ConfigError, match=r"thrusters\[0\].position_m: expected 3 numbers"):
+        load_config(bad)
+    bad.write_text("[server]\ndefault_window_s = 7\n")
+    with pytest.raises(ConfigError, match="not one of server.windows_s"):
+        load_config(bad)
+    bad.write_text("[server\n")
+    with pytest.raises(ConfigError, match="not valid TOML"):
+        load_config(bad)
+
+
+def test_token_is_required_beyond_loopback_and_made_up_if_not_given():
+    assert is_loopback("127.0.0.1") and is_loopback("::1") and is_loopback("localhost")
+    assert not is_loopback("0.0.0.0") and not is_loopback("192.168.1.5") and not is_loopback("lab-pc")
+    local = Access("127.0.0.1", None)
+    assert not local.required and local.operator(3, "ana") == "ana (client 3)"
+    open_ = Access("0.0.0.0", None)
+    assert open_.required and open_.token and len(open_.token) >= 12
+    assert open_.operator(3, "ana") is None
+    assert not open_.sign_in(3, "ana", "guess")
+    assert open_.operator(3, "ana") is None
+    assert open_.sign_in(3, "ana", open_.token)
+    assert open_.operator(3, "someone else") == "ana (client 3)"   # the name given at sign-in is the one logged
+    assert open_.operator(4, "ana") is None                        # signing in is per page
+    open_.forget(3)
+    assert open_.operator(3, "ana") is None
