@@ -1,13 +1,15 @@
 """Camera encoder benchmark: colour-dot tracker vs OpenCV ArUco marker pose, same frames, same run, one core.
 
 For each scenario the synthetic camera renders the same trajectory twice at 640x480, once with the dot plate and
-once with an ArUco marker plate (same camera, lighting, noise, blur), optionally through JPEG as a USB camera
-would send it.  Each method is timed per frame on one core (detection + fit: for the dots the whole
-`Tracker.update`, frame checks included; for ArUco `detectMarkers` with sub-pixel corners + `solvePnP` IPPE_SQUARE
-with the true intrinsics and distortion) and scored against the ground truth.
+once with an ArUco marker plate (same camera, lighting, noise, blur, cables, glare); both go through a video
+file with each codec (lossless HuffYUV, and MJPG as a USB camera sends it) and are read back.  Each method is
+timed per frame on one core, decoding excluded: for the dots the whole `Tracker.update` (frame checks included),
+for ArUco `detectMarkers` with sub-pixel corners plus `solvePnP` IPPE_SQUARE with the true intrinsics and
+distortion.  Both are scored against the ground truth.
 
-    .venv/bin/python bench/vision.py [--seconds 2] [--repeat 3] [--scenarios static,spin10,...]
-"""
+    .venv/bin/python bench/vision.py [--seconds 2] [--repeat 3] [--codecs huffyuv,mjpg] [--scenarios static,...]
+
+`blind` counts the frames on which fewer than two dots are visible (black frames): "lost" there is right."""
 
 from __future__ import annotations
 
@@ -15,6 +17,7 @@ import argparse
 import math
 import os
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -24,25 +27,36 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from rig.camera import CameraConfig  # noqa: E402
-from rig.camera_clip import scenario_camera  # noqa: E402
+from rig.camera_clip import scenario_camera, write_video  # noqa: E402
 from vision import Frame, Tracker  # noqa: E402
 
 
-def render(scenario: str, seconds: float, plate: str) -> tuple[list[np.ndarray], np.ndarray, CameraConfig]:
+def render(scenario: str, seconds: float, plate: str) -> tuple[list[np.ndarray], np.ndarray, np.ndarray, CameraConfig]:
+    """Frames, truth camera angle, and which frames show fewer than two dots (nothing can be measured)."""
     cam, traj = scenario_camera(scenario, seconds, CameraConfig(plate=plate))
     n = int(round(seconds * cam.cfg.fps))
-    frames, truth = [], []
+    frames, truth, blind = [], [], []
     for i in range(n):
         t = i / cam.cfg.fps
         theta, omega = traj(t)
         frames.append(cam.render(theta, omega, t))
         truth.append(cam.camera_angle_deg(theta))
-    return frames, np.array(truth), cam.cfg
+        blind.append(len(cam.visible_dots(theta, t)) < 2)
+    return frames, np.array(truth), np.array(blind), cam.cfg
 
 
-def through_jpeg(frames: list[np.ndarray], quality: int = 90) -> list[np.ndarray]:
-    return [cv2.imdecode(cv2.imencode(".jpg", f, [cv2.IMWRITE_JPEG_QUALITY, quality])[1], cv2.IMREAD_COLOR)
-            for f in frames]
+def through_codec(frames: list[np.ndarray], fps: float, codec: str, folder: Path) -> list[np.ndarray]:
+    """Write a video file with the codec and read it back (decoding is not timed)."""
+    path = folder / f"clip_{codec}.avi"
+    write_video(path, frames, fps, codec)
+    cap, out = cv2.VideoCapture(str(path)), []
+    while True:
+        ok, frame = cap.read()
+        if not ok:
+            break
+        out.append(frame)
+    cap.release()
+    return out
 
 
 def best_of(repeat: int, run, *args) -> tuple[list[float | None], float]:
@@ -99,25 +113,29 @@ def main() -> int:
     ap.add_argument("--seconds", type=float, default=2.0)
     ap.add_argument("--scenarios", default="static,spin10,spin45,slew,lighting-ramp,occlusion,glare,blackout")
     ap.add_argument("--repeat", type=int, default=3, help="timing passes per method (the fastest counts)")
+    ap.add_argument("--codecs", default="huffyuv,mjpg", help="through which video codecs (lossless, USB-camera)")
     args = ap.parse_args()
     cv2.setNumThreads(1)
     if hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
     print(f"640x480, {args.seconds:g} s at 30 fps per scenario, one core (cv2 threads 1, pinned)")
-    print(f"{'scenario':<22}{'frames':<8}{'method':<8}{'fps':>8}{'RMS deg':>10}{'max deg':>10}{'lost':>6}")
+    print(f"{'scenario/codec':<22}{'frames':<8}{'method':<8}{'fps':>8}{'RMS deg':>10}{'max deg':>10}{'lost':>6}"
+          f"{'blind':>7}")
     totals = {"dots": [0, 0.0], "aruco": [0, 0.0]}
     for scenario in args.scenarios.split(","):
-        dot_frames, truth, cfg = render(scenario, args.seconds, "dots")
-        aruco_frames, _, acfg = render(scenario, args.seconds, "aruco")
-        for label, dots, aruco in (("raw", dot_frames, aruco_frames),
-                                   ("jpeg90", through_jpeg(dot_frames), through_jpeg(aruco_frames))):
+        dot_frames, truth, blind, cfg = render(scenario, args.seconds, "dots")
+        aruco_frames, _, _, acfg = render(scenario, args.seconds, "aruco")
+        for label in args.codecs.split(","):
+            with tempfile.TemporaryDirectory() as tmp:
+                dots = through_codec(dot_frames, cfg.fps, label, Path(tmp))
+                aruco = through_codec(aruco_frames, cfg.fps, label, Path(tmp))
             for method, (angles, dt) in (("dots", best_of(args.repeat, run_dots, dots, cfg.fps)),
                                          ("aruco", best_of(args.repeat, run_aruco, aruco, acfg))):
                 rms, worst, lost = score(angles, truth)
                 totals[method][0] += len(angles)
                 totals[method][1] += dt
                 print(f"{scenario + '/' + label:<22}{len(angles):<8}{method:<8}{len(angles) / dt:8.0f}"
-                      f"{rms:10.4f}{worst:10.4f}{lost:6d}")
+                      f"{rms:10.4f}{worst:10.4f}{lost:6d}{int((blind).sum()):7d}")
     fps = {k: n / t for k, (n, t) in totals.items()}
     print(f"overall: dots {fps['dots']:.0f} fps, ArUco {fps['aruco']:.0f} fps, ratio {fps['dots'] / fps['aruco']:.2f}x")
     return 0

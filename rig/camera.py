@@ -14,12 +14,14 @@ exactly.  The model, in the order light takes through it:
   calibration, not a law: :meth:`SyntheticCamera.camera_angle_deg` gives the truth for it.
 * Pinhole camera at ``plate_distance_mm`` with Brown radial distortion (k1, k2) about the image
   centre; the rotation axis is ``axis_offset_mm`` off the optical axis.
-* Exposure of ``exposure_s`` centred on ``t`` (motion blur by temporal supersampling of the dots).
+* Defocus (Gaussian, ``defocus_px``); exposure of ``exposure_s`` centred on ``t`` (motion blur by temporal
+  supersampling of the dots).
 * Lighting gain and white balance (optionally ramped), vignetting, additive specular glare
   spots, dark out-of-focus cables occluding part of the view, black frames (camera blackout),
-  Gaussian read noise, 8-bit quantisation.
+  read noise (``noise_sigma``), 8-bit quantisation.
 
-Frames are BGR uint8, as OpenCV would deliver them.
+Frames are BGR uint8, as OpenCV would deliver them.  With ``plate = "aruco"`` the plate carries an
+ArUco marker instead of the dots, for comparing against OpenCV's marker pose (bench/vision.py).
 """
 
 from __future__ import annotations
@@ -116,6 +118,7 @@ class CameraConfig:
     gain: float = 1.0
     white_balance: Colour = (1.0, 1.0, 1.0)
     vignetting: float = 0.3  # fractional fall-off of light at the image corners
+    defocus_px: float = 0.7  # Gaussian blur sigma of the optics (focus, lens quality), px
     noise_sigma: float = 2.0  # read noise, DN
     light_ramp: LightRamp | None = None
     glare: tuple[Glare, ...] = ()
@@ -169,6 +172,7 @@ class CameraConfig:
             "exposure_s": self.exposure_s >= 0,
             "noise_sigma": self.noise_sigma >= 0,
             "vignetting": 0 <= self.vignetting < 1,
+            "defocus_px": 0 <= self.defocus_px <= 20,
             "gain": self.gain >= 0,
             "dots": len(self.dots) >= 1,
             "plate": self.plate in ("dots", "aruco"),
@@ -318,6 +322,8 @@ class SyntheticCamera:
             self._draw_marker(img, theta_rad, omega_rad_s)
         else:
             self._draw_dots(img, theta_rad, omega_rad_s)
+        if cfg.defocus_px > 0:
+            img = cv2.GaussianBlur(img, (0, 0), cfg.defocus_px)
         for occ, amap in zip(cfg.occluders, self._occluder_maps):
             if occ.t0 <= t < occ.t1:
                 img *= 1.0 - amap[..., None]
@@ -428,8 +434,7 @@ class SyntheticCamera:
             map_y = ((size / 2 - my) * scale - 0.5).astype(np.float32)
             ink += cv2.remap(tex, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=1.0)
             inside += 1.0
-        ink /= inside
-        ink = cv2.GaussianBlur(ink, (0, 0), 0.6)  # optics: the texture is finer than the pixels
+        ink /= inside  # the texture is finer than the pixels; the optics' defocus smooths it in render()
         plate = np.asarray(cfg.plate_bgr, np.float32)
         dark = np.float32(0.12)
         shade = dark + (1.0 - dark) * ink

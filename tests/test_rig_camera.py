@@ -55,7 +55,7 @@ def test_dot_lands_where_the_geometry_says_and_turns_mirrored():
 
 
 def test_motion_blur_spreads_the_dot_along_its_path():
-    cam = SyntheticCamera(CameraConfig(noise_sigma=0.0, exposure_s=0.05))
+    cam = SyntheticCamera(CameraConfig(noise_sigma=0.0, exposure_s=0.05, defocus_px=0.0))
     still, moving = cam.render(1.0, 0.0), cam.render(1.0, math.radians(90.0))
     mask = lambda im: (im[..., 2].astype(int) - im[..., 1] > 60).sum()  # noqa: E731
     assert mask(moving) > 1.1 * mask(still)
