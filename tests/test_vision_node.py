@@ -18,9 +18,10 @@ from rig.camera import CameraConfig, SyntheticCamera
 from vision.node import EncoderNode, bus_source
 
 
-def jpeg_frame(cam: SyntheticCamera, i: int, theta: float) -> m.CameraFrame:
-    ok, buf = cv2.imencode(".jpg", cam.render(theta, 0.0, i / 30), [cv2.IMWRITE_JPEG_QUALITY, 95])
-    return m.CameraFrame(t=i / 30, source="sim", frame_index=i, width=cam.cfg.width, height=cam.cfg.height,
+def jpeg_frame(cam: SyntheticCamera, i: int, theta: float, t: float | None = None) -> m.CameraFrame:
+    t = i / 30 if t is None else t
+    ok, buf = cv2.imencode(".jpg", cam.render(theta, 0.0, t), [cv2.IMWRITE_JPEG_QUALITY, 95])
+    return m.CameraFrame(t=t, source="sim", frame_index=i, width=cam.cfg.width, height=cam.cfg.height,
                          encoding="jpeg", data=buf.tobytes())
 
 
@@ -87,3 +88,43 @@ def test_hil_vision_run_publishes_a_clip(make_node, endpoint, tmp_path):
     wait_for(lambda: len(angles) == 30)
     assert all(not a.lost for a in angles)
     assert abs(angles[-1].angle_deg - (5.0 + 10.0 * 29 / 30)) < 0.1  # SBF-Z truth of the spin10 scenario
+
+
+def test_fast_mode_encoder_paces_the_clock_without_deadlock(make_node):
+    """A master that waits for `vision` (as the testbed configures it) steps 10 ms, a frame every 4 steps: every
+    frame is answered before the master moves past the next one, and the run ends."""
+    from bridge import SimClockMaster, make_clock
+    from vision.node import FastModePacer
+
+    cam = SyntheticCamera(CameraConfig().replace(width=320, height=240, focal_px=380.0))
+    rig, vision = make_node("rig"), make_node("vision")
+    answered: dict[int, float] = {}
+    master_t = [0.0]
+    rig.subscribe(rig.keys.vision_angle, lambda msg, _k: answered.setdefault(msg.frame_index, master_t[0]),
+                  m.VisionAngle)
+    make_clock(vision, fast=True, participant=False)
+    source = bus_source(vision, fast=True)
+    stop = threading.Event()
+    worker = threading.Thread(target=EncoderNode(vision, jpeg_hz=0).run,
+                              args=(source, stop, FastModePacer(vision)), daemon=True)
+    time.sleep(0.3)
+    master = SimClockMaster(rig, participants=("vision",))
+    worker.start()
+    frames_sent = 0
+    try:
+        for k in range(60):
+            t = k * 0.01
+            if k % 4 == 0:
+                rig.publish(rig.keys.camera_frame, jpeg_frame(cam, k // 4, 0.1 + 0.5 * t, t))
+                frames_sent += 1
+            assert master.wait_until(t)
+            master_t[0] = t
+    finally:
+        master.stop()
+        stop.set()
+        worker.join(timeout=5)
+    wait_for(lambda: len(answered) == frames_sent)
+    assert vision.counters["clock_idle_advances"] <= 2  # the start (and at most one early frame) only
+    # Lockstep: frame i (t = 0.04 i) was answered before the master got past the next frame's time.
+    late = [i for i, t_master in answered.items() if t_master > 0.04 * (i + 1) + 1e-9]
+    assert late == [] or late == [0]  # frame 0 may be overtaken by the encoder's initial request

@@ -79,7 +79,7 @@ def _run(args: argparse.Namespace) -> int:
     from bridge.deployment import Deployment
     from bridge.lifecycle import stop_on_signals
     from bridge.node import Node
-    from vision.node import EncoderNode, bus_source
+    from vision.node import EncoderNode, FastModePacer, bus_source
 
     try:
         cal = _load_calibration(args.calibration)
@@ -97,9 +97,11 @@ def _run(args: argparse.Namespace) -> int:
             print(f"hil vision run: {exc}")
             return 2
         encoder = EncoderNode(node, cal, jpeg_hz=args.jpeg_hz)
+        # In fast mode, frames from the bus pace the clock; a device or file source has its own time.
+        pacer = FastModePacer(node) if args.clock == "sim" and args.source == "bus" else None
         print(f"hil vision run: tracking {source.name}", flush=True)
         try:
-            return encoder.run(source, stop)
+            return encoder.run(source, stop, pacer)
         finally:
             source.close()
             clock.stop()

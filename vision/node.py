@@ -5,6 +5,10 @@ queued by the subscriber and processed in order.  In real time the queue is shor
 (counted): a late angle is worth less than a current one.  In fast mode nothing is dropped and frames are
 processed as they come; each message carries its frame's capture time, so the recording has the same shape.
 
+In fast mode the encoder is a clock participant that never blocks: after each frame it tells the clock master it
+needs nothing before the next frame's time (`FastModePacer`), so the rig cannot run past a frame the encoder has
+not answered, and the run stays lockstep however slow this machine is.
+
 The published angle is the EM's rotation about SBF-Z (`Calibration.sbf_angle_deg`, sign -1 by default: the
 camera looks up); the camera's own counter-clockwise angle is in `camera_angle_deg`.
 """
@@ -67,6 +71,35 @@ def annotate(image: np.ndarray, meas: Measurement, centre: tuple[float, float] |
     return out
 
 
+class FastModePacer:
+    """Time-advance requests for a node that reacts to frames rather than to the clock.
+
+    After a frame at t the next one is due at t + period (learnt from consecutive frames), so that is the request:
+    the master may step up to it, the rig renders that frame and then waits for us to ask for more.  If nothing
+    arrives for a while (a frame lost before we subscribed, a slower camera than assumed) the request moves on by
+    one period, so this node can delay a fast run but never deadlock it."""
+
+    def __init__(self, node: Node, period_s: float = 1.0 / 30.0) -> None:
+        self.node, self.period = node, period_s
+        self.requested = 0.0
+        self._last: tuple[int, float] | None = None
+
+    def after_frame(self, frame: Frame) -> None:
+        if self._last is not None and frame.index > self._last[0] and frame.t > self._last[1]:
+            self.period = (frame.t - self._last[1]) / (frame.index - self._last[0])
+        self._last = (frame.index, frame.t)
+        self._request(frame.t + self.period)
+
+    def idle(self) -> None:
+        self.node.count("clock_idle_advances")
+        self._request(self.requested + self.period)
+
+    def _request(self, t_next: float) -> None:
+        self.requested = max(self.requested, t_next)
+        self.node.publish(self.node.keys.clock_request, m.ClockRequest(
+            t=self.node.now(), source="vision", node=self.node.name, t_next=self.requested))
+
+
 class EncoderNode:
     """One tracker publishing on one node."""
 
@@ -121,18 +154,24 @@ class EncoderNode:
             data=buf.tobytes(), annotated=True))
         self._last_jpeg_t = frame.t
 
-    def run(self, source: FrameSource, stop: threading.Event) -> int:
+    def run(self, source: FrameSource, stop: threading.Event, pacer: FastModePacer | None = None) -> int:
         """Process until the source ends or `stop` is set; a failing frame is counted, never fatal."""
+        if pacer is not None:
+            pacer.idle()  # join the fast clock at once, even before the first frame
         while not stop.is_set():
             frame = source.read()
             if frame is None:
-                if isinstance(source, QueueSource):
-                    continue  # a quiet bus is not the end; read() timed out
-                return 0
+                if not isinstance(source, QueueSource):
+                    return 0
+                if pacer is not None:  # a quiet bus is not the end; read() timed out
+                    pacer.idle()
+                continue
             try:
                 self.process(frame)
             except Exception as exc:  # a bug on one frame must not stop the truth sensor
                 self.node.count("frame_errors")
                 log.exception("vision: frame %s failed", frame.index)
                 self.node.event("error", "vision_frame_error", f"frame {frame.index} failed: {exc}")
+            if pacer is not None:
+                pacer.after_frame(frame)
         return 0
