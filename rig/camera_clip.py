@@ -20,7 +20,8 @@ from rig.camera import CameraConfig, Glare, LightRamp, Occluder, SyntheticCamera
 
 Trajectory = Callable[[float], tuple[float, float]]  # t -> (theta rad, omega rad/s)
 
-CODECS = {"ffv1": "FFV1", "huffyuv": "HFYU", "mjpg": "MJPG"}  # two lossless (HuffYUV is 8x faster), and what USB cameras send
+# Two lossless codecs (HuffYUV encodes 8x faster than FFV1) and what USB cameras send.
+CODECS = {"ffv1": "FFV1", "huffyuv": "HFYU", "mjpg": "MJPG"}
 TRUTH_COLUMNS = (
     "frame_index", "t_seconds", "theta_deg", "omega_deg_s", "camera_angle_deg", "visible_dots", "blackout",
 )
@@ -37,8 +38,8 @@ def _slew(duration: float, amplitude_deg: float = 60.0, hold: float = 0.3) -> Tr
 
     def f(t: float) -> tuple[float, float]:
         s = min(1.0, max(0.0, (t - hold) / span))
-        moving = 0.0 < s < 1.0
-        return a * 0.5 * (1 - math.cos(math.pi * s)), (a * 0.5 * math.pi / span * math.sin(math.pi * s)) if moving else 0.0
+        rate = a * 0.5 * math.pi / span * math.sin(math.pi * s) if 0.0 < s < 1.0 else 0.0
+        return a * 0.5 * (1 - math.cos(math.pi * s)), rate
 
     return f
 

@@ -147,3 +147,36 @@ def test_calibration_round_trip_and_bad_files(tmp_path):
         Calibration.load(bad)
     with pytest.raises(ValueError, match="calibration file not found"):
         Calibration.load(tmp_path / "none.toml")
+
+
+def test_dead_live_camera_gives_error_frames_not_the_end():
+    from vision.sources import CaptureSource
+
+    class DeadCapture:
+        def get(self, _prop):
+            return 0.0
+
+        def grab(self):
+            return False
+
+        def release(self):
+            pass
+
+    clock = iter(range(100))
+    source = CaptureSource(DeadCapture(), "device 9", now=lambda: float(next(clock)))
+    source.RETRY_S = 0.0
+    tracker = Tracker()
+    out = [tracker.update(source.read()) for _ in range(3)]
+    assert [m.reason for m in out] == ["camera delivered no frame"] * 3
+    assert [m.t for m in out] == [0.0, 1.0, 2.0]
+
+
+def test_real_time_bus_queue_drops_the_oldest_and_says_so():
+    from vision.sources import QueueSource
+
+    drops = []
+    q = QueueSource(maxsize=2, timeout=0.01, on_drop=lambda: drops.append(1))
+    for i in range(5):
+        q.put(Frame(i, i / 30, None, "x"))
+    assert [q.read().index, q.read().index, q.read()] == [3, 4, None]
+    assert len(drops) == 3

@@ -1,13 +1,12 @@
 """The encoder on the bus: frames in, `VisionAngle` at the camera rate and throttled annotated JPEGs out.
 
 Frames come from any `FrameSource`; from the bus (`camera/frame`, e.g. the rig's synthetic camera) they are
-queued by the subscriber and processed in order.  In real time the queue is short and drops the oldest frame
-(counted): a late angle is worth less than a current one.  In fast mode nothing is dropped and frames are
-processed as they come; each message carries its frame's capture time, so the recording has the same shape.
-
-In fast mode the encoder is a clock participant that never blocks: after each frame it tells the clock master it
-needs nothing before the next frame's time (`FastModePacer`), so the rig cannot run past a frame the encoder has
-not answered, and the run stays lockstep however slow this machine is.
+queued by the subscriber and processed in order; each message carries its frame's capture time.  In real time
+the queue is short and drops the oldest frame (counted as `frames_dropped`): a late angle is worth less than a
+current one.  In fast mode nothing is dropped, frames are processed as they come, and the encoder is a clock
+participant that never blocks: after each frame it tells the clock master it needs nothing before the next
+frame's time (`FastModePacer`), so the rig cannot run past a frame the encoder has not answered, and the run stays
+lockstep however slow this machine is.
 
 The published angle is the EM's rotation about SBF-Z (`Calibration.sbf_angle_deg`, sign -1 by default: the
 camera looks up); the camera's own counter-clockwise angle is in `camera_angle_deg`.
@@ -48,8 +47,9 @@ def frame_from_message(msg: m.CameraFrame) -> Frame:
 
 
 def bus_source(node: Node, fast: bool) -> QueueSource:
-    """Camera frames from the bus as a FrameSource (ends when the node closes the queue)."""
-    source = QueueSource("bus camera/frame", maxsize=0 if fast else 4, timeout=0.5)
+    """Camera frames from the bus as a FrameSource; `read()` gives None after 0.5 s of silence (not the end)."""
+    source = QueueSource("bus camera/frame", maxsize=0 if fast else 4, timeout=0.5,
+                         on_drop=lambda: node.count("frames_dropped"))
     node.subscribe(node.keys.camera_frame, lambda msg, _k: source.put(frame_from_message(msg)), m.CameraFrame)
     return source
 

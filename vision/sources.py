@@ -66,7 +66,12 @@ def _as_bgr(image: np.ndarray) -> np.ndarray:
 
 
 class CaptureSource(FrameSource):
-    """A cv2.VideoCapture: a file (timestamps from the container) or a live device (clock)."""
+    """A cv2.VideoCapture: a file (timestamps from the container) or a live device (clock).
+
+    A file ends when it ends.  A live camera never "ends": a failed grab (unplugged, dead driver) becomes an
+    error frame, at most ten a second, so the encoder keeps saying why it has no angle until the camera is back."""
+
+    RETRY_S = 0.1
 
     def __init__(self, cap: cv2.VideoCapture, name: str, now: Now | None, t0: float = 0.0) -> None:
         self._cap, self.name, self._now, self._t0 = cap, name, now, t0
@@ -76,7 +81,12 @@ class CaptureSource(FrameSource):
 
     def read(self) -> Frame | None:
         if not self._cap.grab():
-            return None
+            if self._now is None:
+                return None
+            time.sleep(self.RETRY_S)
+            frame = Frame(self._index, self._now(), None, "camera delivered no frame")
+            self._index += 1
+            return frame
         t = self._now() if self._now is not None else None
         ok, image = self._cap.retrieve()
         if t is None:
@@ -158,18 +168,19 @@ class ImageFolderSource(FrameSource):
 
 
 class QueueSource(FrameSource):
-    """Frames pushed by another thread (the bus subscriber); read() blocks until one arrives.
+    """Frames pushed by another thread (the bus subscriber); read() waits up to `timeout` for one.
 
-    ``put(None)`` ends the stream.  The queue is bounded and drops the oldest frame when full,
-    so a slow encoder falls behind by at most ``maxsize`` frames in real time, never unboundedly;
-    in fast mode the producer is paced by the sim clock and nothing is dropped.
+    ``maxsize`` > 0 bounds the queue and drops the oldest frame when full (``on_drop`` is told), so a slow encoder
+    falls behind by at most that many frames in real time, never unboundedly; 0 keeps every frame (fast mode,
+    where the producer is paced by the sim clock).
     """
 
-    def __init__(self, name: str = "bus", maxsize: int = 8, timeout: float | None = None) -> None:
+    def __init__(self, name: str = "bus", maxsize: int = 8, timeout: float | None = None,
+                 on_drop: Callable[[], None] = lambda: None) -> None:
         self.name, self._q = name, queue.Queue(maxsize)
-        self._timeout, self.dropped = timeout, 0
+        self._timeout, self._on_drop = timeout, on_drop
 
-    def put(self, frame: Frame | None) -> None:
+    def put(self, frame: Frame) -> None:
         while True:
             try:
                 self._q.put_nowait(frame)
@@ -177,7 +188,7 @@ class QueueSource(FrameSource):
             except queue.Full:
                 try:
                     self._q.get_nowait()
-                    self.dropped += 1
+                    self._on_drop()
                 except queue.Empty:
                     pass
 
