@@ -180,3 +180,20 @@ def test_real_time_bus_queue_drops_the_oldest_and_says_so():
         q.put(Frame(i, i / 30, None, "x"))
     assert [q.read().index, q.read().index, q.read()] == [3, 4, None]
     assert len(drops) == 3
+
+
+def test_a_stray_blob_of_a_dot_colour_is_not_taken_for_the_dot():
+    cam = SyntheticCamera(SMALL)
+    tracker = Tracker()
+    for f in frames(cam, 3):
+        tracker.update(f)
+    image = cam.render(0.1 + math.radians(10.0) * 30 / 30)
+    cv2.circle(image, (30, 30), 8, (40, 45, 205), -1, cv2.LINE_AA)  # a red sticker off the plate
+    black = Frame(3, 0.1, np.zeros_like(image))
+    assert tracker.update(black).lost  # forget the prediction: the next frame needs a full-frame search
+    for i in range(4, 10):
+        tracker.update(Frame(i, i / 30, np.zeros_like(image)))
+    m = tracker.update(Frame(10, 1.0, image))
+    assert not m.lost and "red" in m.dots
+    assert math.dist(m.positions["red"], cam.dot_pixel("red", 0.1 + math.radians(10.0))) < 0.5
+    assert abs(m.angle_deg - camera_truth(cam, 30)) < 0.05

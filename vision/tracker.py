@@ -201,26 +201,24 @@ class Tracker:
         return self._best_candidates(self.detector.acquire(image, gains))
 
     def _best_candidates(self, candidates: dict[str, list[Blob]]) -> dict[str, Blob]:
-        """One blob per colour: the combination most consistent with the pattern's distances."""
-        choice: dict[str, Blob] = {}
+        """One blob per colour: the combination most consistent with the pattern's distances (the geometric
+        gate of a full-frame search: a same-coloured blob elsewhere in the picture is not where a dot can be)."""
         names = [n for n in self.names if candidates.get(n)]
         if self._template is None:
             plausible = {n: [b for b in candidates[n] if b.trustworthy(None, self.p.detector)] for n in names}
             return {n: max(bs, key=lambda b: b.area) for n, bs in plausible.items() if bs}
         tpl = dict(zip(self.names, self._template))
-        best, best_score = {}, -1.0
-        pools = [candidates[n][:4] for n in names]
-        for combo in _product(pools):
-            score = 0.0
-            for i in range(len(combo)):
-                for j in range(i + 1, len(combo)):
-                    d_meas = math.dist((combo[i].u, combo[i].v), (combo[j].u, combo[j].v))
-                    d_tpl = float(np.linalg.norm(tpl[combo[i].name] - tpl[combo[j].name]))
-                    score += abs(d_meas - d_tpl) < 0.02 * d_tpl + 2.0
+        best: dict[str, Blob] = {}
+        best_score = -1
+        for combo in _product([sorted(candidates[n], key=lambda b: -b.area)[:4] for n in names]):
+            score = 0
+            for i, a in enumerate(combo):
+                for b in combo[i + 1 :]:
+                    d_tpl = float(np.linalg.norm(tpl[a.name] - tpl[b.name]))
+                    score += abs(math.dist((a.u, a.v), (b.u, b.v)) - d_tpl) < 0.02 * d_tpl + 2.0
             if score > best_score:
                 best, best_score = {b.name: b for b in combo}, score
-        choice.update(best)
-        return choice
+        return best
 
     # --- trust and fit -------------------------------------------------------------------
     def _is_trusted(self, blob: Blob) -> bool:
