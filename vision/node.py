@@ -54,7 +54,8 @@ def bus_source(node: Node, fast: bool) -> QueueSource:
     return source
 
 
-def annotate(image: np.ndarray, meas: Measurement, centre: tuple[float, float] | None) -> np.ndarray:
+def annotate(image: np.ndarray, meas: Measurement, centre: tuple[float, float] | None,
+             sbf_angle_deg: float | None = None) -> np.ndarray:
     """The frame with the fit drawn: trusted dots ringed in their colour, rejected ones crossed in grey."""
     out = image.copy()
     for name, (u, v) in meas.positions.items():
@@ -64,8 +65,9 @@ def annotate(image: np.ndarray, meas: Measurement, centre: tuple[float, float] |
         cv2.drawMarker(out, p, (128, 128, 128), cv2.MARKER_TILTED_CROSS, 24, 2, cv2.LINE_AA)
     if centre is not None:
         cv2.drawMarker(out, (round(centre[0]), round(centre[1])), (255, 255, 255), cv2.MARKER_CROSS, 16, 1)
+    sbf = "" if sbf_angle_deg is None else f"SBF-Z {sbf_angle_deg:.3f} deg, "
     text = (f"#{meas.frame_index} LOST: {meas.reason}" if meas.lost else
-            f"#{meas.frame_index} {meas.angle_deg:9.3f} deg  q={meas.quality:.2f}  dots={len(meas.dots)}")
+            f"#{meas.frame_index} {sbf}camera {meas.angle_deg:.3f} deg  q={meas.quality:.2f}  dots={len(meas.dots)}")
     cv2.putText(out, text, (8, 22), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (0, 0, 0), 3, cv2.LINE_AA)
     cv2.putText(out, text, (8, 22), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (255, 255, 255), 1, cv2.LINE_AA)
     return out
@@ -127,7 +129,7 @@ class EncoderNode:
         self.node.count("frames")
         self._report_transition(meas)
         if frame.image is not None and frame.t - self._last_jpeg_t >= self._jpeg_period:
-            self._publish_jpeg(frame, meas)
+            self._publish_jpeg(frame, meas, msg.angle_deg)
         return msg
 
     def _report_transition(self, meas: Measurement) -> None:
@@ -142,8 +144,8 @@ class EncoderNode:
                             f"{self._lost_reason}", frame_index=meas.frame_index)
             self._lost_reason = None
 
-    def _publish_jpeg(self, frame: Frame, meas: Measurement) -> None:
-        ok, buf = cv2.imencode(".jpg", annotate(frame.image, meas, self.tracker.centre_px),
+    def _publish_jpeg(self, frame: Frame, meas: Measurement, sbf_angle_deg: float | None) -> None:
+        ok, buf = cv2.imencode(".jpg", annotate(frame.image, meas, self.tracker.centre_px, sbf_angle_deg),
                                [cv2.IMWRITE_JPEG_QUALITY, self._jpeg_quality])
         if not ok:
             self.node.count("jpeg_errors")
