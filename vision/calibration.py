@@ -9,6 +9,7 @@ entered with ``hil vision calibrate --sbf-zero-deg``.
 
 from __future__ import annotations
 
+import json
 import math
 import tomllib
 from dataclasses import dataclass, field, replace
@@ -52,7 +53,7 @@ class Calibration:
             lines += [f"centre_u = {self.centre_px[0]:.5f}", f"centre_v = {self.centre_px[1]:.5f}"]
         lines += [f"sbf_sign = {self.sbf_sign}", f"sbf_zero_deg = {self.sbf_zero_deg:.6f}"]
         for key, text in self.notes.items():
-            lines.append(f'{key} = "{text}"')
+            lines.append(f"{key} = {json.dumps(text)}")  # a JSON string is a valid TOML basic string
         for name, (x, y) in self.dots.items():
             lines += ["", f"[dots.{name}]", f"x = {x:.5f}", f"y = {y:.5f}", f"hue = {self.hues[name]:.3f}"]
         Path(path).write_text("\n".join(lines) + "\n")
