@@ -38,6 +38,7 @@ class TrackerParams:
     centre_weight: float = 0.5  # weight of the rotation centre relative to one dot
     black_level: float = 12.0  # mean DN below this: black frame
     white_level: float = 235.0  # mean DN above this: overexposed frame
+    detect_frozen: bool = True  # off only for noiseless synthetic footage of a resting plate
     coast_frames: int = 4  # how many frames a prediction is trusted after the last fit
     rate_window_s: float = 0.2  # regression window for the rate
     template_frames: int = 10  # full-plate frames averaged into a self-calibrated pattern
@@ -154,7 +155,7 @@ class Tracker:
             return "black frame"
         if mean > self.p.white_level:
             return "overexposed (white) frame"
-        frozen = self._prev_probe is not None and np.array_equal(probe, self._prev_probe)
+        frozen = self.p.detect_frozen and self._prev_probe is not None and np.array_equal(probe, self._prev_probe)
         self._prev_probe = probe.copy()
         if frozen:
             return "frozen frame (identical to the previous one)"
