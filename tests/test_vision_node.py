@@ -128,3 +128,34 @@ def test_fast_mode_encoder_paces_the_clock_without_deadlock(make_node):
     # Lockstep: frame i (t = 0.04 i) was answered before the master got past the next frame's time.
     late = [i for i, t_master in answered.items() if t_master > 0.04 * (i + 1) + 1e-9]
     assert late == [] or late == [0]  # frame 0 may be overtaken by the encoder's initial request
+
+
+def test_rig_and_encoder_in_fast_mode_agree_with_truth(make_node, endpoint, tmp_path):
+    """`hil rig run --fast` with its synthetic camera and `hil vision run --clock sim`, as the testbed runs them:
+    the encoder's SBF-Z angle matches the simulator's truth at the same instants, for every frame."""
+    import signal
+
+    from conftest import run_hil, spawn_hil
+
+    cfg = tmp_path / "rig.toml"
+    cfg.write_text("[initial]\nangle_deg = 30.0\nrate_deg_s = 20.0\n\n[camera]\nwidth = 320\nheight = 240\n"
+                   "focal_px = 380.0\n")
+    watcher = make_node("watcher")
+    truth: dict[float, float] = {}
+    angles: list[m.VisionAngle] = []
+    watcher.subscribe(watcher.keys.truth("sim"), lambda msg, _k: truth.__setitem__(round(msg.t, 6), msg.angle_deg),
+                      m.TruthAttitude)
+    watcher.subscribe(watcher.keys.vision_angle, lambda msg, _k: angles.append(msg), m.VisionAngle)
+    vision = spawn_hil("vision", "run", "--clock", "sim", "--jpeg-hz", "0", "--rendezvous", endpoint)
+    try:
+        time.sleep(1.5)
+        done = run_hil("rig", "run", "--fast", "--duration", "1.5", "--participants", "vision", "--config", str(cfg),
+                       "--rendezvous", endpoint, timeout=90)
+        assert done.returncode == 0, done.stdout + done.stderr
+        wait_for(lambda: len(angles) >= 45, timeout=20)
+    finally:
+        vision.send_signal(signal.SIGINT)
+        vision.wait(timeout=10)
+    errors = [a.angle_deg - truth[round(a.t, 6)] for a in angles if round(a.t, 6) in truth]
+    assert len(errors) >= 44 and all(not a.lost for a in angles)
+    assert max(abs(e) for e in errors) < 0.1, max(abs(e) for e in errors)
