@@ -6,6 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from bridge.clock import make_clock
 from bridge.deployment import Deployment
 from bridge.lifecycle import stop_on_signals
 from bridge.node import Node
@@ -29,6 +30,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--source", choices=("hw", "sim"), default="hw",
                    help="source tag of the published telemetry: hw for the EM, sim for a virtual EM (default hw)")
     p.add_argument("--name", default="link", help="node name (default link)")
+    p.add_argument("--fast", action="store_true",
+                   help="stamp telemetry with the published fast-mode clock (follows it, never holds it back)")
     p.set_defaults(func=cmd_link)
 
 
@@ -42,6 +45,7 @@ def cmd_link(args: argparse.Namespace) -> int:
         return 2
     stop = stop_on_signals()
     with Node(args.name, Deployment.from_args(args), rig=args.rig) as node:
+        clock = make_clock(node, args.fast, participant=False)  # sets node.now, which the link stamps with
         link_node = LinkNode(node, transport, bridge_map, args.source,
                              reopen=lambda stats: open_transport(spec, stats))
         print(f"hil link: {spec} <-> {node.keys.em_telemetry('*')}, {node.keys.em_cmd}, {node.keys.em_inject}",
@@ -49,5 +53,6 @@ def cmd_link(args: argparse.Namespace) -> int:
         try:
             link_node.run(stop)
         finally:
+            clock.stop()
             link_node.close()
     return 0
