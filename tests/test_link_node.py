@@ -173,3 +173,29 @@ def test_hil_link_refuses_a_missing_port_with_a_clear_message(deployment):
     proc = spawn_hil("link", "--serial", "/dev/no-such-tty", "--rendezvous", deployment.rendezvous)
     _, err = proc.communicate(timeout=30)
     assert proc.returncode == 2 and "/dev/no-such-tty" in err
+
+
+def test_a_dead_serial_line_is_reported_and_the_reopened_one_carries_on(make_node):
+    old_em_bus, old_slave = open_pty()
+    new_em_bus, new_slave = open_pty()  # where the "replugged" adapter shows up
+    link_node = LinkNode(make_node("link"), open_transport(f"serial:{old_slave}"),
+                         reopen=lambda stats: open_transport(f"serial:{new_slave}", stats))
+    listener = Listener(make_node("listener"))
+    stop = threading.Event()
+    thread = threading.Thread(target=link_node.run, args=(stop,))
+    thread.start()
+    new_em = Link(new_em_bus, DICTIONARY)
+    try:
+        warm_up(Link(old_em_bus, DICTIONARY), listener)
+        old_em_bus.shutdown()  # the far end vanishes: reads on the slave fail with EIO
+        wait_for(lambda: any(e.kind == "link_transport_failed" for e in listener.events))
+        wait_for(lambda: any(e.kind == "link_transport_reopened" for e in listener.events))
+        rng = random.Random(24)
+        wait_for(lambda: new_em.send("TLM_STATUS", DICTIONARY.sample("TLM_STATUS", rng)) is not None
+                 and "status" in listener.telemetry, every=0.1)
+        assert link_node.node.counters["link_transport_errors"] >= 1
+    finally:
+        stop.set()
+        thread.join()
+        link_node.close()
+        new_em.close()
