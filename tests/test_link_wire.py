@@ -7,8 +7,10 @@ frames on the bus, each counted where it belongs, with the link back in step wit
 import itertools
 import random
 import struct
+import subprocess
 import threading
 import time
+from pathlib import Path
 
 import can
 import pytest
@@ -22,11 +24,20 @@ _channels = itertools.count()
 
 
 def _vcan_reason() -> str | None:
+    """Why vcan0 cannot be used here, or None; creates it (as the issue says) when the host lets us."""
+    create = ("ip link add dev vcan0 type vcan", "ip link set up vcan0")
+    if not Path("/sys/class/net/vcan0").exists():
+        for command in create:
+            try:
+                done = subprocess.run(command.split(), capture_output=True, text=True, timeout=10)
+            except (OSError, subprocess.TimeoutExpired) as exc:
+                return f"cannot run `{command}`: {exc}"
+            if done.returncode != 0:
+                return f"socketcan not available on this host: `{command}` said {done.stderr.strip()!r}"
     try:
         open_transport("can:socketcan:vcan0").shutdown()
     except TransportError as exc:
-        return (f"socketcan vcan0 not usable on this host ({exc}); "
-                "create it with `ip link add dev vcan0 type vcan && ip link set up vcan0`")
+        return f"socketcan vcan0 not usable on this host: {exc}"
     return None
 
 
