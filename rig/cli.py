@@ -1,13 +1,51 @@
-"""`hil rig ...`: the truth simulator's subcommands."""
-
+"""`hil rig ...`: run the rig truth simulator node; `render-clip` writes a synthetic camera clip (rig.camera_clip)."""
 from __future__ import annotations
 
 import argparse
+import logging
 
-from rig.camera_clip import register_render_clip
+from rig.config import ConfigError, RigConfig
+
+log = logging.getLogger(__name__)
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("rig", help="the truth simulator of the maglev rig")
-    rig_sub = p.add_subparsers(dest="rig_command", required=True, metavar="COMMAND")
+    p = sub.add_parser("rig", help="the rig truth simulator (dynamics, lamp, sensors, thrusters, camera)")
+    rig_sub = p.add_subparsers(dest="rig_command", required=True, metavar="RIG_COMMAND")
+    run = rig_sub.add_parser("run", help="run the rig node: truth and simulated sensors on the bus")
+    run.add_argument("--fast", action="store_true", help="fast mode: the rig is the sim-clock master")
+    run.add_argument("--seed", type=int, default=None, help="random seed (default: the config's sim.seed)")
+    run.add_argument("--config", default=None, help="rig TOML file (default: built-in EM defaults)")
+    run.add_argument("--duration", type=float, default=None, help="stop after S testbed seconds (default: run on)")
+    run.add_argument("--participants", default="",
+                     help="fast mode: comma-separated node names the clock waits for from t = 0")
+    run.add_argument("--no-camera", action="store_true", help="publish no camera frames even if configured")
+    run.set_defaults(func=cmd_run)
+    from rig.camera_clip import register_render_clip
     register_render_clip(rig_sub)
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from bridge.deployment import Deployment
+    from bridge.lifecycle import stop_on_signals
+    from bridge.node import Node
+    from rig.node import RigNode
+
+    try:
+        cfg = RigConfig.load(args.config)
+    except ConfigError as e:
+        print(f"hil rig run: {e}")
+        return 2
+    stop = stop_on_signals()
+    with Node("rig", Deployment.from_args(args), rig=args.rig) as node:
+        try:
+            rig = RigNode(node, cfg, seed=args.seed, fast=args.fast, camera=not args.no_camera)
+        except ValueError as e:     # a bad [camera] table
+            print(f"hil rig run: {e}")
+            return 2
+        mode = "fast" if args.fast else "real-time"
+        log.info("rig %s running in %s mode, seed %d, config %s", args.rig, mode, rig.sim.seed, cfg.source)
+        participants = tuple(p for p in args.participants.split(",") if p)
+        stats = rig.run(args.duration, stop, participants)
+    log.info("rig stopped at t = %.2f s: %d steps, %d missed deadlines", rig.sim.t, stats.steps, stats.missed)
+    return 0

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 import tomllib
+import types
 import typing
 from dataclasses import dataclass, field, fields, is_dataclass, replace
 from pathlib import Path
@@ -41,6 +42,7 @@ class SimConfig:
     seed: int = 0
     truth_rate_hz: float = _p(100.0, gt=0.0)          # truth attitude publication rate
     state_rate_hz: float = _p(10.0, gt=0.0)           # thruster and lamp state publication rate
+    camera_encoding: str = _p("jpeg", choices=("jpeg", "png", "raw-bgr8"))   # synthetic frames on the bus
 
 
 @dataclass(frozen=True)
@@ -181,14 +183,14 @@ class RigConfig:
     thrusters: ThrustersConfig = field(default_factory=ThrustersConfig)
     em: EMConfig = field(default_factory=EMConfig)
     faults: tuple[Fault, ...] = ()          # scheduled faults, as [[faults]] tables
-    camera: dict[str, Any] = field(default_factory=dict)   # handed to rig.camera.CameraConfig.from_dict; empty: no camera
+    # A [camera] table (even empty) turns the synthetic camera on; its keys go to rig.camera.CameraConfig.from_dict.
+    camera: dict[str, Any] | None = None
     source: str = "<defaults>"
 
     def problems(self) -> list[tuple[str, str]]:
         n = len(self.thrusters.units)
         return [(f"faults[{i}].target", f"no such thruster: {n} configured")
-                for i, f in enumerate(self.faults)
-                if f.target.startswith("thruster") and int(f.target[len("thruster"):]) >= n]
+                for i, f in enumerate(self.faults) if f.thruster_index is not None and f.thruster_index >= n]
 
     @classmethod
     def from_dict(cls, data: dict[str, Any], source: str = "<dict>") -> RigConfig:
@@ -242,6 +244,8 @@ def _convert(tp: Any, value: Any, key: str, source: str, meta: Any) -> Any:
     if is_dataclass(tp):
         return _build(tp, value, key, source)
     origin = typing.get_origin(tp)
+    if origin is types.UnionType:          # "X | None": TOML has no null, so a given value is an X
+        return _convert(typing.get_args(tp)[0], value, key, source, meta)
     if origin is tuple:
         item = typing.get_args(tp)[0]
         if not isinstance(value, list):

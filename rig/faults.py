@@ -1,12 +1,13 @@
 """Fault injection: what a broken sensor, thruster or camera does to what the rig publishes.
 
-A fault names a target channel (``sun0``..``sun5``, ``gyro0``..``gyro5``, ``mag``, ``thruster0``.., ``camera``),
+A fault names a target channel (``sun/<face>``, ``gyro/<face>``, ``mag``, ``thruster/<i>``, ``camera``: the names
+of bridge.messages.FaultInjection),
 a kind, a start and an end (testbed seconds; end may be inf) and one value whose meaning depends on the kind:
 
 * sensors: ``dead`` reads zero (no photocurrent / no rate output; the FSW still reads the channel), ``stuck``
   holds the first reading taken after the start, ``bias`` adds ``value`` (the reading's unit: mV, rad/s, T per
   axis), ``noise`` adds white noise of RMS ``value``, ``delay`` adds ``value`` seconds of latency;
-* thrusters: ``fail`` gives no thrust, ``weak`` scales thrust by ``value`` (0..1);
+* thrusters: ``failed`` gives no thrust, ``weak`` scales thrust by ``value`` (0..1);
 * camera: ``blackout`` renders black frames.
 """
 from __future__ import annotations
@@ -18,18 +19,18 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 SENSOR_KINDS = ("dead", "stuck", "bias", "noise", "delay")
-THRUSTER_KINDS = ("fail", "weak")
+THRUSTER_KINDS = ("failed", "weak")
 CAMERA_KINDS = ("blackout",)
-_SENSOR_TARGET = re.compile(r"^(sun[0-5]|gyro[0-5]|mag)$")
-_THRUSTER_TARGET = re.compile(r"^thruster([0-9]+)$")
+_SENSOR_TARGET = re.compile(r"^((sun|gyro)/[0-5]|mag)$")
+_THRUSTER_TARGET = re.compile(r"^thruster/([0-9]+)$")
 
 
 def sun_target(face: int) -> str:
-    return f"sun{face}"
+    return f"sun/{face}"
 
 
 def gyro_target(face: int) -> str:
-    return f"gyro{face}"
+    return f"gyro/{face}"
 
 
 MAG_TARGET = "mag"
@@ -37,7 +38,7 @@ CAMERA_TARGET = "camera"
 
 
 def thruster_target(index: int) -> str:
-    return f"thruster{index}"
+    return f"thruster/{index}"
 
 
 @dataclass(frozen=True)
@@ -57,7 +58,7 @@ class Fault:
         elif self.target == CAMERA_TARGET:
             kinds = CAMERA_KINDS
         else:
-            return [("target", f"unknown target {self.target!r} (sun0-5, gyro0-5, mag, thrusterN, camera)")]
+            return [("target", f"unknown target {self.target!r} (sun/<face>, gyro/<face>, mag, thruster/<i>, camera)")]
         out: list[tuple[str, str]] = []
         if self.kind not in kinds:
             out.append(("kind", f"{self.kind!r} does not apply to {self.target} (one of {', '.join(kinds)})"))
@@ -68,6 +69,11 @@ class Fault:
         if self.kind in ("noise", "delay") and not self.value >= 0.0:
             out.append(("value", f"{self.kind} must be >= 0, got {self.value}"))
         return out
+
+    @property
+    def thruster_index(self) -> int | None:
+        m = _THRUSTER_TARGET.match(self.target)
+        return int(m.group(1)) if m else None
 
     def active(self, t: float) -> bool:
         return self.start_s <= t < self.end_s
@@ -143,7 +149,7 @@ class FaultBook:
         for i in self._by_target.get(thruster_target(index), ()):
             f = self._faults[i]
             if f.active(t):
-                scale *= 0.0 if f.kind == "fail" else f.value
+                scale *= 0.0 if f.kind == "failed" else f.value
         return scale
 
     def camera_blackout(self, t: float) -> bool:

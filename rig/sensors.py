@@ -113,6 +113,7 @@ class Gyros:
         self._res = cfg.resolution_deg_s * _DEG
         self._range = cfg.range_deg_s * _DEG
         self._noise = cfg.noise_deg_s * _DEG
+        self.limit_rad_s = saturate_quantize(self._range, self._res, self._range)   # the largest output
 
     def measure(self, w: Vec3) -> list[float]:
         """Six rate registers in rad/s; each call is one sample period, so the bias drifts by one period."""
@@ -156,6 +157,7 @@ class SensorReading:
     t: float
     t_sample: float
     value: Reading
+    saturated: bool = False   # a gyro at the end of its range
 
 
 class _Schedule:
@@ -187,10 +189,11 @@ class SensorSuite:
         self._pending: list[tuple[float, int, SensorReading]] = []
         self._seq = 0
 
-    def _queue(self, kind: str, face: int, target: str, t: float, latency: float, value: Reading) -> None:
+    def _queue(self, kind: str, face: int, target: str, t: float, latency: float, value: Reading,
+               saturated: bool = False) -> None:
         value, delay = self._faults.sensor(target, t, value)
         release = t + latency + delay
-        heapq.heappush(self._pending, (release, self._seq, SensorReading(kind, face, release, t, value)))
+        heapq.heappush(self._pending, (release, self._seq, SensorReading(kind, face, release, t, value, saturated)))
         self._seq += 1
 
     def sample(self, t: float, q: Quat, w: Vec3, lamp: LampState) -> list[SensorReading]:
@@ -200,8 +203,9 @@ class SensorSuite:
             for f, v in enumerate(self.sun.measure(q, w, lamp)):
                 self._queue("sun", f, sun_target(f), t, sun_lat, v)
         if gyro_s.due(t):
+            top = self.gyros.limit_rad_s
             for f, v in enumerate(self.gyros.measure(w)):
-                self._queue("gyro", f, gyro_target(f), t, gyro_lat, v)
+                self._queue("gyro", f, gyro_target(f), t, gyro_lat, v, abs(v) >= top)
         if mag_s.due(t):
             self._queue("mag", -1, MAG_TARGET, t, mag_lat, self.mag.measure(q))
         out = []

@@ -92,5 +92,9 @@ class ThrusterBank:
         """Body torque (N m) over the current step."""
         return self._torque
 
+    def actual(self) -> list[float]:
+        """Thrust fractions of max_thrust_N after the rise, efficiency aside, and any fault."""
+        return [lv * s for lv, s in zip(self.levels, self._scale)]
+
     def thrusts_N(self) -> list[float]:
-        return [lv * s * g.full_thrust_N for lv, s, g in zip(self.levels, self._scale, self.geometry)]
+        return [a * g.full_thrust_N for a, g in zip(self.actual(), self.geometry)]

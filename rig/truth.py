@@ -27,16 +27,15 @@ class TruthSample:
     q: Quat               # scalar last, lab -> SBF
     w: Vec3               # SBF body rates, rad/s
     angle_rad: float      # about SBF-Z, unwrapped in testbed mode
-    torque_Nm: Vec3       # total torque applied over the step that starts at t
 
 
 @dataclass(frozen=True, slots=True)
 class ThrusterSample:
     t: float
     commands: tuple[float, ...]   # quantised fractions 0..1
-    levels: tuple[float, ...]     # fractions the PPU has reached
+    actual: tuple[float, ...]     # fractions reached after the PPU rise and any fault
     thrust_N: tuple[float, ...]   # after efficiency and faults
-    torque_Nm: Vec3
+    torque_Nm: Vec3               # thruster torque over the last step
 
 
 @dataclass(slots=True)
@@ -92,12 +91,25 @@ class TruthSim:
     def clear_faults(self, target: str) -> None:
         self.faults.clear(target, self.t)
 
-    def step(self) -> Tick:
+    def observe(self) -> Tick:
+        """What the rig shows at the current time t: truth, sensor readings due, states, fault transitions."""
         t, k = self.t, self._k
-        body, thr, dist = self.body, self.thrusters, self.disturbances
+        body, thr = self.body, self.thrusters
         q, w = body.q, body.w
         lamp = self.lamp.state(t)
         tick = Tick(t, readings=self.sensors.sample(t, q, w, lamp), fault_events=self.faults.transitions(t))
+        if k % self._truth_every == 0:
+            tick.truth = TruthSample(t, q, w, body.angle)
+        if k % self._state_every == 0:
+            tick.thrusters = ThrusterSample(t, tuple(thr.commands), tuple(thr.actual()), tuple(thr.thrusts_N()),
+                                            thr.torque)
+            tick.lamp = lamp
+        return tick
+
+    def advance(self) -> None:
+        """Integrate from t to t + step under the commands in force now."""
+        t = self.t
+        thr, dist = self.thrusters, self.disturbances
         thr.advance(t, self.dt)
         dist.advance(self.dt)
         tt = thr.torque
@@ -106,14 +118,12 @@ class TruthSim:
             d = dist.torque(qs, ws)
             return (tt[0] + d[0], tt[1] + d[1], tt[2] + d[2])
 
-        if k % self._truth_every == 0:
-            d0 = dist.torque(q, w)
-            tick.truth = TruthSample(t, q, w, body.angle, (tt[0] + d0[0], tt[1] + d0[1], tt[2] + d0[2]))
-        if k % self._state_every == 0:
-            tick.thrusters = ThrusterSample(t, tuple(thr.commands), tuple(thr.levels), tuple(thr.thrusts_N()), tt)
-            tick.lamp = lamp
-        body.step(self.dt, torque)
-        self._k = k + 1
+        self.body.step(self.dt, torque)
+        self._k += 1
+
+    def step(self) -> Tick:
+        tick = self.observe()
+        self.advance()
         return tick
 
     def run(self, duration_s: float) -> list[Tick]:

@@ -19,8 +19,8 @@ def test_file_overrides_only_what_it_names(tmp_path):
     ('[sun_sensors]\nc_mV = "42"\n', "sun_sensors.c_mV"),
     ("[em]\npanel_to_face = [0, 0, 1, 2, 3, 4]\n", "em.panel_to_face"),
     ("[body]\ninertia_kgm2 = [1, 0, 0, 0, -1, 0, 0, 0, 1]\n", "body.inertia_kgm2"),
-    ('[[faults]]\ntarget = "gyro7"\nkind = "dead"\n', "faults[0].target"),
-    ('[[faults]]\ntarget = "thruster4"\nkind = "fail"\n', "faults[0].target"),
+    ('[[faults]]\ntarget = "gyro/7"\nkind = "dead"\n', "faults[0].target"),
+    ('[[faults]]\ntarget = "thruster/4"\nkind = "failed"\n', "faults[0].target"),
     ("[sim\n", ""),
 ])
 def test_bad_values_name_file_and_key(tmp_path, text, key):

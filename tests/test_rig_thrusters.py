@@ -37,8 +37,8 @@ def test_thrust_rises_with_the_configured_time_constant(tau):
 
 def test_weak_and_failed_thrusters():
     sim = TruthSim(RigConfig.from_dict({"faults": [
-        {"target": "thruster0", "kind": "weak", "value": 0.5, "start_s": 0.0, "end_s": 1.0},
-        {"target": "thruster0", "kind": "fail", "start_s": 1.0}]}))
+        {"target": "thruster/0", "kind": "weak", "value": 0.5, "start_s": 0.0, "end_s": 1.0},
+        {"target": "thruster/0", "kind": "failed", "start_s": 1.0}]}))
     sim.command_thrusters([1.0, 0.0])
     for _ in range(99):
         sim.step()

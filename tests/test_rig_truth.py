@@ -11,14 +11,14 @@ from rig.truth import TruthSim
 
 def _busy_run(seed: int):
     cfg = RigConfig.from_dict({"disturbances": {"vacuum": False}, "lamp": {"path_rate_deg_s": 3.0},
-                               "faults": [{"target": "sun3", "kind": "noise", "value": 2.0, "start_s": 1.0}]})
+                               "faults": [{"target": "sun/3", "kind": "noise", "value": 2.0, "start_s": 1.0}]})
     sim = TruthSim(cfg, seed=seed)
     out = []
     for k in range(1500):
         if k == 200:
             sim.command_thrusters([0.7, 0.1])
         if k == 700:
-            sim.inject(Fault("gyro2", "bias", 3.0, 6.0, 0.01))
+            sim.inject(Fault("gyro/2", "bias", 3.0, 6.0, 0.01))
         out.append(sim.step())
     return out
 
@@ -34,9 +34,9 @@ def _values(ticks, kind, face):
 
 
 def test_sensor_faults_dead_stuck_bias_delay():
-    faults = [{"target": "gyro2", "kind": "dead", "start_s": 1.0, "end_s": 2.0},
-              {"target": "gyro3", "kind": "stuck", "start_s": 1.0},
-              {"target": "sun3", "kind": "bias", "value": 100.0, "start_s": 1.0},
+    faults = [{"target": "gyro/2", "kind": "dead", "start_s": 1.0, "end_s": 2.0},
+              {"target": "gyro/3", "kind": "stuck", "start_s": 1.0},
+              {"target": "sun/3", "kind": "bias", "value": 100.0, "start_s": 1.0},
               {"target": "mag", "kind": "delay", "value": 0.25, "start_s": 1.0}]
     ticks = TruthSim(RigConfig.from_dict({"faults": faults, "initial": {"rate_deg_s": 2.0}})).run(3.0)
     g2 = _values(ticks, "gyro", 2)
@@ -48,24 +48,24 @@ def test_sensor_faults_dead_stuck_bias_delay():
     mag = [r for t in ticks for r in t.readings if r.kind == "mag"]
     assert {round(r.t - r.t_sample, 9) for r in mag} == {0.0, 0.25}
     events = [(f.target, e, t.t) for t in ticks for f, e in t.fault_events]
-    assert ("gyro2", "start", 1.0) in events and ("gyro2", "end", 2.0) in events
+    assert ("gyro/2", "start", 1.0) in events and ("gyro/2", "end", 2.0) in events
 
 
 def test_bad_fault_is_refused_with_a_reason():
     sim = TruthSim()
     with pytest.raises(ValueError, match="does not apply"):
-        sim.inject(Fault("sun1", "weak", 0.0, 1.0, 0.5))
+        sim.inject(Fault("sun/1", "weak", 0.0, 1.0, 0.5))
     sim.inject(Fault("camera", "blackout", 1.0, 2.0))
     assert not sim.faults.camera_blackout(0.5) and sim.faults.camera_blackout(1.5)
 
 
 def test_clearing_a_fault_ends_it_now():
     sim = TruthSim()
-    sim.inject(Fault("gyro4", "dead", 0.0))
+    sim.inject(Fault("gyro/4", "dead", 0.0))
     sim.run(1.0)
-    sim.clear_faults("gyro4")
+    sim.clear_faults("gyro/4")
     ticks = sim.run(1.0)
-    assert ("gyro4", "end") in [(f.target, e) for t in ticks for f, e in t.fault_events]
+    assert ("gyro/4", "end") in [(f.target, e) for t in ticks for f, e in t.fault_events]
     assert all(v != 0.0 for _, v in _values(ticks, "gyro", 4))
 
 

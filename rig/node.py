@@ -1,0 +1,275 @@
+"""The rig node: TruthSim on the bus.
+
+Publishes (all ``source="sim"``, on the ``sim/`` keys that the bridge's source routing reads): truth attitude, every
+simulated sensor on all six faces (the EM's missing ones too), and on the plain keys the thruster state, the lamp,
+synthetic camera frames (when the config has a ``[camera]`` table) and fault start/end as SessionEvents. Subscribes
+to thruster commands, lamp commands and fault injections; a bad one is counted and reported, never raised.
+
+Real time: steps are paced by bridge.clock.WallClock; testbed time is Unix time, ``t0 + k dt``. A step that ends
+after its slot is a missed deadline (counted as ``loop_overruns``); the sim then catches up without sleeping.
+Fast mode: the rig is the clock master (bridge.clock.SimClockMaster). Each step publishes the state at t_k, then
+advances the clock to t_k once every participant has asked for t_k or later, so everything stamped before t_k has
+arrived; only then are those commands applied and the body integrated to t_k+1. A command stamped t_k therefore acts
+from t_k+1 (one step, 10 ms, of actuation delay), in real time and fast mode alike, and a fast run is the same for
+the same seed however the machine is loaded.
+"""
+from __future__ import annotations
+
+import logging
+import math
+import queue
+import threading
+import time
+from dataclasses import dataclass
+from typing import Any, Callable
+
+import numpy as np
+
+from bridge import messages as m
+from bridge.clock import SimClockMaster, WallClock
+from bridge.deployment import Deployment, free_loopback_port
+from bridge.node import Node
+from rig.config import RigConfig
+from rig.faults import Fault
+from rig.truth import Tick, TruthSim
+
+log = logging.getLogger(__name__)
+_DEG = 180.0 / math.pi
+# Zenoh may deliver the first put of a just-declared publisher after later puts of older ones; Node declares a
+# publisher on its first publish. So in fast mode the rig lets its t = 0 messages (one per key) settle before it
+# first advances the clock, or a follower could wake at t = 0 without them.
+_FIRST_PUT_SETTLE_S = 0.2
+
+
+@dataclass
+class PaceStats:
+    steps: int = 0
+    missed: int = 0
+    worst_late_s: float = 0.0
+
+
+class CameraFeed:
+    """Renders and publishes synthetic camera frames; in real time on its own thread, dropping a frame (counted)
+    rather than holding up the 100 Hz loop, in fast mode inline so the frames are part of the deterministic run."""
+
+    def __init__(self, node: Node, cfg: RigConfig, threaded: bool):
+        from rig.camera import CameraConfig, SyntheticCamera   # cv2 only when a camera is configured
+
+        ccfg = CameraConfig.from_dict(cfg.camera or {}, origin=f"{cfg.source} [camera]")
+        self.camera = SyntheticCamera(ccfg)
+        self.every = max(1, round(1.0 / (ccfg.fps * cfg.sim.step_s)))
+        self._node, self._encoding = node, cfg.sim.camera_encoding
+        self._shape = (ccfg.height, ccfg.width, 3)
+        self._index = 0
+        self._jobs: queue.Queue[tuple[Any, ...] | None] = queue.Queue(maxsize=1)
+        self._thread = threading.Thread(target=self._work, name="rig-camera", daemon=True) if threaded else None
+        if self._thread:
+            self._thread.start()
+
+    def offer(self, t_msg: float, t_sim: float, theta: float, omega: float, blackout: bool) -> None:
+        job = (self._index, t_msg, t_sim, theta, omega, blackout)
+        self._index += 1
+        if self._thread is None:
+            self._publish(*job)
+            return
+        try:
+            self._jobs.put_nowait(job)
+        except queue.Full:
+            self._node.count("camera_frames_dropped")
+
+    def _work(self) -> None:
+        while (job := self._jobs.get()) is not None:
+            self._publish(*job)
+
+    def _publish(self, index: int, t_msg: float, t_sim: float, theta: float, omega: float, blackout: bool) -> None:
+        import cv2
+
+        img = np.zeros(self._shape, np.uint8) if blackout else self.camera.render(theta, omega, t_sim)
+        if self._encoding == "raw-bgr8":
+            data = img.tobytes()
+        else:
+            ok, buf = cv2.imencode(".jpg" if self._encoding == "jpeg" else ".png", img)
+            if not ok:
+                self._node.count("camera_encode_errors")
+                return
+            data = buf.tobytes()
+        self._node.publish(self._node.keys.camera_frame, m.CameraFrame(
+            t=t_msg, source="sim", frame_index=index, width=img.shape[1], height=img.shape[0],
+            encoding=self._encoding, data=data))
+
+    def close(self) -> None:
+        if self._thread:
+            self._jobs.put(None)
+            self._thread.join(timeout=2)
+
+
+class RigNode:
+    """One TruthSim behind one bridge Node."""
+
+    def __init__(self, node: Node, cfg: RigConfig, seed: int | None = None, fast: bool = False,
+                 camera: bool = True):
+        self.node, self.cfg, self.fast = node, cfg, fast
+        self.sim = TruthSim(cfg, seed)
+        self.t0 = 0.0                   # testbed time of sim time 0 (Unix time in real-time mode)
+        self.camera = CameraFeed(node, cfg, threaded=not fast) if (camera and cfg.camera is not None) else None
+        self._pending: list[tuple[float, int, Callable[[], None]]] = []
+        self._lock = threading.Lock()
+        self._seq = 0
+        keys = node.keys
+        self._sun = [keys.sun(f, "sim") for f in range(6)]
+        self._gyro = [keys.gyro(f, "sim") for f in range(6)]
+        self._mag, self._truth = keys.mag("sim"), keys.truth("sim")
+        node.subscribe(keys.thruster_cmd, self._on_thrusters, m.ThrusterCommand)
+        node.subscribe(keys.lamp_cmd, self._on_lamp, m.LampCommand)
+        node.subscribe(keys.fault, self._on_fault, m.FaultInjection)
+
+    # --- commands: queued from Zenoh's threads, applied by the loop between steps ----------------------------
+
+    def _enqueue(self, t: float, action: Callable[[], None]) -> None:
+        with self._lock:
+            self._pending.append((t, self._seq, action))
+            self._seq += 1
+
+    def _apply_pending(self, before: float) -> None:
+        """Apply, in stamp order, the commands stamped before testbed time ``before``."""
+        with self._lock:
+            due = sorted(p for p in self._pending if p[0] < before)
+            self._pending = [p for p in self._pending if p[0] >= before]
+        for _t, _seq, action in due:
+            try:
+                action()
+            except Exception:   # a bug in one command's handling must not stop the rig
+                self.node.count("callback_errors")
+                log.exception("rig: applying a command failed")
+
+    def _refuse(self, what: str, error: Exception, **data: Any) -> None:
+        self.node.count("commands_rejected")
+        self.node.event("error", "command_rejected", f"rig refused {what}: {error}", **data)
+
+    def _on_thrusters(self, msg: m.ThrusterCommand, _key: str) -> None:
+        def apply() -> None:
+            try:
+                self.sim.command_thrusters(msg.levels)
+            except ValueError as e:
+                self._refuse("thruster command", e, levels=list(msg.levels))
+        self._enqueue(msg.t, apply)
+
+    def _on_lamp(self, msg: m.LampCommand, _key: str) -> None:
+        def apply() -> None:
+            try:
+                state = self.sim.command_lamp(on=msg.on, intensity=msg.intensity, azimuth_deg=msg.azimuth_deg,
+                                              distance_m=msg.distance_m,
+                                              path_rate_deg_s=msg.rate_deg_s if msg.mode == "circle" else 0.0)
+            except ValueError as e:
+                self._refuse("lamp command", e)
+                return
+            self.node.event("info", "lamp", f"lamp {'on' if state.on else 'off'} at {state.azimuth_deg:.1f} deg, "
+                            f"{state.path_rate_deg_s:.2f} deg/s, intensity {state.intensity:g}")
+        self._enqueue(msg.t, apply)
+
+    def _on_fault(self, msg: m.FaultInjection, _key: str) -> None:
+        def apply() -> None:
+            if msg.kind == "clear":
+                self.sim.clear_faults(msg.target)
+                self.node.event("info", "fault_cleared", f"faults on {msg.target} cleared", target=msg.target)
+                return
+            end = math.inf if msg.t_end is None else msg.t_end - self.t0
+            try:
+                self.sim.inject(Fault(msg.target, msg.kind, msg.t_start - self.t0, end, msg.value))
+            except ValueError as e:
+                self._refuse("fault injection", e, target=msg.target, fault_kind=msg.kind)
+                return
+            self.node.event("info", "fault_scheduled", f"fault {msg.kind} on {msg.target} scheduled",
+                            target=msg.target, fault_kind=msg.kind, value=msg.value, t_start=msg.t_start,
+                            t_end=msg.t_end)
+        self._enqueue(msg.t, apply)
+
+    # --- publishing -----------------------------------------------------------------------------------------------
+
+    def publish(self, tick: Tick) -> None:
+        node, t0 = self.node, self.t0
+        for r in tick.readings:
+            t = t0 + r.t
+            if r.kind == "sun":
+                node.publish(self._sun[r.face], m.SunSensor(t=t, source="sim", face=r.face, voltage_mv=r.value))
+            elif r.kind == "gyro":
+                node.publish(self._gyro[r.face], m.Gyro(t=t, source="sim", face=r.face, rate_rad_s=r.value,
+                                                        saturated=r.saturated))
+            else:
+                node.publish(self._mag, m.Magnetometer(t=t, source="sim", b_tesla=r.value))
+        if tick.truth is not None:
+            s = tick.truth
+            node.publish(self._truth, m.TruthAttitude(t=t0 + s.t, source="sim", q=s.q, w=s.w,
+                                                      angle_deg=s.angle_rad * _DEG, rate_deg_s=s.w[2] * _DEG))
+        if tick.thrusters is not None:
+            th = tick.thrusters
+            node.publish(node.keys.thrusters, m.ThrusterState(t=t0 + th.t, source="sim", commanded=list(th.commands),
+                                                              actual=list(th.actual), torque=th.torque_Nm))
+        if tick.lamp is not None:
+            la = tick.lamp
+            node.publish(node.keys.lamp, m.Lamp(t=t0 + la.t, source="sim", position_m=la.position_m, on=la.on,
+                                                intensity=la.intensity, azimuth_deg=la.azimuth_deg))
+        for fault, phase in tick.fault_events:
+            node.event("warning" if phase == "start" else "info", f"fault_{phase}",
+                       f"fault {fault.kind} on {fault.target} {'begins' if phase == 'start' else 'ends'}",
+                       target=fault.target, fault_kind=fault.kind, value=fault.value)
+        if self.camera is not None and round(tick.t / self.sim.dt) % self.camera.every == 0:
+            self.camera.offer(t0 + tick.t, tick.t, self.sim.body.angle, self.sim.body.w[2],
+                              self.sim.faults.camera_blackout(tick.t))
+
+    # --- loops ----------------------------------------------------------------------------------------------------
+
+    def run(self, duration_s: float | None, stop: threading.Event, participants: tuple[str, ...] = ()) -> PaceStats:
+        try:
+            if self.fast:
+                return self._run_fast(duration_s, stop, participants)
+            return self._run_realtime(duration_s, stop)
+        finally:
+            if self.camera is not None:
+                self.camera.close()
+
+    def _run_fast(self, duration_s: float | None, stop: threading.Event, participants: tuple[str, ...]) -> PaceStats:
+        sim, stats = self.sim, PaceStats()
+        master = SimClockMaster(self.node, participants, t0=0.0)
+        self.node.now = lambda: sim.t
+        try:
+            while not stop.is_set() and (duration_s is None or sim.t < duration_s - 1e-9):
+                self.publish(sim.observe())
+                if stats.steps == 0:
+                    time.sleep(_FIRST_PUT_SETTLE_S)
+                if not master.wait_until(sim.t):
+                    break
+                self._apply_pending(sim.t)
+                sim.advance()
+                stats.steps += 1
+        finally:
+            master.stop()
+        return stats
+
+    def _run_realtime(self, duration_s: float | None, stop: threading.Event) -> PaceStats:
+        sim, stats, clock = self.sim, PaceStats(), WallClock()
+        self.node.now = clock.now
+        self.t0 = t0 = clock.now()
+        dt = sim.dt
+        while not stop.is_set() and (duration_s is None or sim.t < duration_s - 1e-9):
+            slot = t0 + sim.t
+            if not clock.wait_until(slot):
+                break
+            self._apply_pending(math.inf)
+            self.publish(sim.observe())
+            sim.advance()
+            stats.steps += 1
+            late = time.time() - (slot + dt)
+            if late > 0.0:
+                stats.missed += 1
+                stats.worst_late_s = max(stats.worst_late_s, late)
+                self.node.count("loop_overruns")
+        return stats
+
+
+def paced_benchmark(duration_s: float, step_s: float) -> PaceStats:
+    """Real-time run of the default rig at ``1/step_s`` Hz on a private loopback bus (for bench/rig.py)."""
+    cfg = RigConfig.from_dict({"sim": {"step_s": step_s, "truth_rate_hz": 1.0 / step_s}})
+    dep = Deployment(rendezvous=f"tcp/127.0.0.1:{free_loopback_port()}")
+    with Node("rig", dep, rig="bench") as node:
+        return RigNode(node, cfg).run(duration_s, threading.Event())

@@ -1,0 +1,93 @@
+"""The rig node on the bus: fast-mode lockstep is deterministic, commands act one step after their stamp,
+real time publishes every channel at its rate, and bad input is counted and reported."""
+import math
+import threading
+import time
+
+import pytest
+
+from bridge import messages as m
+from bridge.clock import SimClock
+from rig.config import RigConfig
+from rig.node import RigNode
+
+from conftest import wait_for
+
+
+def _fast_session(make_node, name_suffix: str, seed: int):
+    """Run the rig for 2 s in fast mode with a participant that fires a thruster at t = 0.5 and a fault at 1.0."""
+    rig_node, probe = make_node("rig", rig=f"r{name_suffix}"), make_node("probe", rig=f"r{name_suffix}")
+    truth: list[m.TruthAttitude] = []
+    gyro: list[m.Gyro] = []
+    events: list[m.SessionEvent] = []
+    probe.subscribe(probe.keys.truth("sim"), lambda msg, _k: truth.append(msg), m.TruthAttitude)
+    probe.subscribe(probe.keys.gyro(2, "sim"), lambda msg, _k: gyro.append(msg), m.Gyro)
+    probe.subscribe(probe.keys.session("event"), lambda msg, _k: events.append(msg), m.SessionEvent)
+    rig = RigNode(rig_node, RigConfig.from_dict({"disturbances": {"vacuum": False}}), seed=seed, fast=True)
+    clock = SimClock(probe, participant=True)
+    time.sleep(0.3)   # let both sessions learn each other's subscribers, or early puts may be dropped
+
+    def participant():
+        for k in range(20):                     # a 10 Hz participant, like the FSW
+            t = 0.1 * k
+            clock.wait_until(t)
+            if k == 0:   # declare the publishers early, as the FSW does by commanding every cycle (see rig/node.py)
+                probe.publish(probe.keys.thruster_cmd, m.ThrusterCommand(t=t, levels=[0.0, 0.0]))
+                probe.publish(probe.keys.fault, m.FaultInjection(t=t, target="mag", kind="bias", t_start=99.0))
+            if k == 5:
+                probe.publish(probe.keys.thruster_cmd, m.ThrusterCommand(t=t, levels=[1.0, 0.0]))
+            if k == 10:
+                probe.publish(probe.keys.fault, m.FaultInjection(t=t, target="gyro/2", kind="dead", t_start=1.2))
+        probe.publish(probe.keys.clock_request, m.ClockRequest(t=2.0, node=probe.name, t_next=1e9))
+
+    th = threading.Thread(target=participant, daemon=True)
+    th.start()
+    stats = rig.run(2.0, threading.Event(), participants=(probe.name,))
+    th.join(5)
+    wait_for(lambda: len(truth) == 200)
+    clock.stop()
+    return stats, truth, gyro, events
+
+
+def test_fast_mode_is_deterministic_and_commands_act_one_step_later(make_node):
+    stats, truth, gyro, events = _fast_session(make_node, "a", seed=3)
+    assert stats.steps == 200
+    rates = {round(msg.t, 6): msg.w[2] for msg in truth}
+    # Stamped 0.5, applied from the step 0.51 -> 0.52: before it only the 1e-9 rad/s random-walk wander.
+    assert rates[0.52] - rates[0.51] > 50 * abs(rates[0.51] - rates[0.5])
+    assert all(g.rate_rad_s == 0.0 for g in gyro if g.t >= 1.2) and any(g.rate_rad_s != 0 for g in gyro)
+    wait_for(lambda: any(e.kind == "fault_start" for e in events))
+    _, truth_b, gyro_b, _ = _fast_session(make_node, "b", seed=3)
+    assert [(x.t, x.q, x.w) for x in truth] == [(x.t, x.q, x.w) for x in truth_b]
+    assert [(x.t, x.rate_rad_s) for x in gyro] == [(x.t, x.rate_rad_s) for x in gyro_b]
+
+
+def test_real_time_publishes_every_channel_and_refuses_bad_input(make_node):
+    rig_node, probe = make_node("rig"), make_node("probe")
+    seen: dict[str, int] = {}
+    events: list[m.SessionEvent] = []
+    probe.subscribe(probe.keys.all, lambda msg, k: seen.__setitem__(k, seen.get(k, 0) + 1))
+    probe.subscribe(probe.keys.session("event"), lambda msg, _k: events.append(msg), m.SessionEvent)
+    rig = RigNode(rig_node, RigConfig(), seed=1)
+    stop = threading.Event()
+    result = {}
+    th = threading.Thread(target=lambda: result.setdefault("stats", rig.run(1.5, stop)), daemon=True)
+    th.start()
+    wait_for(lambda: rig.sim.t > 0.3)
+    probe.publish(probe.keys.thruster_cmd, m.ThrusterCommand(t=time.time(), levels=[0.5, 0.5, 0.5]))
+    probe.publish(probe.keys.fault, m.FaultInjection(t=time.time(), target="gyro/9", kind="dead"))
+    probe.publish(probe.keys.lamp_cmd, m.LampCommand(t=time.time(), mode="circle", azimuth_deg=90.0, rate_deg_s=5.0))
+    probe.session.put(probe.keys.thruster_cmd, b"\x00garbage")
+    th.join(10)
+    stats = result["stats"]
+    assert stats.steps == 150
+    k = probe.keys
+    for face in range(6):
+        assert seen.get(k.sun(face, "sim"), 0) >= 12 and seen.get(k.gyro(face, "sim"), 0) >= 12
+    assert seen[k.mag("sim")] >= 140 and seen[k.truth("sim")] >= 140 and seen[k.thrusters] >= 14
+    assert seen[k.lamp] >= 14
+    wait_for(lambda: rig_node.counters["commands_rejected"] == 2 and rig_node.counters["decode_errors"] == 1)
+    assert sum(e.kind == "command_rejected" for e in events) == 2
+    assert rig.sim.lamp.state(rig.sim.t).path_rate_deg_s == 5.0
+    assert rig.sim.thrusters.commands == [0.0, 0.0]
+    assert math.isfinite(rig.t0) and rig.t0 > 1e9     # real-time testbed time is Unix time
