@@ -88,7 +88,7 @@ class Commander:
                         key=self.node.keys.relative(key), message=m.to_builtins(msg))
         return True
 
-    def operator_command(self, client_id: int, name: str, action: str, **args: object) -> bool:
+    def operator_command(self, client_id: int, name: str, action: str, args: dict[str, object]) -> bool:
         label = action + (f" {args['name']}" if "name" in args else "")
         return self.send(client_id, name, label, self.node.keys.session("operator"),
                          lambda t, who: m.OperatorCommand(t=t, source="sim", action=action, args=dict(args),

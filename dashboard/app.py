@@ -146,6 +146,7 @@ class Dashboard:
         plots.set_width(520)
         tabs = gui.add_tab_group()
         with tabs.add_tab("Status", viser.Icon.HEART_RATE_MONITOR):
+            gui.add_markdown(RigScene.LEGEND)
             self.procedure_md = gui.add_markdown(self.status.procedure_markdown())
             self.nodes_md = gui.add_markdown(self.status.nodes_markdown())
             self.events_md = gui.add_markdown(self.status.events_markdown())
@@ -199,7 +200,10 @@ class Dashboard:
             scene = dataclasses.replace(tm.scene)
             vision = tm.vision_latest
         for p in pages:
-            p.show(data[p.window_s])
+            try:
+                p.show(data[p.window_s])
+            except RuntimeError:  # the page closed between the snapshot and now: viser removed its plots
+                continue
         self.scene.update(scene)
         now = time.monotonic()
         if self.status.version != self._status_version or now - self._status_at > STATUS_INTERVAL_S:

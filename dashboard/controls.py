@@ -102,7 +102,7 @@ class Controls:
                                          color="red", auto_close_seconds=5.0)
 
     def _op(self, action: str, **args: object) -> None:
-        self._notify(self.commander.operator_command(self._cid, self.name.value, action, **args), action)
+        self._notify(self.commander.operator_command(self._cid, self.name.value, action, args), action)
 
     def _start_procedure(self) -> None:
         try:

@@ -23,9 +23,18 @@ FACE_NORMALS = ((1, 0, 0), (0, 1, 0), (0, 0, 1), (-1, 0, 0), (0, -1, 0), (0, 0, 
 # from the +X/+Y corner, seen from above; the camera below sees them mirrored.
 PLATE_DOTS = (("red", 45.0, (220, 30, 30)), ("green", 135.0, (30, 170, 60)),
               ("yellow", 225.0, (235, 200, 20)), ("blue", 315.0, (40, 80, 220)))
+NO_SHADOW = {"cast_shadow": False, "receive_shadow": False}
 SUN_ACTUAL_RGB = (255, 150, 0)
 SUN_MEASURED_RGB = (0, 170, 220)
 PLUME_RGB = (150, 90, 255)
+
+
+def floor_lines(size: float, step: float, z: float) -> np.ndarray:
+    """(N, 2, 3) segments of a square floor grid centred under the rig."""
+    ticks = np.arange(-size / 2, size / 2 + step / 2, step)
+    h = size / 2
+    segs = [((t, -h, z), (t, h, z)) for t in ticks] + [((-h, t, z), (h, t, z)) for t in ticks]
+    return np.asarray(segs, dtype=np.float32)
 
 
 def wxyz(q: m.Quat) -> tuple[float, float, float, float]:
@@ -36,24 +45,33 @@ def wxyz(q: m.Quat) -> tuple[float, float, float, float]:
 class RigScene:
     """Scene nodes shared by every client, moved by `update` from the latest telemetry."""
 
+    LEGEND = ("**3D view:** grey cube = EM at the truth attitude, blue ghost = FSW estimate; "
+              "orange arrow = actual sun direction, cyan = the FSW's measured sun vector; "
+              "violet = thruster plumes (length = thrust); camera below looks up at the dot plate.")
+
     def __init__(self, scene: viser.SceneApi, cfg: DashboardConfig) -> None:
         self.cfg = cfg
         s = cube = cfg.cube_m
         half = s / 2
         scene.set_up_direction("+z")
-        scene.add_grid("/floor", width=2.4, height=2.4, cell_size=0.1, section_size=0.5,
-                       position=(0.0, 0.0, -cfg.camera_below_m - 0.05))
+        # No shadows and no environment map: in a browser without a GPU (software WebGL, as in CI and on many lab
+        # laptops' remote sessions) they cut the page to ~4 frames/s and drag the plots down with it.
+        scene.configure_environment_map(None)
+        scene.configure_default_lights(enabled=True, cast_shadow=False)
+        scene.add_light_ambient("/ambient", intensity=1.2)
+        scene.add_line_segments("/floor", floor_lines(1.2, 0.1, -cfg.camera_below_m - 0.05), colors=(205, 205, 205),
+                                thickness=1.0, thickness_units="screen")  # lines, not viser's grid shader: cheap
         self.em = scene.add_frame("/em", show_axes=True, axes_length=0.09, axes_radius=0.002)
-        scene.add_box("/em/body", color=(185, 190, 200), dimensions=(cube, cube, cube), opacity=0.9)
+        scene.add_box("/em/body", **NO_SHADOW, color=(185, 190, 200), dimensions=(cube, cube, cube), opacity=0.9)
         for label, n in zip(FACE_LABELS, FACE_NORMALS):
             scene.add_label(f"/em/face{label[-1]}", label, position=tuple(0.62 * s * c for c in n),
                             font_screen_scale=0.8, anchor="center-center")
         plate_z = -half - 0.002
-        scene.add_cylinder("/em/plate", radius=0.45 * s, height=0.003, color=(245, 245, 245),
+        scene.add_cylinder("/em/plate", radius=0.45 * s, height=0.003, **NO_SHADOW, color=(245, 245, 245),
                            position=(0.0, 0.0, plate_z))  # viser's cylinder axis is Z
         for name, az, rgb in PLATE_DOTS:
             r = 0.3 * s
-            scene.add_icosphere(f"/em/plate_{name}", radius=0.06 * s, color=rgb, subdivisions=2,
+            scene.add_icosphere(f"/em/plate_{name}", radius=0.06 * s, **NO_SHADOW, color=rgb, subdivisions=2,
                                 position=(r * math.cos(math.radians(az)), r * math.sin(math.radians(az)), plate_z - 0.002))
         self.plumes = []
         for i, th in enumerate(cfg.thrusters):
@@ -64,21 +82,19 @@ class RigScene:
         self.sun_measured = scene.add_arrows("/em/sun_measured", points=np.zeros((1, 2, 3), np.float32),
                                              colors=SUN_MEASURED_RGB, shaft_radius=0.003, head_radius=0.008,
                                              head_length=0.02, visible=False)
-        self.ghost = scene.add_box("/estimate", color=(60, 120, 255), dimensions=(cube, cube, cube),
+        self.ghost = scene.add_box("/estimate", **NO_SHADOW, color=(60, 120, 255), dimensions=(cube, cube, cube),
                                    opacity=0.25, visible=False)
-        self.lamp = scene.add_icosphere("/lamp", radius=0.03, color=(255, 230, 120), visible=False)
+        self.lamp = scene.add_icosphere("/lamp", radius=0.03, **NO_SHADOW, color=(255, 230, 120), visible=False)
         self.lamp_label = scene.add_label("/lamp/label", "lamp", position=(0.0, 0.0, 0.07), anchor="bottom-center")
         self.lamp_beam = scene.add_arrows("/lamp_beam", points=np.zeros((1, 2, 3), np.float32), colors=(255, 230, 120),
                                           shaft_radius=0.004, head_radius=0.012, head_length=0.03, visible=False)
         self.sun_actual = scene.add_arrows("/sun_actual", points=np.zeros((1, 2, 3), np.float32),
                                            colors=SUN_ACTUAL_RGB, shaft_radius=0.003, head_radius=0.008,
                                            head_length=0.02, visible=False)
-        scene.add_camera_frustum("/camera", fov=math.radians(60), aspect=4 / 3, scale=0.05, color=(40, 40, 40),
+        scene.add_camera_frustum("/camera", fov=math.radians(60), aspect=4 / 3, scale=0.05, color=(40, 40, 40), **NO_SHADOW,
                                  thickness=0.002,
                                  position=(0.0, 0.0, -cfg.camera_below_m))  # looks along its +Z: up at the plate
         scene.add_label("/camera/label", "camera", position=(0.0, 0.0, -0.03), anchor="top-center")
-        scene.add_label("/legend", "sun: actual (orange) / measured (cyan) · blue ghost: estimate",
-                        position=(0.0, 0.0, 0.2), anchor="bottom-center")
         self._last: dict[str, object] = {}
 
     def _changed(self, key: str, value: object) -> bool:

@@ -1,0 +1,122 @@
+"""The dashboard seen from headless Chromium, for the tests and the benchmark.
+
+Debian's `chromium` driven by Playwright (`executable_path=/usr/bin/chromium`; never `playwright install`).
+A `PageProbe` watches one page two ways:
+- received: it decodes the viser websocket frames the page gets (8-byte sizes, zstd msgpack, then raw buffers) and
+  records when each plot's data and each scene node's pose arrive;
+- drawn: a script in the page hashes one plot's canvas every 5 ms and counts the changes, i.e. redraws that
+  changed pixels (a plot of noisy data, such as the gyros, changes on every update).
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections import defaultdict
+from typing import Any
+
+import msgspec
+import zstandard
+
+CHROMIUM = "/usr/bin/chromium"
+CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
+                 "--disable-component-update", "--no-first-run", "--disable-sync",
+                 "--disable-background-timer-throttling", "--disable-renderer-backgrounding",
+                 "--disable-backgrounding-occluded-windows"]
+
+_DRAW_PROBE = """
+(title) => {
+  const probe = window.__drawProbe = {changes: 0, last: null, start: performance.now()};
+  setInterval(() => {
+    const plot = Array.from(document.querySelectorAll('.uplot'))
+      .find(p => (p.querySelector('.u-title') || {}).textContent === title);
+    const canvas = plot && plot.querySelector('canvas');
+    if (!canvas || !canvas.width) return;
+    const d = canvas.getContext('2d').getImageData(0, 0, canvas.width, canvas.height).data;
+    let h = 0;
+    for (let i = 0; i < d.length; i += 28) h = (h * 31 + d[i]) | 0;
+    if (h !== probe.last) { probe.changes++; probe.last = h; }
+  }, 5);
+}
+"""
+
+
+def launch(playwright: Any):
+    """A headless Chromium browser (the caller closes it)."""
+    return playwright.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
+
+
+def decode_frame(payload: bytes) -> list[dict[str, Any]]:
+    """The viser messages in one websocket frame from the server (binary buffers left as placeholders)."""
+    size = int.from_bytes(payload[0:8], "little")
+    compressed = int.from_bytes(payload[8:16], "little")
+    inner = zstandard.ZstdDecompressor().decompress(payload[16:16 + compressed], max_output_size=size)
+    return msgspec.msgpack.decode(inner).get("messages", [])
+
+
+class PageProbe:
+    """Arrival times of plot data (by plot title) and scene poses (by node name) on one page."""
+
+    def __init__(self, page: Any) -> None:
+        self.page = page
+        self._lock = threading.Lock()
+        self._titles: dict[str, str] = {}
+        self.plot_updates: dict[str, list[float]] = defaultdict(list)
+        self.pose_updates: dict[str, list[float]] = defaultdict(list)
+        self.undecodable = 0
+        page.on("websocket", lambda ws: ws.on("framereceived", self._on_frame))
+
+    def _on_frame(self, payload: bytes | str) -> None:
+        if isinstance(payload, str):
+            return
+        try:
+            messages = decode_frame(payload)
+        except (zstandard.ZstdError, msgspec.DecodeError, ValueError):
+            self.undecodable += 1
+            return
+        now = time.monotonic()
+        with self._lock:
+            for msg in messages:
+                kind = msg.get("type")
+                if kind == "GuiUplotMessage":
+                    self._titles[msg["uuid"]] = msg["props"].get("title") or msg["uuid"]
+                elif kind == "GuiUpdateMessage" and "data" in msg.get("updates", {}):
+                    title = self._titles.get(msg["uuid"])
+                    if title:
+                        self.plot_updates[title].append(now)
+                elif kind in ("SetOrientationMessage", "SetPositionMessage"):
+                    self.pose_updates[msg["name"]].append(now)
+
+    def plot_rate(self, title: str, over_s: float) -> float:
+        """Plot updates per second received in the last `over_s` seconds."""
+        return self._rate(self.plot_updates.get(title, []), over_s)
+
+    def pose_rate(self, name: str, over_s: float) -> float:
+        return self._rate(self.pose_updates.get(name, []), over_s)
+
+    def _rate(self, times: list[float], over_s: float) -> float:
+        since = time.monotonic() - over_s
+        with self._lock:
+            return sum(1 for t in times if t >= since) / over_s
+
+    def start_draw_probe(self, title: str) -> None:
+        """Start counting the redraws of the plot titled `title` that change its pixels."""
+        self.page.evaluate(_DRAW_PROBE, title)
+
+    def draw_count(self) -> tuple[int, float]:
+        """(pixel-changing redraws so far, seconds since the draw probe started)."""
+        got = self.page.evaluate("() => [window.__drawProbe.changes, "
+                                 "(performance.now() - window.__drawProbe.start) / 1000]")
+        return int(got[0]), float(got[1])
+
+
+def field(page: Any, label: str) -> Any:
+    """The text input or text area a viser GUI label names (viser's labels are not bound to their inputs)."""
+    row = page.locator(f"xpath=//label[normalize-space()='{label}']/ancestor::div[1]/following-sibling::*[1]")
+    return row.locator("input, textarea").first
+
+
+def dismiss_notifications(page: Any) -> None:
+    """Close the toasts (viser warns about software WebGL in a GPU-less browser) before a screenshot."""
+    for button in page.locator(".mantine-Notification-root button").all():
+        button.click()
