@@ -74,7 +74,7 @@ class Controls:
                 dd = gui.add_dropdown(ch, MODES, initial_value="auto")
                 dd.on_update(lambda e, ch=ch: self._source(e, ch))
                 self.sources[ch] = dd
-        with gui.add_folder("Replay", expand_by_default=False):
+        with gui.add_folder("Replay a session", expand_by_default=False):
             self.replay_path = gui.add_text("Recording (.mcap)", "")
             self.replay_speed = gui.add_number("Speed", 1.0, min=0.01, step=0.5)
             gui.add_button("Replay").on_click(lambda _e: self._op(
