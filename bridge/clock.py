@@ -137,7 +137,12 @@ class SimClockMaster:
                          f"fast-mode clock no longer waits for {name}: its node left the bus", node_name=name)
 
     def _blocking(self, t: float) -> list[str]:
-        return sorted(n for n in self._expected if self._requests.get(n, float("-inf")) < t - EPS)
+        # A participant blocks while its latest request is at or before now (it is still working on an instant
+        # already reached). A request between now and t does not block: the participant wakes at t, the first
+        # step at or after it (a drifting EM clock asks for off-grid times; waiting for it to ask t would deadlock).
+        # For requests on the master's grid this is the same as "request < t".
+        return sorted(n for n in self._expected
+                      if (r := self._requests.get(n, float("-inf"))) < t - EPS and r <= self._t + EPS)
 
     def now(self) -> float:
         return self._t

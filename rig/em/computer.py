@@ -92,10 +92,15 @@ class EmComputer:
         self.fsw = FswState.initial(param)
         self.table = CommandTable(list(commands))
         self.latch = SensorLatch(em or EMConfig())
-        self._boot_local = clock.local(t_boot)
+        self.boot(t_boot)
         self.rejected: dict[str, int] = {}
         self._last_cmd_num = 0
         self._n_executed = 0
+
+    def boot(self, t_testbed: float) -> None:
+        """Start the FSW clock at testbed time ``t_testbed``: cycle k falls k periods later by the EM's clock."""
+        self._boot_local = self.clock.local(t_testbed)
+        self.cycle_fsw_time = 0.0
 
     def next_cycle_t(self) -> float:
         """Testbed time at which the EM's own clock reaches the next cycle."""
@@ -104,6 +109,7 @@ class EmComputer:
     def cycle(self) -> list[GroundCommand]:
         fsw = self.fsw
         fsw.sunsensor_raw, fsw.gy_gyro_out, fsw.B_magnetometer = self.latch.read()
+        self.cycle_fsw_time = fsw.time  # tsat_gnc advances fsw.time at its end; telemetry stamps the cycle start
         done = tsat_gnc(fsw, self.param, self.table)
         if done:
             self._n_executed += len(done)
@@ -147,7 +153,7 @@ class EmComputer:
             return {f"{prefix}_{i}": float(v) for i, v in enumerate(a)}
 
         return [
-            ("TLM_STATUS", {"fsw_time": f.time, "time_cntr": float(f.time_cntr % 65536),
+            ("TLM_STATUS", {"fsw_time": self.cycle_fsw_time, "time_cntr": float(f.time_cntr % 65536),
                             "mode": float(f.control_enabled), "use_attitude_kf": float(f.use_attitude_kf),
                             "gnd_cmd_executed": float(self._n_executed % 65536),
                             "last_gnd_cmd_num": float(self._last_cmd_num),

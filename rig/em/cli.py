@@ -1,0 +1,70 @@
+"""`hil em`: the virtual engineering model as a process, on a CAN bus or a serial line."""
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+
+import fsw_link
+from bridge.clock import make_clock
+from bridge.deployment import Deployment
+from bridge.lifecycle import stop_on_signals
+from bridge.node import Node
+from rig.config import ConfigError, RigConfig
+
+from .computer import EmClock, EmComputer
+from .fswparam import FswConfigError, load_fswparam
+from .guidance import load_command_script
+from .node import run_em
+
+log = logging.getLogger(__name__)
+
+
+def cmd_em(args: argparse.Namespace) -> int:
+    try:
+        param = load_fswparam(args.fswparam)
+        commands = load_command_script(args.commands, param) if args.commands else []
+        em_cfg = RigConfig.load(args.rig_config).em
+    except (FswConfigError, ConfigError) as exc:
+        print(f"hil em: {exc}", file=sys.stderr)
+        return 2
+    spec = f"can:{args.can}" if args.can else f"serial:{args.serial}"
+    if args.can and args.can.split(":")[0] == "virtual":
+        log.warning("python-can virtual buses join only inside one process: a link node in another process will "
+                    "not hear this EM (use --serial with a pty, or a socketcan vcan)")
+    try:
+        transport = fsw_link.open_transport(spec)
+    except fsw_link.TransportError as exc:
+        print(f"hil em: {exc}", file=sys.stderr)
+        return 2
+    stop = stop_on_signals()
+    computer = EmComputer(param, em_cfg, commands, EmClock(args.clock_offset, args.clock_drift_ppm * 1e-6))
+    with Node(args.name, Deployment.from_args(args), rig=args.rig) as node:
+        clock = make_clock(node, args.fast)
+        link = fsw_link.Link(transport, clock=clock.now)
+        try:
+            n = run_em(computer, node, link, clock, stop, args.duration)
+        finally:
+            clock.stop()
+            link.close()
+    log.info("virtual EM stopped after %d FSW cycles", n)
+    return 0
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("em", help="run the virtual EM (thesis FSW port) behind the EM link",
+                       description="The virtual engineering model: the thesis's flight software (rig/em) reading the "
+                                   "rig's sensors over the bus and speaking the EM link's dictionary.")
+    wire = p.add_mutually_exclusive_group(required=True)
+    wire.add_argument("--can", metavar="IFACE[:CHANNEL]",
+                      help="python-can bus, e.g. virtual:tsat (same process only) or socketcan:vcan0")
+    wire.add_argument("--serial", metavar="PORT", help="serial line or pty, e.g. /dev/pts/5")
+    p.add_argument("--fswparam", metavar="TOML", help="FSW parameters over the defaults of rig/em/fswparam.toml")
+    p.add_argument("--commands", metavar="FILE", help="ground-command script (.toml) or thesis fswcmd table")
+    p.add_argument("--rig-config", metavar="TOML", help="rig config whose [em] names the fitted panels")
+    p.add_argument("--fast", action="store_true", help="fast mode: follow the published sim clock in lockstep")
+    p.add_argument("--clock-offset", type=float, default=0.0, metavar="S", help="EM clock offset from testbed time")
+    p.add_argument("--clock-drift-ppm", type=float, default=0.0, metavar="PPM", help="EM clock rate error")
+    p.add_argument("--duration", type=float, metavar="S", help="stop after S seconds of testbed time")
+    p.add_argument("--name", default="em", help="node name on the bus (default em)")
+    p.set_defaults(func=cmd_em)

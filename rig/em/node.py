@@ -1,0 +1,147 @@
+"""The virtual EM as a testbed process: its sensors from the bridge, its thrusters to the rig, its telemetry and
+commands over the EM link (fsw_link) like the real EM.
+
+What the EM reads from the bridge is what its own hardware would measure: the selected sun sensor and gyro of
+each fitted face (rig/em_config.py) and the magnetometer. Everything else reaches it as the link's sensor
+injections (INJ_SUN / INJ_GYRO / INJ_MAG), sent by the testbed for the channels the EM lacks; ground commands come
+as CMD_GROUND. It commands the rig's thrusters by publishing ThrusterCommand, and sends its telemetry records at the
+end of every cycle. Cycles fall when its own clock (offset, drift) says; in fast mode ``clock.wait_until`` makes the
+loop lockstep with the rig's truth simulator.
+"""
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from collections.abc import Mapping
+
+import can
+
+from bridge import messages as m
+from bridge.clock import Clock
+from bridge.node import Node
+from fsw_link import DictionaryError, Link
+
+from .computer import EmComputer
+
+log = logging.getLogger(__name__)
+EVENT_EVERY_S = 10.0  # at most one event per kind of bad input in this interval (the counters keep every one)
+
+
+def saturate(link: Link, name: str, values: Mapping[str, float]) -> tuple[dict[str, float], int]:
+    """Clip each value to its DBC signal range, as a flight computer saturates a telemetry field; returns the
+    values and how many were clipped (a diverging filter must not stop the telemetry)."""
+    msg = link.dictionary.db.get_message_by_name(name)
+    out = dict(values)
+    clipped = 0
+    for s in msg.signals:
+        v = out.get(s.name)
+        if v is None or s.minimum is None or s.maximum is None:
+            continue
+        c = min(max(v, s.minimum), s.maximum)
+        if c != v:
+            out[s.name] = c
+            clipped += 1
+    return out, clipped
+
+
+class EmProcess:
+    """One EmComputer wired to a bridge node and an open link."""
+
+    def __init__(self, computer: EmComputer, node: Node, link: Link, clock: Clock):
+        self.em, self.node, self.link, self.clock = computer, node, link, clock
+        self._lock = threading.Lock()  # bridge callbacks write the latch while a cycle reads it
+        self._last_event: dict[str, float] = {}
+        self._reported: dict[str, int] = {}
+        keys = node.keys
+        for face in sorted(computer.latch.fitted):
+            node.subscribe(keys.sun(face), self._on_sun, m.SunSensor)
+            node.subscribe(keys.gyro(face), self._on_gyro, m.Gyro)
+        node.subscribe(keys.mag(), self._on_mag, m.Magnetometer)
+
+    def _on_sun(self, msg: m.SunSensor, _key: str) -> None:
+        with self._lock:
+            self.em.latch.hardware("sun", msg.face, msg.voltage_mv)
+
+    def _on_gyro(self, msg: m.Gyro, _key: str) -> None:
+        with self._lock:
+            self.em.latch.hardware("gyro", msg.face, msg.rate_rad_s)
+
+    def _on_mag(self, msg: m.Magnetometer, _key: str) -> None:
+        with self._lock:
+            self.em.latch.hardware("mag", -1, msg.b_tesla)
+
+    def _bad_input(self, kind: str, text: str, n: int = 1) -> None:
+        """Count it; publish an event unless one of this kind went out in the last EVENT_EVERY_S."""
+        self.node.count(kind, n)
+        now = time.monotonic()
+        if now - self._last_event.get(kind, -EVENT_EVERY_S) >= EVENT_EVERY_S:
+            self._last_event[kind] = now
+            self.node.event("warning", kind, text)
+
+    def _drain_link(self) -> None:
+        try:
+            for rec in self.link.records(timeout=0.0):
+                self.em.handle(rec.name, rec.values)
+        except can.CanError as exc:
+            self._bad_input("em_link_receive_error", f"EM link receive failed: {exc}")
+        for kind, n in self.em.rejected.items():
+            new = n - self._reported.get(kind, 0)
+            if new:
+                self._reported[kind] = n
+                self._bad_input("em_record_rejected", f"EM dropped {new} link record(s) it cannot use: {kind}", new)
+
+    def _report_fsw_events(self) -> None:
+        for kind, n in self.em.fsw.events.items():
+            key = f"fsw:{kind}"
+            new = n - self._reported.get(key, 0)
+            if new:
+                self._reported[key] = n
+                self._bad_input(f"fsw_{kind}", f"FSW {kind.replace('_', ' ')} ({n} so far)", new)
+
+    def step(self, t: float) -> None:
+        """One cycle at testbed time ``t``: link input, tsat_gnc, thruster command, telemetry."""
+        self._drain_link()
+        with self._lock:
+            self.em.cycle()
+        self.node.publish(self.node.keys.thruster_cmd, m.ThrusterCommand(t=t, source="sim", levels=self.em.thr_cmd))
+        self.node.count("fsw_cycles")
+        for name, values in self.em.telemetry():
+            vals, clipped = saturate(self.link, name, values)
+            if clipped:
+                self._bad_input("tlm_saturated", f"{name}: {clipped} telemetry value(s) beyond the dictionary range",
+                                clipped)
+            try:
+                self.link.send(name, vals)
+            except (can.CanError, DictionaryError) as exc:
+                self._bad_input("tlm_send_error", f"{name}: telemetry not sent: {exc}")
+        self._report_fsw_events()
+        self.node.counters["ignored_unfitted"] = self.em.latch.ignored_unfitted
+
+    def run(self, stop: threading.Event, duration_s: float | None = None) -> int:
+        """Cycle until ``stop`` (or ``duration_s`` of testbed time); returns the number of cycles run."""
+        if not self.clock.wait_until(0.0):  # fast mode: block until the clock master publishes testbed time
+            return 0
+        if self.em.fsw.time_cntr == 0:
+            self.em.boot(self.clock.now())
+        t_end = None if duration_s is None else self.em.next_cycle_t() + duration_s
+        n = 0
+        while not stop.is_set():
+            t = self.em.next_cycle_t()
+            if t_end is not None and t >= t_end:
+                break
+            if not self.clock.wait_until(t):
+                break
+            now = self.clock.now()
+            if now - t > self.em.param.cyc_period:  # real time only: the machine fell behind a whole cycle
+                self._bad_input("loop_overruns", f"FSW cycle due at {t:.3f} ran {now - t:.3f} s late")
+            self.step(t)
+            n += 1
+        return n
+
+
+def run_em(computer: EmComputer, node: Node, link: Link, clock: Clock, stop: threading.Event,
+           duration_s: float | None = None) -> int:
+    """Run the virtual EM over an already-open link (the embedded testbed puts the EM and the link node on one
+    python-can virtual bus in one process). Returns the number of FSW cycles run."""
+    return EmProcess(computer, node, link, clock).run(stop, duration_s)

@@ -1,0 +1,135 @@
+"""The virtual EM behind the real bus and the real link, in fast mode: sensors over Zenoh, thrusters back to the
+rig, telemetry and commands over fsw_link on a python-can virtual bus (one process, as the embedded testbed).
+
+The rig side here is a small driver of TruthSim under the bridge's SimClockMaster (publishing the readings the rig
+node publishes, applying ThrusterCommand); the testbed side of the link is a plain fsw_link.Link.
+"""
+import threading
+import time
+
+import can
+import numpy as np
+import pytest
+
+import fsw_link
+from bridge import SimClock, SimClockMaster
+from bridge import messages as m
+from rig import RigConfig, TruthSim
+from rig.em import load_fswparam, quat_z
+from rig.em.computer import EmClock, EmComputer
+from rig.em.node import run_em
+from rig.em.quat import angle_between
+
+
+class RigDriver:
+    """TruthSim stepped under the fast clock: publish each reading, then advance; thruster commands applied."""
+
+    def __init__(self, node, cfg: RigConfig):
+        self.node, self.truth = node, TruthSim(cfg)
+        self.master = SimClockMaster(node, participants=["em"])
+        self.truth_log: list[tuple[float, tuple, tuple]] = []
+        node.subscribe(node.keys.thruster_cmd, lambda msg, _k: self.truth.command_thrusters(msg.levels),
+                       m.ThrusterCommand)
+
+    def run(self, duration_s: float) -> None:
+        keys = self.node.keys
+        while self.truth.t < duration_s - 1e-9:
+            tick = self.truth.step()
+            for r in tick.readings:
+                if r.kind == "sun":
+                    self.node.publish(keys.sun(r.face), m.SunSensor(t=r.t, face=r.face, voltage_mv=r.value))
+                elif r.kind == "gyro":
+                    self.node.publish(keys.gyro(r.face), m.Gyro(t=r.t, face=r.face, rate_rad_s=r.value))
+                else:
+                    self.node.publish(keys.mag(), m.Magnetometer(t=r.t, b_tesla=tuple(r.value)))
+            if tick.truth is not None:
+                self.truth_log.append((tick.t, tick.truth.q, tick.truth.w))
+            assert self.master.wait_until(round(self.truth.t, 9))
+        self.master.stop()
+
+
+@pytest.fixture
+def wire():
+    """Both ends of the EM link on one python-can virtual channel."""
+    chan = f"em-test-{id(object()):x}"
+    em_side = fsw_link.Link(fsw_link.open_transport(f"can:virtual:{chan}"))
+    ground = fsw_link.Link(fsw_link.open_transport(f"can:virtual:{chan}"))
+    yield em_side, ground
+    em_side.close()
+    ground.close()
+
+
+def fly_over_bus(make_node, link, cfg, param, duration_s, before=None):
+    rig_node, em_node = make_node("rig"), make_node("em")
+    driver = RigDriver(rig_node, cfg)
+    clock = SimClock(em_node)
+    time.sleep(0.5)  # let the two sessions discover each other: a clock request sent before that is lost
+    em_node.now = clock.now
+    computer = EmComputer(param, cfg.em, clock=EmClock(3.0, 20e-6))
+    stop = threading.Event()
+    out = {}
+    def em() -> None:
+        out["n"] = run_em(computer, em_node, link, clock, stop, duration_s)
+        em_node.close()  # its liveliness token goes: the clock master stops waiting for it
+
+    th = threading.Thread(target=em)
+    th.start()
+    if before:
+        before()
+    driver.run(duration_s)
+    th.join(30)
+    stop.set()
+    clock.stop()
+    assert not th.is_alive()
+    return computer, driver, em_node, out["n"]
+
+
+def test_static_ad_through_bus_and_link(make_node, wire):
+    em_link, ground = wire
+    cfg = RigConfig.from_dict({"sim": {"seed": 0}, "disturbances": {"vacuum": False}})
+    p = load_fswparam().with_(att_quat0=quat_z(np.radians(120.0)), control_enabled=False)
+    computer, driver, em_node, n = fly_over_bus(make_node, em_link, cfg, p, 120.0)
+    assert n == 241  # 2 Hz for 120 s by a clock 20 ppm fast: cycle 240 falls 2.4 ms before the end
+    t_truth, q_truth, w_truth = driver.truth_log[-1]
+    assert np.degrees(angle_between(computer.fsw.att_quat, np.array(q_truth))) < 1.0
+    assert np.degrees(abs(computer.fsw.body_rates[2] - w_truth[2])) < 0.05
+    # the EM read only its fitted faces from the bus (2, 3, 4) and saw the magnetometer
+    assert computer.latch.ignored_unfitted == 0 and np.linalg.norm(computer.fsw.B_magnetometer) > 1e-5
+    # telemetry: every record of every cycle, decodable, estimate matching the FSW's
+    recs = list(ground.records(timeout=0.2))
+    names = [r.name for r in recs]
+    for name in ("TLM_STATUS", "TLM_SENSORS", "TLM_MEASUREMENT", "TLM_ESTIMATE", "TLM_GUIDANCE", "TLM_CONTROL"):
+        assert names.count(name) == n
+    last = [r for r in recs if r.name == "TLM_ESTIMATE"][-1]
+    assert np.allclose(last.array("att_quat"), computer.fsw.att_quat, atol=1e-4)
+    status = [r for r in recs if r.name == "TLM_STATUS"]
+    assert status[1].values["fsw_time"] - status[0].values["fsw_time"] == pytest.approx(0.5)
+    assert ground.stats.out_of_sequence == 0 and ground.stats.records_skipped == 0
+    assert em_node.counters["fsw_cycles"] == n
+
+
+def test_commands_and_injections_over_the_link_and_garbage_survived(make_node, wire):
+    em_link, ground = wire
+    cfg = RigConfig.from_dict({"sim": {"seed": 1}})
+    p = load_fswparam().with_(control_enabled=False)
+
+    def before():
+        ground.send("CMD_GROUND", {"ground_cmd_time": 2.0, "ground_cmd_num": 2, "ground_cmd_intarg": 0,
+                                   "ground_cmd_dubarg1": 0.0, "ground_cmd_dubarg2": 0.0,
+                                   "ground_cmd_dubarg3": float(quat_z(np.radians(15))[2]),
+                                   "ground_cmd_dubarg4": float(quat_z(np.radians(15))[3])})
+        ground.send("CMD_GROUND", {"ground_cmd_time": 0.0, "ground_cmd_num": 99, "ground_cmd_intarg": 0,
+                                   "ground_cmd_dubarg1": 0.0, "ground_cmd_dubarg2": 0.0,
+                                   "ground_cmd_dubarg3": 0.0, "ground_cmd_dubarg4": 0.0})  # no such command
+        ground.send("INJ_SUN", {"face": 0, "active": 1, "sunsensor_raw": 33.0})
+        ground.send("INJ_GYRO", {"face": 1, "active": 1, "gy_gyro_out": 0.002})
+        ground.transport.send(can.Message(arbitration_id=0x7FF, data=b"\x01\x02", is_extended_id=False))  # garbage
+        ground.transport.send(can.Message(arbitration_id=192, data=b"\xff" * 3, is_extended_id=False))  # short
+
+    computer, _, em_node, n = fly_over_bus(make_node, em_link, cfg, p, 6.0, before)
+    assert np.allclose(computer.fsw.att_quat_cmd, quat_z(np.radians(15)), atol=1e-6)
+    assert computer.fsw.sunsensor_raw[0] == pytest.approx(33.0) and computer.fsw.gy_gyro_out[1] == pytest.approx(0.002, abs=1e-5)  # DBC LSB 1.5e-5
+    assert sum(computer.rejected.values()) == 1 and em_node.counters["em_record_rejected"] == 1
+    assert em_link.stats.unknown_ids + em_link.stats.malformed_lengths == 2
+    status = [r for r in ground.records(timeout=0.2) if r.name == "TLM_STATUS"]
+    assert status[-1].values["gnd_cmd_executed"] == 1 and status[-1].values["last_gnd_cmd_num"] == 2
