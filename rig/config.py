@@ -43,6 +43,9 @@ class SimConfig:
     truth_rate_hz: float = _p(100.0, gt=0.0)          # truth attitude publication rate
     state_rate_hz: float = _p(10.0, gt=0.0)           # thruster and lamp state publication rate
     camera_encoding: str = _p("jpeg", choices=("jpeg", "png", "raw-bgr8"))   # synthetic frames on the bus
+    # Real time: run the stepping thread SCHED_FIFO (Linux, needs root or CAP_SYS_NICE) so that other processes on
+    # a lab PC cannot delay a step; off by default because it is a machine-wide decision.
+    realtime_priority: bool = False
 
 
 @dataclass(frozen=True)

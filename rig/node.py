@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import logging
 import math
+import os
 import queue
 import threading
 import time
@@ -248,6 +249,8 @@ class RigNode:
 
     def _run_realtime(self, duration_s: float | None, stop: threading.Event) -> PaceStats:
         sim, stats, clock = self.sim, PaceStats(), WallClock()
+        if self.cfg.sim.realtime_priority:
+            _raise_priority(self.node)
         self.node.now = clock.now
         self.t0 = t0 = clock.now()
         dt = sim.dt
@@ -267,9 +270,18 @@ class RigNode:
         return stats
 
 
-def paced_benchmark(duration_s: float, step_s: float) -> PaceStats:
+def _raise_priority(node: Node) -> None:
+    """SCHED_FIFO for the calling (stepping) thread only; Zenoh's and the camera's threads keep normal priority."""
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(50))
+    except (AttributeError, OSError) as e:
+        node.event("warning", "realtime_priority", f"rig keeps normal scheduling: {e}")
+
+
+def paced_benchmark(duration_s: float, step_s: float, priority: bool = False) -> PaceStats:
     """Real-time run of the default rig at ``1/step_s`` Hz on a private loopback bus (for bench/rig.py)."""
-    cfg = RigConfig.from_dict({"sim": {"step_s": step_s, "truth_rate_hz": 1.0 / step_s}})
+    cfg = RigConfig.from_dict({"sim": {"step_s": step_s, "truth_rate_hz": 1.0 / step_s,
+                                       "realtime_priority": priority}})
     dep = Deployment(rendezvous=f"tcp/127.0.0.1:{free_loopback_port()}")
     with Node("rig", dep, rig="bench") as node:
         return RigNode(node, cfg).run(duration_s, threading.Event())
