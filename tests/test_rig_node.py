@@ -91,3 +91,23 @@ def test_real_time_publishes_every_channel_and_refuses_bad_input(make_node):
     assert rig.sim.lamp.state(rig.sim.t).path_rate_deg_s == 5.0
     assert rig.sim.thrusters.commands == [0.0, 0.0]
     assert math.isfinite(rig.t0) and rig.t0 > 1e9     # real-time testbed time is Unix time
+
+
+def test_fast_mode_camera_frames_at_the_camera_rate_and_blackout(make_node):
+    import cv2
+    import numpy as np
+
+    rig_node, probe = make_node("rig"), make_node("probe")
+    frames: list[m.CameraFrame] = []
+    probe.subscribe(probe.keys.camera_frame, lambda msg, _k: frames.append(msg), m.CameraFrame)
+    cfg = RigConfig.from_dict({"camera": {"width": 64, "height": 48, "fps": 10.0},
+                               "faults": [{"target": "camera", "kind": "blackout", "start_s": 0.5}]})
+    rig = RigNode(rig_node, cfg, fast=True)
+    time.sleep(0.3)
+    rig.run(1.0, threading.Event())
+    wait_for(lambda: len(frames) == 10)
+    assert [f.frame_index for f in frames] == list(range(10))
+    assert [round(f.t, 6) for f in frames] == [round(0.1 * i, 6) for i in range(10)]
+    images = [cv2.imdecode(np.frombuffer(f.data, np.uint8), cv2.IMREAD_COLOR) for f in frames]
+    assert all(img.shape == (48, 64, 3) for img in images)
+    assert all(img.max() > 50 for img in images[:5]) and all(img.max() <= 2 for img in images[5:])
