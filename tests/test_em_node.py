@@ -18,14 +18,16 @@ from rig import RigConfig, TruthSim
 from rig.em import load_fswparam, quat_z
 from rig.em.computer import EmClock, EmComputer
 from rig.em.node import run_em
+from rig.em.sim_loop import fly
 from rig.em.quat import angle_between
 
 
 class RigDriver:
     """TruthSim stepped under the fast clock: publish each reading, then advance; thruster commands applied."""
 
-    def __init__(self, node, cfg: RigConfig):
-        self.node, self.truth = node, TruthSim(cfg)
+    def __init__(self, node, cfg: RigConfig, inject=None):
+        self.node, self.truth, self.inject = node, TruthSim(cfg), inject
+        self.fitted = set(cfg.em.fitted_faces)
         self.master = SimClockMaster(node, participants=["em"])
         self.truth_log: list[tuple[float, tuple, tuple]] = []
         node.subscribe(node.keys.thruster_cmd, lambda msg, _k: self.truth.command_thrusters(msg.levels),
@@ -36,6 +38,10 @@ class RigDriver:
         while self.truth.t < duration_s - 1e-9:
             tick = self.truth.step()
             for r in tick.readings:
+                if self.inject is not None and r.kind != "mag" and r.face not in self.fitted:
+                    # the testbed's part: channels the EM lacks go to it as link sensor injections
+                    name, sig = ("INJ_SUN", "sunsensor_raw") if r.kind == "sun" else ("INJ_GYRO", "gy_gyro_out")
+                    self.inject.send(name, {"face": r.face, "active": 1, sig: r.value})
                 if r.kind == "sun":
                     self.node.publish(keys.sun(r.face), m.SunSensor(t=r.t, face=r.face, voltage_mv=r.value))
                 elif r.kind == "gyro":
@@ -59,9 +65,9 @@ def wire():
     ground.close()
 
 
-def fly_over_bus(make_node, link, cfg, param, duration_s, before=None):
+def fly_over_bus(make_node, link, cfg, param, duration_s, before=None, inject=None):
     rig_node, em_node = make_node("rig"), make_node("em")
-    driver = RigDriver(rig_node, cfg)
+    driver = RigDriver(rig_node, cfg, inject)
     clock = SimClock(em_node)
     time.sleep(0.5)  # let the two sessions discover each other: a clock request sent before that is lost
     em_node.now = clock.now
@@ -108,6 +114,26 @@ def test_static_ad_through_bus_and_link(make_node, wire):
     assert em_node.counters["fsw_cycles"] == n
 
 
+def test_rate_nulling_brakes_the_rig_through_bus_and_link(make_node, wire):
+    # thruster commands go to the rig over the bus; missing sensors come in as link injections (start of 5.3.1)
+    em_link, ground = wire
+    cfg = RigConfig.from_dict({"sim": {"seed": 0}, "initial": {"rate_deg_s": 2.0}})
+    p = load_fswparam().with_(ss_channels_used=(0, 1, 2, 3, 4, 5))
+    computer, driver, _, n = fly_over_bus(make_node, em_link, cfg, p, 120.0, inject=ground)
+    t = np.array([x[0] for x in driver.truth_log])
+    rates = np.degrees([w[2] for _, _, w in driver.truth_log])
+    stop = t[np.argmax(rates < 0)]
+    assert rates[0] > 1.9 and 70.0 < stop < 90.0  # ~0.026 deg/s^2 at full thrust: 2 deg/s gone in ~77 s
+    # the same flight without bus or link (rig/em/sim_loop) agrees: the wire only quantises
+    ref = fly(TruthSim(cfg), EmComputer(p, cfg.em, clock=EmClock(3.0, 20e-6)), 120.0, inject_missing=True)
+    print(f"\nrate nulling over bus+link: braked to 0 at {stop:.2f} s; in-process {ref.t[np.argmax(ref.rate_deg_s < 0)]:.2f} s")
+    assert abs(ref.t[np.argmax(ref.rate_deg_s < 0)] - stop) < 2.0
+    assert abs(ref.rate_deg_s[-1] - rates[-1]) < 0.1
+    assert computer.latch.read()[0][0] > 0 or computer.latch.read()[0][1] > 0  # injected faces 0/1 reached the FSW
+    ctl = [r for r in ground.records(timeout=0.2) if r.name == "TLM_CONTROL"]
+    assert len(ctl) == n and max(r.values["thr_cmd_1"] for r in ctl) > 0.99
+
+
 def test_commands_and_injections_over_the_link_and_garbage_survived(make_node, wire):
     em_link, ground = wire
     cfg = RigConfig.from_dict({"sim": {"seed": 1}})
@@ -133,3 +159,30 @@ def test_commands_and_injections_over_the_link_and_garbage_survived(make_node, w
     assert em_link.stats.unknown_ids + em_link.stats.malformed_lengths == 2
     status = [r for r in ground.records(timeout=0.2) if r.name == "TLM_STATUS"]
     assert status[-1].values["gnd_cmd_executed"] == 1 and status[-1].values["last_gnd_cmd_num"] == 2
+
+
+def test_hil_em_process_over_a_pty_in_real_time(deployment):
+    """`hil em --serial PTY` as its own process: telemetry at the 2 Hz cycle rate, clean exit after --duration."""
+    from conftest import spawn_hil
+
+    bus, slave = fsw_link.open_pty()
+    ground = fsw_link.Link(bus)
+    proc = spawn_hil("em", "--serial", slave, "--duration", "3", "--clock-offset", "100",
+                     "--rendezvous", deployment.rendezvous)
+    try:
+        got = []
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline and proc.poll() is None:
+            got += [r for r in ground.records(timeout=0.2) if r.name == "TLM_STATUS"]
+        got += [r for r in ground.records(timeout=0.5) if r.name == "TLM_STATUS"]
+        out, err = proc.communicate(timeout=10)
+    finally:
+        proc.kill()
+        ground.close()
+    assert proc.returncode == 0, err
+    assert 5 <= len(got) <= 7  # 2 Hz for 3 s
+    times = [r.values["fsw_time"] for r in got]
+    assert np.allclose(np.diff(times), 0.5) and times[0] == 0.0
+    arrivals = np.array([r.t for r in got])
+    assert 0.3 < np.median(np.diff(arrivals)) < 0.7  # paced by the wall clock
+    assert ground.stats.crc_failures == 0 and ground.stats.out_of_sequence == 0
