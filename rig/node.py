@@ -233,6 +233,20 @@ class RigNode:
         sim, stats = self.sim, PaceStats()
         master = SimClockMaster(self.node, participants, t0=0.0)
         self.node.now = lambda: sim.t
+        once, finished = threading.Lock(), threading.Event()
+
+        def stop_master() -> None:
+            if once.acquire(blocking=False):
+                master.stop()
+
+        def watch() -> None:   # a stop request must also end a wait for a participant that never comes
+            while not finished.wait(0.2):
+                if stop.is_set():
+                    stop_master()
+                    return
+
+        watcher = threading.Thread(target=watch, name="rig-stop-watch", daemon=True)
+        watcher.start()
         try:
             while not stop.is_set() and (duration_s is None or sim.t < duration_s - 1e-9):
                 self.publish(sim.observe())
@@ -244,7 +258,9 @@ class RigNode:
                 sim.advance()
                 stats.steps += 1
         finally:
-            master.stop()
+            finished.set()
+            watcher.join()
+            stop_master()
         return stats
 
     def _run_realtime(self, duration_s: float | None, stop: threading.Event) -> PaceStats:

@@ -111,3 +111,12 @@ def test_fast_mode_camera_frames_at_the_camera_rate_and_blackout(make_node):
     images = [cv2.imdecode(np.frombuffer(f.data, np.uint8), cv2.IMREAD_COLOR) for f in frames]
     assert all(img.shape == (48, 64, 3) for img in images)
     assert all(img.max() > 50 for img in images[:5]) and all(img.max() <= 2 for img in images[5:])
+
+
+def test_fast_mode_stops_on_request_while_waiting_for_a_participant(make_node):
+    rig = RigNode(make_node("rig"), RigConfig(), fast=True)
+    stop = threading.Event()
+    threading.Timer(0.5, stop.set).start()
+    t0 = time.monotonic()
+    stats = rig.run(None, stop, participants=("nobody",))
+    assert stats.steps == 0 and time.monotonic() - t0 < 3.0
