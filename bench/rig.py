@@ -15,15 +15,18 @@ against the same pacing loop doing no work (what the machine itself misses).
 from __future__ import annotations
 
 import argparse
-import math
 import sys
+import threading
 import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from bridge.deployment import Deployment, free_loopback_port  # noqa: E402
+from bridge.node import Node  # noqa: E402
 from rig.config import RigConfig  # noqa: E402
 from rig.dynamics import RigidBody, quat_about_z  # noqa: E402
+from rig.node import PaceStats, RigNode  # noqa: E402
 from rig.truth import TruthSim  # noqa: E402
 
 TORQUE_NM = 1.0e-6     # one thruster at full throttle
@@ -90,6 +93,18 @@ def bare_pacing(duration: float, dt: float) -> tuple[int, int, float]:
     return n, missed, worst
 
 
+def node_run(duration: float, step_s: float, fast: bool, priority: bool = False) -> tuple[PaceStats, float]:
+    """The rig node on a private loopback bus, every message published; returns its stats and wall seconds."""
+    cfg = RigConfig.from_dict({"sim": {"step_s": step_s, "truth_rate_hz": 1.0 / step_s,
+                                       "realtime_priority": priority}})
+    dep = Deployment(rendezvous=f"tcp/127.0.0.1:{free_loopback_port()}")
+    with Node("rig", dep, rig="bench") as node:
+        rig = RigNode(node, cfg, seed=1, fast=fast)
+        t0 = time.perf_counter()
+        stats = rig.run(duration, threading.Event())
+        return stats, time.perf_counter() - t0
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--duration", type=float, default=600.0, help="fast-mode simulated seconds (600)")
@@ -118,9 +133,10 @@ def main(argv: list[str] | None = None) -> int:
     print(f"  ratio TruthSim(testbed, all sensors) / Basilisk rigid body: {rtf_tb / rtf_bsk:.2f}")
     print(f"  ratio rig.dynamics / Basilisk, same propagation          : {rtf_rb / rtf_bsk:.2f}")
     print(f"  target >= 200x: {'met' if rtf_tb >= 200 else 'NOT met'}")
+    _, wall = node_run(d, dt, fast=True)
+    print(f"  rig node, fast mode, every message on loopback Zenoh: {d / wall:8.0f}x real time")
     if not args.no_rt:
-        from rig.node import paced_benchmark
-        stats = paced_benchmark(args.rt_duration, 1.0 / args.rt_rate, args.rt_priority)
+        stats, _ = node_run(args.rt_duration, 1.0 / args.rt_rate, fast=False, priority=args.rt_priority)
         frac = stats.missed / max(1, stats.steps)
         prio = ", SCHED_FIFO" if args.rt_priority else ""
         print(f"real time, {args.rt_duration:.0f} s at {args.rt_rate:.0f} Hz through the rig node{prio}: "

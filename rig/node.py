@@ -28,7 +28,6 @@ import numpy as np
 
 from bridge import messages as m
 from bridge.clock import SimClockMaster, WallClock
-from bridge.deployment import Deployment, free_loopback_port
 from bridge.node import Node
 from rig.config import RigConfig
 from rig.faults import Fault
@@ -292,12 +291,3 @@ def _raise_priority(node: Node) -> None:
         os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(50))
     except (AttributeError, OSError) as e:
         node.event("warning", "realtime_priority", f"rig keeps normal scheduling: {e}")
-
-
-def paced_benchmark(duration_s: float, step_s: float, priority: bool = False) -> PaceStats:
-    """Real-time run of the default rig at ``1/step_s`` Hz on a private loopback bus (for bench/rig.py)."""
-    cfg = RigConfig.from_dict({"sim": {"step_s": step_s, "truth_rate_hz": 1.0 / step_s,
-                                       "realtime_priority": priority}})
-    dep = Deployment(rendezvous=f"tcp/127.0.0.1:{free_loopback_port()}")
-    with Node("rig", dep, rig="bench") as node:
-        return RigNode(node, cfg).run(duration_s, threading.Event())
