@@ -34,3 +34,10 @@ def test_bad_values_name_file_and_key(tmp_path, text, key):
 def test_missing_file_is_a_config_error(tmp_path):
     with pytest.raises(ConfigError, match="cannot read"):
         RigConfig.load(tmp_path / "nope.toml")
+
+
+def test_shipped_example_loads():
+    from pathlib import Path
+
+    cfg = RigConfig.load(Path(__file__).resolve().parents[1] / "rig" / "examples" / "static_ad_test.toml")
+    assert cfg.disturbances.vacuum is False and cfg.magnetometer.field_frame == "sbf" and cfg.camera == {"fps": 30.0}
