@@ -76,13 +76,24 @@ class SimClock:
     def now(self) -> float:
         return max(self._t, 0.0)
 
+    def _request(self, t: float) -> None:
+        self._node.publish(self._node.keys.clock_request,
+                           m.ClockRequest(t=self.now(), source="sim", node=self._node.name, t_next=t))
+
     def wait_until(self, t: float) -> bool:
         if self._participant:
-            self._node.publish(self._node.keys.clock_request,
-                               m.ClockRequest(t=self.now(), source="sim", node=self._node.name, t_next=t))
+            self._request(t)
         with self._cond:
             while self._t < t - EPS and not self._stopped:
-                self._cond.wait(1.0)
+                if not self._cond.wait(1.0) and self._participant:
+                    # Still held after a second: the request (or the clock's answer) may have been published
+                    # before the peers had linked up, and lost. Asking again is harmless: the master keeps the
+                    # latest request per node, and answers one it already satisfies by republishing the clock.
+                    self._cond.release()
+                    try:
+                        self._request(t)
+                    finally:
+                        self._cond.acquire()
             return not self._stopped
 
     def stop(self) -> None:

@@ -106,6 +106,12 @@ class Node:
         self._subscribers.append(sub)
         return sub
 
+    def unsubscribe(self, sub: Any) -> None:
+        """Undeclare one subscriber returned by subscribe/subscribe_raw (a procedure run ends, the node lives on)."""
+        if sub in self._subscribers:
+            self._subscribers.remove(sub)
+            sub.undeclare()
+
     def _decode_error(self, key: str, exc: Exception) -> None:
         self.counters["decode_errors"] += 1
         last, pending = self._err_report.get(key, (0.0, 0))

@@ -6,6 +6,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import threading
 from pathlib import Path
 
 from bridge.deployment import Deployment
@@ -54,6 +55,100 @@ def cmd_recover(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_procedures(args: argparse.Namespace) -> int:
+    from sessions.procedures import PROCEDURES
+
+    for proc in PROCEDURES.values():
+        if args.name and proc.name != args.name:
+            continue
+        print(f"{proc.name:<13} {proc.summary} (thesis {proc.thesis})")
+        for prm in proc.params + (proc.COMMON if args.all else ()):
+            unit = f" {prm.unit}" if prm.unit else ""
+            print(f"    {prm.name:<20} = {prm.default!s:<8}{unit:<7} {prm.help}")
+    if not args.all:
+        print("(common abort parameters of every procedure: hil procedures --all)")
+    return 0
+
+
+def cmd_session_manager(args: argparse.Namespace) -> int:
+    from bridge.clock import make_clock
+    from sessions.manager import SessionManager
+
+    stop = stop_on_signals()
+    dep = Deployment.from_args(args)
+    with Node(args.name, dep, rig=args.rig) as node:
+        clock = make_clock(node, args.fast)
+        manager = SessionManager(node, clock, dep.to_args(), Path(args.recordings),
+                                 echo=lambda line: print(line, flush=True))
+        print(f"hil session-manager: listening on {node.keys.session('operator')}", flush=True)
+        watcher = threading.Thread(target=lambda: (stop.wait(), clock.stop()), daemon=True)
+        watcher.start()
+        try:
+            manager.loop(stop)
+        finally:
+            manager.close()
+    return 0
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from sessions.procedures import PROCEDURES, ParamError
+
+    proc = PROCEDURES.get(args.name)
+    if proc is None:
+        print(f"hil run: no procedure {args.name!r} (known: {', '.join(PROCEDURES)})", file=sys.stderr)
+        return 2
+    params = dict(kv.split("=", 1) for kv in args.param or [] if "=" in kv)
+    if len(params) != len(args.param or []):
+        print("hil run: --param wants K=V", file=sys.stderr)
+        return 2
+    try:
+        proc.resolve(params)
+    except ParamError as exc:
+        print(f"hil run: {exc}", file=sys.stderr)
+        return 2
+    if args.connect:
+        return _run_live(args, proc, params)
+    return _run_embedded(args, proc, params)
+
+
+def _run_live(args: argparse.Namespace, proc, params: dict[str, str]) -> int:
+    """The procedure in this process, on a live testbed's bus, in real time."""
+    import getpass
+
+    from bridge.clock import WallClock
+    from sessions.runner import ProcedureContext
+
+    stop = stop_on_signals()
+    with Node(f"run-{proc.name}", Deployment.from_args(args), rig=args.rig) as node:
+        clock = WallClock()
+        node.now = clock.now
+        threading.Thread(target=lambda: (stop.wait(), clock.stop()), daemon=True).start()
+        ctx = ProcedureContext(node, clock, proc, proc.resolve(params), operator=getpass.getuser(),
+                               echo=lambda line: print(line, flush=True))
+        verdict = ctx.execute()
+        ctx.close()
+    return 0 if verdict == "pass" else 1
+
+
+def _run_embedded(args: argparse.Namespace, proc, params: dict[str, str]) -> int:
+    """The embedded simulated testbed started in the procedure's initial condition, the procedure run by its session
+    manager, everything recorded (bridge.testbed_cli.run_testbed prints the steps and the verdict)."""
+    import tempfile
+
+    from bridge.testbed import NODE_NAMES, TestbedConfig
+    from bridge.testbed_cli import run_testbed
+    from sessions.embedded import write_setup
+
+    out = Path(args.out) if args.out else None
+    nodes = tuple(n for n in NODE_NAMES if n != "link" and (args.dashboard or n != "dashboard"))
+    with tempfile.TemporaryDirectory(prefix=f"hil-{proc.name}-") as tmp:
+        rig_config, em_args = write_setup(proc, params, Path(tmp))
+        cfg = TestbedConfig(rig=args.rig, deployment=Deployment.from_args(args), fast=args.fast, seed=args.seed,
+                            nodes=nodes, rig_config=str(rig_config), em_args=em_args,
+                            recordings=Path(args.recordings))
+        return run_testbed(cfg, out, proc.name, params, None)
+
+
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("record", help="record every message of the rig to one MCAP file",
                        description="Record tsat/<rig>/** into an indexed, zstd-chunked MCAP (Foxglove-readable).")
@@ -72,3 +167,28 @@ def register(sub: argparse._SubParsersAction) -> None:
     r.add_argument("file", metavar="FILE.mcap")
     r.add_argument("--out", metavar="OUT.mcap", help="write here instead of replacing FILE")
     r.set_defaults(func=cmd_recover)
+
+    p = sub.add_parser("procedures", help="list the chamber procedures and their parameters")
+    p.add_argument("name", nargs="?", help="only this procedure")
+    p.add_argument("--all", action="store_true", help="also the abort parameters every procedure shares")
+    p.set_defaults(func=cmd_procedures)
+
+    p = sub.add_parser("run", help="run a procedure: on the embedded simulated testbed, or a live one (--connect)",
+                       description="Runs one procedure (see `hil procedures`) to its verdict, printing its steps. "
+                                   "Without --connect it starts the embedded simulated testbed in the procedure's "
+                                   "initial condition and records the session.")
+    p.add_argument("name", help="procedure name")
+    p.add_argument("--param", action="append", metavar="K=V", help="procedure parameter (repeatable)")
+    p.add_argument("--fast", action="store_true", help="fast mode: lockstep sim clock, as fast as the machine allows")
+    p.add_argument("--seed", type=int, default=1, help="simulation seed (default 1)")
+    p.add_argument("--out", metavar="FILE.mcap", help="session recording (default recordings/session-<time>.mcap)")
+    p.add_argument("--recordings", default="recordings", help="folder for recordings and node logs")
+    p.add_argument("--dashboard", action="store_true", help="also start the dashboard")
+    p.set_defaults(func=cmd_run)
+
+    p = sub.add_parser("session-manager", help="the node that starts and aborts procedures and recordings "
+                                               "on operator commands")
+    p.add_argument("--fast", action="store_true", help="follow the fast-mode sim clock as a participant")
+    p.add_argument("--recordings", default="recordings", help="folder for recordings it starts")
+    p.add_argument("--name", default="session", help="node name (default session)")
+    p.set_defaults(func=cmd_session_manager)

@@ -1,0 +1,129 @@
+"""The session manager node: the operator's (dashboard's) way to start and abort procedures and recordings.
+
+It listens for OperatorCommand on `session/operator`: `start_procedure {name, params}`, `abort` (handled by the
+running procedure itself, see sessions/runner.py; with none running, the manager still commands the thrusters off),
+`start_session {out, meta}` and `stop_session` (a `hil record` child process). Procedures run one at a time on the
+manager's own thread, so in fast mode the manager is the single sim-clock participant of the sessions package:
+idle, it asks for the clock in TICK_S steps; running, the procedure's waits do.
+"""
+
+from __future__ import annotations
+
+import logging
+import queue
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+from typing import Any, Callable
+
+from bridge import messages as m
+from bridge.clock import Clock
+from bridge.node import Node
+from sessions.procedures import PROCEDURES, ParamError
+from sessions.procedures.base import TESTBED_THRUSTERS
+from sessions.runner import TICK_S, ProcedureContext, thrusters_off
+
+log = logging.getLogger(__name__)
+
+
+class SessionManager:
+    def __init__(self, node: Node, clock: Clock, recorder_args: list[str], recordings: Path = Path("recordings"),
+                 echo: Callable[[str], None] = print) -> None:
+        self.node, self.clock, self.echo = node, clock, echo
+        self.recorder_args = recorder_args  # bus options for a `hil record` child
+        self.recordings = recordings
+        self._starts: queue.Queue[m.OperatorCommand] = queue.Queue()
+        self.running: ProcedureContext | None = None
+        self.recorder: subprocess.Popen | None = None
+        self.verdicts: list[tuple[str, str]] = []
+        node.subscribe(node.keys.session("operator"), self._on_operator, m.OperatorCommand)
+
+    def _on_operator(self, cmd: m.OperatorCommand, _key: str) -> None:
+        who = cmd.operator or "?"
+        self.node.event("info", "operator_command", f"{who}: {cmd.action} {cmd.args or ''}".strip(),
+                        action=cmd.action, operator=who)
+        if cmd.action == "start_procedure":
+            self._starts.put(cmd)
+        elif cmd.action == "abort":
+            if self.running is None:  # the running procedure hears the abort itself; none running: safe anyway
+                thrusters_off(self.node, self.clock.now(), TESTBED_THRUSTERS)
+                self.node.event("critical", "operator_abort",
+                                f"operator abort by {who} with no procedure running: all thrusters commanded off")
+        elif cmd.action == "start_session":
+            self._start_recording(cmd.args)
+        elif cmd.action == "stop_session":
+            self._stop_recording()
+        else:
+            self.node.event("warning", "operator_command_unknown", f"unknown operator action {cmd.action!r}")
+
+    # --- procedures ---------------------------------------------------------------------------------------------
+
+    def _run(self, cmd: m.OperatorCommand) -> None:
+        name = str(cmd.args.get("name", ""))
+        proc = PROCEDURES.get(name)
+        if proc is None:
+            self.node.event("error", "procedure_unknown", f"no procedure {name!r} (known: {', '.join(PROCEDURES)})")
+            return
+        try:
+            params = proc.resolve(dict(cmd.args.get("params") or {}))
+        except ParamError as exc:
+            self.node.event("error", "procedure_params", str(exc))
+            self.node.publish(self.node.keys.session("procedure"), m.ProcedureStatus(
+                t=self.clock.now(), source="sim", procedure=name, step="start", state="aborted", verdict="aborted",
+                detail=str(exc)))
+            return
+        ctx = ProcedureContext(self.node, self.clock, proc, params, operator=cmd.operator, echo=self.echo)
+        self.running = ctx
+        try:
+            self.verdicts.append((name, ctx.execute()))
+        finally:
+            self.running = None
+            ctx.close()
+
+    def loop(self, stop: threading.Event) -> None:
+        """Run procedures as they are asked for until `stop`."""
+        # Fast mode: first wait for the master's initial clock (t = 0); a time-advance request sent before the
+        # master is up would be lost and hold the clock forever.
+        if not self.clock.wait_until(0.0):
+            return
+        while not stop.is_set():
+            try:
+                cmd = self._starts.get_nowait()
+            except queue.Empty:
+                if not self.clock.wait_until(self.clock.now() + TICK_S):
+                    return
+                continue
+            self._run(cmd)
+
+    # --- recordings ---------------------------------------------------------------------------------------------
+
+    def _start_recording(self, args: dict[str, Any]) -> None:
+        if self.recorder is not None and self.recorder.poll() is None:
+            self.node.event("warning", "session_busy", "a session is already being recorded")
+            return
+        out = Path(args.get("out") or self.recordings / time.strftime("session-%Y%m%d-%H%M%S.mcap"))
+        meta = [f"--meta={k}={v}" for k, v in dict(args.get("meta") or {}).items()]
+        self.recorder = subprocess.Popen([sys.executable, "-m", "bridge.cli", "record", "--out", str(out),
+                                          "--name", "session-recorder", *meta, "--rig", self.node.keys.rig,
+                                          *self.recorder_args])
+        self.node.event("info", "session_started", f"recording to {out}", path=str(out))
+
+    def _stop_recording(self) -> None:
+        if self.recorder is None or self.recorder.poll() is not None:
+            self.node.event("warning", "session_idle", "no session is being recorded")
+            return
+        self.recorder.send_signal(signal.SIGINT)
+        try:
+            self.recorder.wait(timeout=30)
+        except subprocess.TimeoutExpired:
+            self.recorder.kill()
+        self.node.event("info", "session_stopped", "recording stopped")
+        self.recorder = None
+
+    def close(self) -> None:
+        if self.recorder is not None:
+            self._stop_recording()
+

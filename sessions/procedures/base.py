@@ -1,0 +1,118 @@
+"""What a chamber procedure is: named parameters with defaults, the initial condition it needs, and a `run` that
+walks through named steps on a ProcedureContext (sessions/runner.py), checking pass/fail criteria as it goes.
+
+A procedure never touches the bus itself: it asks the context to command (ground commands, the lamp), to wait
+(testbed time, or a condition with a timeout), and to check. Global aborts (rate beyond the gyro range, telemetry
+silent, truth lost, operator abort) are the context's job and apply to every procedure alike.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from abc import ABC, abstractmethod
+from typing import TYPE_CHECKING, Any, ClassVar
+
+from sessions.metrics import wrap180
+
+if TYPE_CHECKING:
+    from sessions.runner import ProcedureContext
+
+
+TESTBED_THRUSTERS = 2  # the testbed configuration: two thrusters about Z (Fig. 3-2)
+
+
+class ParamError(ValueError):
+    """A procedure parameter that is unknown or not of its type; the message names it."""
+
+
+@dataclass(frozen=True)
+class Param:
+    name: str
+    default: float | int | bool | str
+    unit: str = ""
+    help: str = ""
+
+    def parse(self, value: Any) -> float | int | bool | str:
+        """`value` (a CLI or dashboard string, or already typed) as this parameter's type."""
+        kind = type(self.default)
+        if isinstance(value, kind) and not (kind is float and isinstance(value, bool)):
+            return value
+        text = str(value).strip()
+        try:
+            if kind is bool:
+                if text.lower() not in ("1", "0", "true", "false", "yes", "no", "on", "off"):
+                    raise ValueError
+                return text.lower() in ("1", "true", "yes", "on")
+            return kind(text)
+        except ValueError:
+            raise ParamError(f"parameter {self.name}: {value!r} is not a {kind.__name__}") from None
+
+
+@dataclass(frozen=True)
+class Initial:
+    """The state a procedure starts from. The embedded simulated testbed is started in it; on a live rig the
+    procedure's first step waits (with a timeout) for the operator to bring the EM there."""
+
+    angle_deg: float = 0.0
+    rate_deg_s: float = 0.0
+    lamp_azimuth_deg: float = 180.0  # face 3 (-X) toward the lamp at angle 0 (5.2.1)
+
+
+class Procedure(ABC):
+    """Base of the six procedures; subclasses set the class attributes and write `run`."""
+
+    name: ClassVar[str]
+    summary: ClassVar[str]
+    thesis: ClassVar[str]  # where the thesis describes it
+    params: ClassVar[tuple[Param, ...]]
+    COMMON: ClassVar[tuple[Param, ...]] = (
+        Param("gyro_range_deg_s", 20.0, "deg/s", "abort if the body turns faster (ADIS16251 range, 2.1.3)"),
+        Param("telemetry_timeout_s", 3.0, "s", "abort if no EM telemetry for this long (6 cycles at 2 Hz)"),
+        Param("truth_timeout_s", 1.0, "s", "abort if the truth angle is missing for this long"),
+        Param("start_timeout_s", 30.0, "s", "fail if telemetry and truth have not both arrived by then"),
+        Param("thrusters", TESTBED_THRUSTERS, "", "thrusters to command off on abort"),
+        Param("initial_timeout_s", 60.0, "s", "fail if the EM is not in the initial condition by then"),
+    )
+
+    def all_params(self) -> tuple[Param, ...]:
+        return self.params + self.COMMON
+
+    def resolve(self, given: dict[str, Any]) -> dict[str, Any]:
+        """Defaults overridden by `given`, each parsed to its type; an unknown name is a ParamError."""
+        known = {p.name: p for p in self.all_params()}
+        unknown = sorted(set(given) - set(known))
+        if unknown:
+            raise ParamError(f"{self.name}: unknown parameter {unknown[0]!r} (known: {', '.join(known)})")
+        return {n: (p.parse(given[n]) if n in given else p.default) for n, p in known.items()}
+
+    def initial(self, p: dict[str, Any]) -> Initial:
+        return Initial()
+
+    @abstractmethod
+    def run(self, ctx: "ProcedureContext", p: dict[str, Any]) -> None:
+        """The steps, commands, waits and checks of one run."""
+
+    def prepare(self, ctx: "ProcedureContext", p: dict[str, Any]) -> None:
+        """The common opening of every procedure: wait for the rig, make it safe, confirm the initial condition."""
+        ctx.step("connect", "waiting for truth and EM telemetry")
+        if not ctx.wait_for(lambda: ctx.truth is not None and ctx.attitude is not None, p["start_timeout_s"],
+                            "truth and EM telemetry"):
+            ctx.abort("no truth or no EM telemetry: is the testbed up?")
+        ctx.step("safe", "control law off, all thrusters off")
+        ctx.thrusters_off()
+        ini = self.initial(p)
+        ctx.step("initial condition", f"angle {ini.angle_deg:g} deg, rate {ini.rate_deg_s:g} deg/s")
+
+        def there() -> bool:  # a spinning start drifts in angle while the testbed comes up: check its rate only
+            return abs(ctx.rate_deg_s - ini.rate_deg_s) < INITIAL_RATE_TOL_DEG_S and (
+                ini.rate_deg_s != 0.0 or abs(float(wrap180(ctx.angle_deg - ini.angle_deg))) < INITIAL_ANGLE_TOL_DEG)
+
+        ok = ctx.wait_for(there, p["initial_timeout_s"], "the initial condition (operator: set the EM up)")
+        ctx.check("initial condition", ok, f"at {ctx.angle_deg:.1f} deg, {ctx.rate_deg_s:.3f} deg/s")
+        if not ok:
+            ctx.abort("initial condition not reached")
+
+
+INITIAL_RATE_TOL_DEG_S = 0.2
+INITIAL_ANGLE_TOL_DEG = 5.0
+

@@ -1,0 +1,128 @@
+"""Each of the six procedures runs to a verdict in fast mode on the simulated testbed, and an aborted run records
+why and leaves every thruster commanded off.
+
+The testbed here is assembled from the real nodes: the rig (clock master), the source router and the recorder as
+`hil` child processes; the virtual EM, its link on a python-can virtual bus and the session manager in this process
+(the EM and its link must share a process to share a virtual bus). Durations are cut short with parameters.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import threading
+import uuid
+from contextlib import contextmanager
+from pathlib import Path
+
+import pytest
+from mcap.reader import make_reader
+
+import fsw_link
+from bridge import messages as m
+from bridge.clock import make_clock
+from bridge.node import Node
+from bridge.testbed import TestbedConfig
+from conftest import ROOT, hil_argv, wait_for
+from rig.config import RigConfig
+from rig.em.computer import EmComputer
+from rig.em.fswparam import load_fswparam
+from rig.em.node import run_em
+from sessions.embedded import write_setup
+from sessions.manager import SessionManager
+from sessions.procedures import PROCEDURES
+
+pytestmark = pytest.mark.timeout(180)
+FINAL = ("passed", "failed", "aborted")
+
+
+@contextmanager
+def sim_testbed(tmp_path: Path, deployment, procedure: str, params: dict, seed: int = 1):
+    """The simulated testbed in `procedure`'s initial condition; yields (operator node, statuses, session file)."""
+    rig_toml, em_args = write_setup(PROCEDURES[procedure], params, tmp_path)
+    out = tmp_path / f"{procedure}.mcap"
+    bus = deployment.to_args()
+
+    def hil(name: str, *args: str) -> subprocess.Popen:  # output to a log file: a full pipe would stall lockstep
+        with open(tmp_path / f"{name}.log", "wb") as log:
+            return subprocess.Popen(hil_argv(*args, *bus), stdout=log, stderr=subprocess.STDOUT, cwd=ROOT)
+
+    procs = [hil("record", "record", "--out", str(out), "--name", "record")]
+    nodes: list[Node] = []
+    stop = threading.Event()
+    threads: list[threading.Thread] = []
+    try:
+        operator = Node("operator", deployment)
+        nodes.append(operator)
+        statuses: list[m.ProcedureStatus] = []
+        operator.subscribe(operator.keys.session("procedure"), lambda s, _k: statuses.append(s), m.ProcedureStatus)
+        wait_for(lambda: any(r.ok for r in operator.session.liveliness().get(operator.keys.alive("record"),
+                                                                              timeout=1.0)), timeout=30)
+        procs.append(hil("route", "route", "--fast", *TestbedConfig().routing_args()))
+
+        channel = f"can:virtual:tsat-{uuid.uuid4().hex[:8]}"
+        em_node, link_node, session_node = Node("em", deployment), Node("link", deployment), Node("session", deployment)
+        nodes += [em_node, link_node, session_node]
+        em_clock = make_clock(em_node, fast=True)
+        make_clock(link_node, fast=True, participant=False)
+        em_link = fsw_link.Link(fsw_link.open_transport(channel), clock=em_clock.now)
+        link = fsw_link.LinkNode(link_node, fsw_link.open_transport(channel), source="sim")
+        computer = EmComputer(load_fswparam(em_args[1]), RigConfig.load(rig_toml).em)
+        session_clock = make_clock(session_node, fast=True)
+        manager = SessionManager(session_node, session_clock, bus, echo=print)
+        threads = [threading.Thread(target=run_em, args=(computer, em_node, em_link, em_clock, stop)),
+                   threading.Thread(target=link.run, args=(stop,)),
+                   threading.Thread(target=manager.loop, args=(stop,))]
+        for th in threads:
+            th.start()
+        procs.append(hil("rig", "rig", "run", "--fast", "--seed", str(seed), "--config", str(rig_toml),
+                         "--participants", "em,session", "--no-camera"))
+        yield operator, statuses, out
+    finally:
+        stop.set()
+        for clock in (em_clock, session_clock):
+            clock.stop()
+        for p in reversed(procs):
+            p.terminate()  # SIGTERM: a clean stop, the recording closed
+        for th in threads:
+            th.join(timeout=10)
+        for p in procs:
+            try:
+                p.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                p.kill()
+        for n in reversed(nodes):
+            n.close()
+
+
+def start(operator: Node, name: str, params: dict) -> None:
+    operator.publish(operator.keys.session("operator"), m.OperatorCommand(
+        t=0.0, action="start_procedure", args={"name": name, "params": params}, operator="pytest"))
+
+
+def final(statuses: list[m.ProcedureStatus]) -> m.ProcedureStatus | None:
+    return next((s for s in reversed(statuses) if s.state in FINAL), None)
+
+
+SHORT = {
+    "ad-static": {"duration_s": 20, "converge_by_s": 15},
+    "ad-rotating": {"duration_s": 20, "converge_by_s": 15},
+    "rate-nulling": {"initial_rate_deg_s": 0.3, "null_timeout_s": 20, "hold_s": 5},
+    "angle-slew": {"target_deg": 3, "settle_timeout_s": 20, "hold_s": 5},
+    "rate-slew": {"rate_deg_s": 0.1, "spinup_timeout_s": 15, "hold_s": 5},
+    "sun-tracking": {"lamp_rate_deg_s": 0.1, "acquire_timeout_s": 10, "track_s": 10},
+}
+
+
+@pytest.mark.parametrize("name", list(SHORT))
+def test_procedure_runs_to_a_verdict_in_fast_mode(tmp_path, deployment, name):
+    with sim_testbed(tmp_path, deployment, name, SHORT[name]) as (operator, statuses, out):
+        start(operator, name, SHORT[name])
+        wait_for(lambda: final(statuses), timeout=150)
+    f = final(statuses)
+    assert f.procedure == name and f.verdict in ("pass", "fail"), f
+    steps = [s.step for s in statuses]
+    assert {"connect", "safe", "initial condition"} <= set(steps)
+    with open(out, "rb") as fh:
+        md = {r.name: r.metadata for r in make_reader(fh).iter_metadata()}
+    assert md["procedure"]["name"] == name and md["procedure"]["verdict"] == f.verdict
