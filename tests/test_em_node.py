@@ -1,8 +1,8 @@
 """The virtual EM behind the real bus and the real link, in fast mode: sensors over Zenoh, thrusters back to the
 rig, telemetry and commands over fsw_link on a python-can virtual bus (one process, as the embedded testbed).
 
-The rig side here is a small driver of TruthSim under the bridge's SimClockMaster (publishing the readings the rig
-node publishes, applying ThrusterCommand); the testbed side of the link is a plain fsw_link.Link.
+The rig side is the real rig node (rig/node.py, the fast-mode clock master); the EM reads the sim/ sensor keys
+directly (no source routing here), and the testbed side of the link is a plain fsw_link.Link.
 """
 import threading
 import time
@@ -12,9 +12,10 @@ import numpy as np
 import pytest
 
 import fsw_link
-from bridge import SimClock, SimClockMaster
+from bridge import SimClock
 from bridge import messages as m
 from rig import RigConfig, TruthSim
+from rig.node import RigNode
 from rig.em import load_fswparam, quat_z
 from rig.em.computer import EmClock, EmComputer
 from rig.em.node import run_em
@@ -22,36 +23,24 @@ from rig.em.sim_loop import fly
 from rig.em.quat import angle_between
 
 
-class RigDriver:
-    """TruthSim stepped under the fast clock: publish each reading, then advance; thruster commands applied."""
+class RigBench:
+    """The real rig node (TruthSim, fast-mode clock master) and the testbed's side of the link: truth recorded
+    from the bus, the EM's missing channels forwarded to it as link injections when ``inject``."""
 
-    def __init__(self, node, cfg: RigConfig, inject=None):
-        self.node, self.truth, self.inject = node, TruthSim(cfg), inject
-        self.fitted = set(cfg.em.fitted_faces)
-        self.master = SimClockMaster(node, participants=["em"])
-        self.truth_log: list[tuple[float, tuple, tuple]] = []
-        node.subscribe(node.keys.thruster_cmd, lambda msg, _k: self.truth.command_thrusters(msg.levels),
-                       m.ThrusterCommand)
+    def __init__(self, make_node, cfg: RigConfig, ground, inject: bool):
+        self.node = make_node("rig")
+        self.rig = RigNode(self.node, cfg, fast=True, camera=False)
+        self.truth: list[m.TruthAttitude] = []
+        self.node.subscribe(self.node.keys.truth("sim"), lambda msg, _k: self.truth.append(msg), m.TruthAttitude)
+        if inject:
+            for face in cfg.em.missing_faces:
+                self.node.subscribe(self.node.keys.sun(face, "sim"), lambda msg, _k: ground.send(
+                    "INJ_SUN", {"face": msg.face, "active": 1, "sunsensor_raw": msg.voltage_mv}), m.SunSensor)
+                self.node.subscribe(self.node.keys.gyro(face, "sim"), lambda msg, _k: ground.send(
+                    "INJ_GYRO", {"face": msg.face, "active": 1, "gy_gyro_out": msg.rate_rad_s}), m.Gyro)
 
     def run(self, duration_s: float) -> None:
-        keys = self.node.keys
-        while self.truth.t < duration_s - 1e-9:
-            tick = self.truth.step()
-            for r in tick.readings:
-                if self.inject is not None and r.kind != "mag" and r.face not in self.fitted:
-                    # the testbed's part: channels the EM lacks go to it as link sensor injections
-                    name, sig = ("INJ_SUN", "sunsensor_raw") if r.kind == "sun" else ("INJ_GYRO", "gy_gyro_out")
-                    self.inject.send(name, {"face": r.face, "active": 1, sig: r.value})
-                if r.kind == "sun":
-                    self.node.publish(keys.sun(r.face), m.SunSensor(t=r.t, face=r.face, voltage_mv=r.value))
-                elif r.kind == "gyro":
-                    self.node.publish(keys.gyro(r.face), m.Gyro(t=r.t, face=r.face, rate_rad_s=r.value))
-                else:
-                    self.node.publish(keys.mag(), m.Magnetometer(t=r.t, b_tesla=tuple(r.value)))
-            if tick.truth is not None:
-                self.truth_log.append((tick.t, tick.truth.q, tick.truth.w))
-            assert self.master.wait_until(round(self.truth.t, 9))
-        self.master.stop()
+        self.rig.run(duration_s, threading.Event(), participants=("em",))
 
 
 @pytest.fixture
@@ -65,40 +54,40 @@ def wire():
     ground.close()
 
 
-def fly_over_bus(make_node, link, cfg, param, duration_s, before=None, inject=None):
-    rig_node, em_node = make_node("rig"), make_node("em")
-    driver = RigDriver(rig_node, cfg, inject)
+def fly_over_bus(make_node, wire, cfg, param, duration_s, before=None, inject=False):
+    em_link, ground = wire
+    testbed = RigBench(make_node, cfg, ground, inject)
+    em_node = make_node("em")
     clock = SimClock(em_node)
-    time.sleep(0.5)  # let the two sessions discover each other: a clock request sent before that is lost
     em_node.now = clock.now
+    time.sleep(0.5)  # let the sessions discover each other: a clock request sent before that is lost
     computer = EmComputer(param, cfg.em, clock=EmClock(3.0, 20e-6))
-    stop = threading.Event()
     out = {}
+
     def em() -> None:
-        out["n"] = run_em(computer, em_node, link, clock, stop, duration_s)
+        out["n"] = run_em(computer, em_node, em_link, clock, threading.Event(), duration_s, sensors="sim")
         em_node.close()  # its liveliness token goes: the clock master stops waiting for it
 
     th = threading.Thread(target=em)
     th.start()
     if before:
         before()
-    driver.run(duration_s)
+    testbed.run(duration_s)
+    clock.stop()  # testbed time ends with the rig's run: a cycle still waiting for it is not run
     th.join(30)
-    stop.set()
-    clock.stop()
     assert not th.is_alive()
-    return computer, driver, em_node, out["n"]
+    return computer, testbed, em_node, out["n"]
 
 
 def test_static_ad_through_bus_and_link(make_node, wire):
     em_link, ground = wire
     cfg = RigConfig.from_dict({"sim": {"seed": 0}, "disturbances": {"vacuum": False}})
     p = load_fswparam().with_(att_quat0=quat_z(np.radians(120.0)), control_enabled=False)
-    computer, driver, em_node, n = fly_over_bus(make_node, em_link, cfg, p, 120.0)
-    assert n == 241  # 2 Hz for 120 s by a clock 20 ppm fast: cycle 240 falls 2.4 ms before the end
-    t_truth, q_truth, w_truth = driver.truth_log[-1]
-    assert np.degrees(angle_between(computer.fsw.att_quat, np.array(q_truth))) < 1.0
-    assert np.degrees(abs(computer.fsw.body_rates[2] - w_truth[2])) < 0.05
+    computer, testbed, em_node, n = fly_over_bus(make_node, wire, cfg, p, 120.0)
+    assert n in (240, 241)  # 2 Hz for 120 s (by a clock 20 ppm fast, cycle 240 falls 2.4 ms before the end)
+    truth = testbed.truth[-1]
+    assert np.degrees(angle_between(computer.fsw.att_quat, np.array(truth.q))) < 1.0
+    assert np.degrees(abs(computer.fsw.body_rates[2] - truth.w[2])) < 0.05
     # the EM read only its fitted faces from the bus (2, 3, 4) and saw the magnetometer
     assert computer.latch.ignored_unfitted == 0 and np.linalg.norm(computer.fsw.B_magnetometer) > 1e-5
     # telemetry: every record of every cycle, decodable, estimate matching the FSW's
@@ -119,9 +108,9 @@ def test_rate_nulling_brakes_the_rig_through_bus_and_link(make_node, wire):
     em_link, ground = wire
     cfg = RigConfig.from_dict({"sim": {"seed": 0}, "initial": {"rate_deg_s": 2.0}})
     p = load_fswparam().with_(ss_channels_used=(0, 1, 2, 3, 4, 5))
-    computer, driver, _, n = fly_over_bus(make_node, em_link, cfg, p, 120.0, inject=ground)
-    t = np.array([x[0] for x in driver.truth_log])
-    rates = np.degrees([w[2] for _, _, w in driver.truth_log])
+    computer, testbed, _, n = fly_over_bus(make_node, wire, cfg, p, 120.0, inject=True)
+    t = np.array([x.t for x in testbed.truth])
+    rates = np.array([x.rate_deg_s for x in testbed.truth])
     stop = t[np.argmax(rates < 0)]
     assert rates[0] > 1.9 and 70.0 < stop < 90.0  # ~0.026 deg/s^2 at full thrust: 2 deg/s gone in ~77 s
     # the same flight without bus or link (rig/em/sim_loop) agrees: the wire only quantises
@@ -152,7 +141,7 @@ def test_commands_and_injections_over_the_link_and_garbage_survived(make_node, w
         ground.transport.send(can.Message(arbitration_id=0x7FF, data=b"\x01\x02", is_extended_id=False))  # garbage
         ground.transport.send(can.Message(arbitration_id=192, data=b"\xff" * 3, is_extended_id=False))  # short
 
-    computer, _, em_node, n = fly_over_bus(make_node, em_link, cfg, p, 6.0, before)
+    computer, _, em_node, n = fly_over_bus(make_node, wire, cfg, p, 6.0, before)
     assert np.allclose(computer.fsw.att_quat_cmd, quat_z(np.radians(15)), atol=1e-6)
     assert computer.fsw.sunsensor_raw[0] == pytest.approx(33.0) and computer.fsw.gy_gyro_out[1] == pytest.approx(0.002, abs=1e-5)  # DBC LSB 1.5e-5
     assert sum(computer.rejected.values()) == 1 and em_node.counters["em_record_rejected"] == 1

@@ -43,7 +43,7 @@ def cmd_em(args: argparse.Namespace) -> int:
         clock = make_clock(node, args.fast)
         link = fsw_link.Link(transport, clock=clock.now)
         try:
-            n = run_em(computer, node, link, clock, stop, args.duration)
+            n = run_em(computer, node, link, clock, stop, args.duration, "sim" if args.sensors == "sim" else None)
         finally:
             clock.stop()
             link.close()
@@ -65,6 +65,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--fast", action="store_true", help="fast mode: follow the published sim clock in lockstep")
     p.add_argument("--clock-offset", type=float, default=0.0, metavar="S", help="EM clock offset from testbed time")
     p.add_argument("--clock-drift-ppm", type=float, default=0.0, metavar="PPM", help="EM clock rate error")
+    p.add_argument("--sensors", choices=("selected", "sim"), default="selected",
+                   help="read the routed sensor keys (default) or the truth simulator's sim/ keys directly")
     p.add_argument("--duration", type=float, metavar="S", help="stop after S seconds of testbed time")
     p.add_argument("--name", default="em", help="node name on the bus (default em)")
     p.set_defaults(func=cmd_em)

@@ -19,6 +19,7 @@ import can
 
 from bridge import messages as m
 from bridge.clock import Clock
+from bridge.keys import Origin
 from bridge.node import Node
 from fsw_link import DictionaryError, Link
 
@@ -48,16 +49,18 @@ def saturate(link: Link, name: str, values: Mapping[str, float]) -> tuple[dict[s
 class EmProcess:
     """One EmComputer wired to a bridge node and an open link."""
 
-    def __init__(self, computer: EmComputer, node: Node, link: Link, clock: Clock):
+    def __init__(self, computer: EmComputer, node: Node, link: Link, clock: Clock, sensors: Origin = None):
+        """``sensors``: None reads the routed (selected) sensor keys, ``"sim"`` the truth simulator's own keys
+        (for a testbed without source routing)."""
         self.em, self.node, self.link, self.clock = computer, node, link, clock
         self._lock = threading.Lock()  # bridge callbacks write the latch while a cycle reads it
         self._last_event: dict[str, float] = {}
         self._reported: dict[str, int] = {}
         keys = node.keys
         for face in sorted(computer.latch.fitted):
-            node.subscribe(keys.sun(face), self._on_sun, m.SunSensor)
-            node.subscribe(keys.gyro(face), self._on_gyro, m.Gyro)
-        node.subscribe(keys.mag(), self._on_mag, m.Magnetometer)
+            node.subscribe(keys.sun(face, sensors), self._on_sun, m.SunSensor)
+            node.subscribe(keys.gyro(face, sensors), self._on_gyro, m.Gyro)
+        node.subscribe(keys.mag(sensors), self._on_mag, m.Magnetometer)
 
     def _on_sun(self, msg: m.SunSensor, _key: str) -> None:
         with self._lock:
@@ -141,7 +144,7 @@ class EmProcess:
 
 
 def run_em(computer: EmComputer, node: Node, link: Link, clock: Clock, stop: threading.Event,
-           duration_s: float | None = None) -> int:
+           duration_s: float | None = None, sensors: Origin = None) -> int:
     """Run the virtual EM over an already-open link (the embedded testbed puts the EM and the link node on one
     python-can virtual bus in one process). Returns the number of FSW cycles run."""
-    return EmProcess(computer, node, link, clock).run(stop, duration_s)
+    return EmProcess(computer, node, link, clock, sensors).run(stop, duration_s)
