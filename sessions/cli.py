@@ -55,6 +55,57 @@ def cmd_recover(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_analyze(args: argparse.Namespace) -> int:
+    from sessions.analysis import analyze
+    from sessions.session_file import SessionFileError
+
+    runs = []
+    for path in args.sessions:
+        try:
+            series, summary = analyze(path)
+        except SessionFileError as exc:
+            print(f"hil analyze: {exc}", file=sys.stderr)
+            return 2
+        runs.append((_label(Path(path), args.sessions), series, summary))
+        if args.json:
+            print(json.dumps(summary), flush=True)
+        else:
+            _print_summary(summary)
+    if args.report:
+        from sessions.report import write_report
+
+        print(f"report: {write_report(runs, Path(args.report))}", file=sys.stderr if args.json else sys.stdout)
+    return 0
+
+
+def _label(path: Path, all_paths: list[str]) -> str:
+    """The file's stem, with its folder when two sessions share a stem."""
+    same = sum(Path(p).stem == path.stem for p in all_paths) > 1
+    return f"{path.parent.name}/{path.stem}" if same else path.stem
+
+
+def _print_summary(s: dict) -> None:
+    ad, rd, c = s["attitude_determination"], s["rate_determination"], s["control"]
+
+    def f(x, unit=""):
+        return "-" if x is None else f"{x:.3g}{unit}"
+
+    print(f"{s['file']}: {s['procedure'] or 'no procedure'} -> {s['verdict'] or 'no verdict'}, "
+          f"{f(s['duration_s'], ' s')}, {s['messages']['count']} messages")
+    print(f"  attitude determination: rms {f(ad['error_deg_rms'], ' deg')}, final {f(ad['error_deg_final'], ' deg')}, "
+          f"max {f(ad['error_deg_max'], ' deg')}, converged after {f(ad['converged_s'], ' s')}")
+    print(f"  rate determination:     rms {f(rd['error_deg_s_rms'], ' deg/s')}, final "
+          f"{f(rd['error_deg_s_final'], ' deg/s')}, converged after {f(rd['converged_s'], ' s')}")
+    print(f"  control: final error {f(c['error_deg_final'], ' deg')}, rate {f(c['rate_deg_s_final'], ' deg/s')}, "
+          f"settled after {f(c['settling_s'], ' s')}")
+    print("  thruster impulse (fraction s): " + (", ".join(
+        f"{k}: {v:.3g}" for k, v in s["thrusters"]["impulse_fraction_s"].items()) or "-"))
+    worst = [e for e in s["events"] if e["severity"] in ("warning", "error", "critical")]
+    print(f"  events: {len(s['events'])} ({len(worst)} warning or worse)")
+    for e in worst[:10]:
+        print(f"    [{e['t']:9.2f}] {e['severity']:<8} {e['node']}: {e['text']}")
+
+
 def cmd_procedures(args: argparse.Namespace) -> int:
     from sessions.procedures import PROCEDURES
 
@@ -167,6 +218,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     r.add_argument("file", metavar="FILE.mcap")
     r.add_argument("--out", metavar="OUT.mcap", help="write here instead of replacing FILE")
     r.set_defaults(func=cmd_recover)
+
+    p = sub.add_parser("analyze", help="truth-vs-estimate analysis of recorded sessions, optionally an HTML report")
+    p.add_argument("sessions", nargs="+", metavar="SESSION.mcap")
+    p.add_argument("--json", action="store_true", help="print one JSON object per session")
+    p.add_argument("--report", metavar="DIR", help="write DIR/index.html with a PNG of every plot (all sessions)")
+    p.set_defaults(func=cmd_analyze)
 
     p = sub.add_parser("procedures", help="list the chamber procedures and their parameters")
     p.add_argument("name", nargs="?", help="only this procedure")

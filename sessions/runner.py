@@ -96,7 +96,8 @@ class ProcedureContext:
                 self.attitude = msg
                 if self.truth is not None:
                     err = float(attitude_error_deg(np.array(msg.q_est), np.array(self.truth.q))[0])
-                    self.errors.append((self._tlm_at[0], err, math.degrees(msg.w_est[2] - self.truth.w[2])))
+                    rate = math.degrees(float(np.linalg.norm(np.subtract(msg.w_est, self.truth.w))))
+                    self.errors.append((self._tlm_at[0], err, rate))
 
     def _on_gyro(self, msg: m.Gyro, _key: str) -> None:
         if msg.saturated:
