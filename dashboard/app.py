@@ -24,7 +24,7 @@ import viser
 from bridge import messages as m
 from bridge.deployment import Deployment
 from bridge.node import Node
-from dashboard.access import Access, Commander, is_loopback
+from dashboard.access import Access, Commander
 from dashboard.config import DashboardConfig
 from dashboard.controls import Controls
 from dashboard.plots import plot_specs, uplot_options, window_data
@@ -53,6 +53,7 @@ class _Page:
                 self.window_s = labels[self.window.value]
 
             self.window.on_update(set_window)
+            self._sent: list[tuple[np.ndarray, ...] | None] = [None] * len(dash.specs)
             self.plots = [client.gui.add_uplot(tuple(np.zeros(2) for _ in range(len(spec.series) + 1)),
                                                **uplot_options(spec)) for spec in dash.specs]
         with dash.controls_tab:
@@ -62,8 +63,12 @@ class _Page:
     def show(self, data: list[tuple[np.ndarray, ...]] | None) -> None:
         if data is None:
             return
-        for handle, d in zip(self.plots, data):
+        for i, (handle, d) in enumerate(zip(self.plots, data)):
+            last = self._sent[i]
+            if last is not None and all(np.array_equal(a, b) for a, b in zip(last, d)):
+                continue  # nothing new in this plot's window (say, no EM yet): it costs the page nothing
             handle.data = d
+            self._sent[i] = d
 
 
 class Dashboard:
@@ -221,7 +226,8 @@ class Dashboard:
 
     def _show_camera(self, v: m.VisionAngle) -> None:
         if v.lost or v.angle_deg is None:
-            text = f"**Camera encoder: LOST** ({esc(v.reason or 'no angle')}) · dots {v.dots} · quality {v.quality:.2f}"
+            text = (f"**Camera encoder: LOST** ({esc(v.reason or 'no angle')}) · dots {v.dots} · "
+                    f"quality {v.quality:.2f}")
         else:
             res = f" · residual {v.residual_px:.2f} px" if v.residual_px is not None else ""
             text = (f"**Camera encoder:** {v.angle_deg:.2f}° · {v.rate_deg_s or 0.0:.2f} °/s · "
@@ -263,4 +269,4 @@ def decode_frame(frame: m.CameraFrame) -> np.ndarray | None:
     return np.ascontiguousarray(bgr[..., ::-1])
 
 
-__all__ = ["Dashboard", "decode_frame", "is_loopback"]
+__all__ = ["Dashboard", "decode_frame"]

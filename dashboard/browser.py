@@ -10,14 +10,21 @@ A `PageProbe` watches one page two ways:
 
 from __future__ import annotations
 
+import signal
+import subprocess
+import sys
 import threading
 import time
 from collections import defaultdict
+from pathlib import Path
 from typing import Any
 
 import msgspec
 import zstandard
 
+from bridge.deployment import free_loopback_port
+
+ROOT = Path(__file__).resolve().parents[1]
 CHROMIUM = "/usr/bin/chromium"
 CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
                  "--disable-component-update", "--no-first-run", "--disable-sync",
@@ -120,3 +127,57 @@ def dismiss_notifications(page: Any) -> None:
     """Close the toasts (viser warns about software WebGL in a GPU-less browser) before a screenshot."""
     for button in page.locator(".mantine-Notification-root button").all():
         button.click()
+
+
+class DemoTestbed:
+    """`hil demo` (the whole embedded testbed) on a private bus for a browser to look at; its output is kept
+    (and drained, so the pipes never fill)."""
+
+    def __init__(self, endpoint: str, recordings: Path, duration_s: float = 600.0) -> None:
+        self.port = free_loopback_port()
+        argv = [sys.executable, "-m", "bridge.cli", "demo", "--rendezvous", endpoint, "--port", str(self.port),
+                "--recordings", str(recordings), "--duration", str(duration_s)]
+        self.proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT)
+        self.lines: list[str] = []
+        for stream in (self.proc.stdout, self.proc.stderr):
+            threading.Thread(target=self._drain, args=(stream,), daemon=True).start()
+
+    def _drain(self, stream: Any) -> None:
+        for line in stream:
+            self.lines.append(line)
+
+    def _fail(self, what: str) -> AssertionError:
+        return AssertionError(f"{what}; hil demo said:\n" + "".join(self.lines[-40:]))
+
+    def wait_up(self, timeout: float = 60.0) -> None:
+        """Until the launcher says the testbed is up (it owns the rendezvous: join the bus only after that)."""
+        end = time.monotonic() + timeout
+        while not any(" up in " in line for line in self.lines):
+            if self.proc.poll() is not None or time.monotonic() > end:
+                raise self._fail("the testbed did not come up")
+            time.sleep(0.1)
+
+    @property
+    def url(self) -> str:
+        return f"http://127.0.0.1:{self.port}"
+
+    def open(self, page: Any, query: str = "", timeout: float = 90.0) -> None:
+        """Load the dashboard in `page` once its node serves (it starts a little after the launcher prints)."""
+        end = time.monotonic() + timeout
+        while True:
+            try:
+                page.goto(self.url + (f"/?{query}" if query else ""))
+                break
+            except Exception:  # playwright.sync_api.Error: not serving yet
+                if time.monotonic() > end or self.proc.poll() is not None:
+                    raise self._fail("the dashboard is not serving") from None
+                page.wait_for_timeout(500)
+        page.wait_for_selector(".u-wrap canvas", timeout=30_000)
+
+    def stop(self) -> None:
+        self.proc.send_signal(signal.SIGINT)
+        try:
+            self.proc.wait(timeout=40)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.proc.wait()

@@ -71,8 +71,9 @@ class RigScene:
                            position=(0.0, 0.0, plate_z))  # viser's cylinder axis is Z
         for name, az, rgb in PLATE_DOTS:
             r = 0.3 * s
+            at = (r * math.cos(math.radians(az)), r * math.sin(math.radians(az)), plate_z - 0.002)
             scene.add_icosphere(f"/em/plate_{name}", radius=0.06 * s, **NO_SHADOW, color=rgb, subdivisions=2,
-                                position=(r * math.cos(math.radians(az)), r * math.sin(math.radians(az)), plate_z - 0.002))
+                                position=at)
         self.plumes = []
         for i, th in enumerate(cfg.thrusters):
             p = np.asarray(th.position_m, dtype=np.float32)
@@ -91,8 +92,8 @@ class RigScene:
         self.sun_actual = scene.add_arrows("/sun_actual", points=np.zeros((1, 2, 3), np.float32),
                                            colors=SUN_ACTUAL_RGB, shaft_radius=0.003, head_radius=0.008,
                                            head_length=0.02, visible=False)
-        scene.add_camera_frustum("/camera", fov=math.radians(60), aspect=4 / 3, scale=0.05, color=(40, 40, 40), **NO_SHADOW,
-                                 thickness=0.002,
+        scene.add_camera_frustum("/camera", fov=math.radians(60), aspect=4 / 3, scale=0.05, color=(40, 40, 40),
+                                 thickness=0.002, **NO_SHADOW,
                                  position=(0.0, 0.0, -cfg.camera_below_m))  # looks along its +Z: up at the plate
         scene.add_label("/camera/label", "camera", position=(0.0, 0.0, -0.03), anchor="top-center")
         self._last: dict[str, object] = {}

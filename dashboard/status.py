@@ -109,7 +109,8 @@ class Status:
                     + (f" · verdict **{esc(p.verdict)}**" if p.verdict else "")
                     + (f"\n\n{esc(p.detail)}" if p.detail else ""))
         if verdicts:
-            head += "\n\n**Verdicts:** " + "; ".join(f"{esc(v.procedure)}/{esc(v.step)}: {esc(v.verdict)}" for v in verdicts)
+            head += "\n\n**Verdicts:** " + "; ".join(f"{esc(v.procedure)}/{esc(v.step)}: {esc(v.verdict)}"
+                                                    for v in verdicts)
         return head
 
     def events_markdown(self) -> str:

@@ -122,7 +122,7 @@ class Telemetry:
         h = history_s
         self.lock = threading.Lock()
         self.truth = Trace(9, h, 1 << 14)                 # angle deg, rate deg/s, q (4), w rad/s (3)
-        self.estimate = Trace(5, h)                       # angle deg, rate deg/s, AD error deg, rate error deg/s, trace P
+        self.estimate = Trace(5, h)                       # angle, rate, AD error, rate error (deg, deg/s), trace P
         self.command = Trace(1, h)                        # commanded angle deg
         self.sun = [Trace(1, h) for _ in range(N_FACES)]   # mV
         self.gyro = [Trace(1, h) for _ in range(N_FACES)]  # deg/s

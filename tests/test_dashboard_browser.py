@@ -4,58 +4,19 @@ procedure is started and aborted from the page and the commands appear on the bu
 from __future__ import annotations
 
 import re
-import signal
-import subprocess
-import threading
 import time
 from pathlib import Path
 
 import pytest
 
-from bridge import Deployment, Node, free_loopback_port
+from bridge import Deployment, Node
 from bridge import messages as m
-from tests.conftest import spawn_hil, wait_for
+from tests.conftest import wait_for
 
 sync_api = pytest.importorskip("playwright.sync_api")
-from dashboard.browser import CHROMIUM, PageProbe, dismiss_notifications, launch  # noqa: E402
+from dashboard.browser import CHROMIUM, DemoTestbed, PageProbe, dismiss_notifications, launch  # noqa: E402
 
 pytestmark = pytest.mark.skipif(not Path(CHROMIUM).exists(), reason="Debian chromium missing (.ci/setup installs it)")
-
-
-class DemoTestbed:
-    """`hil demo` on a private bus, its output drained so the pipes never fill."""
-
-    def __init__(self, endpoint: str, recordings: Path) -> None:
-        self.port = free_loopback_port()
-        self.proc = spawn_hil("demo", "--rendezvous", endpoint, "--port", str(self.port),
-                              "--recordings", str(recordings), "--duration", "600")
-        self.lines: list[str] = []
-        for stream in (self.proc.stdout, self.proc.stderr):
-            threading.Thread(target=self._drain, args=(stream,), daemon=True).start()
-
-    def _drain(self, stream) -> None:
-        for line in stream:
-            self.lines.append(line)
-
-    def wait_up(self, timeout: float = 60.0) -> None:
-        """Until the launcher says the testbed is up (it owns the rendezvous; join only after that)."""
-        end = time.monotonic() + timeout
-        while not any(" up in " in line for line in self.lines):
-            if self.proc.poll() is not None or time.monotonic() > end:
-                raise AssertionError("hil demo did not come up:\n" + "".join(self.lines[-40:]))
-            time.sleep(0.1)
-
-    @property
-    def url(self) -> str:
-        return f"http://127.0.0.1:{self.port}"
-
-    def stop(self) -> None:
-        self.proc.send_signal(signal.SIGINT)
-        try:
-            self.proc.wait(timeout=40)
-        except subprocess.TimeoutExpired:
-            self.proc.kill()
-            self.proc.wait()
 
 
 @pytest.fixture
@@ -64,20 +25,6 @@ def testbed(endpoint: str, tmp_path: Path):
     tb.wait_up()
     yield tb
     tb.stop()
-
-
-def open_dashboard(page, testbed: DemoTestbed, timeout: float = 90.0) -> None:
-    """Load the page once the dashboard child is serving (it starts a little after the launcher prints)."""
-    end = time.monotonic() + timeout
-    while True:
-        try:
-            page.goto(testbed.url)
-            break
-        except sync_api.Error:
-            if time.monotonic() > end or testbed.proc.poll() is not None:
-                raise AssertionError("dashboard not serving; launcher said:\n" + "".join(testbed.lines[-40:]))
-            page.wait_for_timeout(500)
-    page.wait_for_selector(".u-wrap canvas", timeout=30_000)
 
 
 def wait_page(page, pred, timeout: float, what: str) -> None:
@@ -101,7 +48,7 @@ def test_live_page_starts_and_aborts_a_procedure_on_the_bus(testbed, endpoint, a
         browser = launch(pw)
         page = browser.new_page(viewport={"width": 1600, "height": 1000})
         probe = PageProbe(page)
-        open_dashboard(page, testbed)
+        testbed.open(page)
         probe.start_draw_probe("Gyro rates (deg/s)")
 
         # Live: the EM cube turns with the truth, and plot data keeps arriving at >= 10 Hz and is drawn.

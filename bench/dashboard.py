@@ -1,0 +1,133 @@
+"""Benchmark: plot update rate seen in the pages with 1 and with 5 browser clients on the live embedded testbed.
+
+Starts `hil demo` on a private bus, opens N headless Chromium pages on its dashboard and, for each page, measures
+over a window of several seconds:
+- received: plot data updates arriving at the page (decoded from its websocket frames), for the gyro plot;
+- drawn: redraws of that plot's canvas that changed its pixels (a probe in the page hashes the canvas every 5 ms);
+- frames: the page's animation frames per second (the 3D view is rendered in software without a GPU);
+and, from the dashboard node's heartbeat pid, the dashboard process's CPU use. The 1-page run is the peer the
+5-page run is compared with.
+
+    .venv/bin/python bench/dashboard.py [--window 10] [--clients 5] [--viewport 1280x800]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from playwright.sync_api import sync_playwright  # noqa: E402
+
+from bridge import Deployment, Node, free_loopback_port  # noqa: E402
+from bridge import messages as m  # noqa: E402
+from dashboard.browser import DemoTestbed, PageProbe, launch  # noqa: E402
+
+PLOT = "Gyro rates (deg/s)"
+HIDE_3D = "() => { for (const c of document.querySelectorAll('canvas')) if (!c.closest('.uplot')) " \
+          "c.style.display = 'none'; }"
+FRAMES_PROBE = "() => { window.__frames = 0; const f = () => { window.__frames++; requestAnimationFrame(f); }; " \
+               "requestAnimationFrame(f); }"
+
+
+def cpu_seconds(pid: int) -> float:
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def measure(browser, testbed: DemoTestbed, dashboard_pid: int, n: int, window_s: float,
+            viewport: tuple[int, int], query: str, plots_only: bool) -> dict[str, list[float] | float]:
+    contexts = [browser.new_context(viewport={"width": viewport[0], "height": viewport[1]}) for _ in range(n)]
+    pages = [c.new_page() for c in contexts]
+    probes = [PageProbe(p) for p in pages]
+    for p in pages:
+        testbed.open(p, query)
+    pages[0].wait_for_timeout(3000)  # settle: every page connected and drawing
+    for p, probe in zip(pages, probes):
+        if plots_only:
+            p.evaluate(HIDE_3D)
+        probe.start_draw_probe(PLOT)
+        p.evaluate(FRAMES_PROBE)
+    cpu0 = cpu_seconds(dashboard_pid)
+    pages[0].wait_for_timeout(window_s * 1000)
+    cpu = (cpu_seconds(dashboard_pid) - cpu0) / window_s
+    out: dict[str, list[float] | float] = {"received": [], "drawn": [], "frames": [], "dashboard_cpu": cpu}
+    for p, probe in zip(pages, probes):
+        draws, elapsed = probe.draw_count()
+        out["received"].append(probe.plot_rate(PLOT, window_s))
+        out["drawn"].append(draws / elapsed)
+        out["frames"].append(p.evaluate("() => window.__frames") / elapsed)
+    for c in contexts:
+        c.close()
+    return out
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--window", type=float, default=10.0, help="measurement window per run (s)")
+    ap.add_argument("--clients", type=int, default=5, help="pages at once in the second run")
+    ap.add_argument("--viewport", default="1280x800", help="page size WxH")
+    ap.add_argument("--plots-only", action="store_true",
+                    help="hide each page's 3D canvas (what a page costs without software WebGL)")
+    ap.add_argument("--query", default="", help="page URL query, e.g. fixedDpr=0.5 (viser's 3D render scale)")
+    args = ap.parse_args()
+    viewport = tuple(int(v) for v in args.viewport.split("x"))
+    endpoint = f"tcp/127.0.0.1:{free_loopback_port()}"
+    with tempfile.TemporaryDirectory() as tmp:
+        testbed = DemoTestbed(endpoint, Path(tmp))
+        try:
+            testbed.wait_up()
+            beats: dict[str, m.NodeHealth] = {}
+            with Node("bench-watch", Deployment(rendezvous=endpoint)) as watch, sync_playwright() as pw:
+                watch.subscribe(watch.keys.health("dashboard"), lambda h, _k: beats.__setitem__("d", h), m.NodeHealth)
+                browser = launch(pw)
+                runs = {}
+                for n in (1, args.clients):
+                    runs[n] = measure(browser, testbed, _dashboard_pid(beats), n, args.window, viewport,
+                                      args.query, args.plots_only)
+                browser.close()
+        finally:
+            testbed.stop()
+    print(f"dashboard plot updates seen in the pages ({PLOT}), {args.window:g} s windows, viewport {args.viewport}, "
+          f"refresh {_refresh_hz()} Hz, on {os.cpu_count()} cores" + (f", ?{args.query}" if args.query else "")
+          + (", 3D view hidden" if args.plots_only else ""))
+    print(f"{'clients':>7} {'received Hz min/mean':>22} {'drawn Hz min/mean':>19} {'page fps min/mean':>19} "
+          f"{'dashboard CPU':>14}")
+    for n, r in runs.items():
+        print(f"{n:>7} {min(r['received']):>10.1f} / {statistics.mean(r['received']):<9.1f} "
+              f"{min(r['drawn']):>8.1f} / {statistics.mean(r['drawn']):<8.1f} "
+              f"{min(r['frames']):>8.1f} / {statistics.mean(r['frames']):<8.1f} {100 * r['dashboard_cpu']:>12.0f} %")
+    one, many = runs[1], runs[args.clients]
+    def ratio(key: str) -> float:
+        return min(many[key]) / max(min(one[key]), 1e-9)
+
+    print(f"ratio {args.clients} clients / 1 client (slowest page): received {ratio('received'):.2f}, "
+          f"drawn {ratio('drawn'):.2f}, dashboard CPU {many['dashboard_cpu'] / max(one['dashboard_cpu'], 1e-9):.2f}; "
+          f"load average {os.getloadavg()[0]:.1f}")
+    return 0
+
+
+def _dashboard_pid(beats: dict[str, m.NodeHealth], timeout_s: float = 20.0) -> int:
+    """The dashboard child's pid, from its heartbeat."""
+    end = time.monotonic() + timeout_s
+    while "d" not in beats:
+        if time.monotonic() > end:
+            raise SystemExit("bench/dashboard.py: no heartbeat from the dashboard node")
+        time.sleep(0.1)
+    return beats["d"].pid
+
+
+def _refresh_hz() -> str:
+    from dashboard.config import load_config
+
+    return f"{load_config().update_hz:g}"
+
+
+if __name__ == "__main__":
+    sys.exit(main())
