@@ -175,3 +175,29 @@ def test_hil_em_process_over_a_pty_in_real_time(deployment):
     arrivals = np.array([r.t for r in got])
     assert 0.3 < np.median(np.diff(arrivals)) < 0.7  # paced by the wall clock
     assert ground.stats.crc_failures == 0 and ground.stats.out_of_sequence == 0
+
+
+def test_hil_em_with_link_publishes_telemetry_and_takes_commands_from_the_bus(make_node, deployment):
+    """`hil em --can virtual:X --with-link` (what the embedded testbed starts): the EM and the link node in one
+    process; telemetry reaches the bus as EmStatus/EmAttitude, a GroundCommand on em/cmd reaches the FSW."""
+    from conftest import spawn_hil, wait_for
+
+    probe = make_node("probe")
+    status: list[m.EmStatus] = []
+    attitude: list[m.EmAttitude] = []
+    probe.subscribe(probe.keys.em_telemetry("status"), lambda msg, _k: status.append(msg), m.EmStatus)
+    probe.subscribe(probe.keys.em_telemetry("attitude"), lambda msg, _k: attitude.append(msg), m.EmAttitude)
+    proc = spawn_hil("em", "--can", f"virtual:em-{id(probe):x}", "--with-link", "--duration", "6",
+                     "--rendezvous", deployment.rendezvous)
+    try:
+        wait_for(lambda: len(status) >= 2, timeout=20)
+        q = quat_z(np.radians(30.0))
+        probe.publish(probe.keys.em_cmd, m.GroundCommand(t=0.0, t_exec=0.0, command="ATT_QUAT",
+                                                         args=tuple(float(v) for v in q)))
+        wait_for(lambda: status and status[-1].last_gnd_cmd == 2, timeout=10)
+        out, err = proc.communicate(timeout=20)
+    finally:
+        proc.kill()
+    assert proc.returncode == 0, err
+    assert all(s.source == "sim" for s in status) and attitude
+    assert np.allclose(np.diff([s.fsw_time for s in status]), 0.5)

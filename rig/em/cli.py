@@ -4,12 +4,14 @@ from __future__ import annotations
 import argparse
 import logging
 import sys
+import threading
 
 import fsw_link
 from bridge.clock import make_clock
 from bridge.deployment import Deployment
 from bridge.lifecycle import stop_on_signals
 from bridge.node import Node
+from fsw_link.node import LinkNode
 from rig.config import ConfigError, RigConfig
 
 from .computer import EmClock, EmComputer
@@ -29,26 +31,53 @@ def cmd_em(args: argparse.Namespace) -> int:
         print(f"hil em: {exc}", file=sys.stderr)
         return 2
     spec = f"can:{args.can}" if args.can else f"serial:{args.serial}"
-    if args.can and args.can.split(":")[0] == "virtual":
+    if args.with_link and not args.can:
+        print("hil em: --with-link needs --can (both ends of the link on one bus in this process)", file=sys.stderr)
+        return 2
+    if args.can and args.can.split(":")[0] == "virtual" and not args.with_link:
         log.warning("python-can virtual buses join only inside one process: a link node in another process will "
-                    "not hear this EM (use --serial with a pty, or a socketcan vcan)")
+                    "not hear this EM (use --with-link, --serial with a pty, or a socketcan vcan)")
     try:
         transport = fsw_link.open_transport(spec)
+        ground = fsw_link.open_transport(spec) if args.with_link else None
     except fsw_link.TransportError as exc:
         print(f"hil em: {exc}", file=sys.stderr)
         return 2
     stop = stop_on_signals()
     computer = EmComputer(param, em_cfg, commands, EmClock(args.clock_offset, args.clock_drift_ppm * 1e-6))
-    with Node(args.name, Deployment.from_args(args), rig=args.rig) as node:
+    dep = Deployment.from_args(args)
+    with Node(args.name, dep, rig=args.rig) as node:
         clock = make_clock(node, args.fast)
         link = fsw_link.Link(transport, clock=clock.now)
+        link_thread = _start_link_node(ground, dep, args, stop) if ground is not None else None
         try:
             n = run_em(computer, node, link, clock, stop, args.duration, "sim" if args.sensors == "sim" else None)
         finally:
             clock.stop()
             link.close()
+            stop.set()
+            if link_thread is not None:
+                link_thread.join(5)
     log.info("virtual EM stopped after %d FSW cycles", n)
     return 0
+
+
+def _start_link_node(transport, dep: Deployment, args: argparse.Namespace, stop) -> threading.Thread:
+    """The testbed's end of the link (fsw_link.LinkNode, telemetry tagged ``sim``) in this process, on the same
+    python-can bus: the embedded testbed's way of reaching a virtual bus, which spans one process only."""
+    def run() -> None:
+        with Node(args.link_name, dep, rig=args.rig) as node:
+            clock = make_clock(node, args.fast, participant=False)
+            link_node = LinkNode(node, transport, source="sim")
+            try:
+                link_node.run(stop)
+            finally:
+                clock.stop()
+                link_node.close()
+
+    th = threading.Thread(target=run, name="em-link-node", daemon=True)
+    th.start()
+    return th
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -68,5 +97,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--sensors", choices=("selected", "sim"), default="selected",
                    help="read the routed sensor keys (default) or the truth simulator's sim/ keys directly")
     p.add_argument("--duration", type=float, metavar="S", help="stop after S seconds of testbed time")
+    p.add_argument("--with-link", action="store_true",
+                   help="also run the link node (fsw_link) in this process, on the other end of the --can bus")
     p.add_argument("--name", default="em", help="node name on the bus (default em)")
+    p.add_argument("--link-name", default="link", help="node name of the --with-link link node (default link)")
     p.set_defaults(func=cmd_em)
