@@ -1,8 +1,8 @@
 """`hil analyze`: how good was the estimate against the truth, how well did control do, what did it cost in thrust.
 
 Time base: the EM's estimates are placed on testbed time by the link's clock estimate (testbed time minus FSW time,
-the `link_clock_offset_s` counter of the link node's heartbeat, latest value before each estimate) applied to the
-FSW's own `fsw_time`; without it, the time the link published the record. Truth is interpolated to those times:
+the `link_clock_offset_s` counter of the link node's heartbeat, latest value before each estimate, the first one
+for estimates before it) applied to the FSW's own `fsw_time`; without it, the time the link published the record. Truth is interpolated to those times:
 the quaternion by normalised linear interpolation on the same hemisphere (so q and -q never average to nothing),
 the continuous multi-turn angle linearly, rates linearly. Angle differences are wrapped to +-180 deg. Convergence
 and settling times count from the first estimate (AD) or from the control law's first closed-loop cycle (control).
@@ -72,9 +72,9 @@ def load(sf: SessionFile) -> Series:
             if topic == truth_key:
                 truth.append((msg.t, *msg.q, msg.angle_deg, *msg.w))
         elif isinstance(msg, m.EmAttitude):
-            att.append((msg, offsets[-1][1] if offsets else None))
+            att.append(msg)
         elif isinstance(msg, m.EmControl):
-            ctl.append((msg, offsets[-1][1] if offsets else None))
+            ctl.append(msg)
         elif isinstance(msg, m.EmSensors):
             sens.append((msg.t, msg.sun_valid))
         elif isinstance(msg, m.EmStatus):
@@ -96,16 +96,16 @@ def load(sf: SessionFile) -> Series:
     s = Series(truth_t=tr[:, 0], truth_q=tr[:, 1:5], truth_angle=tr[:, 5], truth_w=tr[:, 6:9], events=s_events,
                statuses=statuses, closed_loop_t=closed_loop_t, t_first=t_first, t_last=t_last)
     if att:
-        s.est_t = np.array([_on_testbed_time(a, off) for a, off in att])
-        s.est_q = np.array([a.q_est for a, _ in att], float)
-        s.est_w = np.array([a.w_est for a, _ in att], float)
-        s.cov_trace = np.array([a.cov_trace for a, _ in att], float)
+        s.est_t = _on_testbed_time(att, offsets)
+        s.est_q = np.array([a.q_est for a in att], float)
+        s.est_w = np.array([a.w_est for a in att], float)
+        s.cov_trace = np.array([a.cov_trace for a in att], float)
     if ctl:
-        s.ctl_t = np.array([_on_testbed_time(c, off) for c, off in ctl])
-        s.ctl_q = np.array([c.q_cmd for c, _ in ctl], float)
-        s.ctl_w = np.array([c.w_cmd for c, _ in ctl], float)
+        s.ctl_t = _on_testbed_time(ctl, offsets)
+        s.ctl_q = np.array([c.q_cmd for c in ctl], float)
+        s.ctl_w = np.array([c.w_cmd for c in ctl], float)
         if not thr:  # no thruster command stream recorded: the FSW's own report of what it commanded
-            thr = [(t, c.thruster_cmd) for t, (c, _) in zip(s.ctl_t, ctl)]
+            thr = [(t, c.thruster_cmd) for t, c in zip(s.ctl_t, ctl)]
     if sens:
         s.sun_t, s.sun_valid = np.array([x[0] for x in sens]), np.array([x[1] for x in sens], bool)
     if thr:
@@ -115,8 +115,16 @@ def load(sf: SessionFile) -> Series:
     return s
 
 
-def _on_testbed_time(msg: m.EmAttitude | m.EmControl, offset: float | None) -> float:
-    return msg.fsw_time + offset if offset is not None else msg.t
+def _on_testbed_time(records: list, offsets: list[tuple[float, float]]) -> np.ndarray:
+    """FSW time plus the link's clock offset last reported before each record (the first one reported, for
+    records before it); the arrival time `t` when the link never reported one."""
+    arrival = np.array([r.t for r in records], float)
+    if not offsets:
+        return arrival
+    off_t = np.array([o[0] for o in offsets])
+    off_v = np.array([o[1] for o in offsets])
+    i = np.clip(np.searchsorted(off_t, arrival, side="right") - 1, 0, None)
+    return np.array([r.fsw_time for r in records], float) + off_v[i]
 
 
 def truth_at(s: Series, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

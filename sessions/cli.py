@@ -106,6 +106,24 @@ def _print_summary(s: dict) -> None:
         print(f"    [{e['t']:9.2f}] {e['severity']:<8} {e['node']}: {e['text']}")
 
 
+def cmd_replay(args: argparse.Namespace) -> int:
+    from sessions.replay import replay
+    from sessions.session_file import SessionFileError
+
+    if args.speed < 0:
+        print("hil replay: --speed must be >= 0", file=sys.stderr)
+        return 2
+    stop = stop_on_signals()
+    with Node(args.name, Deployment.from_args(args), rig=args.rig) as node:
+        try:
+            r = replay(args.session, node, args.speed, stop)
+        except SessionFileError as exc:
+            print(f"hil replay: {exc}", file=sys.stderr)
+            return 2
+    print(f"replayed {r.messages} messages spanning {r.span_s:.1f} s as recorded in {r.wall_s:.1f} s")
+    return 0
+
+
 def cmd_procedures(args: argparse.Namespace) -> int:
     from sessions.procedures import PROCEDURES
 
@@ -224,6 +242,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--json", action="store_true", help="print one JSON object per session")
     p.add_argument("--report", metavar="DIR", help="write DIR/index.html with a PNG of every plot (all sessions)")
     p.set_defaults(func=cmd_analyze)
+
+    p = sub.add_parser("replay", help="republish a recorded session on the bus (source=replay)")
+    p.add_argument("session", metavar="SESSION.mcap")
+    p.add_argument("--speed", type=float, default=1.0, help="times the original pace (default 1; 0: flat out)")
+    p.add_argument("--name", default="replay", help="node name (default replay)")
+    p.set_defaults(func=cmd_replay)
 
     p = sub.add_parser("procedures", help="list the chamber procedures and their parameters")
     p.add_argument("name", nargs="?", help="only this procedure")
