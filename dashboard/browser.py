@@ -70,6 +70,7 @@ class PageProbe:
         self._titles: dict[str, str] = {}
         self.plot_updates: dict[str, list[float]] = defaultdict(list)
         self.pose_updates: dict[str, list[float]] = defaultdict(list)
+        self._images = 0
         self.undecodable = 0
         page.on("websocket", lambda ws: ws.on("framereceived", self._on_frame))
 
@@ -91,8 +92,15 @@ class PageProbe:
                     title = self._titles.get(msg["uuid"])
                     if title:
                         self.plot_updates[title].append(now)
+                elif kind == "GuiUpdateMessage" and "_data" in msg.get("updates", {}):
+                    self._images += 1
                 elif kind in ("SetOrientationMessage", "SetPositionMessage"):
                     self.pose_updates[msg["name"]].append(now)
+
+    def image_updates(self) -> int:
+        """Images (the camera pane's frames) received so far."""
+        with self._lock:
+            return self._images
 
     def plot_rate(self, title: str, over_s: float) -> float:
         """Plot updates per second received in the last `over_s` seconds."""

@@ -117,3 +117,29 @@ def test_token_is_required_beyond_loopback_and_made_up_if_not_given():
     assert open_.operator(4, "ana") is None                        # signing in is per page
     open_.forget(3)
     assert open_.operator(3, "ana") is None
+
+
+def test_status_marks_a_silent_node_and_keeps_bus_text_inert():
+    from dashboard.status import STALE_S, Status
+
+    clock = [100.0]
+    st = Status(event_lines=3, clock=lambda: clock[0])
+    st.on_health(m.NodeHealth(t=0, node="link", pid=1, host="h", uptime_s=5,
+                              counters={"msgs_in": 10, "decode_errors": 2, "link_crc_errors": 4}))
+    st.on_health(m.NodeHealth(t=0, node="rig", pid=2, host="h", uptime_s=5, counters={"msgs_out": 3}))
+    clock[0] += STALE_S + 1
+    st.on_health(m.NodeHealth(t=0, node="rig", pid=2, host="h", uptime_s=9, counters={"msgs_out": 9}))
+    board = st.nodes_markdown()
+    link_row = next(r for r in board.splitlines() if r.startswith("| link"))
+    rig_row = next(r for r in board.splitlines() if r.startswith("| rig"))
+    assert "SILENT" in link_row and "**2**" in link_row and "SILENT" not in rig_row
+    assert "link.crc_errors 4" in board
+    for i in range(5):
+        st.on_event(m.SessionEvent(t=float(i), severity="error", node="x", kind="k", text=f"<script>|{i}"))
+    log = st.events_markdown()
+    assert "<script>" not in log and "&lt;script&gt;\\|4" in log
+    assert "|0" not in log  # only the last `event_lines` are kept, newest first
+    st.on_source(m.SourceSelection(t=0, channel="sun/3", mode="hw", selected="hw"), "tsat/rig1/routing/set/sun/3")
+    assert st.source_of("sun/3") is None  # an operator's request is not the router's map
+    st.on_source(m.SourceSelection(t=0, channel="sun/3", mode="auto", selected="sim"), "tsat/rig1/routing/sun/3")
+    assert st.source_of("sun/3").selected == "sim"
