@@ -27,7 +27,7 @@ from bridge.node import Node
 from dashboard.access import Access, Commander
 from dashboard.config import DashboardConfig
 from dashboard.controls import Controls
-from dashboard.plots import plot_specs, uplot_options, window_data
+from dashboard.plots import headings, plot_specs, uplot_options, window_data
 from dashboard.scene import RigScene
 from dashboard.status import Status, esc
 from dashboard.telemetry import Telemetry
@@ -60,7 +60,10 @@ class _Page:
             self.controls = Controls(client, dash.commander, cfg,
                                      getpass.getuser() if not dash.access.required else "")
 
-    def show(self, data: list[tuple[np.ndarray, ...]] | None) -> None:
+    def show(self, data: list[tuple[np.ndarray, ...]] | None, titles: list[str]) -> None:
+        for handle, title in zip(self.plots, titles):
+            if handle.title != title:
+                handle.title = title
         if data is None:
             return
         for i, (handle, d) in enumerate(zip(self.plots, data)):
@@ -202,11 +205,12 @@ class Dashboard:
         tm = self.telemetry
         with tm.lock:
             data = {w: window_data(tm, self.specs, w, self.cfg.max_points) for w in {p.window_s for p in pages}}
+            titles = headings(tm, self.specs)
             scene = dataclasses.replace(tm.scene)
             vision = tm.vision_latest
         for p in pages:
             try:
-                p.show(data[p.window_s])
+                p.show(data[p.window_s], titles)
             except RuntimeError:  # the page closed between the snapshot and now: viser removed its plots
                 continue
         self.scene.update(scene)

@@ -36,7 +36,7 @@ _DRAW_PROBE = """
   const probe = window.__drawProbe = {changes: 0, last: null, start: performance.now()};
   setInterval(() => {
     const plot = Array.from(document.querySelectorAll('.uplot'))
-      .find(p => (p.querySelector('.u-title') || {}).textContent === title);
+      .find(p => ((p.querySelector('.u-title') || {}).textContent || '').startsWith(title));
     const canvas = plot && plot.querySelector('canvas');
     if (!canvas || !canvas.width) return;
     const d = canvas.getContext('2d').getImageData(0, 0, canvas.width, canvas.height).data;
@@ -86,8 +86,8 @@ class PageProbe:
         with self._lock:
             for msg in messages:
                 kind = msg.get("type")
-                if kind == "GuiUplotMessage":
-                    self._titles[msg["uuid"]] = msg["props"].get("title") or msg["uuid"]
+                if kind == "GuiUplotMessage":  # titles may gain a " · no data" suffix: keyed by the base title
+                    self._titles[msg["uuid"]] = (msg["props"].get("title") or msg["uuid"]).split(" · ")[0]
                 elif kind == "GuiUpdateMessage" and "data" in msg.get("updates", {}):
                     title = self._titles.get(msg["uuid"])
                     if title:
@@ -115,7 +115,7 @@ class PageProbe:
             return sum(1 for t in times if t >= since) / over_s
 
     def start_draw_probe(self, title: str) -> None:
-        """Start counting the redraws of the plot titled `title` that change its pixels."""
+        """Start counting the redraws of the plot whose title starts with `title` that change its pixels."""
         self.page.evaluate(_DRAW_PROBE, title)
 
     def draw_count(self) -> tuple[int, float]:

@@ -75,10 +75,10 @@ class Controls:
                 dd.on_update(lambda e, ch=ch: self._source(e, ch))
                 self.sources[ch] = dd
         with gui.add_folder("Replay a session", expand_by_default=False):
-            self.replay_path = gui.add_text("Recording (.mcap)", "")
-            self.replay_speed = gui.add_number("Speed", 1.0, min=0.01, step=0.5)
-            gui.add_button("Replay").on_click(lambda _e: self._op(
-                "replay", path=self.replay_path.value, speed=self.replay_speed.value))
+            self.replay_path = gui.add_text("Recording (.mcap)", "", hint="a session file on the testbed host")
+            self.replay_speed = gui.add_number("Speed (0: flat out)", 1.0, min=0.0, step=0.5)
+            gui.add_button("Replay").on_click(lambda _e: self._op(   # the arguments of `hil replay`
+                "replay", session=self.replay_path.value, speed=self.replay_speed.value))
         self._cid = cid
 
     def _role_text(self) -> str:

@@ -13,6 +13,7 @@ import numpy as np
 
 from dashboard.telemetry import N_FACES, Telemetry, Trace
 
+STALE_S = 5.0
 FACE_COLOURS = ("#d62728", "#2ca02c", "#1f77b4", "#ff7f0e", "#9467bd", "#17becf")
 Columns = list[np.ndarray]
 
@@ -32,6 +33,16 @@ class PlotSpec:
     title: str
     series: tuple[dict, ...]
     columns: Callable[[Telemetry, np.ndarray], Columns]
+    feed: Callable[[Telemetry], list[Trace | None]]  # the traces behind it, to say when they have gone quiet
+
+    def heading(self, tm: Telemetry) -> str:
+        """The title, saying so when none of its traces has data in the last STALE_S of testbed time
+        (the plot then holds the last value, or zero, which must not be read as a measurement)."""
+        latest = [tr.latest()[0] for tr in self.feed(tm) if tr is not None and len(tr)]
+        if not latest:
+            return f"{self.title} · no data"
+        age = tm.t_latest - max(latest)
+        return f"{self.title} · silent {age:.0f} s" if age > STALE_S else self.title
 
 
 def plot_specs(n_thrusters: int) -> tuple[PlotSpec, ...]:
@@ -45,22 +56,30 @@ def plot_specs(n_thrusters: int) -> tuple[PlotSpec, ...]:
         return out
 
     colour = [FACE_COLOURS[i % len(FACE_COLOURS)] for i in range(n_thrusters)]
+
+    def estimate(tm: Telemetry) -> list[Trace | None]:
+        return [tm.estimate]
+
     faces = tuple(_series(f"face {f}", FACE_COLOURS[f]) for f in range(N_FACES))
     return (
         PlotSpec("Attitude-determination error (deg)", (_series("AD error", "#d62728"),),
-                 lambda tm, g: [_col(tm.estimate, 2, g)]),
+                 lambda tm, g: [_col(tm.estimate, 2, g)], estimate),
         PlotSpec("Rate-determination error (deg/s)", (_series("rate error", "#9467bd"),),
-                 lambda tm, g: [_col(tm.estimate, 3, g)]),
+                 lambda tm, g: [_col(tm.estimate, 3, g)], estimate),
         PlotSpec("Angle about Z (deg)", (_series("truth", "#222222"), _series("estimate", "#1f77b4"),
                                          _series("commanded", "#2ca02c", dashed=True)),
-                 lambda tm, g: [_col(tm.truth, 0, g), _col(tm.estimate, 0, g), _col(tm.command, 0, g)]),
-        PlotSpec("Sun sensors (mV)", faces, lambda tm, g: [_col(tm.sun[f], 0, g) for f in range(N_FACES)]),
-        PlotSpec("Gyro rates (deg/s)", faces, lambda tm, g: [_col(tm.gyro[f], 0, g) for f in range(N_FACES)]),
+                 lambda tm, g: [_col(tm.truth, 0, g), _col(tm.estimate, 0, g), _col(tm.command, 0, g)],
+                 lambda tm: [tm.truth, tm.estimate, tm.command]),
+        PlotSpec("Sun sensors (mV)", faces, lambda tm, g: [_col(tm.sun[f], 0, g) for f in range(N_FACES)],
+                 lambda tm: list(tm.sun)),
+        PlotSpec("Gyro rates (deg/s)", faces, lambda tm, g: [_col(tm.gyro[f], 0, g) for f in range(N_FACES)],
+                 lambda tm: list(tm.gyro)),
         PlotSpec("Thrusters (fraction of full)",
                  tuple(_series(f"cmd {i}", colour[i], dashed=True) for i in range(n_thrusters))
-                 + tuple(_series(f"actual {i}", colour[i]) for i in range(n_thrusters)), thrusters),
+                 + tuple(_series(f"actual {i}", colour[i]) for i in range(n_thrusters)), thrusters,
+                 lambda tm: [tm.thrusters]),
         PlotSpec("Filter covariance trace", (_series("trace P", "#8c564b"),),
-                 lambda tm, g: [_col(tm.estimate, 4, g)]),
+                 lambda tm, g: [_col(tm.estimate, 4, g)], estimate),
     )
 
 
@@ -72,6 +91,11 @@ def window_data(tm: Telemetry, specs: tuple[PlotSpec, ...], span_s: float, point
         return None
     x = grid - tm.t_latest
     return [(x, *spec.columns(tm, grid)) for spec in specs]
+
+
+def headings(tm: Telemetry, specs: tuple[PlotSpec, ...]) -> list[str]:
+    """Each plot's title as it should read now (call with tm.lock held)."""
+    return [spec.heading(tm) for spec in specs]
 
 
 def uplot_options(spec: PlotSpec) -> dict:

@@ -143,3 +143,17 @@ def test_status_marks_a_silent_node_and_keeps_bus_text_inert():
     assert st.source_of("sun/3") is None  # an operator's request is not the router's map
     st.on_source(m.SourceSelection(t=0, channel="sun/3", mode="auto", selected="sim"), "tsat/rig1/routing/sun/3")
     assert st.source_of("sun/3").selected == "sim"
+
+
+def test_a_plot_says_when_it_has_no_data_or_its_feed_went_silent():
+    tm = Telemetry(history_s=60)
+    specs = {s.title: s for s in plot_specs(2)}
+    ad = specs["Attitude-determination error (deg)"]
+    angle = specs["Angle about Z (deg)"]
+    tm.on_truth(truth(0.0, 0.0, 0.0))
+    assert ad.heading(tm).endswith("· no data")     # zeros there are not a perfect estimate
+    assert angle.heading(tm) == angle.title
+    tm.on_em_attitude(estimate(0.5, 0.0, 0.0))
+    assert ad.heading(tm) == ad.title
+    tm.on_truth(truth(9.0, 0.0, 0.0))
+    assert ad.heading(tm).endswith("· silent 8 s")
