@@ -66,14 +66,15 @@ def _start_link_node(transport, dep: Deployment, args: argparse.Namespace, stop)
     """The testbed's end of the link (fsw_link.LinkNode, telemetry tagged ``sim``) in this process, on the same
     python-can bus: the embedded testbed's way of reaching a virtual bus, which spans one process only."""
     def run() -> None:
-        with Node(args.link_name, dep, rig=args.rig) as node:
-            clock = make_clock(node, args.fast, participant=False)
-            link_node = LinkNode(node, transport, source="sim")
-            try:
-                link_node.run(stop)
-            finally:
-                clock.stop()
-                link_node.close()
+        node = Node(args.link_name, dep, rig=args.rig)
+        clock = make_clock(node, args.fast, participant=False)
+        link_node = LinkNode(node, transport, source="sim")
+        try:
+            link_node.run(stop)
+        finally:
+            clock.stop()
+            node.close()  # unsubscribe before the bus closes, or a late injection hits a closed bus
+            link_node.close()
 
     th = threading.Thread(target=run, name="em-link-node", daemon=True)
     th.start()
