@@ -46,6 +46,10 @@ class SessionManager:
         self.node.event("info", "operator_command", f"{who}: {cmd.action} {cmd.args or ''}".strip(),
                         action=cmd.action, operator=who)
         if cmd.action == "start_procedure":
+            if self.running is not None or not self._starts.empty():
+                self.node.event("warning", "procedure_busy", f"{who}: {cmd.args.get('name')} not started: "
+                                f"{self.running.procedure.name if self.running else 'another'} procedure comes first")
+                return
             self._starts.put(cmd)
         elif cmd.action == "abort":
             if self.running is None:  # the running procedure hears the abort itself; none running: safe anyway

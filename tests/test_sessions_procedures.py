@@ -11,6 +11,7 @@ from __future__ import annotations
 import json
 import subprocess
 import threading
+import time
 import uuid
 from contextlib import contextmanager
 from pathlib import Path
@@ -31,6 +32,7 @@ from rig.em.node import run_em
 from sessions.embedded import write_setup
 from sessions.manager import SessionManager
 from sessions.procedures import PROCEDURES
+from test_sessions_recorder import NODE, check_with_mcap_core
 
 pytestmark = pytest.mark.timeout(180)
 FINAL = ("passed", "failed", "aborted")
@@ -82,22 +84,32 @@ def sim_testbed(tmp_path: Path, deployment, procedure: str, params: dict, seed: 
         stop.set()
         for clock in (em_clock, session_clock):
             clock.stop()
-        for p in reversed(procs):
-            p.terminate()  # SIGTERM: a clean stop, the recording closed
         for th in threads:
             th.join(timeout=10)
-        for p in procs:
+        for n in reversed(nodes):
+            n.close()
+        for p in reversed(procs):  # rig, router, then the recorder, once what was in flight has landed
+            if p is procs[0]:
+                time.sleep(0.5)
+            p.terminate()  # SIGTERM: a clean stop, the recording closed
             try:
                 p.wait(timeout=30)
             except subprocess.TimeoutExpired:
                 p.kill()
-        for n in reversed(nodes):
-            n.close()
 
 
-def start(operator: Node, name: str, params: dict) -> None:
-    operator.publish(operator.keys.session("operator"), m.OperatorCommand(
-        t=0.0, action="start_procedure", args={"name": name, "params": params}, operator="pytest"))
+def start(operator: Node, statuses: list[m.ProcedureStatus], name: str, params: dict) -> None:
+    """Ask the session manager to run `name`; ask again while nothing was heard (a message published before the
+    peers have linked up is lost; the manager refuses a second start while one is queued or running)."""
+    for _ in range(10):
+        operator.publish(operator.keys.session("operator"), m.OperatorCommand(
+            t=0.0, action="start_procedure", args={"name": name, "params": params}, operator="pytest"))
+        try:
+            wait_for(lambda: statuses, timeout=3)
+            return
+        except AssertionError:
+            continue
+    raise AssertionError("the session manager never answered")
 
 
 def final(statuses: list[m.ProcedureStatus]) -> m.ProcedureStatus | None:
@@ -117,7 +129,7 @@ SHORT = {
 @pytest.mark.parametrize("name", list(SHORT))
 def test_procedure_runs_to_a_verdict_in_fast_mode(tmp_path, deployment, name):
     with sim_testbed(tmp_path, deployment, name, SHORT[name]) as (operator, statuses, out):
-        start(operator, name, SHORT[name])
+        start(operator, statuses, name, SHORT[name])
         wait_for(lambda: final(statuses), timeout=150)
     f = final(statuses)
     assert f.procedure == name and f.verdict in ("pass", "fail"), f
@@ -126,3 +138,42 @@ def test_procedure_runs_to_a_verdict_in_fast_mode(tmp_path, deployment, name):
     with open(out, "rb") as fh:
         md = {r.name: r.metadata for r in make_reader(fh).iter_metadata()}
     assert md["procedure"]["name"] == name and md["procedure"]["verdict"] == f.verdict
+    if name == "ad-static" and NODE:  # a real run's recording, read back by Foxglove's own reader
+        said = json.loads((tmp_path / "record.log").read_text().strip().splitlines()[-1])
+        idx = check_with_mcap_core(out)["indexed"]
+        assert idx["messageCount"] == said["written"] and idx["countsByTopic"] == said["by_topic"]
+        assert said["dropped"] == 0 and all(ch["schemaName"] for ch in idx["channels"])
+        assert {"tsat.TruthAttitude", "tsat.EmAttitude", "foxglove.FrameTransform"} <= {
+            ch["schemaName"] for ch in idx["channels"]}
+
+
+def test_operator_abort_stops_the_thrusters_within_one_cycle(tmp_path, deployment):
+    params = {"initial_rate_deg_s": 1.0, "null_timeout_s": 120}
+    firing: list[m.ThrusterCommand] = []
+    with sim_testbed(tmp_path, deployment, "rate-nulling", params) as (operator, statuses, out):
+        operator.subscribe(operator.keys.thruster_cmd, lambda c, _k: any(c.levels) and firing.append(c),
+                           m.ThrusterCommand)
+        start(operator, statuses, "rate-nulling", params)
+        wait_for(lambda: len(firing) > 3, timeout=60)  # the control law is braking the spin
+        operator.publish(operator.keys.session("operator"), m.OperatorCommand(
+            t=0.0, action="abort", args={"reason": "chamber door"}, operator="pytest"))
+        wait_for(lambda: final(statuses), timeout=30)
+        f = final(statuses)
+        assert f.state == "aborted" and f.verdict == "aborted"
+        assert "operator abort by pytest: chamber door" in f.detail
+    with open(out, "rb") as fh:
+        reader = make_reader(fh)
+        cmds, events, controls = [], [], []
+        for _s, ch, msg in reader.iter_messages(topics=[operator.keys.thruster_cmd, operator.keys.session("event"),
+                                                        operator.keys.em_telemetry("control")]):
+            d = m.decode(msg.data)
+            (cmds if isinstance(d, m.ThrusterCommand) else events if isinstance(d, m.SessionEvent) else
+             controls).append(d)
+    aborted = next(e for e in events if e.kind == "procedure_aborted")
+    assert "chamber door" in aborted.text and aborted.severity == "critical"
+    cycle = load_fswparam().cyc_period
+    before = [c for c in cmds if c.t < aborted.t]
+    after = [c for c in cmds if c.t > aborted.t + cycle + 1e-6]
+    assert any(any(c.levels) for c in before)
+    assert after and all(not any(c.levels) for c in after)  # off from the first FSW cycle after the abort on
+    assert not any(controls[-1].thruster_cmd)
