@@ -27,7 +27,7 @@ from bridge.node import Node
 from dashboard.access import Access, Commander
 from dashboard.config import DashboardConfig
 from dashboard.controls import Controls
-from dashboard.plots import headings, plot_specs, uplot_options, window_data
+from dashboard.plots import headings, plot_specs, uplot_options, window_data, x_scale
 from dashboard.scene import RigScene
 from dashboard.status import Status, esc
 from dashboard.telemetry import Telemetry
@@ -51,11 +51,13 @@ class _Page:
 
             def set_window(_e: viser.GuiEvent) -> None:
                 self.window_s = labels[self.window.value]
+                for handle in self.plots:
+                    handle.scales = x_scale(self.window_s)
 
             self.window.on_update(set_window)
             self._sent: list[tuple[np.ndarray, ...] | None] = [None] * len(dash.specs)
             self.plots = [client.gui.add_uplot(tuple(np.zeros(2) for _ in range(len(spec.series) + 1)),
-                                               **uplot_options(spec)) for spec in dash.specs]
+                                               **uplot_options(spec, self.window_s)) for spec in dash.specs]
         with dash.controls_tab:
             self.controls = Controls(client, dash.commander, cfg,
                                      getpass.getuser() if not dash.access.required else "")
@@ -156,6 +158,7 @@ class Dashboard:
         with tabs.add_tab("Status", viser.Icon.HEART_RATE_MONITOR):
             gui.add_markdown(RigScene.LEGEND)
             self.procedure_md = gui.add_markdown(self.status.procedure_markdown())
+            self.sources_md = gui.add_markdown(self.status.sources_markdown())
             self.nodes_md = gui.add_markdown(self.status.nodes_markdown())
             self.events_md = gui.add_markdown(self.status.events_markdown())
         with tabs.add_tab("Camera", viser.Icon.CAMERA):
@@ -218,6 +221,7 @@ class Dashboard:
         if self.status.version != self._status_version or now - self._status_at > STATUS_INTERVAL_S:
             self._status_version, self._status_at = self.status.version, now
             self.procedure_md.content = self.status.procedure_markdown()
+            self.sources_md.content = self.status.sources_markdown()
             self.nodes_md.content = self.status.nodes_markdown()
             self.events_md.content = self.status.events_markdown()
             sources = dict(self.status.sources)

@@ -6,6 +6,7 @@ window is computed once per refresh and shared by every page showing that window
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Callable
 
@@ -34,6 +35,11 @@ class PlotSpec:
     series: tuple[dict, ...]
     columns: Callable[[Telemetry, np.ndarray], Columns]
     feed: Callable[[Telemetry], list[Trace | None]]  # the traces behind it, to say when they have gone quiet
+
+    def since(self, tm: Telemetry) -> float | None:
+        """Testbed time of the first sample of any of its traces (None: no data yet)."""
+        firsts = [t for tr in self.feed(tm) if tr is not None and (t := tr.first_t()) is not None]
+        return min(firsts) if firsts else None
 
     def heading(self, tm: Telemetry) -> str:
         """The title, saying so when none of its traces has data in the last STALE_S of testbed time
@@ -85,12 +91,16 @@ def plot_specs(n_thrusters: int) -> tuple[PlotSpec, ...]:
 
 def window_data(tm: Telemetry, specs: tuple[PlotSpec, ...], span_s: float, points: int
                 ) -> list[tuple[np.ndarray, ...]] | None:
-    """For each plot, (x, y...) over the last `span_s` (call with tm.lock held); None before any data."""
-    grid = tm.grid(span_s, points)
-    if grid is None:
+    """For each plot, (x, y...) over the last `span_s`, from its first sample on (call with tm.lock held); None
+    before any data. Within one plot a series that starts later than the others holds its first value back to
+    the plot's start (uPlot wants one x for all series, and viser's arrays cannot carry gaps)."""
+    if not math.isfinite(tm.t_latest):
         return None
-    x = grid - tm.t_latest
-    return [(x, *spec.columns(tm, grid)) for spec in specs]
+    out = []
+    for spec in specs:
+        grid = tm.grid(span_s, points, spec.since(tm))
+        out.append((grid - tm.t_latest, *spec.columns(tm, grid)))
+    return out
 
 
 def headings(tm: Telemetry, specs: tuple[PlotSpec, ...]) -> list[str]:
@@ -98,8 +108,13 @@ def headings(tm: Telemetry, specs: tuple[PlotSpec, ...]) -> list[str]:
     return [spec.heading(tm) for spec in specs]
 
 
-def uplot_options(spec: PlotSpec) -> dict:
+def x_scale(span_s: float) -> dict:
+    """The x axis fixed to the window, so a plot whose data is younger than the window does not stretch it."""
+    return {"x": {"time": False, "auto": False, "range": [-span_s, 0.0]}}
+
+
+def uplot_options(spec: PlotSpec, span_s: float) -> dict:
     """Keyword arguments of GuiApi.add_uplot for one plot (its data is set on the first refresh)."""
-    return dict(series=({"label": "s"}, *spec.series), title=spec.title, scales={"x": {"time": False}},
+    return dict(series=({"label": "s"}, *spec.series), title=spec.title, scales=x_scale(span_s),
                 axes=({"label": "s before latest"}, {"size": 64}), aspect=2.2,
                 legend={"show": True, "live": False})

@@ -122,6 +122,15 @@ class Status:
                  f"{esc(e.text)}" for e in events]
         return "**Events** (newest first)\n\n" + "  \n".join(lines)
 
+    def sources_markdown(self) -> str:
+        """The sensor-source map: each channel's mode and the source in use (switches on the Controls tab)."""
+        with self._lock:
+            sources = sorted(self.sources.values(), key=lambda s: s.channel)
+        if not sources:
+            return "**Sources:** no routing map on the bus"
+        cells = [f"{esc(s.channel)} {s.mode}→**{s.selected}**" for s in sources]
+        return "**Sources** (mode→in use): " + " · ".join(cells)
+
     def source_of(self, channel: str) -> m.SourceSelection | None:
         with self._lock:
             return self.sources.get(channel)

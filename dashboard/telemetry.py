@@ -56,6 +56,9 @@ class Trace:
         self._v[:rest] = self._v[keep:self._n]
         self._n = rest
 
+    def first_t(self) -> float | None:
+        return float(self._t[0]) if self._n else None
+
     def latest(self) -> tuple[float, np.ndarray] | None:
         return (float(self._t[self._n - 1]), self._v[self._n - 1].copy()) if self._n else None
 
@@ -211,8 +214,10 @@ class Telemetry:
 
     # --- views --------------------------------------------------------------------------------------------------
 
-    def grid(self, span_s: float, points: int) -> np.ndarray | None:
-        """`points` testbed times ending at the latest message, `span_s` long (None before any message)."""
+    def grid(self, span_s: float, points: int, since: float | None = None) -> np.ndarray | None:
+        """`points` testbed times ending at the latest message, `span_s` long but not before `since` (the first
+        sample of what is plotted); None before any message."""
         if not math.isfinite(self.t_latest):
             return None
-        return np.linspace(self.t_latest - span_s, self.t_latest, points)
+        start = self.t_latest - span_s if since is None else max(self.t_latest - span_s, since)
+        return np.linspace(start, self.t_latest, points)

@@ -81,8 +81,9 @@ def test_windows_end_at_the_latest_testbed_time_with_a_fixed_number_of_points():
     data = window_data(tm, plot_specs(2), 10.0, 50)
     assert all(len(col) == 50 for plot in data for col in plot)
     x, truth_angle = data[2][0], data[2][1]
-    assert x[-1] == 0.0 and x[0] == pytest.approx(-10.0)
-    assert truth_angle[-1] == 299.0
+    assert x[-1] == 0.0 and x[0] == pytest.approx(-2.99)   # 3 s of truth in a 10 s window: starts at its first sample
+    assert truth_angle[0] == 0.0 and truth_angle[-1] == 299.0
+    assert data[0][0][0] == pytest.approx(-10.0)           # no estimate at all: the whole window (titled "no data")
     assert len(data[5]) == 1 + 4                      # thrusters: commanded and actual for each of two
 
 
@@ -143,6 +144,7 @@ def test_status_marks_a_silent_node_and_keeps_bus_text_inert():
     assert st.source_of("sun/3") is None  # an operator's request is not the router's map
     st.on_source(m.SourceSelection(t=0, channel="sun/3", mode="auto", selected="sim"), "tsat/rig1/routing/sun/3")
     assert st.source_of("sun/3").selected == "sim"
+    assert "sun/3 auto→**sim**" in st.sources_markdown()
 
 
 def test_a_plot_says_when_it_has_no_data_or_its_feed_went_silent():
