@@ -78,7 +78,7 @@ class Status:
 
     def nodes_markdown(self) -> str:
         now = self._clock()
-        rows = ["| node | state | up s | in | out | errors | other |", "|---|---|---|---|---|---|---|"]
+        rows = ["| node | state | uptime s | in | out | errors, overruns | other |", "|---|---|---|---|---|---|---|"]
         links: list[str] = []
         with self._lock:
             for name, (h, seen) in sorted(self.health.items()):
