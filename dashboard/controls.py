@@ -39,6 +39,8 @@ class Controls:
         if access.required:
             self.token = gui.add_text("Operator token", "", hint="required to command when not on loopback")
             gui.add_button("Sign in").on_click(lambda _e: self._sign_in())
+        # First and always in reach: stops the running procedure and commands every thruster off.
+        gui.add_button("ABORT (thrusters off)", color="red").on_click(lambda _e: self._op("abort"))
 
         with gui.add_folder("Session"):
             gui.add_button("Start session").on_click(lambda _e: self._op("start_session"))
@@ -51,8 +53,8 @@ class Controls:
             self.procedure.on_update(lambda _e: setattr(
                 self.params, "value", json.dumps(cfg.procedures.get(self.procedure.value, {}))))
             gui.add_button("Start procedure", color="green").on_click(lambda _e: self._start_procedure())
-            gui.add_button("ABORT (thrusters off)", color="red").on_click(lambda _e: self._op("abort"))
         with gui.add_folder("Lamp", expand_by_default=False):
+            gui.add_markdown("Moves the simulated rig's lamp (the real one is moved by hand).")
             self.lamp_mode = gui.add_dropdown("Mode", ("fixed", "circle"), initial_value="fixed")
             self.lamp_az = gui.add_number("Azimuth (deg)", 180.0, step=1.0)
             self.lamp_rate = gui.add_number("Rate (deg/s)", 0.0, step=0.1)
@@ -61,6 +63,7 @@ class Controls:
             self.lamp_intensity = gui.add_slider("Intensity", min=0.0, max=1.0, step=0.05, initial_value=1.0)
             gui.add_button("Send lamp command").on_click(lambda _e: self._lamp())
         with gui.add_folder("Fault injection", expand_by_default=False):
+            gui.add_markdown("Faults act on the simulated parts (rig sensors, thrusters, camera).")
             targets = fault_targets(len(cfg.thrusters))
             self.fault_target = gui.add_dropdown("Target", targets, initial_value=targets[0])
             self.fault_kind = gui.add_dropdown("Kind", FAULT_KINDS, initial_value=FAULT_KINDS[0])

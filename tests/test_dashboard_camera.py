@@ -39,6 +39,7 @@ def test_camera_pane_and_bad_input(deployment: Deployment):
         probe = PageProbe(page)
         page.goto(dash.url)
         page.get_by_role("tab", name="Camera").click()
+        wait_for(lambda: "test-vision" in dash.status.health, timeout=10)  # the two nodes have met on the bus
         t = time.time()
         vision.publish(k.vision_frame, m.CameraFrame(t=t, source="vision", frame_index=7, width=160, height=120,
                                                      encoding="jpeg", data=jpeg((40, 200, 40)), annotated=True))
