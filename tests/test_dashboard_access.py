@@ -49,6 +49,7 @@ def test_a_viewer_without_the_token_cannot_command_anything(deployment: Deployme
         assert dash.access.required and dash.access.token
         bus: list[tuple[str, m.Msg]] = []
         watch.subscribe(watch.keys.all, lambda msg, key: bus.append((key, msg)))
+        wait_for(lambda: any(isinstance(msg, m.NodeHealth) and msg.node == "dashboard" for _k, msg in bus))
 
         def commands() -> list[m.Msg]:
             return [msg for key, msg in bus if isinstance(msg, COMMAND_TYPES) or "/routing/set/" in key]
