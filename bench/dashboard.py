@@ -41,9 +41,10 @@ def cpu_seconds(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
-def measure(browser, testbed: DemoTestbed, dashboard_pid: int, n: int, window_s: float,
+def measure(browsers: list, testbed: DemoTestbed, dashboard_pid: int, n: int, window_s: float,
             viewport: tuple[int, int], query: str, plots_only: bool) -> dict[str, list[float] | float]:
-    contexts = [browser.new_context(viewport={"width": viewport[0], "height": viewport[1]}) for _ in range(n)]
+    contexts = [browsers[i % len(browsers)].new_context(viewport={"width": viewport[0], "height": viewport[1]})
+                for i in range(n)]
     pages = [c.new_page() for c in contexts]
     probes = [PageProbe(p) for p in pages]
     for p in pages:
@@ -73,6 +74,8 @@ def main() -> int:
     ap.add_argument("--window", type=float, default=10.0, help="measurement window per run (s)")
     ap.add_argument("--clients", type=int, default=5, help="pages at once in the second run")
     ap.add_argument("--viewport", default="1280x800", help="page size WxH")
+    ap.add_argument("--browser-per-client", action="store_true",
+                    help="a separate Chromium (own GPU process) per page instead of one browser with N contexts")
     ap.add_argument("--plots-only", action="store_true",
                     help="hide each page's 3D canvas (what a page costs without software WebGL)")
     ap.add_argument("--query", default="", help="page URL query, e.g. fixedDpr=0.5 (viser's 3D render scale)")
@@ -86,17 +89,20 @@ def main() -> int:
             beats: dict[str, m.NodeHealth] = {}
             with Node("bench-watch", Deployment(rendezvous=endpoint)) as watch, sync_playwright() as pw:
                 watch.subscribe(watch.keys.health("dashboard"), lambda h, _k: beats.__setitem__("d", h), m.NodeHealth)
-                browser = launch(pw)
+                # One browser per client (as five machines would be), or all pages in one browser.
+                browsers = [launch(pw) for _ in range(args.clients if args.browser_per_client else 1)]
                 runs = {}
                 for n in (1, args.clients):
-                    runs[n] = measure(browser, testbed, _dashboard_pid(beats), n, args.window, viewport,
+                    runs[n] = measure(browsers, testbed, _dashboard_pid(beats), n, args.window, viewport,
                                       args.query, args.plots_only)
-                browser.close()
+                for b in browsers:
+                    b.close()
         finally:
             testbed.stop()
     print(f"dashboard plot updates seen in the pages ({PLOT}), {args.window:g} s windows, viewport {args.viewport}, "
           f"refresh {_refresh_hz()} Hz, on {os.cpu_count()} cores" + (f", ?{args.query}" if args.query else "")
-          + (", 3D view hidden" if args.plots_only else ""))
+          + (", 3D view hidden" if args.plots_only else "")
+          + (", one browser per page" if args.browser_per_client else ", one browser"))
     print(f"{'clients':>7} {'received Hz min/mean':>22} {'drawn Hz min/mean':>19} {'page fps min/mean':>19} "
           f"{'dashboard CPU':>14}")
     for n, r in runs.items():
