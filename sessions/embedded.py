@@ -2,7 +2,7 @@
 
 On the real rig the operator sets the EM up (spins it, turns it to the start angle) and the procedure waits for it.
 In simulation the rig is simply started there: a rig config with the procedure's [initial] state and lamp
-azimuth, and an FSW parameter file that boots the virtual EM with its control law off, so nothing fires before the
+azimuth (and the synthetic camera on, so the vision encoder has frames), and an FSW parameter file that boots the virtual EM with its control law off, so nothing fires before the
 procedure says so (the thesis FSW boots with control on, which would start nulling a spin before the test).
 """
 
@@ -22,7 +22,9 @@ def write_setup(procedure: Procedure, params: dict[str, Any], folder: Path) -> t
     rig = folder / f"{procedure.name}.rig.toml"
     rig.write_text(f"# {procedure.name}: the initial condition of the procedure (sessions/embedded.py)\n"
                    f"[initial]\nangle_deg = {ini.angle_deg!r}\nrate_deg_s = {ini.rate_deg_s!r}\n\n"
-                   f"[lamp]\nazimuth_deg = {ini.lamp_azimuth_deg!r}\n")
+                   f"[lamp]\nazimuth_deg = {ini.lamp_azimuth_deg!r}\n\n"
+                   "# the synthetic camera feeds the vision encoder, as in the embedded testbed (defaults)\n"
+                   "[camera]\n")
     fsw = folder / f"{procedure.name}.fswparam.toml"
     fsw.write_text("# the virtual EM boots with its control law off; the procedure turns it on\n"
                    "[cycle]\ncontrol_enabled = false\n")
