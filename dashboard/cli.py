@@ -21,6 +21,9 @@ def cmd_dashboard(args: argparse.Namespace) -> int:
     with Dashboard(cfg, Deployment.from_args(args), rig=args.rig, host=args.host, port=args.port,
                    token=args.token, name=args.name) as dash:
         print(f"dashboard: {dash.url}", flush=True)
+        wanted = cfg.port if args.port is None else args.port
+        if wanted and dash.port != wanted:
+            print(f"dashboard: port {wanted} was taken; serving on {dash.port} instead", flush=True)
         if dash.access.required:
             shown = "(as given with --token)" if args.token else dash.access.token
             print(f"dashboard: listening on {dash.host}: commands need the operator token {shown}", flush=True)
