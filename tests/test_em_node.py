@@ -12,13 +12,13 @@ import numpy as np
 import pytest
 
 import fsw_link
-from bridge import SimClock
+from bridge import Deployment, Node, SimClock, free_loopback_port
 from bridge import messages as m
 from rig import RigConfig, TruthSim
 from rig.node import RigNode
 from rig.em import load_fswparam, quat_z
 from rig.em.computer import EmClock, EmComputer
-from rig.em.node import run_em
+from rig.em.node import EmProcess
 from rig.em.sim_loop import fly
 from rig.em.quat import angle_between
 
@@ -60,12 +60,13 @@ def fly_over_bus(make_node, wire, cfg, param, duration_s, before=None, inject=Fa
     em_node = make_node("em")
     clock = SimClock(em_node)
     em_node.now = clock.now
-    time.sleep(0.5)  # let the sessions discover each other: a clock request sent before that is lost
     computer = EmComputer(param, cfg.em, clock=EmClock(3.0, 20e-6))
+    process = EmProcess(computer, em_node, em_link, clock, sensors="sim")
+    time.sleep(0.5)  # let the sessions learn each other's subscribers, or early messages are dropped
     out = {}
 
     def em() -> None:
-        out["n"] = run_em(computer, em_node, em_link, clock, threading.Event(), duration_s, sensors="sim")
+        out["n"] = process.run(threading.Event(), duration_s)
         em_node.close()  # its liveliness token goes: the clock master stops waiting for it
 
     th = threading.Thread(target=em)
@@ -88,8 +89,9 @@ def test_static_ad_through_bus_and_link(make_node, wire):
     truth = testbed.truth[-1]
     assert np.degrees(angle_between(computer.fsw.att_quat, np.array(truth.q))) < 1.0
     assert np.degrees(abs(computer.fsw.body_rates[2] - truth.w[2])) < 0.05
-    # the EM read only its fitted faces from the bus (2, 3, 4) and saw the magnetometer
-    assert computer.latch.ignored_unfitted == 0 and np.linalg.norm(computer.fsw.B_magnetometer) > 1e-5
+    # the EM reads only its fitted faces (2, 3, 4) from the bus: the rig's other faces are heard and ignored
+    assert computer.latch.ignored_unfitted > 0 and np.all(computer.fsw.sunsensor_raw[[0, 1, 5]] == 0)
+    assert np.all(computer.fsw.sunsensor_raw[[2, 3, 4]] > 0) and np.linalg.norm(computer.fsw.B_magnetometer) > 1e-5
     # telemetry: every record of every cycle, decodable, estimate matching the FSW's
     recs = list(ground.records(timeout=0.2))
     names = [r.name for r in recs]
@@ -121,6 +123,33 @@ def test_rate_nulling_brakes_the_rig_through_bus_and_link(make_node, wire):
     assert computer.latch.read()[0][0] > 0 or computer.latch.read()[0][1] > 0  # injected faces 0/1 reached the FSW
     ctl = [r for r in ground.records(timeout=0.2) if r.name == "TLM_CONTROL"]
     assert len(ctl) == n and max(r.values["thr_cmd_1"] for r in ctl) > 0.99
+
+
+def test_fast_mode_fsw_is_deterministic():
+    """Same seed, same FSW run: it sees sensors by testbed time, not by delivery order (rig/em/computer.py; Zenoh
+    runs each subscription on its own thread). Control off, so the rig's own command timing plays no part."""
+    cfg = RigConfig.from_dict({"sim": {"seed": 3}, "initial": {"rate_deg_s": 1.0}})
+    p = load_fswparam().with_(control_enabled=False)
+    runs = []
+    for k in range(2):
+        dep = Deployment(rendezvous=f"tcp/127.0.0.1:{free_loopback_port()}")
+        nodes: list[Node] = []
+        chan = f"em-det-{k}-{id(runs):x}"
+        wire = (fsw_link.Link(fsw_link.open_transport(f"can:virtual:{chan}")),
+                fsw_link.Link(fsw_link.open_transport(f"can:virtual:{chan}")))
+        try:
+            computer, _, em_node, _ = fly_over_bus(lambda name: nodes.append(Node(name, dep)) or nodes[-1], wire,
+                                                   cfg, p, 20.0)
+            sensors = [tuple(r.values.values()) for r in wire[1].records(timeout=0.2) if r.name == "TLM_SENSORS"]
+            runs.append((computer.fsw.att_quat.copy(), computer.fsw.Q_kf.copy(), sensors))
+            assert em_node.counters["sensor_wait_timeouts"] == 0
+        finally:
+            for n in nodes:
+                n.close()
+            for w in wire:
+                w.close()
+    assert len(runs[0][2]) >= 39 and runs[0][2] == runs[1][2]
+    assert np.array_equal(runs[0][0], runs[1][0]) and np.array_equal(runs[0][1], runs[1][1])
 
 
 def test_commands_and_injections_over_the_link_and_garbage_survived(make_node, wire):

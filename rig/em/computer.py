@@ -7,6 +7,8 @@ remap turns harness channels back into faces.
 """
 from __future__ import annotations
 
+import math
+from collections import deque
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 
@@ -41,27 +43,36 @@ class EmClock:
 
 
 class SensorLatch:
-    """The sensor registers the FSW reads at the start of a cycle: latest value of each fitted sensor, unless the
-    testbed has injected that channel over the link (INJ_SUN / INJ_GYRO / INJ_MAG with active = 1)."""
+    """The sensor registers the FSW reads at the start of a cycle: for each fitted sensor the newest reading sampled
+    before the cycle instant, unless the testbed has injected that channel over the link (INJ_SUN / INJ_GYRO /
+    INJ_MAG with active = 1).
+
+    Readings carry their sample time, so what the FSW sees depends on testbed time only, not on delivery order: a
+    reading that arrives early (a fast-mode step past a drifting EM's cycle instant) is not used before its time,
+    and one sampled at the cycle instant itself is not yet in the register (choice: the register holds the sample
+    taken before the read; it also lets fast mode know that everything before t has arrived once any reading
+    stamped t has, see node.py).
+    """
+
+    HISTORY = 32  # readings kept per channel: 0.3 s of the 100 Hz magnetometer
 
     def __init__(self, em: EMConfig):
         self.fitted = frozenset(em.fitted_faces)
-        self.sun = np.zeros(N_FACES)
-        self.gyro = np.zeros(N_FACES)
-        self.mag = np.array([0.0, 0.0, 0.0])
+        self._hw: dict[tuple[str, int], deque[tuple[float, float | np.ndarray]]] = {}
         self._inj_sun: dict[int, float] = {}
         self._inj_gyro: dict[int, float] = {}
         self._inj_mag: np.ndarray | None = None
         self.ignored_unfitted = 0  # readings of sensors the EM does not have (it cannot see them)
+        self.newest_t = -math.inf  # sample time of the newest reading seen
 
-    def hardware(self, kind: str, face: int, value: float | Iterable[float]) -> None:
-        """A reading from the rig's physical sensor (or its simulation standing in for hardware)."""
-        if kind == "mag":
-            self.mag = np.asarray(value, dtype=float)
-        elif face in self.fitted:
-            (self.sun if kind == "sun" else self.gyro)[face] = float(value)  # type: ignore[arg-type]
-        else:
+    def hardware(self, kind: str, face: int, value: float | Iterable[float], t: float) -> None:
+        """A reading sampled at testbed time ``t`` from the rig's sensor (or its simulation standing in for it)."""
+        if kind != "mag" and face not in self.fitted:
             self.ignored_unfitted += 1
+            return
+        v = np.asarray(value, dtype=float) if kind == "mag" else float(value)  # type: ignore[arg-type]
+        self._hw.setdefault((kind, face if kind != "mag" else -1), deque(maxlen=self.HISTORY)).append((t, v))
+        self.newest_t = max(self.newest_t, t)
 
     def inject(self, kind: str, face: int, value: float | Iterable[float], active: bool) -> None:
         table = self._inj_sun if kind == "sun" else self._inj_gyro
@@ -72,14 +83,27 @@ class SensorLatch:
         else:
             table.pop(face, None)
 
-    def read(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(sunsensor_raw[6] mV, gy_gyro_out[6] rad/s, B_magnetometer[3] T); channels with nothing behind read 0."""
-        sun, gyro = self.sun.copy(), self.gyro.copy()
+    def _at(self, kind: str, face: int, t: float) -> float | np.ndarray | None:
+        for ts, v in reversed(self._hw.get((kind, face), ())):
+            if ts < t - 1e-9:
+                return v
+        return None
+
+    def read(self, t: float = math.inf) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(sunsensor_raw[6] mV, gy_gyro_out[6] rad/s, B_magnetometer[3] T) sampled before testbed time ``t``; a
+        channel with nothing behind it reads 0."""
+        sun, gyro = np.zeros(N_FACES), np.zeros(N_FACES)
+        for face in self.fitted:
+            for kind, out in (("sun", sun), ("gyro", gyro)):
+                v = self._at(kind, face, t)
+                if v is not None:
+                    out[face] = v
         for face, v in self._inj_sun.items():
             sun[face] = v
         for face, v in self._inj_gyro.items():
             gyro[face] = v
-        return sun, gyro, (self.mag if self._inj_mag is None else self._inj_mag).copy()
+        mag = self._at("mag", -1, t) if self._inj_mag is None else self._inj_mag
+        return sun, gyro, np.zeros(3) if mag is None else np.array(mag, dtype=float)
 
 
 class EmComputer:
@@ -107,8 +131,9 @@ class EmComputer:
         return self.clock.testbed(self._boot_local + self.fsw.time_cntr * self.param.cyc_period)
 
     def cycle(self) -> list[GroundCommand]:
+        """One tsat_gnc on the sensor registers as of this cycle's instant (``next_cycle_t()``)."""
         fsw = self.fsw
-        fsw.sunsensor_raw, fsw.gy_gyro_out, fsw.B_magnetometer = self.latch.read()
+        fsw.sunsensor_raw, fsw.gy_gyro_out, fsw.B_magnetometer = self.latch.read(self.next_cycle_t())
         self.cycle_fsw_time = fsw.time  # tsat_gnc advances fsw.time at its end; telemetry stamps the cycle start
         done = tsat_gnc(fsw, self.param, self.table)
         if done:

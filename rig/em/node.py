@@ -18,7 +18,7 @@ from collections.abc import Mapping
 import can
 
 from bridge import messages as m
-from bridge.clock import Clock
+from bridge.clock import Clock, SimClock
 from bridge.keys import Origin
 from bridge.node import Node
 from fsw_link import DictionaryError, Link
@@ -27,6 +27,7 @@ from .computer import EmComputer
 
 log = logging.getLogger(__name__)
 EVENT_EVERY_S = 10.0  # at most one event per kind of bad input in this interval (the counters keep every one)
+SENSOR_SETTLE_S = 1.0  # fast mode: longest wall wait for the sensor stream to catch up with the clock
 
 
 def saturate(link: Link, name: str, values: Mapping[str, float]) -> tuple[dict[str, float], int]:
@@ -53,26 +54,37 @@ class EmProcess:
         """``sensors``: None reads the routed (selected) sensor keys, ``"sim"`` the truth simulator's own keys
         (for a testbed without source routing)."""
         self.em, self.node, self.link, self.clock = computer, node, link, clock
-        self._lock = threading.Lock()  # bridge callbacks write the latch while a cycle reads it
+        # Bridge callbacks write the latch while a cycle reads it. In fast mode a cycle also waits until the sensor
+        # stream has caught up with the clock: Zenoh delivers each subscription on its own thread, so a reading
+        # published before the clock step may still be in flight when the clock wakes the EM. One subscription for
+        # all sensor keys keeps the readings in publication order, so one reading stamped at or after the cycle
+        # instant means every one sampled before it (all the FSW reads, computer.SensorLatch) has arrived.
+        self._cond = threading.Condition()
+        self._settle = isinstance(clock, SimClock)
         self._last_event: dict[str, float] = {}
         self._reported: dict[str, int] = {}
-        keys = node.keys
-        for face in sorted(computer.latch.fitted):
-            node.subscribe(keys.sun(face, sensors), self._on_sun, m.SunSensor)
-            node.subscribe(keys.gyro(face, sensors), self._on_gyro, m.Gyro)
-        node.subscribe(keys.mag(sensors), self._on_mag, m.Magnetometer)
+        sensor_keys = node.keys.mag(sensors).rsplit("/", 1)[0] + "/**"  # .../sensor/** of the Keys scheme
+        node.subscribe(sensor_keys, self._on_sensor)
+        # Thrusters off at boot. This also declares the publisher now: the first put of a freshly declared publisher
+        # can arrive after later puts of older ones (the clock request), which would delay the first command a step.
+        self._command_thrusters(clock.now())
 
-    def _on_sun(self, msg: m.SunSensor, _key: str) -> None:
-        with self._lock:
-            self.em.latch.hardware("sun", msg.face, msg.voltage_mv)
+    def _command_thrusters(self, t: float) -> None:
+        self.node.publish(self.node.keys.thruster_cmd, m.ThrusterCommand(t=t, source="sim", levels=self.em.thr_cmd))
 
-    def _on_gyro(self, msg: m.Gyro, _key: str) -> None:
-        with self._lock:
-            self.em.latch.hardware("gyro", msg.face, msg.rate_rad_s)
-
-    def _on_mag(self, msg: m.Magnetometer, _key: str) -> None:
-        with self._lock:
-            self.em.latch.hardware("mag", -1, msg.b_tesla)
+    def _on_sensor(self, msg: m.Msg, key: str) -> None:
+        if isinstance(msg, m.SunSensor):
+            reading = ("sun", msg.face, msg.voltage_mv)
+        elif isinstance(msg, m.Gyro):
+            reading = ("gyro", msg.face, msg.rate_rad_s)
+        elif isinstance(msg, m.Magnetometer):
+            reading = ("mag", -1, msg.b_tesla)
+        else:
+            self._bad_input("em_unexpected_message", f"{type(msg).__name__} on sensor key {key}")
+            return
+        with self._cond:
+            self.em.latch.hardware(*reading, msg.t)
+            self._cond.notify_all()
 
     def _bad_input(self, kind: str, text: str, n: int = 1) -> None:
         """Count it; publish an event unless one of this kind went out in the last EVENT_EVERY_S."""
@@ -105,9 +117,12 @@ class EmProcess:
     def step(self, t: float) -> None:
         """One cycle at testbed time ``t``: link input, tsat_gnc, thruster command, telemetry."""
         self._drain_link()
-        with self._lock:
+        with self._cond:
+            if self._settle and not self._cond.wait_for(lambda: self.em.latch.newest_t >= t - 1e-9, SENSOR_SETTLE_S):
+                self._bad_input("sensor_wait_timeouts", f"no sensor reading up to t = {t:.3f} s in fast mode: "
+                                                        "the cycle runs on older ones")
             self.em.cycle()
-        self.node.publish(self.node.keys.thruster_cmd, m.ThrusterCommand(t=t, source="sim", levels=self.em.thr_cmd))
+        self._command_thrusters(t)
         self.node.count("fsw_cycles")
         for name, values in self.em.telemetry():
             vals, clipped = saturate(self.link, name, values)

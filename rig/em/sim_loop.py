@@ -52,7 +52,7 @@ def fly(truth: TruthSim, em: EmComputer, duration_s: float, inject_missing: bool
             if inject_missing and r.kind != "mag" and r.face not in em.latch.fitted:
                 em.latch.inject(r.kind, r.face, r.value, True)
             else:
-                em.latch.hardware(r.kind, r.face, r.value)
+                em.latch.hardware(r.kind, r.face, r.value, r.t)
         if tick.truth is not None:
             last = tick.truth
         if tick.t + 1e-9 < due or last is None:
