@@ -117,8 +117,9 @@ def test_rate_nulling_brakes_the_rig_through_bus_and_link(make_node, wire):
     assert rates[0] > 1.9 and 70.0 < stop < 90.0  # ~0.026 deg/s^2 at full thrust: 2 deg/s gone in ~77 s
     # the same flight without bus or link (rig/em/sim_loop) agrees: the wire only quantises
     ref = fly(TruthSim(cfg), EmComputer(p, cfg.em, clock=EmClock(3.0, 20e-6)), 120.0, inject_missing=True)
-    print(f"\nrate nulling over bus+link: braked to 0 at {stop:.2f} s; in-process {ref.t[np.argmax(ref.rate_deg_s < 0)]:.2f} s")
-    assert abs(ref.t[np.argmax(ref.rate_deg_s < 0)] - stop) < 2.0
+    ref_stop = ref.t[np.argmax(ref.rate_deg_s < 0)]
+    print(f"\nrate nulling over bus+link: braked to 0 at {stop:.2f} s; in-process {ref_stop:.2f} s")
+    assert abs(ref_stop - stop) < 2.0
     assert abs(ref.rate_deg_s[-1] - rates[-1]) < 0.1
     assert computer.latch.read()[0][0] > 0 or computer.latch.read()[0][1] > 0  # injected faces 0/1 reached the FSW
     ctl = [r for r in ground.records(timeout=0.2) if r.name == "TLM_CONTROL"]
@@ -172,7 +173,8 @@ def test_commands_and_injections_over_the_link_and_garbage_survived(make_node, w
 
     computer, _, em_node, n = fly_over_bus(make_node, wire, cfg, p, 6.0, before)
     assert np.allclose(computer.fsw.att_quat_cmd, quat_z(np.radians(15)), atol=1e-6)
-    assert computer.fsw.sunsensor_raw[0] == pytest.approx(33.0) and computer.fsw.gy_gyro_out[1] == pytest.approx(0.002, abs=1e-5)  # DBC LSB 1.5e-5
+    assert computer.fsw.sunsensor_raw[0] == pytest.approx(33.0)
+    assert computer.fsw.gy_gyro_out[1] == pytest.approx(0.002, abs=1e-5)  # DBC LSB 1.5e-5
     assert sum(computer.rejected.values()) == 1 and em_node.counters["em_record_rejected"] == 1
     assert em_link.stats.unknown_ids + em_link.stats.malformed_lengths == 2
     status = [r for r in ground.records(timeout=0.2) if r.name == "TLM_STATUS"]
