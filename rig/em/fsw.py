@@ -50,6 +50,7 @@ def gnc_attitude_cl(fsw: FswState, param: FswParam) -> None:
 def gnc_cmd_prep(fsw: FswState, param: FswParam) -> None:
     """Thrust allocation, then M_tot = thruster torque (A.6.2). With the control law off the thrusters keep their
     ground-commanded levels and M_tot is their torque."""
+    fsw.thr_fault = False
     if fsw.control_enabled:
         alloc = gnc_thrust_alloc(fsw.torque_cmd, param)
         fsw.thr_cmd, fsw.thr_fault = alloc.thr_cmd, alloc.fault is not None
