@@ -1,4 +1,6 @@
 """fswparam TOML validation and the ground-command table: both file formats and fsw_gnd_cmd's timing."""
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -141,3 +143,11 @@ def test_estimator_off_passes_measurements_through():
     tsat_gnc(fsw, p, table)
     assert not fsw.use_attitude_kf
     assert np.allclose(fsw.att_quat, fsw.att_quat_meas) and np.allclose(fsw.body_rates, [0, 0, 0.01])
+
+
+def test_shipped_examples_load():
+    here = Path(__file__).resolve().parents[1] / "rig" / "em" / "examples"
+    slew = load_command_script(here / "slew_90deg.toml", load_fswparam())
+    assert [c.num for c in slew] == [ATT_QUAT, BODY_RATES, ATT_QUAT] and slew[-1].time == 300.0
+    thesis = load_command_script(here / "thesis_sample.fswcmd", load_fswparam())
+    assert [c.label for c in thesis] == ["thr_0_on", "thr_1_on", "att_quat", "att_quat"]
