@@ -27,6 +27,7 @@ NO_SHADOW = {"cast_shadow": False, "receive_shadow": False}
 SUN_ACTUAL_RGB = (255, 150, 0)
 SUN_MEASURED_RGB = (0, 170, 220)
 PLUME_RGB = (150, 90, 255)
+PLUME_CMD_RGB = (90, 40, 160)
 
 
 def floor_lines(size: float, step: float, z: float) -> np.ndarray:
@@ -47,7 +48,7 @@ class RigScene:
 
     LEGEND = ("**3D view:** grey cube = EM at the truth attitude, blue ghost = FSW estimate; "
               "orange arrow = actual sun direction, cyan = the FSW's measured sun vector; "
-              "violet = thruster plumes (length = thrust); camera below looks up at the dot plate.")
+              "violet = thruster plumes (thick: actual thrust, thin: command); camera below looks up at the dot plate.")
 
     def __init__(self, scene: viser.SceneApi, cfg: DashboardConfig) -> None:
         self.cfg = cfg
@@ -74,12 +75,11 @@ class RigScene:
             at = (r * math.cos(math.radians(az)), r * math.sin(math.radians(az)), plate_z - 0.002)
             scene.add_icosphere(f"/em/plate_{name}", radius=0.06 * s, **NO_SHADOW, color=rgb, subdivisions=2,
                                 position=at)
-        self.plumes = []
-        for i, th in enumerate(cfg.thrusters):
-            p = np.asarray(th.position_m, dtype=np.float32)
-            self.plumes.append(scene.add_arrows(f"/em/plume{i}", points=np.stack([p, p])[None], colors=PLUME_RGB,
-                                                shaft_radius=0.006, head_radius=0.012, head_length=0.02,
-                                                visible=False))
+        # Per thruster: the plume at the actual thrust (thick) and the command as a thin line beside it; the
+        # difference is the PPU's voltage rise (several hundred ms, 2.2.4) or a fault.
+        self.plumes = [(self._plume(scene, f"/em/plume{i}", PLUME_RGB, 0.005),
+                        self._plume(scene, f"/em/plume_cmd{i}", PLUME_CMD_RGB, 0.0015))
+                       for i in range(len(cfg.thrusters))]
         self.sun_measured = scene.add_arrows("/em/sun_measured", points=np.zeros((1, 2, 3), np.float32),
                                              colors=SUN_MEASURED_RGB, shaft_radius=0.003, head_radius=0.008,
                                              head_length=0.02, visible=False)
@@ -119,8 +119,8 @@ class RigScene:
             self.sun_measured.visible = bool(s.sun_body is not None and s.sun_valid)
         if s.lamp is not None and self._changed("lamp", (s.lamp.position_m, s.lamp.on)):
             self._update_lamp(s.lamp)
-        if self._changed("thrust", s.thrust):
-            self._update_plumes(s.thrust)
+        if self._changed("thrust", (s.thrust, s.thrust_cmd)):
+            self._update_plumes(s.thrust, s.thrust_cmd)
 
     def _update_lamp(self, lamp: m.Lamp) -> None:
         pos = np.asarray(lamp.position_m, dtype=np.float32)
@@ -137,14 +137,18 @@ class RigScene:
         self.sun_actual.points = np.stack([np.zeros(3, np.float32), -toward * self.cfg.sun_arrow_m])[None]
         self.sun_actual.visible = lamp.on
 
-    def _update_plumes(self, thrust: tuple[float, ...]) -> None:
-        for i, (handle, th) in enumerate(zip(self.plumes, self.cfg.thrusters)):
-            level = thrust[i] if i < len(thrust) else 0.0
-            if level < 0.01:
-                handle.visible = False
-                continue
+    @staticmethod
+    def _plume(scene: viser.SceneApi, name: str, rgb: tuple[int, int, int], radius: float):
+        return scene.add_arrows(name, points=np.zeros((1, 2, 3), np.float32), colors=rgb, shaft_radius=radius,
+                                head_radius=1.6 * radius, head_length=0.01, visible=False)
+
+    def _update_plumes(self, actual: tuple[float, ...], commanded: tuple[float, ...]) -> None:
+        for i, (handles, th) in enumerate(zip(self.plumes, self.cfg.thrusters)):
             p = np.asarray(th.position_m, dtype=np.float32)
             d = np.asarray(th.direction, dtype=np.float32)
             d = d / float(np.linalg.norm(d))
-            handle.points = np.stack([p, p - d * self.cfg.plume_m * min(level, 1.0)])[None]
-            handle.visible = True
+            for handle, levels in zip(handles, (actual, commanded)):
+                level = min(levels[i], 1.0) if i < len(levels) else 0.0
+                handle.visible = level >= 0.01
+                if handle.visible:  # exhaust leaves against the force on the body
+                    handle.points = np.stack([p, p - d * self.cfg.plume_m * level])[None]

@@ -116,6 +116,7 @@ class Scene:
     sun_valid: bool = False
     lamp: m.Lamp | None = None
     thrust: tuple[float, ...] = ()      # actual fraction of full thrust per thruster
+    thrust_cmd: tuple[float, ...] = ()  # commanded fraction
 
 
 class Telemetry:
@@ -198,7 +199,7 @@ class Telemetry:
             if self.thrusters is None or n != self.n_thrusters:  # a different rig configuration: start afresh
                 self.thrusters, self.n_thrusters = Trace(2 * n, self.truth.history_s), n
             self.thrusters.append(msg.t, [*msg.commanded, *msg.actual])
-            self.scene.thrust = tuple(msg.actual)
+            self.scene.thrust, self.scene.thrust_cmd = tuple(msg.actual), tuple(msg.commanded)
 
     def on_lamp(self, msg: m.Lamp, _key: str = "") -> None:
         with self.lock:
