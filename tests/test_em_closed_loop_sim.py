@@ -64,3 +64,21 @@ def test_constant_rotation_with_em_sensors_does_not_converge(rate_deg_s):
           f"{np.median(log.rate_err_deg_s[late]):.3f} deg/s")
     assert log.converged_after() is None
     assert np.median(log.att_err_deg[late]) > 5.0
+
+
+def test_angle_slew_with_a_time_tagged_command():
+    # 5.3.2: at rest facing the lamp, a ground command at FSW time 10 s asks for +90 deg about Z (face 4 on the lamp)
+    from rig.em import GroundCommand
+    from rig.em.guidance import ATT_QUAT
+
+    cfg = rig(0)
+    p = load_fswparam().with_(ss_channels_used=ALL_FACES)
+    cmd = GroundCommand(10.0, ATT_QUAT, 0, tuple(quat_z(np.radians(90.0))))
+    log = fly(TruthSim(cfg), EmComputer(p, cfg.em, [cmd]), 600.0, inject_missing=True)
+    late = log.t > 480.0
+    arrived = log.settled_after((np.abs(log.angle_deg - 90.0) < 5.0) & (np.abs(log.rate_deg_s) < 0.05))
+    print(f"\nangle slew 0 -> 90 deg: within 5 deg and 0.05 deg/s from {arrived} s; last 2 min angle "
+          f"{log.angle_deg[late].min():.2f}..{log.angle_deg[late].max():.2f} deg")
+    # before the command it only holds (it brakes against the gyro bias it ignores, 6.1.2, so it creeps a little)
+    assert np.all(np.abs(log.angle_deg[log.t < 10.0]) < 2.0)
+    assert log.angle_deg.max() > 80.0 and arrived is not None and arrived < 540.0
