@@ -5,6 +5,7 @@ over a window of several seconds:
 - received: plot data updates arriving at the page (decoded from its websocket frames), for the gyro plot;
 - drawn: redraws of that plot's canvas that changed its pixels (a probe in the page hashes the canvas every 5 ms);
 - frames: the page's animation frames per second (the 3D view is rendered in software without a GPU);
+- busy: the share of wall time the page's main thread spent in tasks (Chrome's TaskDuration);
 and, from the dashboard node's heartbeat pid, the dashboard process's CPU use. The 1-page run is the peer the
 5-page run is compared with.
 
@@ -41,6 +42,11 @@ def cpu_seconds(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
+def main_thread_s(cdp) -> float:
+    """Seconds the page's main thread has spent in tasks (Chrome's TaskDuration metric)."""
+    return next(x["value"] for x in cdp.send("Performance.getMetrics")["metrics"] if x["name"] == "TaskDuration")
+
+
 def measure(browsers: list, testbed: DemoTestbed, dashboard_pid: int, n: int, window_s: float,
             viewport: tuple[int, int], query: str, plots_only: bool) -> dict[str, list[float] | float]:
     contexts = [browsers[i % len(browsers)].new_context(viewport={"width": viewport[0], "height": viewport[1]})
@@ -55,10 +61,15 @@ def measure(browsers: list, testbed: DemoTestbed, dashboard_pid: int, n: int, wi
             p.evaluate(HIDE_3D)
         probe.start_draw_probe(PLOT)
         p.evaluate(FRAMES_PROBE)
+    cdps = [c.new_cdp_session(p) for c, p in zip(contexts, pages)]
+    for cdp in cdps:
+        cdp.send("Performance.enable")
+    busy0 = [main_thread_s(cdp) for cdp in cdps]
     cpu0 = cpu_seconds(dashboard_pid)
     pages[0].wait_for_timeout(window_s * 1000)
     cpu = (cpu_seconds(dashboard_pid) - cpu0) / window_s
-    out: dict[str, list[float] | float] = {"received": [], "drawn": [], "frames": [], "dashboard_cpu": cpu}
+    out: dict[str, list[float] | float] = {"received": [], "drawn": [], "frames": [], "dashboard_cpu": cpu,
+                                           "busy": [(main_thread_s(c) - b) / window_s for c, b in zip(cdps, busy0)]}
     for p, probe in zip(pages, probes):
         draws, elapsed = probe.draw_count()
         out["received"].append(probe.plot_rate(PLOT, window_s))
@@ -104,11 +115,12 @@ def main() -> int:
           + (", 3D view hidden" if args.plots_only else "")
           + (", one browser per page" if args.browser_per_client else ", one browser"))
     print(f"{'clients':>7} {'received Hz min/mean':>22} {'drawn Hz min/mean':>19} {'page fps min/mean':>19} "
-          f"{'dashboard CPU':>14}")
+          f"{'page busy mean':>15} {'dashboard CPU':>14}")
     for n, r in runs.items():
         print(f"{n:>7} {min(r['received']):>10.1f} / {statistics.mean(r['received']):<9.1f} "
               f"{min(r['drawn']):>8.1f} / {statistics.mean(r['drawn']):<8.1f} "
-              f"{min(r['frames']):>8.1f} / {statistics.mean(r['frames']):<8.1f} {100 * r['dashboard_cpu']:>12.0f} %")
+              f"{min(r['frames']):>8.1f} / {statistics.mean(r['frames']):<8.1f} "
+              f"{100 * statistics.mean(r['busy']):>13.0f} % {100 * r['dashboard_cpu']:>12.0f} %")
     one, many = runs[1], runs[args.clients]
     def ratio(key: str) -> float:
         return min(many[key]) / max(min(one[key]), 1e-9)
