@@ -65,10 +65,13 @@ def cmd_em(args: argparse.Namespace) -> int:
 def _start_link_node(transport, dep: Deployment, args: argparse.Namespace, stop) -> threading.Thread:
     """The testbed's end of the link (fsw_link.LinkNode, telemetry tagged ``sim``) in this process, on the same
     python-can bus: the embedded testbed's way of reaching a virtual bus, which spans one process only."""
+    ready = threading.Event()
+
     def run() -> None:
         node = Node(args.link_name, dep, rig=args.rig)
         clock = make_clock(node, args.fast, participant=False)
         link_node = LinkNode(node, transport, source="sim")
+        ready.set()
         try:
             link_node.run(stop)
         finally:
@@ -78,6 +81,9 @@ def _start_link_node(transport, dep: Deployment, args: argparse.Namespace, stop)
 
     th = threading.Thread(target=run, name="em-link-node", daemon=True)
     th.start()
+    # The EM starts cycling only once its telemetry has a reader: in fast mode a second of start-up is a minute
+    # of testbed time, and telemetry stamped that late would mislead the link's clock estimate.
+    ready.wait(10.0)
     return th
 
 

@@ -178,7 +178,7 @@ class EmComputer:
             return {f"{prefix}_{i}": float(v) for i, v in enumerate(a)}
 
         return [
-            ("TLM_STATUS", {"fsw_time": self.cycle_fsw_time, "time_cntr": float(f.time_cntr % 65536),
+            ("TLM_STATUS", {"fsw_time": self.cycle_fsw_time, "time_cntr": float((f.time_cntr - 1) % 65536),
                             "mode": float(f.control_enabled), "use_attitude_kf": float(f.use_attitude_kf),
                             "gnd_cmd_executed": float(self._n_executed % 65536),
                             "last_gnd_cmd_num": float(self._last_cmd_num),
