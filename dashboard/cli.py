@@ -7,11 +7,12 @@ import sys
 
 from bridge.deployment import Deployment
 from bridge.lifecycle import stop_on_signals
-from dashboard.app import Dashboard
 from dashboard.config import ConfigError, load_config
 
 
 def cmd_dashboard(args: argparse.Namespace) -> int:
+    from dashboard.app import Dashboard  # viser and OpenCV only for this command
+
     try:
         cfg = load_config(args.config)
     except ConfigError as exc:
