@@ -10,7 +10,6 @@ from rig.em import load_fswparam, quat_z
 from rig.em.computer import EmClock, EmComputer
 from rig.em.sim_loop import fly
 
-ALL_FACES = (0, 1, 2, 3, 4, 5)
 
 
 def rig(seed, **tables):
@@ -35,9 +34,9 @@ def test_static_attitude_determination_converges(seed):
 @pytest.mark.parametrize("seed", [0, 1])
 def test_rate_nulling_from_2_deg_s(seed):
     # 5.3.1 in the chamber: 2 deg/s about Z, command zero rate and the lamp-facing attitude; the testbed injects
-    # the sensors the EM lacks, so the FSW uses all six sun sensors; thrusters are the rig's (1e-6 N m, 0.15 s rise)
+    # the sensors the EM lacks and the FSW reads them too; thrusters are the rig's (1e-6 N m, 0.15 s rise)
     cfg = rig(seed, initial={"rate_deg_s": 2.0})
-    p = load_fswparam().with_(ss_channels_used=ALL_FACES)
+    p = load_fswparam()
     log = fly(TruthSim(cfg), EmComputer(p, cfg.em), 600.0, inject_missing=True)
     last = log.t > log.t[-1] - 120.0
     held = log.settled_after((np.abs(log.rate_deg_s) < 0.05) & (np.abs(log.angle_deg - log.angle_deg[-1]) < 1.0))
@@ -72,7 +71,7 @@ def test_angle_slew_with_a_time_tagged_command():
     from rig.em.guidance import ATT_QUAT
 
     cfg = rig(0)
-    p = load_fswparam().with_(ss_channels_used=ALL_FACES)
+    p = load_fswparam()
     cmd = GroundCommand(10.0, ATT_QUAT, 0, tuple(quat_z(np.radians(90.0))))
     log = fly(TruthSim(cfg), EmComputer(p, cfg.em, [cmd]), 600.0, inject_missing=True)
     late = log.t > 480.0

@@ -109,7 +109,7 @@ def test_rate_nulling_brakes_the_rig_through_bus_and_link(make_node, wire):
     # thruster commands go to the rig over the bus; missing sensors come in as link injections (start of 5.3.1)
     em_link, ground = wire
     cfg = RigConfig.from_dict({"sim": {"seed": 0}, "initial": {"rate_deg_s": 2.0}})
-    p = load_fswparam().with_(ss_channels_used=(0, 1, 2, 3, 4, 5))
+    p = load_fswparam()  # the injected faces are read on top of the EM's own 3 and 4
     computer, testbed, _, n = fly_over_bus(make_node, wire, cfg, p, 120.0, inject=True)
     t = np.array([x.t for x in testbed.truth])
     rates = np.array([x.rate_deg_s for x in testbed.truth])

@@ -75,3 +75,16 @@ def test_gyro_passthrough_and_em_remap(param):
     assert np.allclose(gnc_process_gyro(raw, flight), [0.1, 0.2, 0.3])  # A.4: body_rates = gy_gyro_out
     em = load_fswparam()  # gyro 3 measures about -X, gyro 4 about -Y, gyro 2 about +Z
     assert np.allclose(gnc_process_gyro(raw, em), [-0.4, -0.5, 0.3])
+
+
+def test_injected_channels_are_read_on_the_em():
+    # the EM's own configuration reads only 3 and 4; a channel the testbed injects is read as well
+    from rig.em.computer import EmComputer
+
+    em = EmComputer(load_fswparam())
+    em.latch.inject("sun", 0, 42.0, True)
+    em.cycle()
+    assert em.fsw.valid_sunvec_meas and np.allclose(em.fsw.sunvec_meas, [1.0, 0.0, 0.0])
+    em.latch.inject("sun", 0, 0.0, False)  # released: back to the EM's own (absent) sensor
+    em.cycle()
+    assert not em.fsw.valid_sunvec_meas

@@ -89,6 +89,10 @@ class SensorLatch:
                 return v
         return None
 
+    @property
+    def injected_sun(self) -> frozenset[int]:
+        return frozenset(self._inj_sun)
+
     def read(self, t: float = math.inf) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(sunsensor_raw[6] mV, gy_gyro_out[6] rad/s, B_magnetometer[3] T) sampled before testbed time ``t``; a
         channel with nothing behind it reads 0."""
@@ -134,6 +138,9 @@ class EmComputer:
         """One tsat_gnc on the sensor registers as of this cycle's instant (``next_cycle_t()``)."""
         fsw = self.fsw
         fsw.sunsensor_raw, fsw.gy_gyro_out, fsw.B_magnetometer = self.latch.read(self.next_cycle_t())
+        # Choice: an injected sun sensor is read even if the EM's own configuration zeroes that channel (5.1.3
+        # zeroes sensors that are missing or see only ambient light; the testbed injects precisely to fill them).
+        fsw.ss_channels = frozenset(self.param.ss_channels_used) | self.latch.injected_sun
         self.cycle_fsw_time = fsw.time  # tsat_gnc advances fsw.time at its end; telemetry stamps the cycle start
         done = tsat_gnc(fsw, self.param, self.table)
         if done:

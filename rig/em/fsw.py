@@ -16,7 +16,7 @@ _Z_ONLY = np.array([0.0, 0.0, 1.0])
 
 
 def gnc_sensor_processing(fsw: FswState, param: FswParam) -> None:
-    fsw.valid_sunvec_meas, fsw.sunvec_meas = gnc_process_ss(fsw.sunsensor_raw, param)
+    fsw.valid_sunvec_meas, fsw.sunvec_meas = gnc_process_ss(fsw.sunsensor_raw, param, fsw.ss_channels)
     fsw.body_rates_meas = gnc_process_gyro(fsw.gy_gyro_out, param)
 
 

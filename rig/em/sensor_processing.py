@@ -6,16 +6,18 @@ import numpy as np
 from .fswparam import FswParam
 
 
-def gnc_process_ss(sunsensor_raw: np.ndarray, param: FswParam) -> tuple[bool, np.ndarray]:
+def gnc_process_ss(sunsensor_raw: np.ndarray, param: FswParam,
+                   channels: tuple[int, ...] | frozenset[int] | None = None) -> tuple[bool, np.ndarray]:
     """Measured Sun unit vector in SBF from six sun-sensor voltages (mV), A.2.5.
 
-    Returns ``(valid_sunvec_meas, sunvec_meas)``. Channels not in ``ss_channels_used`` read zero (the EM, 5.1.3).
+    Returns ``(valid_sunvec_meas, sunvec_meas)``. Channels not in ``channels`` (default fswparam's
+    ``ss_channels_used``) read zero (the EM, 5.1.3).
     Per axis the brighter of the two opposite faces wins (opposite faces cannot both see the Sun); a component whose
     magnitude is below ``ss_thresh`` is zeroed (the C uses fabs, the pseudocode A.2 does not: C kept). As in the C
     and not the pseudocode, a vector whose un-normalised norm is <= ``ss_min_vector_norm`` is declared invalid.
     """
     raw = np.zeros(6)
-    used = list(param.ss_channels_used)
+    used = sorted(param.ss_channels_used if channels is None else channels)
     raw[used] = np.asarray(sunsensor_raw, dtype=float)[used]
     ss_meas = raw / param.ss_full_scale_mV
     if not np.any(ss_meas > param.ss_thresh):

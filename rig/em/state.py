@@ -35,6 +35,7 @@ class FswState:
     body_rates_cmd: np.ndarray = field(default_factory=lambda: _zeros(3))
     control_enabled: bool = True
     use_attitude_kf: bool = True
+    ss_channels: frozenset[int] = frozenset(range(6))  # sun-sensor channels read this cycle
     # control law and command preparation
     integ_term: np.ndarray = field(default_factory=lambda: _zeros(3))
     torque_cmd: np.ndarray = field(default_factory=lambda: _zeros(3))
@@ -51,6 +52,7 @@ class FswState:
         return cls(att_quat=param.att_quat0.copy(), body_rates=param.body_rates0.copy(), Q_kf=param.Q0_kf.copy(),
                    att_quat_cmd=param.att_quat_cmd0.copy(), body_rates_cmd=param.body_rates_cmd0.copy(),
                    control_enabled=param.control_enabled, use_attitude_kf=param.use_attitude_kf,
+                   ss_channels=frozenset(param.ss_channels_used),
                    thr_cmd=np.zeros(param.num_thr))
 
     def count(self, name: str) -> None:
