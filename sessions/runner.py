@@ -198,12 +198,11 @@ class ProcedureContext:
         with self._lock:
             if self.abort_reason is not None:
                 return
-            self.abort_reason = reason
+            self.abort_reason, step = reason, self.step_name
         self.thrusters_off()
-        self._echo(f"[{self.now() - self.t_start:8.1f} s] ABORT in step {self.step_name}: {reason}")
+        self._echo(f"[{self.now() - self.t_start:8.1f} s] ABORT in step {step}: {reason}")
         self.node.event("critical", "procedure_aborted", f"{self.procedure.name} aborted in step "
-                        f"{self.step_name}: {reason}; all thrusters commanded off", reason=reason,
-                        step=self.step_name)
+                        f"{step}: {reason}; all thrusters commanded off", reason=reason, step=step)
 
     def _tick(self, dt: float) -> None:
         if not self.clock.wait_until(self.now() + dt):

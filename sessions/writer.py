@@ -130,11 +130,12 @@ class SessionWriter:
         elif isinstance(msg, m.SourceSelection):
             self.sources[msg.channel] = msg
         view = foxglove.derived(msg)
-        if view is not None:
+        if view is not None and not (isinstance(msg, m.TruthAttitude) and key.split("/")[2] in ("sim", "hw")):
+            # (one 3D truth: the selected one on truth/attitude, not also each origin's own)
             suffix, schema_name, obj = view
             topic = "/".join(key.split("/")[:2] + [suffix])  # beside the rig's own keys: tsat/<rig>/foxglove/...
             cid = self._channel(topic, schema_name, lambda: foxglove.SCHEMAS[schema_name])
-            self._add(cid, topic, log_ns, msg.t, json.dumps(obj).encode())
+            self._add(cid, topic, log_ns, msg.t, msgspec.json.encode(obj))
 
     def metadata(self, name: str, values: dict[str, Any]) -> None:
         """A metadata record; non-string values are stored as JSON text."""

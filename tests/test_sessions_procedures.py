@@ -149,18 +149,18 @@ def test_procedure_runs_to_a_verdict_in_fast_mode(tmp_path, deployment, name):
 
 def test_operator_abort_stops_the_thrusters_within_one_cycle(tmp_path, deployment):
     params = {"initial_rate_deg_s": 1.0, "null_timeout_s": 120}
-    firing: list[m.ThrusterCommand] = []
     with sim_testbed(tmp_path, deployment, "rate-nulling", params) as (operator, statuses, out):
-        operator.subscribe(operator.keys.thruster_cmd, lambda c, _k: any(c.levels) and firing.append(c),
-                           m.ThrusterCommand)
+        commands: list[m.ThrusterCommand] = []
+        operator.subscribe(operator.keys.thruster_cmd, lambda c, _k: commands.append(c), m.ThrusterCommand)
         start(operator, statuses, "rate-nulling", params)
-        wait_for(lambda: len(firing) > 3, timeout=60)  # the control law is braking the spin
+        wait_for(lambda: sum(any(c.levels) for c in commands) > 3, timeout=60)  # the control law brakes the spin
         operator.publish(operator.keys.session("operator"), m.OperatorCommand(
             t=0.0, action="abort", args={"reason": "chamber door"}, operator="pytest"))
         wait_for(lambda: final(statuses), timeout=30)
         f = final(statuses)
         assert f.state == "aborted" and f.verdict == "aborted"
         assert "operator abort by pytest: chamber door" in f.detail
+        wait_for(lambda: commands[-1].t > f.t + 2.0, timeout=30)  # a few more FSW cycles on the record
     with open(out, "rb") as fh:
         reader = make_reader(fh)
         cmds, events, controls = [], [], []
