@@ -22,7 +22,7 @@ from typing import Any, Callable
 from bridge import messages as m
 from bridge.clock import Clock
 from bridge.node import Node
-from sessions.procedures import PROCEDURES, ParamError
+from sessions.procedures import PROCEDURES, ParamError, Procedure
 from sessions.procedures.base import TESTBED_THRUSTERS
 from sessions.runner import TICK_S, ProcedureContext, thrusters_off
 
@@ -35,7 +35,7 @@ class SessionManager:
         self.node, self.clock, self.echo = node, clock, echo
         self.recorder_args = recorder_args  # bus options for a `hil record` child
         self.recordings = recordings
-        self._starts: queue.Queue[m.OperatorCommand] = queue.Queue()
+        self._starts: queue.Queue[tuple[Procedure, dict[str, Any], str]] = queue.Queue()
         self.running: ProcedureContext | None = None
         self.recorder: subprocess.Popen | None = None
         self.verdicts: list[tuple[str, str]] = []
@@ -46,11 +46,7 @@ class SessionManager:
         self.node.event("info", "operator_command", f"{who}: {cmd.action} {cmd.args or ''}".strip(),
                         action=cmd.action, operator=who)
         if cmd.action == "start_procedure":
-            if self.running is not None or not self._starts.empty():
-                self.node.event("warning", "procedure_busy", f"{who}: {cmd.args.get('name')} not started: "
-                                f"{self.running.procedure.name if self.running else 'another'} procedure comes first")
-                return
-            self._starts.put(cmd)
+            self._request(cmd)
         elif cmd.action == "abort":
             if self.running is None:  # the running procedure hears the abort itself; none running: safe anyway
                 thrusters_off(self.node, self.clock.now(), TESTBED_THRUSTERS)
@@ -65,7 +61,8 @@ class SessionManager:
 
     # --- procedures ---------------------------------------------------------------------------------------------
 
-    def _run(self, cmd: m.OperatorCommand) -> None:
+    def _request(self, cmd: m.OperatorCommand) -> None:
+        """Check a start request at once (unknown name, bad parameters, busy: refused with the reason), queue it."""
         name = str(cmd.args.get("name", ""))
         proc = PROCEDURES.get(name)
         if proc is None:
@@ -79,10 +76,17 @@ class SessionManager:
                 t=self.clock.now(), source="sim", procedure=name, step="start", state="aborted", verdict="aborted",
                 detail=str(exc)))
             return
-        ctx = ProcedureContext(self.node, self.clock, proc, params, operator=cmd.operator, echo=self.echo)
+        if self.running is not None or not self._starts.empty():
+            self.node.event("warning", "procedure_busy", f"{cmd.operator or '?'}: {name} not started: "
+                            f"{self.running.procedure.name if self.running else 'another'} procedure comes first")
+            return
+        self._starts.put((proc, params, cmd.operator))
+
+    def _run(self, proc: Procedure, params: dict[str, Any], operator: str) -> None:
+        ctx = ProcedureContext(self.node, self.clock, proc, params, operator=operator, echo=self.echo)
         self.running = ctx
         try:
-            self.verdicts.append((name, ctx.execute()))
+            self.verdicts.append((proc.name, ctx.execute()))
         finally:
             self.running = None
             ctx.close()
@@ -95,12 +99,12 @@ class SessionManager:
             return
         while not stop.is_set():
             try:
-                cmd = self._starts.get_nowait()
+                request = self._starts.get_nowait()
             except queue.Empty:
                 if not self.clock.wait_until(self.clock.now() + TICK_S):
                     return
                 continue
-            self._run(cmd)
+            self._run(*request)
 
     # --- recordings ---------------------------------------------------------------------------------------------
 

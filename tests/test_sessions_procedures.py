@@ -119,7 +119,7 @@ def final(statuses: list[m.ProcedureStatus]) -> m.ProcedureStatus | None:
 SHORT = {
     "ad-static": {"duration_s": 20, "converge_by_s": 15},
     "ad-rotating": {"duration_s": 20, "converge_by_s": 15},
-    "rate-nulling": {"initial_rate_deg_s": 0.3, "null_timeout_s": 20, "hold_s": 5},
+    "rate-nulling": {"initial_rate_deg_s": 0.3, "null_timeout_s": 20, "settle_timeout_s": 10, "hold_s": 5},
     "angle-slew": {"target_deg": 3, "settle_timeout_s": 20, "hold_s": 5},
     "rate-slew": {"rate_deg_s": 0.1, "spinup_timeout_s": 15, "hold_s": 5},
     "sun-tracking": {"lamp_rate_deg_s": 0.1, "acquire_timeout_s": 10, "track_s": 10},

@@ -6,7 +6,7 @@ from __future__ import annotations
 from typing import Any
 
 from sessions.procedures.base import Initial, Param, Procedure
-from sessions.procedures.control import angle_error, close_loop, hold, settle_params
+from sessions.procedures.control import close_loop, settle_and_hold
 
 
 class AngleSlew(Procedure):
@@ -28,14 +28,4 @@ class AngleSlew(Procedure):
     def run(self, ctx, p: dict[str, Any]) -> None:
         self.prepare(ctx, p)
         close_loop(ctx, p["target_deg"], 0.0)
-        err = angle_error(ctx, p["target_deg"])
-        t0 = ctx.now()
-        ctx.step("slew", settle_params(p))
-        settled = ctx.wait_for(lambda: abs(err()) < p["att_tol_deg"] and abs(ctx.rate_deg_s) < p["rate_tol_deg_s"],
-                               p["settle_timeout_s"], "slew settled")
-        ctx.check("settled", settled, f"after {ctx.now() - t0:.1f} s, error {err():.2f} deg, "
-                                      f"rate {ctx.rate_deg_s:.3f} deg/s")
-        ctx.step("hold", f"{p['hold_s']:g} s on target")
-        errors, _ = hold(ctx, p["hold_s"], err, lambda: ctx.rate_deg_s)
-        worst = float(abs(errors).max()) if errors.size else float("nan")
-        ctx.check("held on target", worst < p["att_tol_deg"], f"max |error| {worst:.2f} deg")
+        settle_and_hold(ctx, p, p["target_deg"], ctx.now())

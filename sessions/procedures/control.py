@@ -38,8 +38,19 @@ def angle_error(ctx, target_deg: Callable[[], float] | float) -> Callable[[], fl
     return lambda: float(wrap180(ctx.angle_deg - target()))
 
 
-def settle_params(p: dict[str, Any]) -> str:
-    return f"|angle error| < {p['att_tol_deg']:g} deg and |rate error| < {p['rate_tol_deg_s']:g} deg/s"
+def settle_and_hold(ctx, p: dict[str, Any], target_deg: float, t0: float) -> None:
+    """Wait (at most `settle_timeout_s`) until the EM is at rest on `target_deg`, then hold it `hold_s`; checks
+    "settled" (with the time since `t0`) and "held on target" (`att_tol_deg`, `rate_tol_deg_s`)."""
+    err = angle_error(ctx, target_deg)
+    ctx.step("settle", f"|angle error| < {p['att_tol_deg']:g} deg and |rate| < {p['rate_tol_deg_s']:g} deg/s")
+    settled = ctx.wait_for(lambda: abs(err()) < p["att_tol_deg"] and abs(ctx.rate_deg_s) < p["rate_tol_deg_s"],
+                           p["settle_timeout_s"], "settled on target")
+    ctx.check("settled", settled, f"after {ctx.now() - t0:.1f} s, error {err():.2f} deg, "
+                                  f"rate {ctx.rate_deg_s:.3f} deg/s")
+    ctx.step("hold", f"{p['hold_s']:g} s on target")
+    errors, _ = hold(ctx, p["hold_s"], err, lambda: ctx.rate_deg_s)
+    worst = float(abs(errors).max()) if errors.size else float("nan")
+    ctx.check("held on target", worst < p["att_tol_deg"], f"max |error| {worst:.2f} deg")
 
 
 def track(ctx, target_deg: Callable[[], float], rate_deg_s: float, until: Callable[[], bool], timeout_s: float,

@@ -1,12 +1,13 @@
 """`rate-nulling` (thesis 5.3.1, Table 6.1): from an arbitrary spin, command an attitude and zero body rates; the
-ADCS must null the rate and hold the EM still."""
+ADCS must null the rate, then "position the engineering model with zero body rates in the commanded attitude"
+(it has turned on while braking: 2 deg/s at 1 uN m takes ~80 s and ~80 deg) and hold it there."""
 
 from __future__ import annotations
 
 from typing import Any
 
 from sessions.procedures.base import Initial, Param, Procedure
-from sessions.procedures.control import close_loop, hold
+from sessions.procedures.control import close_loop, settle_and_hold
 
 
 class RateNulling(Procedure):
@@ -17,9 +18,10 @@ class RateNulling(Procedure):
         Param("initial_rate_deg_s", 2.0, "deg/s", "the spin the EM starts with"),
         Param("target_deg", 0.0, "deg", "commanded attitude about SBF-Z"),
         Param("null_timeout_s", 300.0, "s", "the rate must be nulled by then (1 uN m brakes 2 deg/s in ~80 s)"),
-        Param("hold_s", 60.0, "s", "then held at rest this long"),
+        Param("settle_timeout_s", 600.0, "s", "then it must be at rest on the commanded attitude by this time"),
+        Param("hold_s", 60.0, "s", "and hold it this long"),
         Param("rate_tol_deg_s", 0.05, "deg/s", "rate that counts as nulled"),
-        Param("hold_tol_deg", 2.0, "deg", "largest angle swing allowed while holding"),
+        Param("att_tol_deg", 2.0, "deg", "angle error that counts as on target (camera truth is ~1 deg)"),
     )
 
     def initial(self, p: dict[str, Any]) -> Initial:
@@ -32,10 +34,4 @@ class RateNulling(Procedure):
         ctx.step("null rate", f"until |rate| < {p['rate_tol_deg_s']:g} deg/s")
         nulled = ctx.wait_for(lambda: abs(ctx.rate_deg_s) < p["rate_tol_deg_s"], p["null_timeout_s"], "rate nulled")
         ctx.check("rate nulled", nulled, f"after {ctx.now() - t0:.1f} s, rate {ctx.rate_deg_s:.3f} deg/s")
-        ctx.step("hold", f"{p['hold_s']:g} s at rest")
-        angles, rates = hold(ctx, p["hold_s"], lambda: ctx.angle_deg, lambda: ctx.rate_deg_s)
-        swing = float(angles.max() - angles.min()) if angles.size else float("nan")
-        worst = float(abs(rates).max()) if rates.size else float("nan")
-        ctx.check("held at rest", swing < p["hold_tol_deg"] and worst < p["rate_tol_deg_s"],
-                  f"angle swing {swing:.2f} deg, max |rate| {worst:.3f} deg/s, at {ctx.angle_deg:.1f} deg "
-                  f"(commanded {p['target_deg']:g})")
+        settle_and_hold(ctx, p, p["target_deg"], t0)
