@@ -159,9 +159,11 @@ class Node:
             return
         self._closed.set()
         self._hb.join(timeout=2)
-        for sub in self._subscribers:
+        for sub in list(self._subscribers):
             sub.undeclare()
-        for pub in self._publishers.values():
+        with self._pub_lock:  # a callback thread may still be declaring one
+            publishers = list(self._publishers.values())
+        for pub in publishers:
             pub.undeclare()
         self._token.undeclare()
         if self._own_session:

@@ -121,9 +121,12 @@ class TestbedConfig:
         clocked = [n for n in ("em", "vision", "session") if n in self.nodes and
                    (n != "em" or self.em_link == "virtual") and (n != "vision" or self.camera == "synthetic")]
         clocked += list(participants)
-        out["rig"] = NodeSpec("rig", ["rig", "run", "--seed", str(self.seed), *fast, *rig_cfg,
-                                      *(["--participants", ",".join(clocked)] if self.fast else []),
-                                      *([] if self.camera == "synthetic" else ["--no-camera"])])
+        # The synthetic camera renders at 10 fps in fast mode: a 640x480 frame costs ~18 ms, and at 30 fps the
+        # renderer alone would hold a rehearsal to under 2x real time.
+        camera = ["--camera", "--camera-fps", "10" if self.fast else "30"] if self.camera == "synthetic" else ["--no-camera"]
+        out["rig"] = NodeSpec("rig", ["rig", "run", "--seed", str(self.seed), *fast, *rig_cfg, *camera,
+                                      *(["--emulate-em"] if self.em_link == "virtual" else []),
+                                      *(["--participants", ",".join(clocked)] if self.fast else [])])
         if self.em_link == "virtual":
             out["em"] = NodeSpec("em", ["em", "--can", "virtual:tsat", "--with-link", *fast, *self.em_args,
                                         *(["--rig-config", self.rig_config] if self.rig_config else [])])

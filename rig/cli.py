@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import logging
 
 from rig.config import ConfigError, RigConfig
@@ -20,6 +21,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     run.add_argument("--participants", default="",
                      help="fast mode: comma-separated node names the clock waits for from t = 0")
     run.add_argument("--no-camera", action="store_true", help="publish no camera frames even if configured")
+    run.add_argument("--camera", action="store_true",
+                     help="turn the synthetic camera on (the config's [camera] table, or its defaults)")
+    run.add_argument("--camera-fps", type=float, help="synthetic camera frame rate (overrides the config)")
+    run.add_argument("--emulate-em", action="store_true",
+                     help="also publish the EM's fitted sensors, with their faults, on the hw/ keys (virtual EM)")
     run.set_defaults(func=cmd_run)
     from rig.camera_clip import register_render_clip
     register_render_clip(rig_sub)
@@ -36,10 +42,16 @@ def cmd_run(args: argparse.Namespace) -> int:
     except ConfigError as e:
         print(f"hil rig run: {e}")
         return 2
+    if args.camera or args.camera_fps:
+        camera = dict(cfg.camera or {})
+        if args.camera_fps:
+            camera["fps"] = args.camera_fps
+        cfg = dataclasses.replace(cfg, camera=camera)
     stop = stop_on_signals()
     with Node("rig", Deployment.from_args(args), rig=args.rig) as node:
         try:
-            rig = RigNode(node, cfg, seed=args.seed, fast=args.fast, camera=not args.no_camera)
+            rig = RigNode(node, cfg, seed=args.seed, fast=args.fast, camera=not args.no_camera,
+                          emulate_em=args.emulate_em)
         except ValueError as e:     # a bad [camera] table
             print(f"hil rig run: {e}")
             return 2

@@ -152,6 +152,10 @@ class FaultBook:
                 scale *= 0.0 if f.kind == "failed" else f.value
         return scale
 
+    def dead(self, target: str, t: float) -> bool:
+        """Whether a `dead` fault silences ``target`` at ``t``."""
+        return any(self._faults[i].kind == "dead" and self._faults[i].active(t) for i in self._by_target.get(target, ()))
+
     def camera_blackout(self, t: float) -> bool:
         return any(self._faults[i].active(t) for i in self._by_target.get(CAMERA_TARGET, ()))
 

@@ -5,6 +5,11 @@ simulated sensor on all six faces (the EM's missing ones too), and on the plain 
 synthetic camera frames (when the config has a ``[camera]`` table) and fault start/end as SessionEvents. Subscribes
 to thruster commands, lamp commands and fault injections; a bad one is counted and reported, never raised.
 
+Emulating the EM's hardware (``emulate_em=True``, the embedded testbed, where the virtual EM has no sensors of its
+own): for the faces the EM has fitted, the rig also publishes on the ``hw/`` keys what those physical sensors read,
+with every injected fault, and a dead one publishes nothing; the ``sim/`` keys then carry the fault-free model the
+routing falls back to. A fault on a channel without hardware (an unfitted face, the fed field) hits the ``sim/`` value.
+
 Real time: steps are paced by bridge.clock.WallClock; testbed time is Unix time, ``t0 + k dt``. A step that ends
 after its slot is a missed deadline (counted as ``loop_overruns``); the sim then catches up without sleeping.
 Fast mode: the rig is the clock master (bridge.clock.SimClockMaster). Each step publishes the state at t_k, then
@@ -30,7 +35,8 @@ from bridge import messages as m
 from bridge.clock import SimClockMaster, WallClock
 from bridge.node import Node
 from rig.config import RigConfig
-from rig.faults import Fault
+from rig.faults import Fault, Reading
+from rig.sensors import SensorReading
 from rig.truth import Tick, TruthSim
 
 log = logging.getLogger(__name__)
@@ -107,8 +113,9 @@ class RigNode:
     """One TruthSim behind one bridge Node."""
 
     def __init__(self, node: Node, cfg: RigConfig, seed: int | None = None, fast: bool = False,
-                 camera: bool = True):
+                 camera: bool = True, emulate_em: bool = False):
         self.node, self.cfg, self.fast = node, cfg, fast
+        self._hw_faces = frozenset(cfg.em.fitted_faces) if emulate_em else frozenset()
         self.sim = TruthSim(cfg, seed)
         self.t0 = 0.0                   # testbed time of sim time 0 (Unix time in real-time mode)
         self.camera = CameraFeed(node, cfg, threaded=not fast) if (camera and cfg.camera is not None) else None
@@ -118,6 +125,8 @@ class RigNode:
         keys = node.keys
         self._sun = [keys.sun(f, "sim") for f in range(6)]
         self._gyro = [keys.gyro(f, "sim") for f in range(6)]
+        self._sun_hw = [keys.sun(f, "hw") for f in range(6)]
+        self._gyro_hw = [keys.gyro(f, "hw") for f in range(6)]
         self._mag, self._truth = keys.mag("sim"), keys.truth("sim")
         node.subscribe(keys.thruster_cmd, self._on_thrusters, m.ThrusterCommand)
         node.subscribe(keys.lamp_cmd, self._on_lamp, m.LampCommand)
@@ -186,17 +195,26 @@ class RigNode:
 
     # --- publishing -----------------------------------------------------------------------------------------------
 
+    def _publish_reading(self, r: SensorReading, t: float, value: Reading, origin: str) -> None:
+        src = "hw" if origin == "hw" else "sim"
+        if r.kind == "sun":
+            key = (self._sun_hw if src == "hw" else self._sun)[r.face]
+            self.node.publish(key, m.SunSensor(t=t, source=src, face=r.face, voltage_mv=value))
+        elif r.kind == "gyro":
+            key = (self._gyro_hw if src == "hw" else self._gyro)[r.face]
+            self.node.publish(key, m.Gyro(t=t, source=src, face=r.face, rate_rad_s=value, saturated=r.saturated))
+        else:
+            self.node.publish(self._mag, m.Magnetometer(t=t, source="sim", b_tesla=value))
+
     def publish(self, tick: Tick) -> None:
         node, t0 = self.node, self.t0
         for r in tick.readings:
             t = t0 + r.t
-            if r.kind == "sun":
-                node.publish(self._sun[r.face], m.SunSensor(t=t, source="sim", face=r.face, voltage_mv=r.value))
-            elif r.kind == "gyro":
-                node.publish(self._gyro[r.face], m.Gyro(t=t, source="sim", face=r.face, rate_rad_s=r.value,
-                                                        saturated=r.saturated))
-            else:
-                node.publish(self._mag, m.Magnetometer(t=t, source="sim", b_tesla=r.value))
+            hw = r.kind != "mag" and r.face in self._hw_faces
+            if hw and not r.dead:
+                self._publish_reading(r, t, r.value, "hw")
+            if not (r.dead and not hw):
+                self._publish_reading(r, t, r.clean if hw else r.value, "sim")
         if tick.truth is not None:
             s = tick.truth
             node.publish(self._truth, m.TruthAttitude(t=t0 + s.t, source="sim", q=s.q, w=s.w,

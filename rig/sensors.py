@@ -158,6 +158,8 @@ class SensorReading:
     t_sample: float
     value: Reading
     saturated: bool = False   # a gyro at the end of its range
+    clean: Reading | None = None   # the value before any fault (what the simulation stands in with)
+    dead: bool = False             # a dead sensor: the physical channel gives nothing at all
 
 
 class _Schedule:
@@ -191,9 +193,11 @@ class SensorSuite:
 
     def _queue(self, kind: str, face: int, target: str, t: float, latency: float, value: Reading,
                saturated: bool = False) -> None:
-        value, delay = self._faults.sensor(target, t, value)
+        faulty, delay = self._faults.sensor(target, t, value)
         release = t + latency + delay
-        heapq.heappush(self._pending, (release, self._seq, SensorReading(kind, face, release, t, value, saturated)))
+        reading = SensorReading(kind, face, release, t, faulty, saturated, clean=value,
+                                dead=self._faults.dead(target, t))
+        heapq.heappush(self._pending, (release, self._seq, reading))
         self._seq += 1
 
     def sample(self, t: float, q: Quat, w: Vec3, lamp: LampState) -> list[SensorReading]:

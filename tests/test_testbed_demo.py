@@ -1,0 +1,136 @@
+"""The whole testbed as a user meets it: `hil demo` end to end, failover of the truth and of a sensor to
+simulation and back, and a killed node restarted while the recording goes on."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import time
+from collections import defaultdict
+from pathlib import Path
+
+import pytest
+from mcap.reader import make_reader
+
+from bridge import Deployment, Node
+from bridge import messages as m
+from conftest import hil_argv, ROOT, run_hil, wait_for
+
+CONTROL_CYCLE_S = 0.5  # the EM's 2 Hz cycle (thesis 5.1.3)
+
+
+def read_session(path: Path) -> dict[str, list[dict]]:
+    """Every message of a recording, decoded from its JSON, by topic."""
+    out: dict[str, list[dict]] = defaultdict(list)
+    with path.open("rb") as f:
+        for schema, channel, msg in make_reader(f).iter_messages():
+            if schema is not None and schema.encoding == "jsonschema" and schema.name.startswith("tsat."):
+                out[channel.topic].append(json.loads(msg.data))
+    return out
+
+
+def start_demo(tmp_path: Path, endpoint: str, *args: str) -> subprocess.Popen:
+    return subprocess.Popen(hil_argv("demo", "--rendezvous", endpoint, "--recordings", str(tmp_path), *args),
+                            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                            env={**os.environ, "PYTHONUNBUFFERED": "1"})
+
+
+def session_path(output: str) -> Path:
+    line = next(x for x in output.splitlines() if x.startswith("session recorded: "))
+    return Path(line.removeprefix("session recorded: "))
+
+
+def test_demo_fast_ad_static_to_verdict(tmp_path: Path, endpoint: str) -> None:
+    demo = start_demo(tmp_path, endpoint, "--fast", "--procedure", "ad-static", "--no-dashboard",
+                      "--param", "duration_s=120", "--param", "converge_by_s=100")
+    out, _ = demo.communicate(timeout=600)
+    assert "verdict: pass" in out, out[-3000:]
+    assert demo.returncode == 0
+    rec = session_path(out)
+    topics = read_session(rec)
+    prefix = "tsat/rig1/"
+    expected = ["truth/attitude", "sim/truth/attitude", "sensor/mag", "vision/angle", "actuator/thrusters",
+                "session/event", "session/procedure"]
+    expected += [f"sensor/sun/{f}" for f in range(6)] + [f"sensor/gyro/{f}" for f in range(6)]
+    expected += [f"em/telemetry/{r}" for r in ("status", "sensors", "attitude", "control")]
+    missing = [t for t in expected if not topics.get(prefix + t)]
+    assert not missing, f"no messages on {missing}"
+    for f in range(6):
+        assert {x["source"] for x in topics[f"{prefix}sensor/sun/{f}"]} <= {"hw", "sim"}
+    assert {x["source"] for x in topics[prefix + "truth/attitude"]} <= {"vision", "sim"}
+    analysis = run_hil("analyze", str(rec), "--json", timeout=120)
+    assert analysis.returncode == 0, analysis.stderr
+    report = json.loads(analysis.stdout)
+    assert report["procedure"] == "ad-static" and report["verdict"] == "pass"
+    ad = report["attitude_determination"]
+    assert ad["converged_s"] is not None and ad["error_deg_final"] < 1.0
+
+
+def max_gap(times: list[float]) -> float:
+    times = sorted(times)
+    return max((b - a for a, b in zip(times, times[1:])), default=float("inf"))
+
+
+def test_realtime_failover_camera_blackout_and_dead_sun_sensor(tmp_path: Path, endpoint: str) -> None:
+    demo = start_demo(tmp_path, endpoint, "--duration", "30", "--port", str(_free_port()))
+    try:
+        with Node("operator", Deployment(rendezvous=endpoint)) as op:
+            got_truth: list[m.TruthAttitude] = []
+            op.subscribe(op.keys.truth(), lambda x, _k: got_truth.append(x), m.TruthAttitude)
+            wait_for(lambda: any(x.source == "vision" for x in got_truth), timeout=60)
+            t0 = time.time()
+            for target, kind in (("camera", "blackout"), ("sun/3", "dead")):
+                op.publish(op.keys.fault, m.FaultInjection(t=t0, source="sim", target=target, kind=kind,
+                                                           t_start=t0 + 2.0, t_end=t0 + 7.0))
+        out, _ = demo.communicate(timeout=120)
+    finally:
+        if demo.poll() is None:
+            demo.kill()
+    assert demo.returncode == 0, out[-3000:]
+    topics = read_session(session_path(out))
+    events = [e for e in topics["tsat/rig1/session/event"] if e["kind"] == "source_switch"]
+    for channel in ("truth", "sun/3"):
+        sel = [e["data"]["selected"] for e in events if e["data"]["channel"] == channel]
+        assert "sim" in sel and sel[-1] == "hw", (channel, sel)
+    truth = topics["tsat/rig1/truth/attitude"]
+    during = [x for x in truth if t0 + 2.6 < x["t"] < t0 + 6.8]
+    assert during and all(x["source"] == "sim" for x in during)
+    assert any(x["source"] == "vision" for x in truth if x["t"] > t0 + 8.5)
+    for f in range(6):
+        assert max_gap([x["t"] for x in topics[f"tsat/rig1/sensor/sun/{f}"]]) <= CONTROL_CYCLE_S
+    assert max_gap([x["t"] for x in truth]) <= CONTROL_CYCLE_S
+
+
+def _free_port() -> int:
+    from bridge import free_loopback_port
+    return free_loopback_port()
+
+
+def test_vision_killed_restarted_truth_falls_back(tmp_path: Path, endpoint: str) -> None:
+    demo = start_demo(tmp_path, endpoint, "--duration", "25", "--no-dashboard")
+    try:
+        listing = lambda: json.loads(run_hil("list", "--json", "--wait", "1.2", "--rendezvous", endpoint).stdout)
+        nodes = wait_for(lambda: (lambda n: n if n.get("vision") else None)(listing()), timeout=60)
+        victim = nodes["vision"]["pid"]
+        time.sleep(3)
+        killed_at = time.time()
+        os.kill(victim, signal.SIGKILL)
+        back = wait_for(lambda: (lambda n: n if n.get("vision") and n["vision"]["pid"] != victim else None)(listing()),
+                        timeout=20)
+        assert time.time() - killed_at < 10 and back
+        out, _ = demo.communicate(timeout=120)
+    finally:
+        if demo.poll() is None:
+            demo.kill()
+    topics = read_session(session_path(out))
+    events = topics["tsat/rig1/session/event"]
+    assert any(e["kind"] == "node_died" and e["data"]["node_name"] == "vision" for e in events)
+    assert any(e["kind"] == "node_restarted" and e["data"]["node_name"] == "vision" for e in events)
+    truth = topics["tsat/rig1/truth/attitude"]
+    assert any(x["source"] == "sim" for x in truth if killed_at < x["t"] < killed_at + 2)
+    # the other nodes lost nothing: the rig's 100 Hz truth is complete across the kill
+    sim_t = sorted(x["t"] for x in topics["tsat/rig1/sim/truth/attitude"])
+    assert max_gap(sim_t) < 0.05
+    assert len(sim_t) >= 0.95 * (sim_t[-1] - sim_t[0]) * 100
