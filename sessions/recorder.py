@@ -129,6 +129,7 @@ class Recorder:
 def record(node: Node, out: Path, meta: dict[str, dict[str, str]], stop: threading.Event,
            duration_s: float | None = None, flush_every_s: float = 0.5, queue_max: int = 500_000) -> dict[str, Any]:
     """Record the node's rig until `stop` (or `duration_s` of wall time); returns what was written."""
+    meta = dict(meta)
     writer = SessionWriter(out, flush_every_s=flush_every_s)
     session = {"rig": node.keys.rig, "host": socket.gethostname(), "started_unix": f"{time.time():.3f}",
                **meta.pop("session", {})}

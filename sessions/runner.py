@@ -185,7 +185,9 @@ class ProcedureContext:
     def check(self, name: str, passed: bool, detail: str) -> bool:
         """Record one pass/fail criterion."""
         self.checks.append((name, bool(passed), detail))
-        self._echo(f"[{self.now() - self.t_start:8.1f} s]   {'PASS' if passed else 'FAIL'} {name}: {detail}")
+        line = f"{'PASS' if passed else 'FAIL'} {name}: {detail}"
+        self._echo(f"[{self.now() - self.t_start:8.1f} s]   {line}")
+        self.status("running", detail=line)  # the dashboard and `hil run` show criteria as they are judged
         self.node.event("info" if passed else "warning", "procedure_check",
                         f"{self.procedure.name}: {name} {'passed' if passed else 'failed'}: {detail}",
                         check=name, passed=bool(passed))
