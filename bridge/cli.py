@@ -37,6 +37,14 @@ def cmd_router(args: argparse.Namespace) -> int:
     return 0
 
 
+def _onlooker(args: argparse.Namespace) -> Deployment:
+    """A deployment that joins the bus but never becomes the embedded meeting point: a look at the bus must not
+    take the rendezvous port from a testbed that is just starting."""
+    dep = Deployment.from_args(args)
+    dep.may_host = False
+    return dep
+
+
 def cmd_echo(args: argparse.Namespace) -> int:
     """Print decoded messages on a key expression, like `ros2 topic echo`."""
     key = _absolute(args.key, args.rig)
@@ -59,7 +67,7 @@ def cmd_echo(args: argparse.Namespace) -> int:
             if args.count and seen >= args.count:
                 done.set()
 
-    with Node(f"echo-{id(show):x}", Deployment.from_args(args), rig=args.rig, heartbeat_s=5.0) as node:
+    with Node(f"echo-{id(show):x}", _onlooker(args), rig=args.rig, heartbeat_s=5.0) as node:
         node.subscribe(key, show)
         deadline = time.monotonic() + args.timeout if args.timeout else None
         while not (done.is_set() or stop.is_set()):
@@ -83,7 +91,7 @@ def live_nodes(node: Node, wait_s: float) -> dict[str, m.NodeHealth | None]:
 
 def cmd_list(args: argparse.Namespace) -> int:
     """Show the live nodes and their counters."""
-    with Node(f"list-{time.monotonic_ns():x}", Deployment.from_args(args), rig=args.rig, heartbeat_s=60) as node:
+    with Node(f"list-{time.monotonic_ns():x}", _onlooker(args), rig=args.rig, heartbeat_s=60) as node:
         nodes = live_nodes(node, args.wait)
     if args.json:
         print(json.dumps({n: (m.to_builtins(h) if h else None) for n, h in nodes.items()}))

@@ -38,6 +38,7 @@ class Deployment:
     listen: list[str] = field(default_factory=list)
     config_file: Path | None = None
     rendezvous: str = EMBEDDED_ENDPOINT
+    may_host: bool = True  # False for onlookers (`hil echo`, `hil list`): they must never hold the meeting point
 
     @property
     def embedded(self) -> bool:
@@ -61,11 +62,12 @@ class Deployment:
         """Open a Zenoh session for this deployment."""
         if not self.embedded:
             return zenoh.open(self.zenoh_config())
-        try:
-            return zenoh.open(self.zenoh_config(listen=[self.rendezvous]))
-        except zenoh.ZError as exc:
-            if "in use" not in str(exc):
-                raise
+        if self.may_host:
+            try:
+                return zenoh.open(self.zenoh_config(listen=[self.rendezvous]))
+            except zenoh.ZError as exc:
+                if "in use" not in str(exc):
+                    raise
         return zenoh.open(self.zenoh_config(listen=["tcp/127.0.0.1:0"], connect=[self.rendezvous]))
 
     @classmethod

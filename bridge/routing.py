@@ -13,7 +13,7 @@ when the hardware is back the link is told to stop injecting (`active=False`).
 
 Modes: `hw` and `sim` are fixed; `auto` uses the hardware while it is present and healthy and fails over to the
 simulation when it goes silent (no good sample for `stale_s` of testbed time, checked on every simulated sample) or
-out of its limits, and back after `recover_samples` good hardware samples in a row. `stale_s` defaults to 0.2 s,
+out of its limits, and back after `recover_samples` good hardware samples in a row. `stale_s` defaults to 0.3 s,
 under the EM's 0.5 s control cycle, so a switch happens within one cycle. Every switch is a SessionEvent and a
 SourceSelection on `routing/<channel>`; an operator changes a channel's mode with a SourceSelection on
 `routing/set/<channel>`.
@@ -95,7 +95,7 @@ class RoutingConfig:
     """Per-channel modes and the failover thresholds."""
 
     modes: dict[str, Mode]
-    stale_s: float = 0.2
+    stale_s: float = 0.3
     recover_samples: int = 3
 
     def __post_init__(self) -> None:

@@ -84,7 +84,7 @@ class TestbedConfig:
         base = RoutingConfig.for_em(tuple(get("em", "fitted_faces", list, list(EM_FITTED_FACES))))
         merged = {**base.modes, **modes}
         try:
-            routing = RoutingConfig(modes=merged, stale_s=float(get("routing", "stale_s", (int, float), 0.2)),
+            routing = RoutingConfig(modes=merged, stale_s=float(get("routing", "stale_s", (int, float), 0.3)),
                                     recover_samples=int(get("routing", "recover_samples", int, 3)))
         except ValueError as exc:
             raise TestbedConfigError(f"{path}: {exc}") from None

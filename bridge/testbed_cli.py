@@ -20,7 +20,7 @@ from bridge.routing import CHANNELS, Router, RoutingConfig
 from bridge.supervisor import Supervisor
 from bridge.testbed import NODE_NAMES, TestbedConfig, TestbedConfigError
 
-STOP_ORDER = ["session", "dashboard", "vision", "em", "link", "rig", "route", "record"]
+STOP_ORDER = ["session", "dashboard", "route", "vision", "em", "link", "rig", "record"]
 START_ORDER = ["record", "route", "dashboard", "session", "vision", "em", "link", "rig"]
 FINAL_STATES = ("passed", "failed", "aborted", "error")
 
@@ -217,7 +217,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("route", help="the sensor-source router (hw | sim | auto per channel)")
     p.add_argument("--source", action="append", metavar="CHANNEL=MODE",
                    help=f"channel mode; channels: {', '.join(CHANNELS)}; modes hw, sim, auto (default sim)")
-    p.add_argument("--stale-s", type=float, default=0.2, help="hardware silent this long -> simulation (auto)")
+    p.add_argument("--stale-s", type=float, default=0.3, help="hardware silent this long -> simulation (auto)")
     p.add_argument("--recover-samples", type=int, default=3, help="good hardware samples before switching back")
     p.add_argument("--fast", action="store_true", help="follow the fast-mode sim clock")
     p.add_argument("--name", default="route", help="node name (default route)")

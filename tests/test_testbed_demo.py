@@ -76,10 +76,11 @@ def max_gap(times: list[float]) -> float:
 def test_realtime_failover_camera_blackout_and_dead_sun_sensor(tmp_path: Path, endpoint: str) -> None:
     demo = start_demo(tmp_path, endpoint, "--duration", "30", "--port", str(_free_port()))
     try:
+        assert demo.stdout.readline().startswith("dashboard: http://127.0.0.1:")
         with Node("operator", Deployment(rendezvous=endpoint)) as op:
             got_truth: list[m.TruthAttitude] = []
             op.subscribe(op.keys.truth(), lambda x, _k: got_truth.append(x), m.TruthAttitude)
-            wait_for(lambda: any(x.source == "vision" for x in got_truth), timeout=60)
+            wait_for(lambda: any(x.source == "vision" for x in got_truth), timeout=25)
             t0 = time.time()
             for target, kind in (("camera", "blackout"), ("sun/3", "dead")):
                 op.publish(op.keys.fault, m.FaultInjection(t=t0, source="sim", target=target, kind=kind,
@@ -90,7 +91,7 @@ def test_realtime_failover_camera_blackout_and_dead_sun_sensor(tmp_path: Path, e
             demo.kill()
     assert demo.returncode == 0, out[-3000:]
     topics = read_session(session_path(out))
-    events = [e for e in topics["tsat/rig1/session/event"] if e["kind"] == "source_switch"]
+    events = [e for e in topics["tsat/rig1/session/event"] if e["kind"] == "source_switch" and e["t"] > t0]
     for channel in ("truth", "sun/3"):
         sel = [e["data"]["selected"] for e in events if e["data"]["channel"] == channel]
         assert "sim" in sel and sel[-1] == "hw", (channel, sel)
@@ -111,6 +112,7 @@ def _free_port() -> int:
 def test_vision_killed_restarted_truth_falls_back(tmp_path: Path, endpoint: str) -> None:
     demo = start_demo(tmp_path, endpoint, "--duration", "25", "--no-dashboard")
     try:
+        assert "up in real time" in demo.stdout.readline() + demo.stdout.readline()
         listing = lambda: json.loads(run_hil("list", "--json", "--wait", "1.2", "--rendezvous", endpoint).stdout)
         nodes = wait_for(lambda: (lambda n: n if n.get("vision") else None)(listing()), timeout=60)
         victim = nodes["vision"]["pid"]
