@@ -139,7 +139,12 @@ class TestbedConfig:
                                             *(["--calibration", self.calibration] if self.calibration else [])])
         out["route"] = NodeSpec("route", ["route", *self.routing_args(), *fast])
         if self.record and session_file is not None:
-            out["record"] = NodeSpec("record", ["record", "--name", "record", "--out", str(session_file)],
+            meta = {"mode": "fast" if self.fast else "realtime", "seed": self.seed, "rig": self.rig,
+                    "config": str(self.source or "embedded defaults"), "em_link": self.em_link,
+                    "camera": self.camera, "rig_config": self.rig_config or "defaults"}
+            meta.update({f"sources.{ch}": mode for ch, mode in self.routing.modes.items()})
+            meta_args = [a for k, v in meta.items() for a in ("--meta", f"{k}={v}")]
+            out["record"] = NodeSpec("record", ["record", "--name", "record", "--out", str(session_file), *meta_args],
                                      stop_timeout_s=20)
         out["session"] = NodeSpec("session", ["session-manager", *fast])
         dash = ["dashboard", "--host", self.dashboard_host, "--port", str(self.dashboard_port)]

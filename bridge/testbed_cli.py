@@ -147,7 +147,19 @@ def cmd_demo(args: argparse.Namespace) -> int:
     nodes = tuple(n for n in NODE_NAMES if n != "link" and not (args.no_dashboard and n == "dashboard"))
     cfg = TestbedConfig(rig=args.rig, deployment=Deployment.from_args(args), fast=args.fast, seed=args.seed,
                         dashboard_port=args.port, nodes=nodes, recordings=Path(args.recordings))
-    return run_testbed(cfg, Path(args.out) if args.out else None, args.procedure, _params(args.param), args.duration)
+    params = _params(args.param)
+    if args.procedure:
+        # Start the simulated rig in the procedure's initial condition, as `hil run` does (sessions.embedded).
+        from sessions import PROCEDURES
+        from sessions.embedded import write_setup
+
+        if args.procedure not in PROCEDURES:
+            print(f"hil demo: no procedure {args.procedure!r}; `hil procedures` lists: {', '.join(PROCEDURES)}",
+                  file=sys.stderr)
+            return 2
+        rig_config, cfg.em_args = write_setup(PROCEDURES[args.procedure], params, cfg.recordings / "setup")
+        cfg.rig_config = str(rig_config)
+    return run_testbed(cfg, Path(args.out) if args.out else None, args.procedure, params, args.duration)
 
 
 def cmd_up(args: argparse.Namespace) -> int:
