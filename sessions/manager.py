@@ -2,7 +2,8 @@
 
 It listens for OperatorCommand on `session/operator`: `start_procedure {name, params}`, `abort` (handled by the
 running procedure itself, see sessions/runner.py; with none running, the manager still commands the thrusters off),
-`start_session {out, meta}` and `stop_session` (a `hil record` child process). Procedures run one at a time on the
+`start_session {out, meta}` and `stop_session` (a `hil record` child process), `replay {session, speed}` (a
+`hil replay` child process: the recorded session republished with `source=replay`). Procedures run one at a time on the
 manager's own thread, so in fast mode the manager is the single sim-clock participant of the sessions package:
 idle, it asks for the clock in TICK_S steps; running, the procedure's waits do.
 """
@@ -38,6 +39,7 @@ class SessionManager:
         self._starts: queue.Queue[tuple[Procedure, dict[str, Any], str]] = queue.Queue()
         self.running: ProcedureContext | None = None
         self.recorder: subprocess.Popen | None = None
+        self.replayer: subprocess.Popen | None = None
         self.verdicts: list[tuple[str, str]] = []
         node.subscribe(node.keys.session("operator"), self._on_operator, m.OperatorCommand)
 
@@ -56,6 +58,8 @@ class SessionManager:
             self._start_recording(cmd.args)
         elif cmd.action == "stop_session":
             self._stop_recording()
+        elif cmd.action == "replay":
+            self._replay(cmd.args)
         else:
             self.node.event("warning", "operator_command_unknown", f"unknown operator action {cmd.action!r}")
 
@@ -114,10 +118,28 @@ class SessionManager:
             return
         out = Path(args.get("out") or self.recordings / time.strftime("session-%Y%m%d-%H%M%S.mcap"))
         meta = [f"--meta={k}={v}" for k, v in dict(args.get("meta") or {}).items()]
-        self.recorder = subprocess.Popen([sys.executable, "-m", "bridge.cli", "record", "--out", str(out),
-                                          "--name", "session-recorder", *meta, "--rig", self.node.keys.rig,
-                                          *self.recorder_args])
+        self.recorder = self._hil("record", "--out", str(out), "--name", "session-recorder", *meta)
         self.node.event("info", "session_started", f"recording to {out}", path=str(out))
+
+    def _hil(self, *args: str) -> subprocess.Popen:
+        return subprocess.Popen([sys.executable, "-m", "bridge.cli", *args, "--rig", self.node.keys.rig,
+                                 *self.recorder_args])
+
+    def _replay(self, args: dict[str, Any]) -> None:
+        session = Path(str(args.get("session", "")))
+        if not session.is_file():
+            self.node.event("error", "replay_refused", f"no recorded session {str(session)!r} to replay")
+            return
+        if self.replayer is not None and self.replayer.poll() is None:
+            self.node.event("warning", "replay_busy", "a replay is already running")
+            return
+        try:
+            speed = float(args.get("speed", 1.0))
+        except (TypeError, ValueError):
+            self.node.event("error", "replay_refused", f"replay speed {args.get('speed')!r} is not a number")
+            return
+        self.replayer = self._hil("replay", str(session), "--speed", str(speed))
+        self.node.event("info", "replay_started", f"replaying {session} at {speed:g}x", path=str(session))
 
     def _stop_recording(self) -> None:
         if self.recorder is None or self.recorder.poll() is not None:
@@ -134,4 +156,7 @@ class SessionManager:
     def close(self) -> None:
         if self.recorder is not None:
             self._stop_recording()
+        if self.replayer is not None and self.replayer.poll() is None:
+            self.replayer.terminate()
+            self.replayer.wait(timeout=10)
 

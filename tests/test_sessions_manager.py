@@ -1,5 +1,5 @@
 """The session manager on operator commands: recordings started and stopped, bad requests refused with a reason,
-an abort with nothing running still commands the thrusters off."""
+an abort with nothing running still commands the thrusters off, a recorded session replayed on request."""
 
 from __future__ import annotations
 
@@ -47,13 +47,22 @@ def test_operator_commands(tmp_path, make_node, deployment):
         wait_for(lambda: any(e.kind == "operator_abort" for e in events), timeout=10)
         operator_command(operator, "stop_session")
         wait_for(lambda: any(e.kind == "session_stopped" for e in events), timeout=40)
+
+        replayed: list[m.GroundCommand] = []
+        operator.subscribe(operator.keys.em_cmd, lambda c, _k: c.source == "replay" and replayed.append(c),
+                           m.GroundCommand)
+        operator_command(operator, "replay", session=str(tmp_path / "missing.mcap"))
+        operator_command(operator, "replay", session=str(out), speed=0)
+        wait_for(lambda: len(replayed) >= 3, timeout=30)  # the abort's commands again, marked source=replay
+        assert [(c.command, c.int_arg) for c in replayed[:3]] == [("CONTROL", 0), ("THRUSTLEVEL", 0), ("THRUSTLEVEL", 1)]
     finally:
         stop.set()
         clock.stop()
         loop.join(timeout=10)
         manager.close()
     kinds = {e.kind for e in events}
-    assert {"operator_command_unknown", "procedure_unknown", "procedure_params", "session_started"} <= kinds
+    assert {"operator_command_unknown", "procedure_unknown", "procedure_params", "session_started",
+            "replay_refused", "replay_started"} <= kinds
     with open(out, "rb") as f:
         reader = make_reader(f)
         md = {r.name: r.metadata for r in reader.iter_metadata()}
