@@ -42,7 +42,7 @@ class Deployment:
 
     @property
     def embedded(self) -> bool:
-        return self.mode == "peer" and not self.connect and not self.listen
+        return self.mode == "peer" and not self.connect and not self.listen and self.config_file is None
 
     def zenoh_config(self, listen: list[str] | None = None, connect: list[str] | None = None) -> zenoh.Config:
         """The zenoh.Config of this deployment (optionally with explicit endpoints, used by the embedded fallback)."""
@@ -51,8 +51,9 @@ class Deployment:
         conf.insert_json5("scouting/multicast/enabled", "false")
         listen = self.listen if listen is None else listen
         connect = self.connect if connect is None else connect
-        if listen or self.mode != "client":
-            # A peer or router with no listen endpoint would bind every interface; keep it on loopback.
+        if listen or (self.mode != "client" and not self.config_file):
+            # A peer or router with no listen endpoint would bind every interface; keep it on loopback (a config
+            # file says for itself where to listen).
             conf.insert_json5("listen/endpoints", json.dumps(listen or ["tcp/127.0.0.1:0"]))
         if connect:
             conf.insert_json5("connect/endpoints", json.dumps(connect))

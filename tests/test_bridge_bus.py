@@ -145,3 +145,35 @@ def test_fast_clock_is_lockstep(make_node) -> None:
     master.stop()
     assert [round(x, 6) for x in seen["em"]] == [0.5, 1.0, 1.5, 2.0]
     assert [round(x, 6) for x in seen["vision"]] == [round(0.1 * i, 6) for i in range(1, 21)]
+
+
+def test_two_rigs_share_a_bus_without_crosstalk(deployment: Deployment) -> None:
+    a, b = Node("rig", deployment, rig="chamberA"), Node("rig", deployment, rig="chamberB")
+    try:
+        got: dict[str, list[m.TruthAttitude]] = {"chamberA": [], "chamberB": []}
+        for node in (a, b):
+            node.subscribe(node.keys.all, lambda x, _k, r=node.keys.rig: got[r].append(x), m.TruthAttitude)
+        time.sleep(0.3)
+        for node, angle in ((a, 1.0), (b, 2.0)):
+            node.publish(node.keys.truth("sim"), m.TruthAttitude(t=0.0, q=(0, 0, 0, 1), w=(0, 0, 0),
+                                                                 angle_deg=angle, rate_deg_s=0.0))
+        wait_for(lambda: got["chamberA"] and got["chamberB"])
+        time.sleep(0.2)
+        assert [x.angle_deg for x in got["chamberA"]] == [1.0]
+        assert [x.angle_deg for x in got["chamberB"]] == [2.0]
+    finally:
+        a.close()
+        b.close()
+
+
+def test_zenoh_json5_config_passes_through(tmp_path, endpoint: str) -> None:
+    """A Zenoh config file is loaded first: here it alone names the endpoint the node listens on."""
+    cfg = tmp_path / "zenoh.json5"
+    cfg.write_text('{\n  // comments and trailing commas: JSON5\n  listen: { endpoints: ["%s"], },\n}\n' % endpoint)
+    host = Node("host", Deployment(mode="peer", config_file=cfg, listen=[]))
+    try:
+        out = run_hil("list", "--json", "--wait", "0.5", "--connect", endpoint)
+        assert out.returncode == 0, out.stderr
+        assert "host" in json.loads(out.stdout)
+    finally:
+        host.close()
