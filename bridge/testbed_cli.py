@@ -99,9 +99,17 @@ def run_testbed(cfg: TestbedConfig, out: Path | None, procedure: str | None, par
             if not _wait_alive(node, "session", 60):
                 print("hil: the session manager did not come up", file=sys.stderr)
                 return 1
-            node.publish(node.keys.session("operator"), m.OperatorCommand(
-                t=node.now(), source="sim", action="start_procedure",
-                args={"name": procedure, "params": params}, operator=getpass.getuser()))
+            # The manager's token is up before its subscription is: ask until the procedure reports (a repeat
+            # while it runs is refused as busy, never started twice).
+            deadline = time.monotonic() + 60
+            while not (any(s.procedure == procedure for s in statuses) or stop.is_set()):
+                if time.monotonic() > deadline:
+                    print(f"hil: the session manager never started {procedure}", file=sys.stderr)
+                    return 1
+                node.publish(node.keys.session("operator"), m.OperatorCommand(
+                    t=node.now(), source="sim", action="start_procedure",
+                    args={"name": procedure, "params": params}, operator=getpass.getuser()))
+                stop.wait(2.0)
             while not (done.is_set() or stop.is_set()):
                 done.wait(0.2)
             final = next((s for s in reversed(statuses) if s.state in FINAL_STATES), None)
