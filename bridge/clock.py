@@ -78,7 +78,8 @@ class SimClock:
 
     def _request(self, t: float) -> None:
         self._node.publish(self._node.keys.clock_request,
-                           m.ClockRequest(t=self.now(), source="sim", node=self._node.name, t_next=t))
+                           m.ClockRequest(t=self.now(), source="sim", node=self._node.name, t_next=t,
+                                          published=dict(self._node.published)))
 
     def wait_until(self, t: float) -> bool:
         if self._participant:
@@ -104,8 +105,11 @@ class SimClock:
 
 class SimClockMaster:
     """Fast mode, the one node that owns testbed time (the rig). `wait_until(t)` advances the clock to `t` as soon
-    as every participant has requested `t` or later; a participant whose liveliness token vanishes stops being
-    waited for (with an event), and one that (re)appears with a request joins again."""
+    as every participant has requested `t` or later and everything they published before asking, on keys this node
+    subscribes to, has been handled; a participant whose liveliness token vanishes stops being waited for (with an
+    event), and one that (re)appears with a request joins again."""
+
+    DELIVERY_GRACE_S = 0.2
 
     def __init__(self, node: Node, participants: Iterable[str], t0: float = 0.0, stall_warn_s: float = 5.0) -> None:
         self._node = node
@@ -113,6 +117,9 @@ class SimClockMaster:
         self._step = 0
         self._expected = set(participants)
         self._requests: dict[str, float] = {}
+        self._published: dict[str, dict[str, int]] = {}  # per participant, its latest per-key publish counts
+        self._watched: dict[str, bool] = {}  # key -> whether this node subscribes to it
+        self._baseline: dict[str, int] = {}  # per key: messages sent that will never arrive (before we listened)
         self._cond = threading.Condition()
         self._stopped = False
         self._stall_warn_s = stall_warn_s
@@ -127,6 +134,7 @@ class SimClockMaster:
         with self._cond:
             self._expected.add(msg.node)
             self._requests[msg.node] = msg.t_next
+            self._published[msg.node] = msg.published
             behind = msg.t_next <= self._t + EPS
             self._cond.notify_all()
         if behind:  # a late joiner may have missed the clock message that already satisfies it
@@ -155,6 +163,19 @@ class SimClockMaster:
         return sorted(n for n in self._expected
                       if (r := self._requests.get(n, float("-inf"))) < t - EPS and r <= self._t + EPS)
 
+    def _undelivered(self) -> dict[str, int]:
+        """Per watched key, how many of the participants' messages have not yet been handled here."""
+        owed: dict[str, int] = {}
+        for counts in self._published.values():
+            for key, n in counts.items():
+                watched = self._watched.get(key)
+                if watched is None:
+                    watched = self._watched[key] = key != self._node.keys.clock_request and self._node.subscribes_to(key)
+                if watched:
+                    owed[key] = owed.get(key, 0) + n
+        return {k: n - self._baseline.get(k, 0) - self._node.delivered.get(k, 0) for k, n in owed.items()
+                if n - self._baseline.get(k, 0) > self._node.delivered.get(k, 0)}
+
     def now(self) -> float:
         return self._t
 
@@ -166,6 +187,16 @@ class SimClockMaster:
                 if time.monotonic() - waited > self._stall_warn_s:
                     log.warning("fast clock held at t=%.3f s waiting for %s", self._t, ", ".join(self._blocking(t)))
                     waited = time.monotonic()
+            # Every participant has asked for t; what they published before asking must be handled here first.
+            # Messages put before this node subscribed never arrive: after a grace they are written off once.
+            grace = time.monotonic() + self.DELIVERY_GRACE_S
+            while not self._stopped and (owed := self._undelivered()):
+                if time.monotonic() > grace:
+                    for key, n in owed.items():
+                        self._baseline[key] = self._baseline.get(key, 0) + n
+                    self._node.count("clock_undelivered_written_off", sum(owed.values()))
+                    break
+                self._cond.wait(0.001)
             if self._stopped:
                 return False
             self._t = t

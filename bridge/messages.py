@@ -286,10 +286,14 @@ class Clock(Msg, tag="clock"):
 
 
 class ClockRequest(Msg, tag="clock.request"):
-    """A fast-mode participant telling the clock master it needs nothing before `t_next` (a time-advance request)."""
+    """A fast-mode participant telling the clock master it needs nothing before `t_next` (a time-advance request).
+
+    `published` counts what the participant has published on each key so far, so the master can wait until what
+    it subscribes to has been delivered before it steps (Zenoh delivers each subscription on its own thread)."""
 
     node: str
     t_next: float
+    published: dict[str, int] = {}
 
 
 MESSAGE_TYPES: tuple[type[Msg], ...] = (

@@ -40,10 +40,13 @@ class Node:
         self._own_session = session is None
         self.session = session if session is not None else self.deployment.open()
         self.counters: dict[str, float] = defaultdict(float)
+        self.published: dict[str, int] = defaultdict(int)  # per key: what this node has put
+        self.delivered: dict[str, int] = defaultdict(int)  # per key: what its subscriptions have handled
         for c in ("msgs_in", "msgs_out", "decode_errors", "callback_errors", "loop_overruns"):
             self.counters[c] = 0.0
         self._publishers: dict[str, zenoh.Publisher] = {}
         self._subscribers: list[Any] = []
+        self._typed_exprs: list[zenoh.KeyExpr] = []
         self._pub_lock = threading.Lock()
         self._err_report: dict[str, tuple[float, int]] = {}
         self._started = time.monotonic()
@@ -69,6 +72,7 @@ class Node:
                     self._publishers[key] = pub
         pub.put(m.encode(msg))
         self.counters["msgs_out"] += 1
+        self.published[key] += 1
 
     def subscribe(self, key: str, callback: Callback, msg_type: type[m.Msg] | None = None) -> Any:
         """Call `callback(msg, key)` for each message on `key` that decodes as `msg_type` (None: any message)."""
@@ -86,10 +90,18 @@ class Node:
             except Exception:  # a bug in one handler must not kill the subscriber
                 self.counters["callback_errors"] += 1
                 log.exception("%s: handler for %s failed", self.name, k)
+            finally:
+                self.delivered[k] += 1
 
         sub = self.session.declare_subscriber(key, on_sample)
         self._subscribers.append(sub)
+        self._typed_exprs.append(zenoh.KeyExpr(key))
         return sub
+
+    def subscribes_to(self, key: str) -> bool:
+        """Whether one of this node's typed subscriptions matches the concrete `key`."""
+        ke = zenoh.KeyExpr(key)
+        return any(expr.intersects(ke) for expr in self._typed_exprs)
 
     def subscribe_raw(self, key: str, callback: Callable[[str, bytes], None]) -> Any:
         """Call `callback(key, payload)` with undecoded payloads (the recorder keeps bytes as they came)."""
