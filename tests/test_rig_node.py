@@ -69,6 +69,7 @@ def test_real_time_publishes_every_channel_and_refuses_bad_input(make_node):
     probe.subscribe(probe.keys.all, lambda msg, k: seen.__setitem__(k, seen.get(k, 0) + 1))
     probe.subscribe(probe.keys.session("event"), lambda msg, _k: events.append(msg), m.SessionEvent)
     rig = RigNode(rig_node, RigConfig(), seed=1)
+    time.sleep(0.3)   # let both sessions learn each other's subscribers, or early puts may be dropped
     stop = threading.Event()
     result = {}
     th = threading.Thread(target=lambda: result.setdefault("stats", rig.run(1.5, stop)), daemon=True)
@@ -82,9 +83,10 @@ def test_real_time_publishes_every_channel_and_refuses_bad_input(make_node):
     stats = result["stats"]
     assert stats.steps == 150
     k = probe.keys
+    wait_for(lambda: seen.get(k.mag("sim"), 0) >= 140 and seen.get(k.truth("sim"), 0) >= 140)  # still in flight
     for face in range(6):
         assert seen.get(k.sun(face, "sim"), 0) >= 12 and seen.get(k.gyro(face, "sim"), 0) >= 12
-    assert seen[k.mag("sim")] >= 140 and seen[k.truth("sim")] >= 140 and seen[k.thrusters] >= 14
+    assert seen[k.thrusters] >= 14
     assert seen[k.lamp] >= 14
     wait_for(lambda: rig_node.counters["commands_rejected"] == 2 and rig_node.counters["decode_errors"] == 1)
     assert sum(e.kind == "command_rejected" for e in events) == 2
