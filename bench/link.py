@@ -12,10 +12,14 @@ from __future__ import annotations
 import argparse
 import itertools
 import random
+import sys
 import threading
 import time
+from pathlib import Path
 
-from fsw_link import Dictionary, Link, encode_frame, open_pty, open_transport
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # the packages, not bench/'s scripts of the same names
+
+from fsw_link import Dictionary, Link, encode_frame, open_pty, open_transport  # noqa: E402
 
 
 def telemetry_frames(dictionary: Dictionary, records: int):
