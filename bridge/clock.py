@@ -18,6 +18,8 @@ import threading
 import time
 from typing import Iterable, Protocol
 
+import zenoh
+
 from bridge import messages as m
 from bridge.node import Node
 
@@ -140,9 +142,7 @@ class SimClockMaster:
         if behind:  # a late joiner may have missed the clock message that already satisfies it
             self._publish()
 
-    def _on_liveliness(self, sample) -> None:  # zenoh.Sample
-        import zenoh
-
+    def _on_liveliness(self, sample: zenoh.Sample) -> None:
         if sample.kind != zenoh.SampleKind.DELETE:
             return
         name = str(sample.key_expr).rsplit("/", 1)[-1]

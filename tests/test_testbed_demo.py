@@ -11,12 +11,11 @@ import time
 from collections import defaultdict
 from pathlib import Path
 
-import pytest
 from mcap.reader import make_reader
 
-from bridge import Deployment, Node
+from bridge import Deployment, Node, free_loopback_port
 from bridge import messages as m
-from conftest import hil_argv, ROOT, run_hil, wait_for
+from conftest import ROOT, hil_argv, run_hil, wait_for
 
 CONTROL_CYCLE_S = 0.5  # the EM's 2 Hz cycle (thesis 5.1.3)
 
@@ -74,7 +73,7 @@ def max_gap(times: list[float]) -> float:
 
 
 def test_realtime_failover_camera_blackout_and_dead_sun_sensor(tmp_path: Path, endpoint: str) -> None:
-    demo = start_demo(tmp_path, endpoint, "--duration", "30", "--port", str(_free_port()))
+    demo = start_demo(tmp_path, endpoint, "--duration", "30", "--port", str(free_loopback_port()))
     try:
         assert demo.stdout.readline().startswith("dashboard: http://127.0.0.1:")
         with Node("operator", Deployment(rendezvous=endpoint)) as op:
@@ -102,11 +101,6 @@ def test_realtime_failover_camera_blackout_and_dead_sun_sensor(tmp_path: Path, e
     for f in range(6):
         assert max_gap([x["t"] for x in topics[f"tsat/rig1/sensor/sun/{f}"]]) <= CONTROL_CYCLE_S
     assert max_gap([x["t"] for x in truth]) <= CONTROL_CYCLE_S
-
-
-def _free_port() -> int:
-    from bridge import free_loopback_port
-    return free_loopback_port()
 
 
 def test_vision_killed_restarted_truth_falls_back(tmp_path: Path, endpoint: str) -> None:
