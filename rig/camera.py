@@ -224,6 +224,9 @@ def _colour(value: Any) -> Colour:
     return (b, g, r)
 
 
+_BYTE_PAIR_SIGMA = math.sqrt(2 * (256**2 - 1) / 12)  # std of the sum of two uniform bytes
+
+
 def _rot(a: float) -> np.ndarray:
     c, s = math.cos(a), math.sin(a)
     return np.array([[c, -s], [s, c]])
@@ -244,6 +247,10 @@ class SyntheticCamera:
         self._qy = (-yu * cfg.plate_distance_mm - cfg.axis_offset_mm[1]).astype(np.float32)
         r2 = ((u - self._cx) ** 2 + (v - self._cy) ** 2) / (self._cx**2 + self._cy**2)
         self._vignette = (1.0 - cfg.vignetting * r2).astype(np.float32)
+        self._shading_key: tuple[float, tuple[float, ...]] | None = None
+        self._shading_map = self._vignette[..., None]
+        self._background = np.empty((h, w, 3), np.uint8)
+        self._background[:] = np.asarray(cfg.background_bgr).round().astype(np.uint8)
         self._glare_maps = [self._glare_map(g, u, v) for g in cfg.glare]
         self._occluder_maps = [self._occluder_map(o, u, v) for o in cfg.occluders]
         self._marker: np.ndarray | None = None
@@ -259,8 +266,8 @@ class SyntheticCamera:
             xu, yu = xd / f, yd / f
         return xu, yu
 
-    def project(self, qx: float, qy: float) -> tuple[float, float]:
-        """Plate-plane point (mm, y up, relative to the axis) -> distorted pixel (u, v)."""
+    def project(self, qx: Any, qy: Any) -> tuple[Any, Any]:
+        """Plate-plane point(s) (mm, y up, relative to the axis) -> distorted pixel (u, v); floats or arrays."""
         cfg = self.cfg
         xu = (qx + cfg.axis_offset_mm[0]) / cfg.plate_distance_mm
         yu = -(qy + cfg.axis_offset_mm[1]) / cfg.plate_distance_mm
@@ -272,8 +279,8 @@ class SyntheticCamera:
         """Truth for the encoder: counter-clockwise image angle of the plate's +X axis."""
         return self.cfg.mount_yaw_deg - math.degrees(theta_rad)
 
-    def _plate_to_q(self, x_mm: float, y_mm: float, theta: float) -> np.ndarray:
-        """Plate-frame point -> plate-plane coordinates: rotate by theta, mirror (seen from below)."""
+    def _plate_to_q(self, x_mm: Any, y_mm: Any, theta: float) -> np.ndarray:
+        """Plate-frame point(s) -> plate-plane coordinates (2, ...): rotate by theta, mirror (seen from below)."""
         ox, oy = self.cfg.plate_offset_mm
         p = _rot(theta) @ np.array([x_mm + ox, y_mm + oy])
         return _rot(math.radians(self.cfg.mount_yaw_deg)) @ np.array([p[0], -p[1]])
@@ -316,37 +323,42 @@ class SyntheticCamera:
         cfg = self.cfg
         noise = self._noise()
         if self.is_blackout(t):
-            return np.clip(noise + 3.0, 0, 255).astype(np.uint8)
-        img = self._plate_image(theta_rad)
+            return cv2.add(noise, 3.0, dtype=cv2.CV_8U)
+        img, plate_box = self._plate_image(theta_rad)
         if cfg.plate == "aruco":
             self._draw_marker(img, theta_rad, omega_rad_s)
         else:
             self._draw_dots(img, theta_rad, omega_rad_s)
-        if cfg.defocus_px > 0:
-            img = cv2.GaussianBlur(img, (0, 0), cfg.defocus_px)
+        if cfg.defocus_px > 0:  # only around the plate: the background beyond the kernel's reach is uniform
+            reach = math.ceil(4 * cfg.defocus_px) + 2
+            x, y, w, h = plate_box
+            roi = img[max(0, y - reach):y + h + reach, max(0, x - reach):x + w + reach]
+            roi[:] = cv2.GaussianBlur(roi, (0, 0), cfg.defocus_px)
         for occ, amap in zip(cfg.occluders, self._occluder_maps):
             if occ.t0 <= t < occ.t1:
                 img *= 1.0 - amap[..., None]
                 img += amap[..., None] * np.asarray(cfg.cable_bgr, np.float32)
-        gain, wb = self._lighting(t)
-        img *= self._vignette[..., None]
-        img *= (gain * np.asarray(wb, np.float32)).astype(np.float32)
+        cv2.multiply(img, self._shading(*self._lighting(t)), dst=img)
         for g, gmap in zip(cfg.glare, self._glare_maps):
             if g.t0 <= t < g.t1:
                 img += gmap[..., None]
-        img += noise
-        np.clip(img, 0, 255, out=img)
-        return (img + 0.5).astype(np.uint8)
+        return cv2.add(img, noise, dtype=cv2.CV_8U)  # saturating, rounded: the 8-bit quantisation
 
     def _noise(self) -> np.ndarray:
-        """Read noise with the configured sigma: triangular (sum of two uniforms), 3x cheaper than
-        Gaussian and indistinguishable to a centroid."""
-        shape = (self.cfg.height, self.cfg.width, 3)
-        n = self._rng.random(shape, dtype=np.float32)
-        n += self._rng.random(shape, dtype=np.float32)
-        n -= np.float32(1.0)
-        n *= np.float32(self.cfg.noise_sigma * math.sqrt(6.0))
-        return n
+        """Read noise with the configured sigma (float32): triangular, the sum of two uniform bytes, which is
+        indistinguishable from Gaussian to a centroid and several times cheaper to draw."""
+        h, w = self.cfg.height, self.cfg.width
+        a, b = np.frombuffer(self._rng.bytes(2 * h * w * 3), np.uint8).reshape(2, h, w, 3)
+        s = self.cfg.noise_sigma / _BYTE_PAIR_SIGMA
+        return cv2.addWeighted(a, s, b, s, -255.0 * s, dtype=cv2.CV_32F)
+
+    def _shading(self, gain: float, wb: Colour) -> np.ndarray:
+        """Vignetting times gain and white balance, per pixel and channel (cached: it changes only on a ramp)."""
+        key = (gain, tuple(wb))
+        if self._shading_key != key:
+            self._shading_map = self._vignette[..., None] * (gain * np.asarray(wb, np.float32)).astype(np.float32)
+            self._shading_key = key
+        return self._shading_map
 
     def _lighting(self, t: float) -> tuple[float, Colour]:
         cfg, ramp = self.cfg, self.cfg.light_ramp
@@ -357,26 +369,25 @@ class SyntheticCamera:
         wb = tuple(a + s * (b - a) for a, b in zip(cfg.white_balance, ramp.white_balance_end))
         return gain, wb  # type: ignore[return-value]
 
-    def _plate_image(self, theta: float) -> np.ndarray:
-        """The plate square over the dark background (float32 BGR), edges anti-aliased.
+    def _plate_image(self, theta: float) -> tuple[np.ndarray, tuple[int, int, int, int]]:
+        """The plate square over the dark background (float32 BGR), edges anti-aliased, and its bounding box
+        (x, y, w, h) in pixels.
 
         Drawn as a polygon with each side sampled so lens distortion bends it; the edge's exact
         shape does not matter to the encoder, only the dots do, so this is the fast path."""
         cfg = self.cfg
-        base = np.empty((cfg.height, cfg.width, 3), np.uint8)
-        base[:] = np.asarray(cfg.background_bgr).round().astype(np.uint8)
+        base = self._background.copy()
         h = cfg.plate_half_mm
-        s = np.linspace(-h, h, 17)[:-1]
+        s = np.linspace(-h, h, 17)[:-1] + h
         corners = [(h, -h, 0, 1), (h, h, -1, 0), (-h, h, 0, -1), (-h, -h, 1, 0)]
-        pts = []
-        for x0, y0, dx, dy in corners:
-            for si in s + h:
-                q = self._plate_to_q(x0 + dx * si, y0 + dy * si, theta)
-                pts.append(self.project(float(q[0]), float(q[1])))
-        poly = np.round(np.asarray(pts) * 16).astype(np.int32)
+        x = np.concatenate([x0 + dx * s for x0, _, dx, _ in corners])
+        y = np.concatenate([y0 + dy * s for _, y0, _, dy in corners])
+        q = self._plate_to_q(x, y, theta)
+        poly = np.round(np.stack(self.project(q[0], q[1]), axis=1) * 16).astype(np.int32)
         colour = tuple(float(c) for c in np.asarray(cfg.plate_bgr).round())
         cv2.fillPoly(base, [poly], colour, cv2.LINE_AA, 4)
-        return base.astype(np.float32)
+        x, y, w, h = cv2.boundingRect(poly // 16)
+        return base.astype(np.float32), (x - 1, y - 1, w + 2, h + 2)
 
     def _draw_dots(self, img: np.ndarray, theta: float, omega: float) -> None:
         """Composite each dot in a window around it, averaging coverage over the exposure."""
