@@ -1,8 +1,9 @@
 """The dashboard node: a viser web app that shows the testbed live and sends the operator's commands.
 
 Bus callbacks only append to Telemetry/Status; one refresh thread pushes the scene, the plots, the camera frame and
-the status board to the pages at `update_hz`. What every page shares (scene, status, camera) is built once on the
-server; what a page chooses for itself (the plot window, the controls it is typing into) is built per client.
+the status board to the pages at `update_hz`. What every page shares (status, camera) is built once on the
+server; what a page chooses for itself (the plot window, its 3D view and its rate, the controls it is typing into) is
+built per client.
 
 Testbed time: the dashboard has no clock of its own; it takes the latest `t` seen on the bus as "now" (plots end
 there, and commands are stamped with it), so it follows a fast-mode run exactly as a real-time one.
@@ -29,22 +30,39 @@ from dashboard.config import DashboardConfig
 from dashboard.controls import Controls
 from dashboard.plots import headings, plot_specs, uplot_options, window_data, x_scale
 from dashboard.scene import RigScene
-from dashboard.status import Status, esc
+from dashboard.status import Status, block, esc
 from dashboard.telemetry import Telemetry
 
 log = logging.getLogger(__name__)
 CAMERA_MIN_INTERVAL_S = 0.2   # the camera pane refreshes at up to 5 Hz: enough to see the dots, cheap to send
-STATUS_INTERVAL_S = 1.0       # the status board re-renders at least this often (node ages), else on change
+STATUS_INTERVAL_S = 1.0       # the status board re-renders this often (node ages and counters) ...
+STATUS_MIN_INTERVAL_S = 0.25  # ... and on a change of procedure, sources or events, but not more often than this
+
+
+VIEW_RATES = {"live": None, "1 Hz": 1.0, "paused": 0.0}  # the 3D view's choices (None: the configured scene rate)
 
 
 class _Page:
-    """What one connected client has of its own: its plot window, its plots and its controls."""
+    """What one connected client has of its own: its plot window and plots, its 3D view and its controls.
+
+    The 3D view is per page so that a page can slow it down or pause it for itself: without a GPU (software WebGL)
+    a live 3D view costs a page about a core, and the page's plots would starve (README, Benchmark)."""
 
     def __init__(self, dash: "Dashboard", client: viser.ClientHandle) -> None:
         self.client = client
         cfg = dash.cfg
+        self.scene = RigScene(client.scene, cfg)
         labels = {f"{w:g} s": w for w in cfg.windows_s}
         with dash.plots_tab:
+            self.view = client.gui.add_dropdown("3D view", tuple(VIEW_RATES), initial_value="live",
+                                                hint="live, once a second, or paused: a page without a GPU keeps "
+                                                     "its plots smooth with the 3D view slowed or paused")
+
+            def set_view(_e: viser.GuiEvent) -> None:
+                rate = VIEW_RATES[self.view.value]
+                self.scene.hz = cfg.scene_hz if rate is None else rate
+
+            self.view.on_update(set_view)
             self.window = client.gui.add_dropdown("Time window", tuple(labels),
                                                   initial_value=f"{cfg.default_window_s:g} s")
             self.window_s = cfg.default_window_s
@@ -106,7 +124,6 @@ class Dashboard:
         self.server.gui.configure_theme(show_share_button=False, control_width="large", show_logo=False)
         self.server.initial_camera.position = (0.28, -0.32, 0.18)
         self.server.initial_camera.look_at = (0.0, 0.0, -0.02)
-        self.scene = RigScene(self.server.scene, cfg)
         self._build_shared_gui()
         self.server.on_client_connect(self._on_connect)
         self.server.on_client_disconnect(self._on_disconnect)
@@ -156,13 +173,13 @@ class Dashboard:
         plots.set_width(520)
         tabs = gui.add_tab_group()
         with tabs.add_tab("Status", viser.Icon.HEART_RATE_MONITOR):
-            gui.add_markdown(RigScene.LEGEND)
-            self.procedure_md = gui.add_markdown(self.status.procedure_markdown())
-            self.sources_md = gui.add_markdown(self.status.sources_markdown())
-            self.nodes_md = gui.add_markdown(self.status.nodes_markdown())
-            self.events_md = gui.add_markdown(self.status.events_markdown())
+            gui.add_html(block(RigScene.LEGEND))
+            self.procedure_html = gui.add_html(self.status.procedure_html())
+            self.sources_html = gui.add_html(self.status.sources_html())
+            self.nodes_html = gui.add_html(self.status.nodes_html())
+            self.events_html = gui.add_html(self.status.events_html())
         with tabs.add_tab("Camera", viser.Icon.CAMERA):
-            self.camera_md = gui.add_markdown("**Camera encoder:** no measurement yet")
+            self.camera_html = gui.add_html(block("<b>Camera encoder:</b> no measurement yet"))
             self.camera_img = gui.add_image(np.full((120, 160, 3), 30, np.uint8), label="annotated camera frame",
                                             format="jpeg", jpeg_quality=85)
         self.controls_tab = tabs.add_tab("Controls", viser.Icon.ADJUSTMENTS)
@@ -211,19 +228,20 @@ class Dashboard:
             titles = headings(tm, self.specs)
             scene = dataclasses.replace(tm.scene)
             vision = tm.vision_latest
+        now = time.monotonic()
         for p in pages:
             try:
                 p.show(data[p.window_s], titles)
+                p.scene.update(scene, now)
             except RuntimeError:  # the page closed between the snapshot and now: viser removed its plots
                 continue
-        self.scene.update(scene)
-        now = time.monotonic()
-        if self.status.version != self._status_version or now - self._status_at > STATUS_INTERVAL_S:
+        since = now - self._status_at
+        if since > STATUS_INTERVAL_S or (self.status.version != self._status_version and since > STATUS_MIN_INTERVAL_S):
             self._status_version, self._status_at = self.status.version, now
-            self.procedure_md.content = self.status.procedure_markdown()
-            self.sources_md.content = self.status.sources_markdown()
-            self.nodes_md.content = self.status.nodes_markdown()
-            self.events_md.content = self.status.events_markdown()
+            self.procedure_html.content = self.status.procedure_html()
+            self.sources_html.content = self.status.sources_html()
+            self.nodes_html.content = self.status.nodes_html()
+            self.events_html.content = self.status.events_html()
             sources = dict(self.status.sources)
             for p in pages:
                 p.controls.show_sources(sources)
@@ -234,13 +252,13 @@ class Dashboard:
 
     def _show_camera(self, v: m.VisionAngle) -> None:
         if v.lost or v.angle_deg is None:
-            text = (f"**Camera encoder: LOST** ({esc(v.reason or 'no angle')}) · dots {v.dots} · "
+            text = (f"<b>Camera encoder: LOST</b> ({esc(v.reason or 'no angle')}) · dots {v.dots} · "
                     f"quality {v.quality:.2f}")
         else:
             res = f" · residual {v.residual_px:.2f} px" if v.residual_px is not None else ""
-            text = (f"**Camera encoder:** {v.angle_deg:.2f}° · {v.rate_deg_s or 0.0:.2f} °/s · "
-                    f"quality **{v.quality:.2f}** · dots {v.dots}{res}")
-        self.camera_md.content = text
+            text = (f"<b>Camera encoder:</b> {v.angle_deg:.2f}° · {v.rate_deg_s or 0.0:.2f} °/s · "
+                    f"quality <b>{v.quality:.2f}</b> · dots {v.dots}{res}")
+        self.camera_html.content = block(text)
         frame = self._frame
         if frame is None or frame.frame_index == self._frame_shown:
             return

@@ -62,7 +62,8 @@ def decode_frame(payload: bytes) -> list[dict[str, Any]]:
 
 
 class PageProbe:
-    """Arrival times of plot data (by plot title) and scene poses (by node name) on one page."""
+    """Arrival times of plot data (by plot title) and scene poses (by node name) on one page, and the latest
+    orientation of each scene node."""
 
     def __init__(self, page: Any) -> None:
         self.page = page
@@ -70,6 +71,7 @@ class PageProbe:
         self._titles: dict[str, str] = {}
         self.plot_updates: dict[str, list[float]] = defaultdict(list)
         self.pose_updates: dict[str, list[float]] = defaultdict(list)
+        self.orientation: dict[str, tuple[float, float, float, float]] = {}  # the latest wxyz per scene node
         self._images = 0
         self.undecodable = 0
         page.on("websocket", lambda ws: ws.on("framereceived", self._on_frame))
@@ -96,6 +98,8 @@ class PageProbe:
                     self._images += 1
                 elif kind in ("SetOrientationMessage", "SetPositionMessage"):
                     self.pose_updates[msg["name"]].append(now)
+                    if kind == "SetOrientationMessage":
+                        self.orientation[msg["name"]] = tuple(msg["wxyz"])
 
     def image_updates(self) -> int:
         """Images (the camera pane's frames) received so far."""
@@ -129,6 +133,12 @@ def field(page: Any, label: str) -> Any:
     """The text input or text area a viser GUI label names (viser's labels are not bound to their inputs)."""
     row = page.locator(f"xpath=//label[normalize-space()='{label}']/ancestor::div[1]/following-sibling::*[1]")
     return row.locator("input, textarea").first
+
+
+def choose(page: Any, label: str, option: str) -> None:
+    """Pick `option` in the viser dropdown that `label` names."""
+    field(page, label).click()
+    page.get_by_role("option", name=option, exact=True).click()
 
 
 def dismiss_notifications(page: Any) -> None:
@@ -180,7 +190,7 @@ class DemoTestbed:
                 if time.monotonic() > end or self.proc.poll() is not None:
                     raise self._fail("the dashboard is not serving") from None
                 page.wait_for_timeout(500)
-        page.wait_for_selector(".u-wrap canvas", timeout=30_000)
+        page.wait_for_selector(".u-wrap canvas", timeout=max(0.0, end - time.monotonic()) * 1000 + 30_000)
 
     def stop(self) -> None:
         self.proc.send_signal(signal.SIGINT)

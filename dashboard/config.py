@@ -36,6 +36,8 @@ class DashboardConfig:
     history_s: float
     event_lines: int
     cube_m: float
+    scene_hz: float
+    min_turn_deg: float
     camera_below_m: float
     sun_arrow_m: float
     plume_m: float
@@ -140,6 +142,8 @@ def load_config(path: str | Path | None = None) -> DashboardConfig:
         history_s=r.number("server.history_s", positive=True),
         event_lines=r.integer("server.event_lines", 1),
         cube_m=r.number("scene.cube_m", positive=True),
+        scene_hz=r.number("scene.update_hz", positive=True),
+        min_turn_deg=r.number("scene.min_turn_deg", lo=0.0),
         camera_below_m=r.number("scene.camera_below_m", positive=True),
         sun_arrow_m=r.number("scene.sun_arrow_m", positive=True),
         plume_m=r.number("scene.plume_m", positive=True),

@@ -26,7 +26,8 @@ def _col(trace: Trace | None, column: int, grid: np.ndarray) -> np.ndarray:
 
 def _series(label: str, colour: str, dashed: bool = False) -> dict:
     """A uPlot series: commanded values dashed, measured ones solid."""
-    return {"label": label, "stroke": colour, "width": 1.5, **({"dash": [6, 4]} if dashed else {})}
+    return {"label": label, "stroke": colour, "width": 1.5, "points": {"show": False},
+            **({"dash": [6, 4]} if dashed else {})}
 
 
 @dataclass(frozen=True)

@@ -9,6 +9,7 @@ body-to-lab orientation viser wants (Hamilton, wxyz) is simply (q[3], q[0], q[1]
 from __future__ import annotations
 
 import math
+import time
 
 import numpy as np
 import viser
@@ -44,9 +45,10 @@ def wxyz(q: m.Quat) -> tuple[float, float, float, float]:
 
 
 class RigScene:
-    """Scene nodes shared by every client, moved by `update` from the latest telemetry."""
+    """The scene nodes of one page (or of every page, given the server's scene), moved by `update` from the latest
+    telemetry at up to `hz` times a second (0: paused)."""
 
-    LEGEND = ("**3D view:** grey cube = EM at the truth attitude, blue ghost = FSW estimate; "
+    LEGEND = ("<b>3D view:</b> grey cube = EM at the truth attitude, blue ghost = FSW estimate; "
               "orange arrow = actual sun direction, cyan = the FSW's measured sun vector; "
               "violet = thruster plumes (thick: actual thrust, thin: command); camera below looks up at the dot plate.")
 
@@ -97,6 +99,8 @@ class RigScene:
                                  position=(0.0, 0.0, -cfg.camera_below_m))  # looks along its +Z: up at the plate
         scene.add_label("/camera/label", "camera", position=(0.0, 0.0, -0.03), anchor="top-center")
         self._last: dict[str, object] = {}
+        self._pushed_at = -math.inf
+        self.hz = cfg.scene_hz
 
     def _changed(self, key: str, value: object) -> bool:
         if self._last.get(key) == value:
@@ -104,22 +108,43 @@ class RigScene:
         self._last[key] = value
         return True
 
-    def update(self, s: Scene) -> None:
-        """Move what moved since the last call (each change is a message to every client)."""
-        if s.q_true is not None and self._changed("q_true", s.q_true):
+    def _turned(self, key: str, q: m.Quat) -> bool:
+        """Whether q is at least `min_turn_deg` from the attitude last shown under `key` (then it is shown)."""
+        last = self._last.get(key)
+        if last is not None:
+            dot = min(1.0, abs(sum(a * b for a, b in zip(q, last))))  # type: ignore[arg-type]
+            if math.degrees(2.0 * math.acos(dot)) < self.cfg.min_turn_deg:
+                return False
+        self._last[key] = q
+        return True
+
+    def update(self, s: Scene, now: float | None = None) -> None:
+        """Move what visibly moved since it was last shown, at most `hz` times a second: every change is a
+        message to the page, and each one makes it render its 3D view for a while."""
+        now = time.monotonic() if now is None else now
+        if self.hz <= 0 or now - self._pushed_at < 1.0 / self.hz:
+            return
+        shown = dict(self._last)
+        if s.q_true is not None and self._turned("q_true", s.q_true):
             self.em.wxyz = wxyz(s.q_true)
-        if s.q_est is not None and self._changed("q_est", s.q_est):
+        if s.q_est is not None and self._turned("q_est", s.q_est):
             self.ghost.wxyz = wxyz(s.q_est)
             self.ghost.visible = True
+        self._update_vectors(s)
+        if self._last != shown:
+            self._pushed_at = now
+
+    def _update_vectors(self, s: Scene) -> None:
+        """The sun vectors, the lamp and the plumes, each when its drawn shape changes (to 1 mm, 1 % thrust)."""
         if self._changed("sun", (s.sun_body, s.sun_valid)):
             if s.sun_body is not None and s.sun_valid:
                 v = np.asarray(s.sun_body, dtype=np.float32)
                 v = v / max(float(np.linalg.norm(v)), 1e-9) * self.cfg.sun_arrow_m
                 self.sun_measured.points = np.stack([np.zeros(3, np.float32), v])[None]
             self.sun_measured.visible = bool(s.sun_body is not None and s.sun_valid)
-        if s.lamp is not None and self._changed("lamp", (s.lamp.position_m, s.lamp.on)):
+        if s.lamp is not None and self._changed("lamp", (tuple(round(c, 3) for c in s.lamp.position_m), s.lamp.on)):
             self._update_lamp(s.lamp)
-        if self._changed("thrust", (s.thrust, s.thrust_cmd)):
+        if self._changed("thrust", tuple(round(v, 2) for v in (*s.thrust, *s.thrust_cmd))):
             self._update_plumes(s.thrust, s.thrust_cmd)
 
     def _update_lamp(self, lamp: m.Lamp) -> None:

@@ -1,5 +1,7 @@
 """The status board: node health and counters, link statistics, the sensor-source map, the procedure and its
-verdicts, and the event log, rendered as Markdown for the page.
+verdicts, and the event log, rendered as HTML fragments for the page. Not Markdown: viser's Markdown component
+re-parses its whole text on every update, which cost each page about a tenth of a core at the status board's rate;
+an HTML fragment is set as it is.
 
 A node counts as stale when its heartbeat is older than `STALE_S` of wall time (heartbeats come every second), so
 a killed node turns red on the page within a few seconds even though nothing tells the dashboard it died.
@@ -16,14 +18,27 @@ from bridge import messages as m
 
 STALE_S = 3.5
 ERROR_COUNTERS = ("decode_errors", "callback_errors", "loop_overruns")
-SEVERITY_MARK = {"debug": "debug", "info": "info", "warning": "**WARN**", "error": "**ERROR**",
-                 "critical": "**CRITICAL**"}
+SEVERITY_MARK = {"debug": "debug", "info": "info", "warning": "<b>WARN</b>", "error": '<b style="color:#c92a2a">ERROR</b>',
+                 "critical": '<b style="color:#c92a2a">CRITICAL</b>'}
+BLOCK = '<div style="padding:0 12px 10px;font-size:13px;line-height:1.45">{}</div>'
+TABLE = '<table style="border-collapse:collapse;width:100%;font-size:12px">{}</table>'
+CELL = '<td style="padding:1px 4px;border-bottom:1px solid #e9ecef;vertical-align:top;overflow-wrap:anywhere">{}</td>'
+HEAD = '<th style="padding:1px 4px;text-align:left;border-bottom:1px solid #adb5bd">{}</th>'
 WALL_CLOCK_AFTER = 1e8  # a testbed time this large is Unix time (real-time mode); smaller ones are fast-mode seconds
 
 
 def esc(text: object) -> str:
-    """Bus text made inert in Markdown tables: node names and event texts come from any process on the bus."""
-    return html.escape(str(text)).replace("|", "\\|").replace("`", "'").replace("\n", " ")
+    """Bus text made inert in HTML: node names and event texts come from any process on the bus."""
+    return html.escape(str(text)).replace("\n", " ")
+
+
+def block(inner: str) -> str:
+    """One status section as the page shows it."""
+    return BLOCK.format(inner)
+
+
+def _row(cells: list[str], cell: str = CELL) -> str:
+    return "<tr>" + "".join(cell.format(c) for c in cells) + "</tr>"
 
 
 def testbed_time(t: float) -> str:
@@ -48,12 +63,13 @@ class Status:
         self.procedure: m.ProcedureStatus | None = None
         self.verdicts: deque[m.ProcedureStatus] = deque(maxlen=10)
         self.events: deque[m.SessionEvent] = deque(maxlen=event_lines)
-        self.version = 0  # bumped on every change, so the page is re-rendered only when something changed
+        # Bumped when the procedure, the sources or the events change, so the page shows those at once; heartbeats
+        # (ten or more a second) do not bump it: the node table is re-rendered on a steady cadence instead.
+        self.version = 0
 
     def on_health(self, msg: m.NodeHealth, _key: str = "") -> None:
         with self._lock:
             self.health[msg.node] = (msg, self._clock())
-            self.version += 1
 
     def on_source(self, msg: m.SourceSelection, key: str = "") -> None:
         if "/routing/set/" in key:
@@ -76,60 +92,59 @@ class Status:
 
     # --- rendering ------------------------------------------------------------------------------------------------
 
-    def nodes_markdown(self) -> str:
+    def nodes_html(self) -> str:
         now = self._clock()
-        rows = ["| node | state | uptime s | in | out | errors, overruns | other |", "|---|---|---|---|---|---|---|"]
+        rows = [_row(["node", "state", "uptime s", "in", "out", "errors, overruns", "other"], HEAD)]
         links: list[str] = []
         with self._lock:
             for name, (h, seen) in sorted(self.health.items()):
                 age = now - seen
-                state = "ok" if age < STALE_S else f"**SILENT {age:.0f} s**"
+                state = "ok" if age < STALE_S else f'<b style="color:#c92a2a">SILENT {age:.0f} s</b>'
                 c = h.counters
                 errors = sum(c.get(k, 0) for k in ERROR_COUNTERS)
                 other = ", ".join(f"{k} {_fmt(v)}" for k, v in sorted(c.items())
                                   if v and k not in ("msgs_in", "msgs_out", *ERROR_COUNTERS)
                                   and not k.startswith("link_"))
-                rows.append(f"| {esc(name)} | {state} | {h.uptime_s:.0f} | {_fmt(c.get('msgs_in', 0))} | "
-                            f"{_fmt(c.get('msgs_out', 0))} | {'**' + _fmt(errors) + '**' if errors else '0'} | "
-                            f"{esc(other)} |")
+                rows.append(_row([esc(name), state, f"{h.uptime_s:.0f}", _fmt(c.get("msgs_in", 0)),
+                                  _fmt(c.get("msgs_out", 0)), f"<b>{_fmt(errors)}</b>" if errors else "0", esc(other)]))
                 links += [f"{esc(name)}.{esc(k[5:])} {_fmt(v)}" for k, v in sorted(c.items()) if k.startswith("link_")]
-        if len(rows) == 2:
-            rows.append("| (no heartbeat yet) | | | | | | |")
+        if len(rows) == 1:
+            rows.append(_row(["(no heartbeat yet)"] + [""] * 6))
         link = ", ".join(links) if links else "no link node on the bus"
-        return "**Nodes**\n\n" + "\n".join(rows) + f"\n\n**Link:** {link}"
+        return block("<b>Nodes</b>" + TABLE.format("".join(rows)) + f"<b>Link:</b> {link}")
 
-    def procedure_markdown(self) -> str:
+    def procedure_html(self) -> str:
         with self._lock:
             p = self.procedure
             verdicts = list(self.verdicts)
         if p is None:
-            head = "**Procedure:** none"
+            head = "<b>Procedure:</b> none"
         else:
-            head = (f"**Procedure:** {esc(p.procedure)} · step **{esc(p.step)}** · {esc(p.state)}"
-                    + (f" · verdict **{esc(p.verdict)}**" if p.verdict else "")
-                    + (f"\n\n{esc(p.detail)}" if p.detail else ""))
+            head = (f"<b>Procedure:</b> {esc(p.procedure)} · step <b>{esc(p.step)}</b> · {esc(p.state)}"
+                    + (f" · verdict <b>{esc(p.verdict)}</b>" if p.verdict else "")
+                    + (f"<br>{esc(p.detail)}" if p.detail else ""))
         if verdicts:
-            head += "\n\n**Verdicts:** " + "; ".join(f"{esc(v.procedure)}/{esc(v.step)}: {esc(v.verdict)}"
-                                                    for v in verdicts)
-        return head
+            head += "<br><b>Verdicts:</b> " + "; ".join(f"{esc(v.procedure)}/{esc(v.step)}: {esc(v.verdict)}"
+                                                     for v in verdicts)
+        return block(head)
 
-    def events_markdown(self) -> str:
+    def events_html(self) -> str:
         with self._lock:
             events = list(self.events)
         if not events:
-            return "**Events:** none yet"
-        lines = [f"{SEVERITY_MARK.get(e.severity, '')} `{testbed_time(e.t)}` **{esc(e.node)}** {esc(e.kind)}: "
-                 f"{esc(e.text)}" for e in events]
-        return "**Events** (newest first)\n\n" + "  \n".join(lines)
+            return block("<b>Events:</b> none yet")
+        lines = [f"{SEVERITY_MARK.get(e.severity, '')} <code>{testbed_time(e.t)}</code> <b>{esc(e.node)}</b> "
+                 f"{esc(e.kind)}: {esc(e.text)}" for e in events]
+        return block("<b>Events</b> (newest first)<br>" + "<br>".join(lines))
 
-    def sources_markdown(self) -> str:
+    def sources_html(self) -> str:
         """The sensor-source map: each channel's mode and the source in use (switches on the Controls tab)."""
         with self._lock:
             sources = sorted(self.sources.values(), key=lambda s: s.channel)
         if not sources:
-            return "**Sources:** no routing map on the bus"
-        cells = [f"{esc(s.channel)} {s.mode}→**{s.selected}**" for s in sources]
-        return "**Sources** (mode→in use): " + " · ".join(cells)
+            return block("<b>Sources:</b> no routing map on the bus")
+        cells = [f"{esc(s.channel)} {esc(s.mode)}→<b>{esc(s.selected)}</b>" for s in sources]
+        return block("<b>Sources</b> (mode→in use): " + " · ".join(cells))
 
     def source_of(self, channel: str) -> m.SourceSelection | None:
         with self._lock:

@@ -3,6 +3,7 @@ procedure is started and aborted from the page and the commands appear on the bu
 
 from __future__ import annotations
 
+import math
 import re
 import time
 from pathlib import Path
@@ -14,7 +15,7 @@ from bridge import messages as m
 from tests.conftest import wait_for
 
 sync_api = pytest.importorskip("playwright.sync_api")
-from dashboard.browser import CHROMIUM, DemoTestbed, PageProbe, dismiss_notifications, launch  # noqa: E402
+from dashboard.browser import CHROMIUM, DemoTestbed, PageProbe, choose, dismiss_notifications, launch  # noqa: E402
 
 pytestmark = pytest.mark.skipif(not Path(CHROMIUM).exists(), reason="Debian chromium missing (.ci/setup installs it)")
 
@@ -41,7 +42,9 @@ def test_live_page_starts_and_aborts_a_procedure_on_the_bus(testbed, endpoint, a
     seen: list[m.OperatorCommand] = []
     events: list[m.SessionEvent] = []
     statuses: list[m.ProcedureStatus] = []
+    truth: list[m.TruthAttitude] = []
     with Node("test-watch", Deployment(rendezvous=endpoint)) as watch, sync_api.sync_playwright() as pw:
+        watch.subscribe(watch.keys.truth(), lambda msg, _k: truth.append(msg), m.TruthAttitude)
         watch.subscribe(watch.keys.session("operator"), lambda msg, _k: seen.append(msg), m.OperatorCommand)
         watch.subscribe(watch.keys.session("event"), lambda msg, _k: events.append(msg), m.SessionEvent)
         watch.subscribe(watch.keys.session("procedure"), lambda msg, _k: statuses.append(msg), m.ProcedureStatus)
@@ -51,13 +54,27 @@ def test_live_page_starts_and_aborts_a_procedure_on_the_bus(testbed, endpoint, a
         testbed.open(page)
         probe.start_draw_probe("Gyro rates (deg/s)")
 
-        # Live: the EM cube turns with the truth, and plot data keeps arriving at >= 10 Hz and is drawn.
-        wait_page(page, lambda: probe.pose_rate("/em", 3.0) > 1.0, 60, "the EM cube moving with the truth")
+        # Live: the EM cube is at the truth attitude (to the scene's min_turn_deg; it is resent only for a visible
+        # turn), the ghost follows the estimate, and plot data keeps arriving at >= 10 Hz and is drawn.
+        wait_page(page, lambda: "/em" in probe.orientation and truth, 60, "the EM cube's attitude")
+        q = truth[-1].q
+        w, x, y, z = probe.orientation["/em"]
+        assert abs(q[3] * w + q[0] * x + q[1] * y + q[2] * z) > math.cos(math.radians(0.5) / 2)
+        wait_page(page, lambda: probe.pose_rate("/estimate", 3.0) > 0.5, 60, "the ghost following the estimate")
         # (The gyro plot: its noise changes every update; a plot whose data did not change is not resent.)
         wait_page(page, lambda: probe.plot_rate("Gyro rates (deg/s)", 3.0) >= 10.0, 30, "plots at 10 Hz")
         redraws_before, _ = probe.draw_count()
         page.wait_for_timeout(2000)
         assert probe.draw_count()[0] - redraws_before >= 2, "the gyro plot is not being redrawn"
+
+        # This page pauses its own 3D view: no more poses reach it, its plots go on.
+        choose(page, "3D view", "paused")
+        page.wait_for_timeout(500)
+        poses = sum(len(v) for v in probe.pose_updates.values())
+        page.wait_for_timeout(3000)
+        assert sum(len(v) for v in probe.pose_updates.values()) == poses
+        assert probe.plot_rate("Gyro rates (deg/s)", 3.0) >= 10.0
+        choose(page, "3D view", "live")
 
         page.get_by_role("tab", name="Controls").click()
         page.get_by_role("button", name="Start procedure").click()

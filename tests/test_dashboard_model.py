@@ -26,7 +26,7 @@ def qx(deg: float) -> m.Quat:
 
 
 @pytest.mark.parametrize("true, est, err", [(10, 15, 5), (15, 10, -5), (179, -179, 2), (-179, 179, -2), (0, 0, 0)])
-def test_attitude_error_is_signed_estimate_minus_truth_about_z(true, est, err):
+def test_attitude_error_is_signed_estimate_minus_truth_qz(true, est, err):
     assert attitude_error_deg(qz(true), qz(est)) == pytest.approx(err, abs=1e-9)
 
 
@@ -130,21 +130,22 @@ def test_status_marks_a_silent_node_and_keeps_bus_text_inert():
     st.on_health(m.NodeHealth(t=0, node="rig", pid=2, host="h", uptime_s=5, counters={"msgs_out": 3}))
     clock[0] += STALE_S + 1
     st.on_health(m.NodeHealth(t=0, node="rig", pid=2, host="h", uptime_s=9, counters={"msgs_out": 9}))
-    board = st.nodes_markdown()
-    link_row = next(r for r in board.splitlines() if r.startswith("| link"))
-    rig_row = next(r for r in board.splitlines() if r.startswith("| rig"))
-    assert "SILENT" in link_row and "**2**" in link_row and "SILENT" not in rig_row
+    board = st.nodes_html()
+    rows = board.split("<tr>")
+    link_row = next(r for r in rows if ">link</td>" in r)
+    rig_row = next(r for r in rows if ">rig</td>" in r)
+    assert "SILENT" in link_row and "<b>2</b>" in link_row and "SILENT" not in rig_row
     assert "link.crc_errors 4" in board
     for i in range(5):
         st.on_event(m.SessionEvent(t=float(i), severity="error", node="x", kind="k", text=f"<script>|{i}"))
-    log = st.events_markdown()
-    assert "<script>" not in log and "&lt;script&gt;\\|4" in log
+    log = st.events_html()
+    assert "<script>" not in log and "&lt;script&gt;|4" in log
     assert "|0" not in log  # only the last `event_lines` are kept, newest first
     st.on_source(m.SourceSelection(t=0, channel="sun/3", mode="hw", selected="hw"), "tsat/rig1/routing/set/sun/3")
     assert st.source_of("sun/3") is None  # an operator's request is not the router's map
     st.on_source(m.SourceSelection(t=0, channel="sun/3", mode="auto", selected="sim"), "tsat/rig1/routing/sun/3")
     assert st.source_of("sun/3").selected == "sim"
-    assert "sun/3 auto→**sim**" in st.sources_markdown()
+    assert "sun/3 auto→<b>sim</b>" in st.sources_html()
 
 
 def test_a_plot_says_when_it_has_no_data_or_its_feed_went_silent():
@@ -159,3 +160,32 @@ def test_a_plot_says_when_it_has_no_data_or_its_feed_went_silent():
     assert ad.heading(tm) == ad.title
     tm.on_truth(truth(9.0, 0.0, 0.0))
     assert ad.heading(tm).endswith("· silent 8 s")
+
+
+def test_the_3d_view_moves_only_for_a_visible_turn_at_most_at_its_rate_and_not_when_paused():
+    import viser
+
+    from dashboard.scene import RigScene
+    from dashboard.telemetry import Scene
+
+    cfg = load_config()
+    server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    try:
+        scene = RigScene(server.scene, cfg)
+        turn = lambda: 2 * math.degrees(math.atan2(scene.em.wxyz[3], scene.em.wxyz[0]))  # noqa: E731
+        scene.update(Scene(q_true=qz(10.0)), now=0.0)
+        assert turn() == pytest.approx(10.0)
+        scene.update(Scene(q_true=qz(12.0)), now=0.5 / cfg.scene_hz)
+        assert turn() == pytest.approx(10.0)                 # visible, but too soon after the last push
+        scene.update(Scene(q_true=qz(10.0 + 0.5 * cfg.min_turn_deg)), now=1.0)
+        assert turn() == pytest.approx(10.0)                 # too small to see: not sent
+        scene.update(Scene(q_true=qz(12.0)), now=1.0)
+        assert turn() == pytest.approx(12.0)
+        scene.hz = 0.0                                       # the page paused its 3D view
+        scene.update(Scene(q_true=qz(40.0)), now=100.0)
+        assert turn() == pytest.approx(12.0)
+        scene.hz = cfg.scene_hz                              # resumed: the current attitude at once
+        scene.update(Scene(q_true=qz(40.0)), now=100.0)
+        assert turn() == pytest.approx(40.0)
+    finally:
+        server.stop()
