@@ -6,10 +6,11 @@ over a window of several seconds:
 - drawn: redraws of that plot's canvas that changed its pixels (a probe in the page hashes the canvas every 5 ms);
 - frames: the page's animation frames per second (the 3D view is rendered in software without a GPU);
 - busy: the share of wall time the page's main thread spent in tasks (Chrome's TaskDuration);
-and, from the dashboard node's heartbeat pid, the dashboard process's CPU use. The 1-page run is the peer the
-5-page run is compared with.
+and the CPU (in cores) of the dashboard process (its heartbeat's pid), of the rest of the testbed, and of
+Chromium's renderers and its GPU process (where software WebGL runs without a GPU), i.e. where the machine's cores
+went. The 1-page run is the peer the 5-page run is compared with.
 
-    .venv/bin/python bench/dashboard.py [--window 10] [--clients 5] [--viewport 1280x800]
+    .venv/bin/python bench/dashboard.py [--window 10] [--clients 5] [--viewport 1280x800] [--view live|1 Hz|paused]
 """
 
 from __future__ import annotations
@@ -28,11 +29,10 @@ from playwright.sync_api import sync_playwright  # noqa: E402
 
 from bridge import Deployment, Node, free_loopback_port  # noqa: E402
 from bridge import messages as m  # noqa: E402
-from dashboard.browser import DemoTestbed, PageProbe, launch  # noqa: E402
+from dashboard.app import VIEW_RATES  # noqa: E402
+from dashboard.browser import DemoTestbed, PageProbe, choose, launch  # noqa: E402
 
 PLOT = "Gyro rates (deg/s)"
-HIDE_3D = "() => { for (const c of document.querySelectorAll('canvas')) if (!c.closest('.uplot')) " \
-          "c.style.display = 'none'; }"
 FRAMES_PROBE = "() => { window.__frames = 0; const f = () => { window.__frames++; requestAnimationFrame(f); }; " \
                "requestAnimationFrame(f); }"
 
@@ -42,13 +42,48 @@ def cpu_seconds(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
+def cpu_by_process() -> dict[str, float]:
+    """CPU seconds so far of every process, keyed "chromium <type>" for Chromium's, else by pid and parent pid."""
+    out: dict[str, float] = {}
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            argv = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace").split()
+            stat = (entry / "stat").read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue  # gone meanwhile
+        cpu = (int(stat[11]) + int(stat[12])) / os.sysconf("SC_CLK_TCK")
+        if argv and "chromium" in argv[0]:
+            kind = next((a.split("=", 1)[1] for a in argv if a.startswith("--type=")), "browser")
+            out[f"chromium {kind}"] = out.get(f"chromium {kind}", 0.0) + cpu
+        else:
+            out[f"{entry.name} {stat[1]}"] = cpu
+    return out
+
+
+def tree_cpu(snapshot: dict[str, float], root: int) -> float:
+    """CPU seconds of `root`'s descendants in a `cpu_by_process` snapshot."""
+    children: dict[int, list[int]] = {}
+    for key in snapshot:
+        if not key.startswith("chromium"):
+            pid, ppid = map(int, key.split())
+            children.setdefault(ppid, []).append(pid)
+    total, todo = 0.0, list(children.get(root, []))
+    while todo:
+        pid = todo.pop()
+        total += next(v for k, v in snapshot.items() if k.startswith(f"{pid} "))
+        todo += children.get(pid, [])
+    return total
+
+
 def main_thread_s(cdp) -> float:
     """Seconds the page's main thread has spent in tasks (Chrome's TaskDuration metric)."""
     return next(x["value"] for x in cdp.send("Performance.getMetrics")["metrics"] if x["name"] == "TaskDuration")
 
 
 def measure(browsers: list, testbed: DemoTestbed, dashboard_pid: int, n: int, window_s: float,
-            viewport: tuple[int, int], query: str, plots_only: bool) -> dict[str, list[float] | float]:
+            viewport: tuple[int, int], query: str, view: str) -> dict[str, list[float] | float]:
     contexts = [browsers[i % len(browsers)].new_context(viewport={"width": viewport[0], "height": viewport[1]})
                 for i in range(n)]
     pages = [c.new_page() for c in contexts]
@@ -57,19 +92,25 @@ def measure(browsers: list, testbed: DemoTestbed, dashboard_pid: int, n: int, wi
         testbed.open(p, query)
     pages[0].wait_for_timeout(3000)  # settle: every page connected and drawing
     for p, probe in zip(pages, probes):
-        if plots_only:
-            p.evaluate(HIDE_3D)
+        if view != "live":
+            choose(p, "3D view", view)
         probe.start_draw_probe(PLOT)
         p.evaluate(FRAMES_PROBE)
     cdps = [c.new_cdp_session(p) for c, p in zip(contexts, pages)]
     for cdp in cdps:
         cdp.send("Performance.enable")
     busy0 = [main_thread_s(cdp) for cdp in cdps]
-    cpu0 = cpu_seconds(dashboard_pid)
+    cpu0, all0 = cpu_seconds(dashboard_pid), cpu_by_process()
     pages[0].wait_for_timeout(window_s * 1000)
-    cpu = (cpu_seconds(dashboard_pid) - cpu0) / window_s
+    cpu, all1 = (cpu_seconds(dashboard_pid) - cpu0) / window_s, cpu_by_process()
     out: dict[str, list[float] | float] = {"received": [], "drawn": [], "frames": [], "dashboard_cpu": cpu,
                                            "busy": [(main_thread_s(c) - b) / window_s for c, b in zip(cdps, busy0)]}
+    for kind in ("renderer", "gpu-process"):
+        key = f"chromium {kind}"
+        out[kind] = (all1.get(key, 0.0) - all0.get(key, 0.0)) / window_s
+    chromium = sum(all1[k] - all0.get(k, 0.0) for k in all1 if k.startswith("chromium")) / window_s
+    out["chromium"] = chromium
+    out["testbed"] = (tree_cpu(all1, testbed.proc.pid) - tree_cpu(all0, testbed.proc.pid)) / window_s - cpu
     for p, probe in zip(pages, probes):
         draws, elapsed = probe.draw_count()
         out["received"].append(probe.plot_rate(PLOT, window_s))
@@ -87,8 +128,8 @@ def main() -> int:
     ap.add_argument("--viewport", default="1280x800", help="page size WxH")
     ap.add_argument("--browser-per-client", action="store_true",
                     help="a separate Chromium (own GPU process) per page instead of one browser with N contexts")
-    ap.add_argument("--plots-only", action="store_true",
-                    help="hide each page's 3D canvas (what a page costs without software WebGL)")
+    ap.add_argument("--view", choices=tuple(VIEW_RATES), default="live",
+                    help="each page's 3D view: live, 1 Hz or paused (the page's own choice on its Plots tab)")
     ap.add_argument("--query", default="", help="page URL query, e.g. fixedDpr=0.5 (viser's 3D render scale)")
     args = ap.parse_args()
     viewport = tuple(int(v) for v in args.viewport.split("x"))
@@ -105,22 +146,27 @@ def main() -> int:
                 runs = {}
                 for n in (1, args.clients):
                     runs[n] = measure(browsers, testbed, _dashboard_pid(beats), n, args.window, viewport,
-                                      args.query, args.plots_only)
+                                      args.query, args.view)
                 for b in browsers:
                     b.close()
+        except Exception:
+            print("bench/dashboard.py: failed; hil demo said:\n" + "".join(testbed.lines[-40:]), file=sys.stderr)
+            raise
         finally:
             testbed.stop()
     print(f"dashboard plot updates seen in the pages ({PLOT}), {args.window:g} s windows, viewport {args.viewport}, "
           f"refresh {_refresh_hz()} Hz, on {os.cpu_count()} cores" + (f", ?{args.query}" if args.query else "")
-          + (", 3D view hidden" if args.plots_only else "")
+          + f", 3D view {args.view}"
           + (", one browser per page" if args.browser_per_client else ", one browser"))
     print(f"{'clients':>7} {'received Hz min/mean':>22} {'drawn Hz min/mean':>19} {'page fps min/mean':>19} "
-          f"{'page busy mean':>15} {'dashboard CPU':>14}")
+          f"{'page busy mean':>15} | CPU (cores): {'dashboard':>9} {'rest of testbed':>15} {'renderers':>9} "
+          f"{'GPU process':>11} {'Chromium':>8}")
     for n, r in runs.items():
         print(f"{n:>7} {min(r['received']):>10.1f} / {statistics.mean(r['received']):<9.1f} "
               f"{min(r['drawn']):>8.1f} / {statistics.mean(r['drawn']):<8.1f} "
               f"{min(r['frames']):>8.1f} / {statistics.mean(r['frames']):<8.1f} "
-              f"{100 * statistics.mean(r['busy']):>13.0f} % {100 * r['dashboard_cpu']:>12.0f} %")
+              f"{100 * statistics.mean(r['busy']):>13.0f} % | {'':12} {r['dashboard_cpu']:>9.2f} {r['testbed']:>15.2f} "
+              f"{r['renderer']:>9.2f} {r['gpu-process']:>11.2f} {r['chromium']:>8.2f}")
     one, many = runs[1], runs[args.clients]
     def ratio(key: str) -> float:
         return min(many[key]) / max(min(one[key]), 1e-9)

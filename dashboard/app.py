@@ -43,10 +43,11 @@ VIEW_RATES = {"live": None, "1 Hz": 1.0, "paused": 0.0}  # the 3D view's choices
 
 
 class _Page:
-    """What one connected client has of its own: its plot window and plots, its 3D view and its controls.
+    """What one connected client has of its own: its plot window, rate and plots, its 3D view and its controls.
 
-    The 3D view is per page so that a page can slow it down or pause it for itself: without a GPU (software WebGL)
-    a live 3D view costs a page about a core, and the page's plots would starve (README, Benchmark)."""
+    The 3D view and the plot rate are per page so that a page on a weak machine can slow them down for itself:
+    without a GPU (software WebGL) a live 3D view costs a page about a core, and a page that cannot draw what it is
+    sent queues it up and stops answering its own clicks (README, Benchmark)."""
 
     def __init__(self, dash: "Dashboard", client: viser.ClientHandle) -> None:
         self.client = client
@@ -63,6 +64,16 @@ class _Page:
                 self.scene.hz = cfg.scene_hz if rate is None else rate
 
             self.view.on_update(set_view)
+            rates = {f"{hz:g} Hz": 1.0 / hz for hz in dict.fromkeys((cfg.update_hz, min(5.0, cfg.update_hz), 1.0))}
+            self.rate = client.gui.add_dropdown("Plot rate", tuple(rates), initial_value=f"{cfg.update_hz:g} Hz",
+                                                hint="how often this page's plots are redrawn")
+            self._slack = 0.5 / cfg.update_hz  # a refresh a little early still counts, so 5 Hz is not every 4th
+            self._plot_period, self._plots_due = 1.0 / cfg.update_hz, 0.0
+
+            def set_rate(_e: viser.GuiEvent) -> None:
+                self._plot_period = rates[self.rate.value]
+
+            self.rate.on_update(set_rate)
             self.window = client.gui.add_dropdown("Time window", tuple(labels),
                                                   initial_value=f"{cfg.default_window_s:g} s")
             self.window_s = cfg.default_window_s
@@ -80,12 +91,13 @@ class _Page:
             self.controls = Controls(client, dash.commander, cfg,
                                      getpass.getuser() if not dash.access.required else "")
 
-    def show(self, data: list[tuple[np.ndarray, ...]] | None, titles: list[str]) -> None:
+    def show(self, data: list[tuple[np.ndarray, ...]] | None, titles: list[str], now: float) -> None:
         for handle, title in zip(self.plots, titles):
             if handle.title != title:
                 handle.title = title
-        if data is None:
+        if data is None or now < self._plots_due:
             return
+        self._plots_due = now + self._plot_period - self._slack
         for i, (handle, d) in enumerate(zip(self.plots, data)):
             last = self._sent[i]
             if last is not None and all(np.array_equal(a, b) for a, b in zip(last, d)):
@@ -231,7 +243,7 @@ class Dashboard:
         now = time.monotonic()
         for p in pages:
             try:
-                p.show(data[p.window_s], titles)
+                p.show(data[p.window_s], titles, now)
                 p.scene.update(scene, now)
             except RuntimeError:  # the page closed between the snapshot and now: viser removed its plots
                 continue

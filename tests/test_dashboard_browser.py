@@ -67,7 +67,7 @@ def test_live_page_starts_and_aborts_a_procedure_on_the_bus(testbed, endpoint, a
         page.wait_for_timeout(2000)
         assert probe.draw_count()[0] - redraws_before >= 2, "the gyro plot is not being redrawn"
 
-        # This page pauses its own 3D view: no more poses reach it, its plots go on.
+        # This page pauses its own 3D view: no more poses reach it, its plots go on ...
         choose(page, "3D view", "paused")
         page.wait_for_timeout(500)
         poses = sum(len(v) for v in probe.pose_updates.values())
@@ -75,6 +75,11 @@ def test_live_page_starts_and_aborts_a_procedure_on_the_bus(testbed, endpoint, a
         assert sum(len(v) for v in probe.pose_updates.values()) == poses
         assert probe.plot_rate("Gyro rates (deg/s)", 3.0) >= 10.0
         choose(page, "3D view", "live")
+        # ... and slows its own plots down.
+        choose(page, "Plot rate", "1 Hz")
+        page.wait_for_timeout(4000)
+        assert 0.3 <= probe.plot_rate("Gyro rates (deg/s)", 3.0) <= 2.0
+        choose(page, "Plot rate", "15 Hz")
 
         page.get_by_role("tab", name="Controls").click()
         page.get_by_role("button", name="Start procedure").click()
