@@ -88,12 +88,12 @@ def measure(browsers: list, testbed: DemoTestbed, dashboard_pid: int, n: int, wi
                 for i in range(n)]
     pages = [c.new_page() for c in contexts]
     probes = [PageProbe(p) for p in pages]
-    for p in pages:
+    for p in pages:  # each page takes its 3D view choice before the next opens, as its engineer would
         testbed.open(p, query)
-    pages[0].wait_for_timeout(3000)  # settle: every page connected and drawing
-    for p, probe in zip(pages, probes):
         if view != "live":
             choose(p, "3D view", view)
+    pages[0].wait_for_timeout(3000)  # settle: every page connected and drawing
+    for p, probe in zip(pages, probes):
         probe.start_draw_probe(PLOT)
         p.evaluate(FRAMES_PROBE)
     cdps = [c.new_cdp_session(p) for c, p in zip(contexts, pages)]
@@ -144,7 +144,7 @@ def main() -> int:
                 # One browser per client (as five machines would be), or all pages in one browser.
                 browsers = [launch(pw) for _ in range(args.clients if args.browser_per_client else 1)]
                 runs = {}
-                for n in (1, args.clients):
+                for n in sorted({1, args.clients}):
                     runs[n] = measure(browsers, testbed, _dashboard_pid(beats), n, args.window, viewport,
                                       args.query, args.view)
                 for b in browsers:
