@@ -15,7 +15,7 @@ from dashboard import Dashboard, load_config
 from tests.conftest import wait_for
 
 sync_api = pytest.importorskip("playwright.sync_api")
-from dashboard.browser import CHROMIUM, field, launch  # noqa: E402
+from dashboard.browser import CHROMIUM, dismiss_notifications, field, launch  # noqa: E402
 
 pytestmark = pytest.mark.skipif(not Path(CHROMIUM).exists(), reason="Debian chromium missing (.ci/setup installs it)")
 COMMAND_TYPES = (m.OperatorCommand, m.LampCommand, m.FaultInjection)
@@ -27,17 +27,27 @@ def controls(page, url: str) -> None:
     page.get_by_role("button", name="Start procedure").wait_for()
 
 
+def refused(page) -> None:
+    """Wait for the page's "Refused" toast and close every toast, so none lies over the next control."""
+    page.get_by_text("Refused", exact=True).first.wait_for(timeout=10_000)
+    dismiss_notifications(page)
+    page.locator(".mantine-Notification-root").first.wait_for(state="detached", timeout=10_000)
+
+
 def try_every_control(page) -> int:
-    """Click every command the page offers; returns how many were tried."""
+    """Click every command the page offers, each refused in turn; returns how many were tried."""
     for name in ("Start session", "Stop session", "Start procedure", "ABORT (thrusters off)"):
         page.get_by_role("button", name=name).click()
+        refused(page)
     folders = (("Lamp", "Send lamp command"), ("Fault injection", "Inject fault"), ("Replay a session", "Replay"))
     for folder, button in folders:
         page.get_by_text(folder, exact=True).click()
         page.get_by_role("button", name=button, exact=True).click()
+        refused(page)
     page.get_by_text("Sensor sources", exact=True).click()
     field(page, "sun/3").click()
     page.get_by_role("option", name="hw", exact=True).click()
+    refused(page)
     return 8
 
 
