@@ -27,6 +27,9 @@ def controls(page, url: str) -> None:
     page.get_by_role("button", name="Start procedure").wait_for()
 
 
+FOLDER_OPENING_MS = 500  # a folder's opening animation: a click while its content still moves can miss
+
+
 def refused(page) -> None:
     """Wait for the page's "Refused" toast and close every toast, so none lies over the next control."""
     page.get_by_text("Refused", exact=True).first.wait_for(timeout=10_000)
@@ -42,9 +45,11 @@ def try_every_control(page) -> int:
     folders = (("Lamp", "Send lamp command"), ("Fault injection", "Inject fault"), ("Replay a session", "Replay"))
     for folder, button in folders:
         page.get_by_text(folder, exact=True).click()
+        page.wait_for_timeout(FOLDER_OPENING_MS)
         page.get_by_role("button", name=button, exact=True).click()
         refused(page)
     page.get_by_text("Sensor sources", exact=True).click()
+    page.wait_for_timeout(FOLDER_OPENING_MS)
     field(page, "sun/3").click()
     page.get_by_role("option", name="hw", exact=True).click()
     refused(page)
