@@ -107,7 +107,7 @@ def _print_summary(s: dict) -> None:
 
 
 def cmd_replay(args: argparse.Namespace) -> int:
-    from sessions.replay import replay
+    from sessions.replay import JOIN_TIMEOUT_S, replay, wait_for_bus
     from sessions.session_file import SessionFileError
 
     if args.speed < 0:
@@ -115,6 +115,8 @@ def cmd_replay(args: argparse.Namespace) -> int:
         return 2
     stop = stop_on_signals()
     with Node(args.name, Deployment.from_args(args), rig=args.rig) as node:
+        if not wait_for_bus(node):
+            print(f"hil replay: no other node on the bus after {JOIN_TIMEOUT_S:g} s; replaying anyway", file=sys.stderr)
         try:
             r = replay(args.session, node, args.speed, stop)
         except SessionFileError as exc:

@@ -23,6 +23,8 @@ from sessions.session_file import SessionFile
 from sessions.writer import UNDECODABLE
 
 SKIPPED = ("clock", "clock/request")
+JOIN_TIMEOUT_S = 5.0
+LINK_SETTLE_S = 0.5  # after another node is seen: for its subscriptions to reach this session too
 
 
 @dataclass
@@ -37,6 +39,20 @@ def replayable(sf: SessionFile) -> set[str]:
     return {t for cid, t in sf.topics.items()
             if t.startswith(prefix) and sf.schemas.get(cid) != UNDECODABLE
             and t[len(prefix):] not in SKIPPED and not t[len(prefix):].startswith("foxglove/")}
+
+
+def wait_for_bus(node: Node, timeout_s: float = JOIN_TIMEOUT_S) -> bool:
+    """Until another node's liveliness token is visible, then a short settle: a just-started replay publishing flat
+    out would otherwise send its first messages before it knows who subscribes. False if nobody turned up."""
+    own = node.keys.alive(node.name)
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        replies = node.session.liveliness().get(node.keys.alive(), timeout=1.0)
+        if any(r.ok is not None and str(r.ok.key_expr) != own for r in replies):
+            time.sleep(LINK_SETTLE_S)
+            return True
+        time.sleep(0.1)
+    return False
 
 
 def replay(path: str | Path, node: Node, speed: float = 1.0, stop: threading.Event | None = None) -> Replayed:

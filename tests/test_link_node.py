@@ -118,10 +118,13 @@ def test_bus_commands_and_injections_reach_the_em_as_records(running):
 def test_bad_commands_are_counted_and_reported_not_sent(running):
     em, link_node, listener = running
     pub = listener.node
+    # One after the other: the rejection events are rate-limited per kind, and the two keys' subscribers run on
+    # their own threads, so sent together the injection's event could be the one that goes out.
     pub.publish(pub.keys.em_cmd, m.GroundCommand(t=1.0, t_exec=0.0, command="SELF_DESTRUCT"))
+    wait_for(lambda: link_node.node.counters["link_commands_rejected"] == 1)
+    wait_for(lambda: any("SELF_DESTRUCT" in e.text for e in listener.events))
     pub.publish(pub.keys.em_inject, m.SensorInjection(t=1.0, channel="sun", face=9, values=[10.0]))
     wait_for(lambda: link_node.node.counters["link_commands_rejected"] == 2)
-    wait_for(lambda: any("SELF_DESTRUCT" in e.text for e in listener.events))
     assert list(em.records(timeout=0.2)) == []
 
 
