@@ -21,6 +21,7 @@ import statistics
 import sys
 import tempfile
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
@@ -37,44 +38,51 @@ FRAMES_PROBE = "() => { window.__frames = 0; const f = () => { window.__frames++
                "requestAnimationFrame(f); }"
 
 
+def _cpu(stat_fields: list[str]) -> float:
+    """utime + stime of a /proc stat line (the fields after the command name), in seconds."""
+    return (int(stat_fields[11]) + int(stat_fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
 def cpu_seconds(pid: int) -> float:
-    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+    return _cpu(Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split())
 
 
-def cpu_by_process() -> dict[str, float]:
-    """CPU seconds so far of every process, keyed "chromium <type>" for Chromium's, else by pid and parent pid."""
-    out: dict[str, float] = {}
-    for entry in Path("/proc").iterdir():
-        if not entry.name.isdigit():
-            continue
-        try:
-            argv = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace").split()
-            stat = (entry / "stat").read_text().rsplit(")", 1)[1].split()
-        except OSError:
-            continue  # gone meanwhile
-        cpu = (int(stat[11]) + int(stat[12])) / os.sysconf("SC_CLK_TCK")
-        if argv and "chromium" in argv[0]:
-            kind = next((a.split("=", 1)[1] for a in argv if a.startswith("--type=")), "browser")
-            out[f"chromium {kind}"] = out.get(f"chromium {kind}", 0.0) + cpu
-        else:
-            out[f"{entry.name} {stat[1]}"] = cpu
-    return out
+@dataclass
+class CpuSnapshot:
+    """CPU seconds so far: Chromium's processes summed by type, every other process by pid (with its parent)."""
 
+    chromium: dict[str, float] = field(default_factory=dict)
+    procs: dict[int, tuple[int, float]] = field(default_factory=dict)
 
-def tree_cpu(snapshot: dict[str, float], root: int) -> float:
-    """CPU seconds of `root`'s descendants in a `cpu_by_process` snapshot."""
-    children: dict[int, list[int]] = {}
-    for key in snapshot:
-        if not key.startswith("chromium"):
-            pid, ppid = map(int, key.split())
+    @classmethod
+    def take(cls) -> "CpuSnapshot":
+        snap = cls()
+        for entry in Path("/proc").iterdir():
+            if not entry.name.isdigit():
+                continue
+            try:
+                argv = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace").split()
+                stat = (entry / "stat").read_text().rsplit(")", 1)[1].split()
+            except OSError:
+                continue  # gone meanwhile
+            if argv and "chromium" in argv[0]:
+                kind = next((a.split("=", 1)[1] for a in argv if a.startswith("--type=")), "browser")
+                snap.chromium[kind] = snap.chromium.get(kind, 0.0) + _cpu(stat)
+            else:
+                snap.procs[int(entry.name)] = (int(stat[1]), _cpu(stat))
+        return snap
+
+    def tree(self, root: int) -> float:
+        """CPU seconds of `root`'s descendants."""
+        children: dict[int, list[int]] = {}
+        for pid, (ppid, _cpu_s) in self.procs.items():
             children.setdefault(ppid, []).append(pid)
-    total, todo = 0.0, list(children.get(root, []))
-    while todo:
-        pid = todo.pop()
-        total += next(v for k, v in snapshot.items() if k.startswith(f"{pid} "))
-        todo += children.get(pid, [])
-    return total
+        total, todo = 0.0, list(children.get(root, []))
+        while todo:
+            pid = todo.pop()
+            total += self.procs[pid][1]
+            todo += children.get(pid, [])
+        return total
 
 
 def main_thread_s(cdp) -> float:
@@ -100,17 +108,15 @@ def measure(browsers: list, testbed: DemoTestbed, dashboard_pid: int, n: int, wi
     for cdp in cdps:
         cdp.send("Performance.enable")
     busy0 = [main_thread_s(cdp) for cdp in cdps]
-    cpu0, all0 = cpu_seconds(dashboard_pid), cpu_by_process()
+    cpu0, all0 = cpu_seconds(dashboard_pid), CpuSnapshot.take()
     pages[0].wait_for_timeout(window_s * 1000)
-    cpu, all1 = (cpu_seconds(dashboard_pid) - cpu0) / window_s, cpu_by_process()
+    cpu, all1 = (cpu_seconds(dashboard_pid) - cpu0) / window_s, CpuSnapshot.take()
     out: dict[str, list[float] | float] = {"received": [], "drawn": [], "frames": [], "dashboard_cpu": cpu,
                                            "busy": [(main_thread_s(c) - b) / window_s for c, b in zip(cdps, busy0)]}
     for kind in ("renderer", "gpu-process"):
-        key = f"chromium {kind}"
-        out[kind] = (all1.get(key, 0.0) - all0.get(key, 0.0)) / window_s
-    chromium = sum(all1[k] - all0.get(k, 0.0) for k in all1 if k.startswith("chromium")) / window_s
-    out["chromium"] = chromium
-    out["testbed"] = (tree_cpu(all1, testbed.proc.pid) - tree_cpu(all0, testbed.proc.pid)) / window_s - cpu
+        out[kind] = (all1.chromium.get(kind, 0.0) - all0.chromium.get(kind, 0.0)) / window_s
+    out["chromium"] = sum(v - all0.chromium.get(k, 0.0) for k, v in all1.chromium.items()) / window_s
+    out["testbed"] = (all1.tree(testbed.proc.pid) - all0.tree(testbed.proc.pid)) / window_s - cpu
     for p, probe in zip(pages, probes):
         draws, elapsed = probe.draw_count()
         out["received"].append(probe.plot_rate(PLOT, window_s))

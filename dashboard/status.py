@@ -18,8 +18,9 @@ from bridge import messages as m
 
 STALE_S = 3.5
 ERROR_COUNTERS = ("decode_errors", "callback_errors", "loop_overruns")
-SEVERITY_MARK = {"debug": "debug", "info": "info", "warning": "<b>WARN</b>", "error": '<b style="color:#c92a2a">ERROR</b>',
-                 "critical": '<b style="color:#c92a2a">CRITICAL</b>'}
+ALARM = '<b style="color:#c92a2a">{}</b>'
+SEVERITY_MARK = {"debug": "debug", "info": "info", "warning": "<b>WARN</b>", "error": ALARM.format("ERROR"),
+                 "critical": ALARM.format("CRITICAL")}
 BLOCK = '<div style="padding:0 12px 10px;font-size:13px;line-height:1.45">{}</div>'
 TABLE = '<table style="border-collapse:collapse;width:100%;font-size:12px">{}</table>'
 CELL = '<td style="padding:1px 4px;border-bottom:1px solid #e9ecef;vertical-align:top;overflow-wrap:anywhere">{}</td>'
@@ -99,7 +100,7 @@ class Status:
         with self._lock:
             for name, (h, seen) in sorted(self.health.items()):
                 age = now - seen
-                state = "ok" if age < STALE_S else f'<b style="color:#c92a2a">SILENT {age:.0f} s</b>'
+                state = "ok" if age < STALE_S else ALARM.format(f"SILENT {age:.0f} s")
                 c = h.counters
                 errors = sum(c.get(k, 0) for k in ERROR_COUNTERS)
                 other = ", ".join(f"{k} {_fmt(v)}" for k, v in sorted(c.items())
