@@ -3,17 +3,30 @@
 A node only ever asks two things of its clock: `now()` and `wait_until(t)`. In real-time mode `wait_until` sleeps.
 In fast mode it is a time-advance request, as in conservative discrete-event co-simulation: the participant says
 "I need nothing before t" and blocks; the clock master (the rig's truth simulator) advances testbed time to its next
-step only once every participant has asked for a time at or beyond it. So the participants' work at each instant
-is done before the simulation moves past it, runs go as fast as the slowest node allows, and a run is the same for
-the same seed however the machine is loaded.
+step only once every participant has asked for a time at or beyond it.
 
-Ordering relies on Zenoh delivering one session's messages in order: a participant publishes its outputs for
-time t (say, a thruster command) before its request for the next time, so the master has them before it steps.
+Asking is not enough under load: between the rig and the FSW sit nodes that only forward (the router, the link,
+the vision encoder), and the EM's inputs at t are only complete once what the rig published before t has been
+handled by the router, what the router published in turn by the link, and so on. So before it lets a participant
+run (it wakes one at t, or one has just finished an instant) the master queries every fast-mode node's delivery
+ledger (`ClockReport`, `Node.ledger`): for each node, key and publisher, the sequence number of the last message it
+has finished handling, against what that publisher has put. It advances only when every node has handled
+everything every node published on the keys it subscribes to. One round suffices: a node reads its handled counts
+before its published ones and a message counts as handled only after its handler has published what it causes, so
+a message still in flight anywhere in a chain shows as unhandled somewhere. Between those instants (the 100 Hz
+sensor stream, nobody waiting) the master steps without asking, so the round trips are per control instant, not
+per simulation step.
+
+Two kinds of participant can wake at one instant: a procedure that sends the EM a command at t, and the EM whose
+cycle at t reads its commands. So an instant has two phases: phase 0 wakes the commanders (SimClock(phase=0)); once
+they have finished t and what they sent has been handled, phase 1 wakes everyone else. Then a run is the same for
+the same seed however the machine is loaded.
 """
 
 from __future__ import annotations
 
 import logging
+import math
 import threading
 import time
 from typing import Iterable, Protocol
@@ -25,6 +38,7 @@ from bridge.node import Node
 
 log = logging.getLogger(__name__)
 EPS = 1e-9
+UNCOUNTED = ("/health/", "/session/event", "/clock")  # heartbeats, events and the clock's own traffic: not inputs
 
 
 class Clock(Protocol):
@@ -40,8 +54,10 @@ class Clock(Protocol):
 class WallClock:
     """Real-time mode: testbed time is Unix time, shared by every machine that keeps NTP."""
 
-    def __init__(self) -> None:
+    def __init__(self, node: Node | None = None) -> None:
         self._stopped = threading.Event()
+        if node is not None:
+            node.attach_clock(self)
 
     def now(self) -> float:
         return time.time()
@@ -59,35 +75,59 @@ class WallClock:
 
 
 class SimClock:
-    """Fast mode, any node but the master: follows the published clock; if `participant`, the master waits for it."""
+    """Fast mode, any node but the master: follows the published clock and answers the master's ledger query.
 
-    def __init__(self, node: Node, participant: bool = True) -> None:
+    `participant`: the master waits for its time-advance requests. `phase` 0 for a commander (see the module
+    docstring). `source`: read the time of another clock in this process instead of the bus (the embedded link
+    stamps the EM's telemetry at the instant the EM sent it, not whenever the clock message reaches its thread)."""
+
+    def __init__(self, node: Node, participant: bool = True, phase: int = 1, source: "SimClock | None" = None) -> None:
         self._node = node
         self._participant = participant
+        self._phase = phase
+        self._source = source
         self._t = float("-inf")
+        self._t_phase = 1
+        self._t_next: float | None = None
         self._cond = threading.Condition()
         self._stopped = False
-        node.subscribe(node.keys.clock, self._on_clock, m.Clock)
+        node.attach_clock(self)
+        if source is None:
+            node.subscribe(node.keys.clock, self._on_clock, m.Clock)
+        self._queryable = node.session.declare_queryable(node.keys.clock_report(node.name), self._on_query)
 
     def _on_clock(self, msg: m.Clock, _key: str) -> None:
         with self._cond:
-            if msg.t > self._t:
-                self._t = msg.t
+            if (msg.t, msg.phase) > (self._t, self._t_phase):
+                self._t, self._t_phase = msg.t, msg.phase
                 self._cond.notify_all()
 
+    def _on_query(self, query: zenoh.Query) -> None:
+        handled, published, subs = self._node.ledger()
+        report = m.ClockReport(t=self.now(), source="sim", node=self._node.name, instance=self._node.instance,
+                               published=published, handled=handled, subscriptions=subs,
+                               participant=self._participant, phase=self._phase, t_next=self._t_next)
+        query.reply(self._node.keys.clock_report(self._node.name), m.encode(report))  # own key: one reply each
+
     def now(self) -> float:
+        if self._source is not None:
+            return self._source.now()
         return max(self._t, 0.0)
 
     def _request(self, t: float) -> None:
+        self._t_next = t
         self._node.publish(self._node.keys.clock_request,
                            m.ClockRequest(t=self.now(), source="sim", node=self._node.name, t_next=t,
-                                          published=dict(self._node.published)))
+                                          phase=self._phase))
+
+    def _reached(self, t: float) -> bool:
+        return self._t > t + EPS or (self._t >= t - EPS and self._t_phase >= self._phase)
 
     def wait_until(self, t: float) -> bool:
         if self._participant:
             self._request(t)
         with self._cond:
-            while self._t < t - EPS and not self._stopped:
+            while not self._reached(t) and not self._stopped:
                 if not self._cond.wait(1.0) and self._participant:
                     # Still held after a second: the request (or the clock's answer) may have been published
                     # before the peers had linked up, and lost. Asking again is harmless: the master keeps the
@@ -103,40 +143,53 @@ class SimClock:
         with self._cond:
             self._stopped = True
             self._cond.notify_all()
+        self._queryable.undeclare()
 
 
 class SimClockMaster:
-    """Fast mode, the one node that owns testbed time (the rig). `wait_until(t)` advances the clock to `t` as soon
-    as every participant has requested `t` or later and everything they published before asking, on keys this node
-    subscribes to, has been handled; a participant whose liveliness token vanishes stops being waited for (with an
-    event), and one that (re)appears with a request joins again."""
+    """Fast mode, the one node that owns testbed time (the rig).
 
-    DELIVERY_GRACE_S = 0.2
+    `participants`: nodes whose time-advance requests it waits for; `members`: nodes that only forward, whose
+    ledgers must be up before the first step. `join()` waits for all of them. `wait_until(t)` advances the clock to
+    `t` once no participant still needs an earlier time and, whenever a participant is about to run, every node's
+    ledger balances. A participant whose liveliness token vanishes stops being waited for (with an event)."""
 
-    def __init__(self, node: Node, participants: Iterable[str], t0: float = 0.0, stall_warn_s: float = 5.0) -> None:
+    WRITE_OFF_S = 2.0  # a node that has never had a single message of a publisher on a key: sent before it listened
+    LOST_S = 30.0  # a message owed this long was lost (a dropped link record): written off so the run goes on
+    QUERY_TIMEOUT_S = 2.0
+
+    def __init__(self, node: Node, participants: Iterable[str], t0: float = 0.0, stall_warn_s: float = 5.0,
+                 members: Iterable[str] = ()) -> None:
         self._node = node
         self._t = t0
+        self._phase = -1
         self._step = 0
         self._expected = set(participants)
+        self._members = set(members) | self._expected
         self._requests: dict[str, float] = {}
-        self._published: dict[str, dict[str, int]] = {}  # per participant, its latest per-key publish counts
-        self._watched: dict[str, bool] = {}  # key -> whether this node subscribes to it
-        self._baseline: dict[str, int] = {}  # per key: messages sent that will never arrive (before we listened)
+        self._commanders: set[str] = set()
+        self._written_off: dict[tuple[str, str, str], int] = {}
+        self._owed_since: dict[tuple[str, str, str], float] = {}
+        self._match: dict[tuple[tuple[str, ...], str], bool] = {}
         self._cond = threading.Condition()
         self._stopped = False
         self._stall_warn_s = stall_warn_s
+        self.rounds = 0
+        node.attach_clock(self)
         node.subscribe(node.keys.clock_request, self._on_request, m.ClockRequest)
         self._live = node.session.liveliness().declare_subscriber(node.keys.alive("*"), self._on_liveliness)
         self._publish()
 
     def _publish(self) -> None:
-        self._node.publish(self._node.keys.clock, m.Clock(t=self._t, source="sim", step=self._step))
+        self._node.publish(self._node.keys.clock, m.Clock(t=self._t, source="sim", step=self._step,
+                                                          phase=self._phase))
 
     def _on_request(self, msg: m.ClockRequest, _key: str) -> None:
         with self._cond:
             self._expected.add(msg.node)
-            self._requests[msg.node] = msg.t_next
-            self._published[msg.node] = msg.published
+            if msg.phase == 0:
+                self._commanders.add(msg.node)
+            self._requests[msg.node] = max(msg.t_next, self._requests.get(msg.node, -math.inf))
             behind = msg.t_next <= self._t + EPS
             self._cond.notify_all()
         if behind:  # a late joiner may have missed the clock message that already satisfies it
@@ -147,34 +200,118 @@ class SimClockMaster:
             return
         name = str(sample.key_expr).rsplit("/", 1)[-1]
         with self._cond:
-            if name not in self._expected:
+            if name not in self._expected and name not in self._members:
                 return
             self._expected.discard(name)
+            self._members.discard(name)
             self._requests.pop(name, None)
             self._cond.notify_all()
         self._node.event("warning", "clock_participant_lost",
                          f"fast-mode clock no longer waits for {name}: its node left the bus", node_name=name)
 
-    def _blocking(self, t: float) -> list[str]:
-        # A participant blocks while its latest request is at or before now (it is still working on an instant
-        # already reached). A request between now and t does not block: the participant wakes at t, the first
-        # step at or after it (a drifting EM clock asks for off-grid times; waiting for it to ask t would deadlock).
-        # For requests on the master's grid this is the same as "request < t".
-        return sorted(n for n in self._expected
-                      if (r := self._requests.get(n, float("-inf"))) < t - EPS and r <= self._t + EPS)
+    # --- ledgers ----------------------------------------------------------------------------------------------
 
-    def _undelivered(self) -> dict[str, int]:
-        """Per watched key, how many of the participants' messages have not yet been handled here."""
-        owed: dict[str, int] = {}
-        for counts in self._published.values():
-            for key, n in counts.items():
-                watched = self._watched.get(key)
-                if watched is None:
-                    watched = self._watched[key] = key != self._node.keys.clock_request and self._node.subscribes_to(key)
-                if watched:
-                    owed[key] = owed.get(key, 0) + n
-        return {k: n - self._baseline.get(k, 0) - self._node.delivered.get(k, 0) for k, n in owed.items()
-                if n - self._baseline.get(k, 0) > self._node.delivered.get(k, 0)}
+    def _reports(self) -> dict[str, m.ClockReport]:
+        """Every fast-mode node's ledger, this one's included; reports of another testbed instance are refused."""
+        out: dict[str, m.ClockReport] = {}
+        node = self._node
+        for reply in node.session.get(node.keys.clock_report("*"), timeout=self.QUERY_TIMEOUT_S,
+                                      consolidation=zenoh.ConsolidationMode.NONE):
+            try:
+                report = m.decode(reply.ok.payload.to_bytes(), m.ClockReport)
+            except (m.DecodeError, AttributeError, TypeError):  # an error reply or a foreign payload
+                node.count("clock_reports_refused")
+                continue
+            if node.instance and report.instance and report.instance != node.instance:
+                node.count("foreign_refused")
+                continue
+            out[report.node] = report
+            if report.participant:
+                with self._cond:
+                    self._expected.add(report.node)
+                    if report.phase == 0:
+                        self._commanders.add(report.node)
+                    if report.t_next is not None:
+                        self._requests[report.node] = max(report.t_next, self._requests.get(report.node, -math.inf))
+        handled, published, subs = node.ledger()
+        out[node.name] = m.ClockReport(t=self._t, node=node.name, published=published, handled=handled,
+                                       subscriptions=subs)
+        self.rounds += 1
+        return out
+
+    def _subscribes(self, subs: list[str], key: str) -> bool:
+        ck = (tuple(subs), key)
+        hit = self._match.get(ck)
+        if hit is None:
+            ke = zenoh.KeyExpr(key)
+            hit = self._match[ck] = any(zenoh.KeyExpr(s).intersects(ke) for s in subs)
+        return hit
+
+    def _owed(self, reports: dict[str, m.ClockReport]) -> list[tuple[str, str, str]]:
+        """(subscriber, publisher, key) of every message some node has not yet finished handling."""
+        owed = []
+        now = time.monotonic()
+        for sub in reports.values():
+            for pub in reports.values():
+                for key, n in pub.published.items():
+                    if any(u in key for u in UNCOUNTED) or not self._subscribes(sub.subscriptions, key):
+                        continue
+                    ck = (sub.node, pub.node, key)
+                    got = sub.handled.get(key, {}).get(pub.node, 0)
+                    if max(got, self._written_off.get(ck, 0)) >= n:
+                        self._owed_since.pop(ck, None)
+                        continue
+                    if now - self._owed_since.setdefault(ck, now) > (self.WRITE_OFF_S if got == 0 else self.LOST_S):
+                        # Never one message of this publisher on this key: they were put before the node listened.
+                        # (Or, after LOST_S, one was lost on the way.)
+                        self._written_off[ck] = n
+                        self._node.count("clock_undelivered_written_off", n)
+                        continue
+                    owed.append(ck)
+        return owed
+
+    def _settle(self) -> None:
+        """Block until every node has handled everything put so far (or the clock is stopped)."""
+        waited = time.monotonic()
+        while not self._stopped and (owed := self._owed(self._reports())):
+            if time.monotonic() - waited > self._stall_warn_s:
+                log.warning("fast clock held at t=%.3f s: not yet handled %s", self._t,
+                            ", ".join(f"{k} from {p} by {s}" for s, p, k in owed[:5]))
+                waited = time.monotonic()
+            time.sleep(0.0005)
+
+    def join(self, timeout_s: float = 60.0) -> bool:
+        """Wait until every expected participant and member answers the ledger query (before the first step)."""
+        end = time.monotonic() + timeout_s
+        missing: set[str] = set()
+        while not self._stopped and time.monotonic() < end:
+            reports = self._reports()
+            with self._cond:
+                missing = (self._members - set(reports)) | {n for n in self._expected if n not in self._requests}
+            if not missing:
+                return True
+            time.sleep(0.1)
+        log.warning("fast clock starts without %s", ", ".join(sorted(missing)))
+        return False
+
+    # --- stepping ---------------------------------------------------------------------------------------------
+    # Testbed time is (t, phase); the master starts at (t0, -1): time exists, nobody runs yet. A participant asks
+    # for (t_next, its phase) and runs once the clock reaches it ("woken"); it blocks the master from passing its
+    # instant until it asks again. (A drifting EM clock asks for off-grid times: it wakes at the first step at or
+    # after its request.)
+
+    def _woken(self, n: str) -> bool:
+        r = self._requests.get(n, -math.inf)
+        return r < self._t - EPS or (r <= self._t + EPS and self._phase >= (0 if n in self._commanders else 1))
+
+    def _blocking(self, t: float) -> list[str]:
+        return sorted(n for n in self._expected if self._woken(n) and self._requests.get(n, -math.inf) < t - EPS)
+
+    def _waking(self, t: float, phase: int) -> set[str]:
+        """Participants not yet woken that (t, phase) wakes."""
+        return {n for n in self._expected if not self._woken(n) and (
+            (r := self._requests.get(n, math.inf)) < t - EPS
+            or (r <= t + EPS and phase >= (0 if n in self._commanders else 1)))}
 
     def now(self) -> float:
         return self._t
@@ -182,27 +319,32 @@ class SimClockMaster:
     def wait_until(self, t: float) -> bool:
         waited = time.monotonic()
         with self._cond:
+            busy = bool(self._blocking(t))
             while not self._stopped and self._blocking(t):
                 self._cond.wait(0.5)
                 if time.monotonic() - waited > self._stall_warn_s:
                     log.warning("fast clock held at t=%.3f s waiting for %s", self._t, ", ".join(self._blocking(t)))
                     waited = time.monotonic()
-            # Every participant has asked for t; what they published before asking must be handled here first.
-            # Messages put before this node subscribed never arrive: after a grace they are written off once.
-            grace = time.monotonic() + self.DELIVERY_GRACE_S
-            while not self._stopped and (owed := self._undelivered()):
-                if time.monotonic() > grace:
-                    for key, n in owed.items():
-                        self._baseline[key] = self._baseline.get(key, 0) + n
-                    self._node.count("clock_undelivered_written_off", sum(owed.values()))
-                    break
-                self._cond.wait(0.001)
+            first = self._waking(t, 0)
+            both = self._waking(t, 1)
+        two_phases = bool(first) and bool(both - first)
+        for phase in ((0, 1) if two_phases else (1,)):
             if self._stopped:
                 return False
-            self._t = t
-            self._step += 1
-        self._publish()
-        return True
+            if busy or first or both:
+                self._settle()  # what was sent before must be handled before anyone runs
+            with self._cond:
+                if (t, phase) > (self._t, self._phase):
+                    self._t, self._phase = t, phase
+                    self._step += 1
+            self._publish()
+            if phase == 0:  # the commanders finish t (and ask for more) before the others run at t
+                with self._cond:
+                    while not self._stopped and any(self._requests.get(n, -math.inf) <= t + EPS
+                                                    for n in first if n in self._expected):
+                        self._cond.wait(0.5)
+                busy = True
+        return not self._stopped
 
     def stop(self) -> None:
         with self._cond:
@@ -211,8 +353,6 @@ class SimClockMaster:
         self._live.undeclare()
 
 
-def make_clock(node: Node, fast: bool, participant: bool = True) -> Clock:
-    """The clock a follower node uses: WallClock in real time, SimClock in fast mode. Sets `node.now` to it."""
-    clock: Clock = SimClock(node, participant) if fast else WallClock()
-    node.now = clock.now
-    return clock
+def make_clock(node: Node, fast: bool, participant: bool = True, phase: int = 1) -> Clock:
+    """The clock a follower node uses: WallClock in real time, SimClock in fast mode (attached to `node`)."""
+    return SimClock(node, participant, phase) if fast else WallClock(node)

@@ -39,6 +39,8 @@ class Deployment:
     config_file: Path | None = None
     rendezvous: str = EMBEDDED_ENDPOINT
     may_host: bool = True  # False for onlookers (`hil echo`, `hil list`): they must never hold the meeting point
+    instance: str = ""  # the testbed instance this node belongs to ("" for a standalone tool: it accepts any)
+    max_skew_s: float = 1.0  # a testbed node refuses a message whose `t` is further than this from its clock
 
     @property
     def embedded(self) -> bool:
@@ -80,7 +82,8 @@ class Deployment:
         cfg = getattr(args, "zenoh_config", None)
         rendezvous = getattr(args, "rendezvous", None) or EMBEDDED_ENDPOINT
         return cls(mode=mode, connect=connect, listen=listen, config_file=Path(cfg) if cfg else None,
-                   rendezvous=rendezvous)
+                   rendezvous=rendezvous, instance=getattr(args, "instance", None) or "",
+                   max_skew_s=getattr(args, "max_skew_s", None) or 1.0)
 
     def to_args(self) -> list[str]:
         """The command-line options that reproduce this deployment in a child process."""
@@ -93,6 +96,10 @@ class Deployment:
             out += ["--zenoh-config", str(self.config_file)]
         if self.rendezvous != EMBEDDED_ENDPOINT:
             out += ["--rendezvous", self.rendezvous]
+        if self.instance:
+            out += ["--instance", self.instance]
+        if self.max_skew_s != 1.0:
+            out += ["--max-skew-s", str(self.max_skew_s)]
         return out
 
 
@@ -107,6 +114,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--zenoh-config", metavar="FILE.json5", help="a Zenoh JSON5 config (TLS, access control, ...)")
     g.add_argument("--rendezvous", metavar="ENDPOINT",
                    help=f"embedded mode's loopback meeting point (default {EMBEDDED_ENDPOINT})")
+    g.add_argument("--instance", metavar="ID", help="testbed instance id (the supervisor gives one to each node it "
+                                                      "starts; messages of another instance are refused)")
+    g.add_argument("--max-skew-s", type=float, metavar="S",
+                   help="a testbed node refuses a message stamped further than S from its clock (default 1)")
 
 
 def free_loopback_port() -> int:

@@ -17,6 +17,7 @@ Layout under `tsat/<rig>/`:
     routing/<channel>              the sensor-source map
     health/<node>, alive/<node>    heartbeats and liveliness tokens
     clock, clock/request           the fast-mode clock and its time-advance requests
+    clock/report/<node>            each fast-mode node's delivery ledger (queried by the clock master)
 """
 
 from __future__ import annotations
@@ -138,6 +139,15 @@ class Keys:
     @property
     def clock_request(self) -> str:
         return self._k("clock", "request")
+
+    def clock_report(self, node: str = "*") -> str:
+        """Where a fast-mode node answers the clock master's delivery query (a Zenoh queryable)."""
+        return self._k("clock", "report", node)
+
+    @property
+    def em_link_records(self) -> str:
+        """Not a bus key: the ledger entry of the EM's link records (CAN or serial) in fast mode's accounting."""
+        return self._k("em", "link", "records")
 
     def relative(self, key: str) -> str:
         """`key` without the `tsat/<rig>/` prefix (a topic name for the recorder and dashboard)."""

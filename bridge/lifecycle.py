@@ -1,11 +1,17 @@
 """Process lifetime for node commands: one stop event set by SIGINT/SIGTERM, so every node shuts down the same
-clean way (close the recording, undeclare the liveliness token) whether stopped by Ctrl-C or by the supervisor."""
+clean way (close the recording, undeclare the liveliness token) whether stopped by Ctrl-C or by the supervisor;
+and children that die with the process that started them, however it dies."""
 
 from __future__ import annotations
 
+import ctypes
 import logging
+import os
 import signal
 import threading
+from typing import Callable
+
+PR_SET_PDEATHSIG = 1  # linux/prctl.h
 
 
 def stop_on_signals() -> threading.Event:
@@ -24,3 +30,18 @@ def stop_on_signals() -> threading.Event:
 def setup_logging(verbose: bool = False) -> None:
     logging.basicConfig(level=logging.DEBUG if verbose else logging.INFO,
                         format="%(asctime)s %(levelname)s %(name)s: %(message)s")
+
+
+def die_with_parent() -> Callable[[], None]:
+    """A `preexec_fn` for subprocess.Popen: the child gets SIGKILL when its parent dies, SIGKILL of the parent
+    included (Linux PR_SET_PDEATHSIG), so no orphan keeps a port, a recording or a thruster command alive. Call it
+    in the parent: it notes the parent's pid, and a child whose parent died before the prctl took hold exits."""
+    parent = os.getpid()
+
+    def preexec() -> None:
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
+        if os.getppid() != parent:
+            os._exit(1)
+
+    return preexec

@@ -283,24 +283,40 @@ class Clock(Msg, tag="clock"):
 
     step: int
     mode: Literal["fast", "realtime"] = "fast"
+    phase: int = 1  # 0: only the commanders (procedures) run at `t`; 1: then everyone (the EM reads their commands)
 
 
 class ClockRequest(Msg, tag="clock.request"):
-    """A fast-mode participant telling the clock master it needs nothing before `t_next` (a time-advance request).
-
-    `published` counts what the participant has published on each key so far, so the master can wait until what
-    it subscribes to has been delivered before it steps (Zenoh delivers each subscription on its own thread)."""
+    """A fast-mode participant telling the clock master it needs nothing before `t_next` (a time-advance request)."""
 
     node: str
     t_next: float
+    phase: int = 1  # 0: a commander, run before the others at an instant they share (bridge/clock.py)
+
+
+class ClockReport(Msg, tag="clock.report"):
+    """A fast-mode node's delivery ledger, the answer to the clock master's query (bridge/clock.py).
+
+    `published`: per key, how many messages this node has put. `handled`: per key and publisher, the sequence number
+    of the last message this node's subscriptions have finished handling (everything its handlers published in
+    turn is already in `published`). `subscriptions`: the key expressions it handles. `t_next`: a participant's
+    latest time-advance request (None for a node that only follows the clock)."""
+
+    node: str
+    instance: str = ""
     published: dict[str, int] = {}
+    handled: dict[str, dict[str, int]] = {}
+    subscriptions: list[str] = []
+    participant: bool = False
+    phase: int = 1
+    t_next: float | None = None
 
 
 MESSAGE_TYPES: tuple[type[Msg], ...] = (
     TruthAttitude, SunSensor, Gyro, Magnetometer, VisionAngle, CameraFrame,
     EmStatus, EmSensors, EmAttitude, EmControl,
     GroundCommand, SensorInjection, ThrusterCommand, ThrusterState, Lamp, LampCommand, FaultInjection,
-    OperatorCommand, SessionEvent, ProcedureStatus, NodeHealth, SourceSelection, Clock, ClockRequest,
+    OperatorCommand, SessionEvent, ProcedureStatus, NodeHealth, SourceSelection, Clock, ClockRequest, ClockReport,
 )
 AnyMsg = Union[MESSAGE_TYPES]  # type: ignore[valid-type]
 

@@ -5,6 +5,20 @@ subscribers, so every node counts the same things the same way: messages in and 
 errors, loop overruns, plus whatever counters the node adds (link statistics, frames lost, ...). A payload that
 does not decode as the expected type is counted, logged and reported as a SessionEvent (at most one a second per
 key, with the count since the last), and the subscriber carries on with the next message.
+
+Guards where messages enter, applied to every typed subscription alike (each refusal counted, and reported as a
+SessionEvent at most once a second per kind and key):
+- another testbed: every put carries an attachment `instance|publisher|seq`; a message of another testbed instance
+  (a second testbed on the same bus, or a node left over from a dead one) is refused (`foreign_refused`);
+- another clock: a message whose `t` is more than `max_skew_s` from this node's clock is refused (`stale_refused`,
+  `future_refused`), so no filter, unwrapper or staleness test ever sees it. The limit is the deployment's
+  (`--max-skew-s`, default 1 s) for the nodes of a testbed instance; a standalone tool or test node, which has no
+  instance, checks no skew unless given one.
+The attachment's publisher and sequence number also let fast mode's clock master know what each node has handled
+(bridge/clock.py).
+
+Time: a node has one clock, given at construction or attached once by the clock that drives it (a SimClock or
+SimClockMaster in fast mode); `now()` reads it, and every message the node stamps takes its `t` from it.
 """
 
 from __future__ import annotations
@@ -15,7 +29,7 @@ import socket
 import threading
 import time
 from collections import defaultdict
-from typing import Any, Callable, TypeVar
+from typing import TYPE_CHECKING, Any, Callable, TypeVar
 
 import zenoh
 
@@ -23,39 +37,80 @@ from bridge import messages as m
 from bridge.deployment import Deployment
 from bridge.keys import Keys
 
+if TYPE_CHECKING:
+    from bridge.clock import Clock
+
 log = logging.getLogger(__name__)
 
 M = TypeVar("M", bound=m.Msg)
 Callback = Callable[[Any, str], None]
+_DEPLOYMENT: Any = object()  # max_skew_s default: the deployment's, for a node of a testbed instance
+UNGUARDED = (m.Clock, m.ClockRequest)  # the clock's own protocol: a jump in time is what a clock message is for
+
+
+def _attachment(sample: zenoh.Sample) -> tuple[str, str, int]:
+    """(instance, publisher, seq) of a testbed put; ("", "", 0) for a put without one (a foreign Zenoh client)."""
+    att = sample.attachment
+    if att is None:
+        return "", "", 0
+    inst, _, rest = att.to_bytes().decode("utf-8", "replace").partition("|")
+    pub, _, seq = rest.rpartition("|")
+    return inst, pub, int(seq) if seq.isdigit() else 0
 
 
 class Node:
     """One named participant of the testbed on one rig's key space."""
 
     def __init__(self, name: str, deployment: Deployment | None = None, rig: str = "rig1",
-                 heartbeat_s: float = 1.0, session: zenoh.Session | None = None) -> None:
+                 heartbeat_s: float = 1.0, session: zenoh.Session | None = None,
+                 clock: "Callable[[Node], Clock] | None" = None, max_skew_s: float | None = _DEPLOYMENT) -> None:
+        """`clock`: builds this node's clock (e.g. `lambda n: SimClock(n)`); None: the wall clock, unless a clock
+        attaches itself later (once). `max_skew_s`: the time guard (None: off, for tools that read old data)."""
         self.name = name
         self.keys = Keys(rig)
         self.deployment = deployment or Deployment()
+        self.instance = self.deployment.instance
+        if max_skew_s is _DEPLOYMENT:
+            max_skew_s = self.deployment.max_skew_s if self.instance else None
+        self.max_skew_s = max_skew_s
         self._own_session = session is None
         self.session = session if session is not None else self.deployment.open()
         self.counters: dict[str, float] = defaultdict(float)
         self.published: dict[str, int] = defaultdict(int)  # per key: what this node has put
-        self.delivered: dict[str, int] = defaultdict(int)  # per key: what its subscriptions have handled
+        # per (subscription, key): publisher -> sequence number of the last message handled
+        self._handled: dict[tuple[int, str], dict[str, int]] = {}
+        self._extra_handled: dict[str, dict[str, int]] = {}  # ledger entries not on the bus (the EM link's records)
         for c in ("msgs_in", "msgs_out", "decode_errors", "callback_errors", "loop_overruns"):
             self.counters[c] = 0.0
         self._publishers: dict[str, zenoh.Publisher] = {}
         self._subscribers: list[Any] = []
         self._typed_exprs: list[zenoh.KeyExpr] = []
-        self._pub_lock = threading.Lock()
+        self._pub_lock = threading.RLock()  # reentrant: a local subscriber may publish from inside a put
         self._err_report: dict[str, tuple[float, int]] = {}
         self._started = time.monotonic()
         self._closed = threading.Event()
-        self.now: Callable[[], float] = time.time
+        self._attach_lock = threading.Lock()
+        self.clock: Clock | None = None
+        if clock is not None:
+            clock(self)  # the clock attaches itself (attach_clock)
         self._token = self.session.liveliness().declare_token(self.keys.alive(name))
         self._heartbeat_s = heartbeat_s
         self._hb = threading.Thread(target=self._heartbeat_loop, name=f"{name}-heartbeat", daemon=True)
         self._hb.start()
+
+    # --- time ---------------------------------------------------------------------------------------------------
+
+    def attach_clock(self, clock: "Clock") -> None:
+        """Make `clock` this node's one clock; a second attach is a bug (two time bases in one node)."""
+        with self._attach_lock:
+            if self.clock is not None:
+                raise RuntimeError(f"node {self.name} already has a clock ({type(self.clock).__name__})")
+            self.clock = clock
+
+    def now(self) -> float:
+        """Testbed time by this node's clock (Unix time when none was attached)."""
+        clock = self.clock
+        return time.time() if clock is None else clock.now()
 
     # --- publish / subscribe ------------------------------------------------------------------------------------
 
@@ -70,33 +125,86 @@ class Node:
                         key, congestion_control=zenoh.CongestionControl.BLOCK,
                         encoding=zenoh.Encoding.APPLICATION_JSON)
                     self._publishers[key] = pub
-        pub.put(m.encode(msg))
+        with self._pub_lock:  # the sequence number and the put in one order, whichever thread publishes
+            seq = self.published[key] + 1
+            pub.put(m.encode(msg), attachment=f"{self.instance}|{self.name}|{seq}".encode())
+            self.published[key] = seq
         self.counters["msgs_out"] += 1
-        self.published[key] += 1
 
     def subscribe(self, key: str, callback: Callback, msg_type: type[m.Msg] | None = None) -> Any:
         """Call `callback(msg, key)` for each message on `key` that decodes as `msg_type` (None: any message)."""
 
+        sid = len(self._typed_exprs)
+
         def on_sample(sample: zenoh.Sample) -> None:
             k = str(sample.key_expr)
+            inst, publisher, seq = _attachment(sample)
             try:
-                msg = m.decode(sample.payload.to_bytes(), msg_type)
-            except m.DecodeError as exc:
-                self._decode_error(k, exc)
-                return
-            self.counters["msgs_in"] += 1
-            try:
-                callback(msg, k)
-            except Exception:  # a bug in one handler must not kill the subscriber
-                self.counters["callback_errors"] += 1
-                log.exception("%s: handler for %s failed", self.name, k)
+                if self.instance and inst and inst != self.instance:
+                    self._refuse("foreign_refused", k, f"message of testbed instance {inst} (node {publisher}) "
+                                 f"on {k} refused: this is instance {self.instance}", instance=inst, publisher=publisher)
+                    return
+                try:
+                    msg = m.decode(sample.payload.to_bytes(), msg_type)
+                except m.DecodeError as exc:
+                    self._refuse("decode_errors", k, f"undecodable payload on {k}: {exc}")
+                    return
+                if self.max_skew_s is not None and not isinstance(msg, UNGUARDED):
+                    skew = msg.t - self.now()
+                    if abs(skew) > self.max_skew_s:
+                        kind = "future_refused" if skew > 0 else "stale_refused"
+                        self._refuse(kind, k, f"{type(msg).__name__} on {k} from {publisher or '?'} stamped "
+                                     f"t={msg.t:.3f} s refused: {abs(skew):.3f} s {'ahead of' if skew > 0 else 'behind'} "
+                                     f"this node's clock (limit {self.max_skew_s:g} s)", t=msg.t, skew_s=skew)
+                        return
+                self.counters["msgs_in"] += 1
+                try:
+                    callback(msg, k)
+                except Exception:  # a bug in one handler must not kill the subscriber
+                    self.counters["callback_errors"] += 1
+                    log.exception("%s: handler for %s failed", self.name, k)
             finally:
-                self.delivered[k] += 1
+                if publisher:
+                    seen = self._handled.setdefault((sid, k), {})
+                    seen[publisher] = max(seq, seen.get(publisher, 0))
 
         sub = self.session.declare_subscriber(key, on_sample)
         self._subscribers.append(sub)
         self._typed_exprs.append(zenoh.KeyExpr(key))
         return sub
+
+    def handled_extra(self, key: str, publisher: str, n: int = 1) -> None:
+        """Count `n` items from `publisher` handled on a ledger entry that is not a bus key (fast mode's
+        accounting of the EM link's records, which travel over CAN or serial, not Zenoh)."""
+        with self._attach_lock:
+            seen = self._extra_handled.setdefault(key, {})
+            seen[publisher] = seen.get(publisher, 0) + n
+
+    def sent_extra(self, key: str, n: int = 1) -> None:
+        """Count `n` items put on a ledger entry that is not a bus key (see handled_extra)."""
+        with self._pub_lock:
+            self.published[key] += n
+
+    def ledger(self) -> tuple[dict[str, dict[str, int]], dict[str, int], list[str]]:
+        """(handled, published, subscriptions) as fast mode's clock master needs them: handled per key and
+        publisher is the least over this node's subscriptions matching the key (each must have handled it).
+        Read handled before published: a handler publishes before its message counts as handled, so whatever a
+        handled message caused is in `published`."""
+        raw = {k: dict(v) for k, v in list(self._handled.items())}
+        extra = {k: dict(v) for k, v in list(self._extra_handled.items())}
+        with self._pub_lock:
+            published = dict(self.published)
+        handled: dict[str, dict[str, int]] = {}
+        for (_sid, key) in raw:
+            if key in handled:
+                continue
+            ke = zenoh.KeyExpr(key)
+            subs = [i for i, expr in enumerate(self._typed_exprs) if expr.intersects(ke)]
+            pubs = set().union(*(raw.get((i, key), {}).keys() for i in subs))
+            handled[key] = {p: min(raw.get((i, key), {}).get(p, 0) for i in subs) for p in pubs}
+        handled.update(extra)
+        subscriptions = [str(e) for e in self._typed_exprs] + list(extra)
+        return handled, published, subscriptions
 
     def subscribes_to(self, key: str) -> bool:
         """Whether one of this node's typed subscriptions matches the concrete `key`."""
@@ -124,17 +232,17 @@ class Node:
             self._subscribers.remove(sub)
             sub.undeclare()
 
-    def _decode_error(self, key: str, exc: Exception) -> None:
-        self.counters["decode_errors"] += 1
-        last, pending = self._err_report.get(key, (0.0, 0))
+    def _refuse(self, counter: str, key: str, text: str, **data: Any) -> None:
+        """Count a refused message; report it as an event at most once a second per kind and key."""
+        self.counters[counter] += 1
+        last, pending = self._err_report.get(counter + key, (0.0, 0))
         now = time.monotonic()
         if now - last < 1.0:
-            self._err_report[key] = (last, pending + 1)
+            self._err_report[counter + key] = (last, pending + 1)
             return
-        self._err_report[key] = (now, 0)
-        log.warning("%s: undecodable payload on %s: %s", self.name, key, exc)
-        self.event("warning", "decode_error", f"undecodable payload on {key}: {exc}",
-                   key=key, suppressed_since_last=pending)
+        self._err_report[counter + key] = (now, 0)
+        self.event("warning", counter.removesuffix("s") if counter == "decode_errors" else counter, text,
+                   key=key, suppressed_since_last=pending, **data)
 
     # --- health ---------------------------------------------------------------------------------------------------
 

@@ -2,7 +2,9 @@
 
 Separate processes because a node that crashes, hangs on a device or is killed must not take the others down, and
 because the GIL would otherwise make the truth simulator's deadline hostage to the camera encoder. Each child is a
-`hil` subcommand with this testbed's bus options appended; its output goes to `<log_dir>/<name>.log`. A child that
+`hil` subcommand with this testbed's bus options (and its instance id) appended; its output goes to
+`<log_dir>/<name>.log`. Each child runs in its own session (a Ctrl-C in the terminal reaches the supervisor, which
+stops the nodes in order) and dies with the supervisor however the supervisor dies (PR_SET_PDEATHSIG). A child that
 exits while the testbed runs is restarted after a back-off that doubles per crash (0.5 s up to 10 s) and resets
 once it has stayed up for 30 s; each death and restart is a SessionEvent, so it is in the recording.
 """
@@ -19,6 +21,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from bridge.deployment import Deployment
+from bridge.lifecycle import die_with_parent
 from bridge.node import Node
 
 
@@ -56,6 +59,7 @@ class Supervisor:
         self.log_dir.mkdir(parents=True, exist_ok=True)
         self._children: dict[str, _Child] = {}
         self._stop = threading.Event()
+        self._children_down = threading.Event()
         self._lock = threading.Lock()
         self._watch = threading.Thread(target=self._watch_loop, name="supervisor", daemon=True)
 
@@ -75,7 +79,8 @@ class Supervisor:
         child.log = open(self.log_dir / f"{child.spec.name}.log", "ab", buffering=0)
         env = {**os.environ, "PYTHONUNBUFFERED": "1", **child.spec.env}
         child.proc = subprocess.Popen(self.argv(child.spec), stdout=child.log, stderr=subprocess.STDOUT,
-                                      stdin=subprocess.DEVNULL, env=env, start_new_session=True)
+                                      stdin=subprocess.DEVNULL, env=env, start_new_session=True,
+                                      preexec_fn=die_with_parent())
         child.started = time.monotonic()
         self.node.count("nodes_started")
 
@@ -91,6 +96,8 @@ class Supervisor:
             with self._lock:
                 for child in self._children.values():
                     self._check(child)
+        # A child restarted from this thread gets its death signal when this thread ends: outlive the orderly stop.
+        self._children_down.wait()
 
     def _check(self, child: _Child) -> None:
         now = time.monotonic()
@@ -137,8 +144,8 @@ class Supervisor:
     def stop(self, order: list[str] | None = None) -> None:
         """Stop every node with SIGTERM (SIGKILL after its timeout), in `order` first, then the rest."""
         self._stop.set()
-        if self._watch.is_alive():
-            self._watch.join(2)
+        with self._lock:  # no restart in progress from here on
+            pass
         names = list(order or []) + [n for n in self._children if n not in (order or [])]
         for name in names:
             child = self._children.get(name)
@@ -152,3 +159,6 @@ class Supervisor:
                     child.proc.kill()
                     child.proc.wait()
             child.log.close()
+        self._children_down.set()
+        if self._watch.is_alive():
+            self._watch.join(2)

@@ -118,15 +118,20 @@ class TestbedConfig:
         fast = ["--fast"] if self.fast else []
         rig_cfg = ["--config", self.rig_config] if self.rig_config else []
         out: dict[str, NodeSpec] = {}
-        clocked = [n for n in ("em", "vision", "session") if n in self.nodes and
-                   (n != "em" or self.em_link == "virtual") and (n != "vision" or self.camera == "synthetic")]
+        # Fast mode: the EM and the session manager ask the clock for time; the router, the link, the vision
+        # encoder and the recorder only forward or record, and the clock checks their delivery ledgers.
+        clocked = [n for n in ("em", "session") if n in self.nodes and (n != "em" or self.em_link == "virtual")]
         clocked += list(participants)
+        members = [n for n, on in (("route", "route" in self.nodes), ("link", "em" in self.nodes),
+                                   ("vision", "vision" in self.nodes and self.camera == "synthetic"),
+                                   ("record", self.record and session_file is not None)) if on]
         # The synthetic camera renders at 10 fps in fast mode: a 640x480 frame costs ~18 ms, and at 30 fps the
         # renderer alone would hold a rehearsal to under 2x real time.
         camera = ["--camera", "--camera-fps", "10" if self.fast else "30"] if self.camera == "synthetic" else ["--no-camera"]
         out["rig"] = NodeSpec("rig", ["rig", "run", "--seed", str(self.seed), *fast, *rig_cfg, *camera,
                                       *(["--emulate-em"] if self.em_link == "virtual" else []),
-                                      *(["--participants", ",".join(clocked)] if self.fast else [])])
+                                      *(["--participants", ",".join(clocked), "--members", ",".join(members)]
+                                        if self.fast else [])])
         if self.em_link == "virtual":
             out["em"] = NodeSpec("em", ["em", "--can", "virtual:tsat", "--with-link", *fast, *self.em_args,
                                         *(["--rig-config", self.rig_config] if self.rig_config else [])])
@@ -144,8 +149,8 @@ class TestbedConfig:
                     "camera": self.camera, "rig_config": self.rig_config or "defaults"}
             meta.update({f"sources.{ch}": mode for ch, mode in self.routing.modes.items()})
             meta_args = [a for k, v in meta.items() for a in ("--meta", f"{k}={v}")]
-            out["record"] = NodeSpec("record", ["record", "--name", "record", "--out", str(session_file), *meta_args],
-                                     stop_timeout_s=20)
+            out["record"] = NodeSpec("record", ["record", "--name", "record", "--out", str(session_file), *meta_args,
+                                                *fast], stop_timeout_s=20)
         out["session"] = NodeSpec("session", ["session-manager", *fast])
         dash = ["dashboard", "--host", self.dashboard_host, "--port", str(self.dashboard_port)]
         if self.dashboard_token:

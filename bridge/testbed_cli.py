@@ -9,6 +9,8 @@ import socket
 import sys
 import threading
 import time
+import uuid
+from dataclasses import replace
 from pathlib import Path
 
 from bridge import messages as m
@@ -37,9 +39,8 @@ def cmd_route(args: argparse.Namespace) -> int:
         print(f"hil route: {exc}", file=sys.stderr)
         return 2
     stop = stop_on_signals()
-    with Node(args.name, Deployment.from_args(args), rig=args.rig) as node:
-        if args.fast:
-            node.now = SimClock(node, participant=False).now
+    clock = (lambda n: SimClock(n, participant=False)) if args.fast else None
+    with Node(args.name, Deployment.from_args(args), rig=args.rig, clock=clock) as node:
         router = Router(node, config)
         while not stop.wait(1.0):
             router.announce_all()
@@ -64,12 +65,18 @@ def run_testbed(cfg: TestbedConfig, out: Path | None, procedure: str | None, par
     if session_file:
         session_file.parent.mkdir(parents=True, exist_ok=True)
     stop = stop_on_signals()
-    node = Node("supervisor", dep, rig=cfg.rig)
-    clock = SimClock(node, participant=False) if cfg.fast else None
-    if clock:
-        node.now = clock.now
+    # One testbed per bus: this run's instance id goes to every node it starts; their messages carry it, and
+    # whatever carries another (a second testbed, nodes left over from a dead one) is refused and counted.
+    dep = replace(dep, instance=dep.instance or uuid.uuid4().hex[:12])
+    node = Node("supervisor", dep, rig=cfg.rig, clock=(lambda n: SimClock(n, participant=False)) if cfg.fast else None)
+    node.subscribe(node.keys.health("*"), lambda _msg, _k: None, m.NodeHealth)  # to see (and refuse) strangers
     statuses: list[m.ProcedureStatus] = []
     done = threading.Event()
+    acked = threading.Event()
+
+    def on_event(msg: m.SessionEvent, _k: str) -> None:
+        if msg.kind == "operator_command" and msg.data.get("action") == "start_procedure":
+            acked.set()
 
     def on_status(msg: m.ProcedureStatus, _k: str) -> None:
         print(f"[{msg.t:8.2f}] {msg.procedure}: {msg.step} {msg.state}"
@@ -79,10 +86,14 @@ def run_testbed(cfg: TestbedConfig, out: Path | None, procedure: str | None, par
             done.set()
 
     node.subscribe(node.keys.session("procedure"), on_status, m.ProcedureStatus)
+    node.subscribe(node.keys.session("event"), on_event, m.SessionEvent)
     sup = Supervisor(node, log_dir or (session_file.parent if session_file else Path("recordings")) / "logs")
     specs = {s.name: s for s in cfg.specs(session_file)}
+    # Fast mode with a procedure: the rig (the clock) starts only once the manager holds the start request, so
+    # the procedure begins at t = 0 whatever the machine's load, not whenever the request happens to arrive.
+    held = "rig" if cfg.fast and procedure and "rig" in specs else None
     for name in START_ORDER:
-        if name in specs:
+        if name in specs and name != held:
             sup.add(specs[name])
             if name == "record":
                 _wait_alive(node, "record", 20)
@@ -92,7 +103,8 @@ def run_testbed(cfg: TestbedConfig, out: Path | None, procedure: str | None, par
     if session_file:
         print(f"session: {session_file}", flush=True)
     mode = "fast (lockstep sim clock)" if cfg.fast else "real time"
-    print(f"testbed {cfg.rig} up in {mode}: {', '.join(specs)}; Ctrl-C stops it", flush=True)
+    print(f"testbed {cfg.rig} (instance {dep.instance}) up in {mode}: {', '.join(specs)}; Ctrl-C stops it",
+          flush=True)
     code = 0
     try:
         if procedure:
@@ -102,33 +114,52 @@ def run_testbed(cfg: TestbedConfig, out: Path | None, procedure: str | None, par
             # The manager's token is up before its subscription is: ask until the procedure reports (a repeat
             # while it runs is refused as busy, never started twice).
             deadline = time.monotonic() + 60
-            while not (any(s.procedure == procedure for s in statuses) or stop.is_set()):
+            while not (any(s.procedure == procedure for s in statuses) or (held and acked.is_set())
+                       or stop.is_set()):
                 if time.monotonic() > deadline:
                     print(f"hil: the session manager never started {procedure}", file=sys.stderr)
                     return 1
                 node.publish(node.keys.session("operator"), m.OperatorCommand(
                     t=node.now(), source="sim", action="start_procedure",
                     args={"name": procedure, "params": params}, operator=getpass.getuser()))
-                stop.wait(2.0)
+                acked.wait(2.0)
+            if held:
+                sup.add(specs[held])
             while not (done.is_set() or stop.is_set()):
                 done.wait(0.2)
+                _report_strangers(node)
             final = next((s for s in reversed(statuses) if s.state in FINAL_STATES), None)
             print(f"verdict: {final.verdict if final else 'none (stopped)'}", flush=True)
             code = 0 if final and final.verdict == "pass" else 1
         else:
             start = None
             while not stop.is_set():
-                now = clock.now() if clock else time.time()
+                now = node.now()
                 start = now if start is None else start
                 if duration is not None and now - start >= duration:
                     break
                 stop.wait(0.1)
+                _report_strangers(node)
     finally:
         sup.stop(STOP_ORDER)
+        _report_strangers(node)
         node.close()
         if session_file:
             print(f"session recorded: {session_file}", flush=True)
     return code
+
+
+_reported_strangers: dict[int, float] = {}
+
+
+def _report_strangers(node: Node) -> None:
+    """Say on the console when messages of another testbed instance have been refused since the last time."""
+    n = node.counters["foreign_refused"]
+    if n > _reported_strangers.get(id(node), 0):
+        _reported_strangers[id(node)] = n
+        print(f"hil: refused {n:.0f} message(s) from another testbed instance on this bus (a second testbed, or "
+              f"nodes left over from a dead one); this testbed is instance {node.instance}", file=sys.stderr,
+              flush=True)
 
 
 def _wait_alive(node: Node, name: str, timeout: float) -> bool:

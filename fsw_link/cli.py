@@ -45,7 +45,7 @@ def cmd_link(args: argparse.Namespace) -> int:
         return 2
     stop = stop_on_signals()
     with Node(args.name, Deployment.from_args(args), rig=args.rig) as node:
-        clock = make_clock(node, args.fast, participant=False)  # sets node.now, which the link stamps with
+        clock = make_clock(node, args.fast, participant=False)  # the node's clock, which the link stamps with
         link_node = LinkNode(node, transport, bridge_map, args.source,
                              reopen=lambda stats: open_transport(spec, stats))
         print(f"hil link: {spec} <-> {node.keys.em_telemetry('*')}, {node.keys.em_cmd}, {node.keys.em_inject}",

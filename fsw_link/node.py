@@ -33,11 +33,13 @@ class LinkNode:
 
     `source` tags the published telemetry (`hw` for the real EM, `sim` for the virtual one). `reopen`, if
     given, opens a fresh transport after a failure (a USB adapter unplugged and back), counting into the
-    link's stats, e.g. `lambda stats: open_transport(spec, stats)`.
+    link's stats, e.g. `lambda stats: open_transport(spec, stats)`. `ledger_peer`, in fast mode, names the EM node
+    whose records this link handles: each received record counts in the node's delivery ledger once its messages
+    are published, so the fast clock waits for the telemetry as it does for bus messages (bridge/clock.py).
     """
 
     def __init__(self, node: Node, transport: can.BusABC, bridge_map: BridgeMap | None = None, source: str = "hw",
-                 reopen: Callable[[LinkStats], can.BusABC] | None = None):
+                 reopen: Callable[[LinkStats], can.BusABC] | None = None, ledger_peer: str | None = None):
         self.node = node
         self.map = bridge_map if bridge_map is not None else BridgeMap.load()
         self.link = Link(transport, self.map.dictionary, clock=lambda: node.now())
@@ -46,6 +48,9 @@ class LinkNode:
         self._send_lock = threading.Lock()
         self._reported = dict.fromkeys(ERROR_COUNTERS, 0)
         self._last_event: dict[str, float] = {}
+        self._ledger_peer = ledger_peer
+        if ledger_peer:
+            node.handled_extra(node.keys.em_link_records, ledger_peer, 0)
         node.subscribe(node.keys.em_cmd, self._on_command, m.GroundCommand)
         node.subscribe(node.keys.em_inject, self._on_injection, m.SensorInjection)
 
@@ -82,6 +87,8 @@ class LinkNode:
             if record is not None:
                 for name, msg in self._cycle.push(record):
                     self.node.publish(self.node.keys.em_telemetry(name), msg)
+                if self._ledger_peer:
+                    self.node.handled_extra(self.node.keys.em_link_records, self._ledger_peer)
             if time.monotonic() >= next_report:
                 self.report()
                 next_report = time.monotonic() + REPORT_S

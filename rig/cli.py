@@ -20,6 +20,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     run.add_argument("--duration", type=float, default=None, help="stop after S testbed seconds (default: run on)")
     run.add_argument("--participants", default="",
                      help="fast mode: comma-separated node names the clock waits for from t = 0")
+    run.add_argument("--members", default="",
+                     help="fast mode: comma-separated forwarding nodes (router, link, vision) whose delivery "
+                          "ledgers the clock checks; they must be up before t = 0")
     run.add_argument("--no-camera", action="store_true", help="publish no camera frames even if configured")
     run.add_argument("--camera", action="store_true",
                      help="turn the synthetic camera on (the config's [camera] table, or its defaults)")
@@ -58,6 +61,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         mode = "fast" if args.fast else "real-time"
         log.info("rig %s running in %s mode, seed %d, config %s", args.rig, mode, rig.sim.seed, cfg.source)
         participants = tuple(p for p in args.participants.split(",") if p)
-        stats = rig.run(args.duration, stop, participants)
+        members = tuple(p for p in args.members.split(",") if p)
+        stats = rig.run(args.duration, stop, participants, members)
     log.info("rig stopped at t = %.2f s: %d steps, %d missed deadlines", rig.sim.t, stats.steps, stats.missed)
     return 0

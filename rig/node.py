@@ -12,9 +12,11 @@ routing falls back to. A fault on a channel without hardware (an unfitted face, 
 
 Real time: steps are paced by bridge.clock.WallClock; testbed time is Unix time, ``t0 + k dt``. A step that ends
 after its slot is a missed deadline (counted as ``loop_overruns``); the sim then catches up without sleeping.
-Fast mode: the rig is the clock master (bridge.clock.SimClockMaster). Each step publishes the state at t_k, then
-advances the clock to t_k once every participant has asked for t_k or later, so everything stamped before t_k has
-arrived; only then are those commands applied and the body integrated to t_k+1. A command stamped t_k therefore acts
+Fast mode: the rig is the clock master (bridge.clock.SimClockMaster). It first waits for every participant and
+forwarding member to be up, so nothing it publishes goes unheard. Each step publishes the state at t_k, then
+advances the clock to t_k once every participant has asked for t_k or later and (when one is about to run) every
+node has handled what was sent before; only then are the commands stamped before t_k applied and the body
+integrated to t_k+1. A command stamped t_k therefore acts
 from t_k+1 (one step, 10 ms, of actuation delay), in real time and fast mode alike, and a fast run is the same for
 the same seed however the machine is loaded.
 """
@@ -237,19 +239,20 @@ class RigNode:
 
     # --- loops ----------------------------------------------------------------------------------------------------
 
-    def run(self, duration_s: float | None, stop: threading.Event, participants: tuple[str, ...] = ()) -> PaceStats:
+    def run(self, duration_s: float | None, stop: threading.Event, participants: tuple[str, ...] = (),
+            members: tuple[str, ...] = ()) -> PaceStats:
         try:
             if self.fast:
-                return self._run_fast(duration_s, stop, participants)
+                return self._run_fast(duration_s, stop, participants, members)
             return self._run_realtime(duration_s, stop)
         finally:
             if self.camera is not None:
                 self.camera.close()
 
-    def _run_fast(self, duration_s: float | None, stop: threading.Event, participants: tuple[str, ...]) -> PaceStats:
+    def _run_fast(self, duration_s: float | None, stop: threading.Event, participants: tuple[str, ...],
+                  members: tuple[str, ...]) -> PaceStats:
         sim, stats = self.sim, PaceStats()
-        master = SimClockMaster(self.node, participants, t0=0.0)
-        self.node.now = lambda: sim.t
+        master = SimClockMaster(self.node, participants, t0=0.0, members=members)
         once, finished = threading.Lock(), threading.Event()
 
         def stop_master() -> None:
@@ -265,6 +268,7 @@ class RigNode:
         watcher = threading.Thread(target=watch, name="rig-stop-watch", daemon=True)
         watcher.start()
         try:
+            master.join()
             while not stop.is_set() and (duration_s is None or sim.t < duration_s - 1e-9):
                 self.publish(sim.observe())
                 if stats.steps == 0:
@@ -281,10 +285,9 @@ class RigNode:
         return stats
 
     def _run_realtime(self, duration_s: float | None, stop: threading.Event) -> PaceStats:
-        sim, stats, clock = self.sim, PaceStats(), WallClock()
+        sim, stats, clock = self.sim, PaceStats(), WallClock(self.node)
         if self.cfg.sim.realtime_priority:
             _raise_priority(self.node)
-        self.node.now = clock.now
         self.t0 = t0 = clock.now()
         dt = sim.dt
         while not stop.is_set() and (duration_s is None or sim.t < duration_s - 1e-9):

@@ -29,9 +29,12 @@ def parse_meta(items: list[str] | None) -> dict[str, dict[str, str]]:
 def cmd_record(args: argparse.Namespace) -> int:
     from sessions.recorder import record
 
+    from bridge.clock import SimClock
+
     meta = parse_meta(args.meta)
     stop = stop_on_signals()
-    with Node(args.name, Deployment.from_args(args), rig=args.rig) as node:
+    clock = (lambda n: SimClock(n, participant=False)) if args.fast else None  # log_time in testbed time
+    with Node(args.name, Deployment.from_args(args), rig=args.rig, clock=clock) as node:
         print(f"hil record: recording {node.keys.all} to {args.out}", flush=True)
         result = record(node, Path(args.out), meta, stop, duration_s=args.duration, flush_every_s=args.flush_every)
     print(json.dumps(result), flush=True)
@@ -148,7 +151,7 @@ def cmd_session_manager(args: argparse.Namespace) -> int:
     stop = stop_on_signals()
     dep = Deployment.from_args(args)
     with Node(args.name, dep, rig=args.rig) as node:
-        clock = make_clock(node, args.fast)
+        clock = make_clock(node, args.fast, phase=0)  # a commander: it runs before the EM at a shared instant
         manager = SessionManager(node, clock, dep.to_args(), Path(args.recordings),
                                  echo=lambda line: print(line, flush=True))
         print(f"hil session-manager: listening on {node.keys.session('operator')}", flush=True)
@@ -191,8 +194,7 @@ def _run_live(args: argparse.Namespace, proc, params: dict[str, str]) -> int:
 
     stop = stop_on_signals()
     with Node(f"run-{proc.name}", Deployment.from_args(args), rig=args.rig) as node:
-        clock = WallClock()
-        node.now = clock.now
+        clock = WallClock(node)
         threading.Thread(target=lambda: (stop.wait(), clock.stop()), daemon=True).start()
         ctx = ProcedureContext(node, clock, proc, proc.resolve(params), operator=getpass.getuser(),
                                echo=lambda line: print(line, flush=True))
@@ -230,6 +232,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--flush-every", type=float, default=0.5, metavar="S",
                    help="close a chunk at least this often (crash safety; default 0.5 s)")
     p.add_argument("--name", default="recorder", help="node name on the bus (default recorder)")
+    p.add_argument("--fast", action="store_true", help="follow the fast-mode sim clock (MCAP log_time)")
     p.set_defaults(func=cmd_record)
 
     p = sub.add_parser("sessions", help="session file tools")

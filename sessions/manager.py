@@ -22,6 +22,7 @@ from typing import Any, Callable
 
 from bridge import messages as m
 from bridge.clock import Clock
+from bridge.lifecycle import die_with_parent
 from bridge.node import Node
 from sessions.procedures import PROCEDURES, ParamError, Procedure
 from sessions.procedures.base import TESTBED_THRUSTERS
@@ -123,7 +124,7 @@ class SessionManager:
 
     def _hil(self, *args: str) -> subprocess.Popen:
         return subprocess.Popen([sys.executable, "-m", "bridge.cli", *args, "--rig", self.node.keys.rig,
-                                 *self.recorder_args])
+                                 *self.recorder_args], preexec_fn=die_with_parent())
 
     def _replay(self, args: dict[str, Any]) -> None:
         session = Path(str(args.get("session", "")))

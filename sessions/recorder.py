@@ -1,6 +1,7 @@
 """The session recorder: every message on the rig's key space into one MCAP file, without ever blocking the bus.
 
-The Zenoh callback only appends (key, payload, arrival time) to a bounded in-memory queue; one writer thread drains
+The Zenoh callback only appends (key, payload, arrival time) to a bounded in-memory queue (the arrival time is
+testbed time by the node's clock: MCAP `log_time`; the message's own `t` is its `publish_time`); one writer thread drains
 it into the SessionWriter. If the disk falls behind and the queue fills, new messages are dropped, counted per
 topic, logged as errors and published as a SessionEvent (at most once a second) -- the bus and every other node
 carry on. The node's heartbeat carries `recorded`, `dropped`, `queue_depth` and `undecodable`.
@@ -41,8 +42,9 @@ class Recorder:
     """A bounded queue in front of a SessionWriter, drained by its own thread."""
 
     def __init__(self, writer: SessionWriter, queue_max: int = 500_000,
-                 on_drop: Callable[[int, Counter], None] | None = None) -> None:
+                 on_drop: Callable[[int, Counter], None] | None = None, clock: Callable[[], float] = time.time) -> None:
         self.writer = writer
+        self._clock = clock
         self.queue_max = queue_max
         self._q: deque[tuple[str, bytes, int]] = deque()
         self._drop_lock = threading.Lock()
@@ -66,7 +68,7 @@ class Recorder:
         if self._stop.is_set():  # the session has ended: later arrivals are not part of it
             return
         if len(self._q) < self.queue_max:
-            self._q.append((key, payload, time.time_ns()))
+            self._q.append((key, payload, round(self._clock() * 1e9)))
             return
         with self._drop_lock:
             self.dropped[key] += 1
@@ -143,7 +145,7 @@ def record(node: Node, out: Path, meta: dict[str, dict[str, str]], stop: threadi
                    f"recorder falling behind the bus: {new} message(s) not written in the last second",
                    dropped_total=sum(by_topic.values()), worst_topics=dict(by_topic.most_common(5)))
 
-    rec = Recorder(writer, queue_max=queue_max, on_drop=on_drop).start()
+    rec = Recorder(writer, queue_max=queue_max, on_drop=on_drop, clock=node.now).start()
     node.subscribe_raw(node.keys.all, rec.offer)
     log.info("recording %s to %s", node.keys.all, out)
     end = None if duration_s is None else time.monotonic() + duration_s

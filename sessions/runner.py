@@ -61,7 +61,7 @@ class ProcedureContext:
         self.attitude: m.EmAttitude | None = None
         self.sensors: m.EmSensors | None = None
         self.lamp_state: m.Lamp | None = None
-        self._truth_at = self._tlm_at = (-math.inf, -math.inf)  # last arrival: (testbed time, monotonic wall time)
+        self._truth_at = self._tlm_at = (-math.inf, -math.inf)  # last sample: (its testbed time, monotonic arrival)
         self.sun_cycles = [0, 0]  # EM cycles with a valid sun vector, and all cycles
         self.errors: list[tuple[float, float, float]] = []  # (t, attitude error deg, rate error deg/s) per estimate
         self.checks: list[tuple[str, bool, str]] = []
@@ -81,13 +81,13 @@ class ProcedureContext:
 
     def _on_truth(self, msg: m.TruthAttitude, _key: str) -> None:
         with self._lock:
-            self.truth, self._truth_at = msg, self._arrival()
+            self.truth, self._truth_at = msg, (msg.t, time.monotonic())
         if abs(msg.rate_deg_s) > self.p["gyro_range_deg_s"]:
             self.abort(f"rate {msg.rate_deg_s:.2f} deg/s beyond the gyro range +-{self.p['gyro_range_deg_s']:g}")
 
     def _on_telemetry(self, msg: m.Msg, _key: str) -> None:
         with self._lock:
-            self._tlm_at = self._arrival()
+            self._tlm_at = (msg.t, time.monotonic())  # by the sample's testbed time, not its arrival
             if isinstance(msg, m.EmSensors):
                 self.sensors = msg
                 self.sun_cycles[0] += bool(msg.sun_valid)

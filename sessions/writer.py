@@ -98,7 +98,7 @@ class SessionWriter:
     # --- writing ------------------------------------------------------------------------------------------------
 
     def write(self, key: str, payload: bytes, log_ns: int) -> None:
-        """Record one payload that arrived on `key` at wall time `log_ns` (ns since the epoch)."""
+        """Record one payload that arrived on `key` at testbed time `log_ns` (ns; the recorder's clock)."""
         head = self._tag(payload)
         if head is None:
             self.stats.undecodable += 1

@@ -79,7 +79,7 @@ def _run(args: argparse.Namespace) -> int:
     from bridge.deployment import Deployment
     from bridge.lifecycle import stop_on_signals
     from bridge.node import Node
-    from vision.node import EncoderNode, FastModePacer, bus_source
+    from vision.node import EncoderNode, bus_source
 
     try:
         cal = _load_calibration(args.calibration)
@@ -87,21 +87,25 @@ def _run(args: argparse.Namespace) -> int:
         print(f"hil vision run: {exc}")
         return 2
     stop = stop_on_signals()
+    fast = args.clock == "sim"
     with Node("vision", Deployment.from_args(args), rig=args.rig) as node:
-        clock = make_clock(node, fast=args.clock == "sim", participant=False)
+        clock = make_clock(node, fast=fast, participant=False)
+        encoder = EncoderNode(node, cal, jpeg_hz=args.jpeg_hz)
+        if fast and args.source == "bus":  # lockstep: each frame handled in its subscription (vision/node.py)
+            encoder.track_bus_in_lockstep()
+            print("hil vision run: tracking bus camera/frame in lockstep", flush=True)
+            stop.wait()
+            clock.stop()
+            return 0
         try:
-            source = bus_source(node, args.clock == "sim") if args.source == "bus" else open_source(
-                args.source, now=clock.now)
+            source = bus_source(node) if args.source == "bus" else open_source(args.source, now=clock.now)
         except SourceError as exc:
             node.event("error", "vision_source", str(exc))
             print(f"hil vision run: {exc}")
             return 2
-        encoder = EncoderNode(node, cal, jpeg_hz=args.jpeg_hz)
-        # In fast mode, frames from the bus pace the clock; a device or file source has its own time.
-        pacer = FastModePacer(node) if args.clock == "sim" and args.source == "bus" else None
         print(f"hil vision run: tracking {source.name}", flush=True)
         try:
-            return encoder.run(source, stop, pacer)
+            return encoder.run(source, stop)
         finally:
             source.close()
             clock.stop()

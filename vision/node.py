@@ -3,10 +3,10 @@
 Frames come from any `FrameSource`; from the bus (`camera/frame`, e.g. the rig's synthetic camera) they are
 queued by the subscriber and processed in order; each message carries its frame's capture time.  In real time
 the queue is short and drops the oldest frame (counted as `frames_dropped`): a late angle is worth less than a
-current one.  In fast mode nothing is dropped, frames are processed as they come, and the encoder is a clock
-participant that never blocks: after each frame it tells the clock master it needs nothing before the next
-frame's time (`FastModePacer`), so the rig cannot run past a frame the encoder has not answered, and the run stays
-lockstep however slow this machine is.
+current one.  In fast mode nothing is dropped and each frame is processed inside its subscription's handler
+(`track_bus_in_lockstep`): a frame then counts as handled only once its angle is published, so the clock master,
+which waits until every node has handled what was sent before it lets the EM or a procedure run, cannot run past
+a frame the encoder has not answered (bridge/clock.py), however slow this machine is.
 
 The published angle is the EM's rotation about SBF-Z (`Calibration.sbf_angle_deg`, sign -1 by default: the
 camera looks up); the camera's own counter-clockwise angle is in `camera_angle_deg`.
@@ -46,9 +46,9 @@ def frame_from_message(msg: m.CameraFrame) -> Frame:
     return Frame(i, t, None, f"unknown frame encoding {msg.encoding!r}")
 
 
-def bus_source(node: Node, fast: bool) -> QueueSource:
-    """Camera frames from the bus as a FrameSource; `read()` gives None after 0.5 s of silence (not the end)."""
-    source = QueueSource("bus camera/frame", maxsize=0 if fast else 4, timeout=0.5,
+def bus_source(node: Node) -> QueueSource:
+    """Camera frames from the bus as a FrameSource (real time); `read()` gives None after 0.5 s of silence."""
+    source = QueueSource("bus camera/frame", maxsize=4, timeout=0.5,
                          on_drop=lambda: node.count("frames_dropped"))
     node.subscribe(node.keys.camera_frame, lambda msg, _k: source.put(frame_from_message(msg)), m.CameraFrame)
     return source
@@ -71,35 +71,6 @@ def annotate(image: np.ndarray, meas: Measurement, centre: tuple[float, float] |
     cv2.putText(out, text, (8, 22), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (0, 0, 0), 3, cv2.LINE_AA)
     cv2.putText(out, text, (8, 22), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (255, 255, 255), 1, cv2.LINE_AA)
     return out
-
-
-class FastModePacer:
-    """Time-advance requests for a node that reacts to frames rather than to the clock.
-
-    After a frame at t the next one is due at t + period (learnt from consecutive frames), so that is the request:
-    the master may step up to it, the rig renders that frame and then waits for us to ask for more.  If nothing
-    arrives for a while (a frame lost before we subscribed, a slower camera than assumed) the request moves on by
-    one period, so this node can delay a fast run but never deadlock it."""
-
-    def __init__(self, node: Node, period_s: float = 1.0 / 30.0) -> None:
-        self.node, self.period = node, period_s
-        self.requested = 0.0
-        self._last: tuple[int, float] | None = None
-
-    def after_frame(self, frame: Frame) -> None:
-        if self._last is not None and frame.index > self._last[0] and frame.t > self._last[1]:
-            self.period = (frame.t - self._last[1]) / (frame.index - self._last[0])
-        self._last = (frame.index, frame.t)
-        self._request(frame.t + self.period)
-
-    def idle(self) -> None:
-        self.node.count("clock_idle_advances")
-        self._request(self.requested + self.period)
-
-    def _request(self, t_next: float) -> None:
-        self.requested = max(self.requested, t_next)
-        self.node.publish(self.node.keys.clock_request, m.ClockRequest(
-            t=self.node.now(), source="vision", node=self.node.name, t_next=self.requested))
 
 
 class EncoderNode:
@@ -156,24 +127,27 @@ class EncoderNode:
             data=buf.tobytes(), annotated=True))
         self._last_jpeg_t = frame.t
 
-    def run(self, source: FrameSource, stop: threading.Event, pacer: FastModePacer | None = None) -> int:
-        """Process until the source ends or `stop` is set; a failing frame is counted, never fatal."""
-        if pacer is not None:
-            pacer.idle()  # join the fast clock at once, even before the first frame
+    def process_safely(self, frame: Frame) -> None:
+        """`process`, with a failing frame counted and reported, never fatal (the truth sensor carries on)."""
+        try:
+            self.process(frame)
+        except Exception as exc:
+            self.node.count("frame_errors")
+            log.exception("vision: frame %s failed", frame.index)
+            self.node.event("error", "vision_frame_error", f"frame {frame.index} failed: {exc}")
+
+    def run(self, source: FrameSource, stop: threading.Event) -> int:
+        """Process until the source ends or `stop` is set."""
         while not stop.is_set():
             frame = source.read()
             if frame is None:
                 if not isinstance(source, QueueSource):
                     return 0
-                if pacer is not None:  # a quiet bus is not the end; read() timed out
-                    pacer.idle()
-                continue
-            try:
-                self.process(frame)
-            except Exception as exc:  # a bug on one frame must not stop the truth sensor
-                self.node.count("frame_errors")
-                log.exception("vision: frame %s failed", frame.index)
-                self.node.event("error", "vision_frame_error", f"frame {frame.index} failed: {exc}")
-            if pacer is not None:
-                pacer.after_frame(frame)
+                continue  # a quiet bus is not the end; read() timed out
+            self.process_safely(frame)
         return 0
+
+    def track_bus_in_lockstep(self) -> None:
+        """Fast mode: process each bus frame in its subscription's handler (see the module docstring)."""
+        self.node.subscribe(self.node.keys.camera_frame,
+                            lambda msg, _k: self.process_safely(frame_from_message(msg)), m.CameraFrame)

@@ -7,7 +7,7 @@ import sys
 import threading
 
 import fsw_link
-from bridge.clock import make_clock
+from bridge.clock import SimClock, WallClock, make_clock
 from bridge.deployment import Deployment
 from bridge.lifecycle import stop_on_signals
 from bridge.node import Node
@@ -49,7 +49,8 @@ def cmd_em(args: argparse.Namespace) -> int:
     with Node(args.name, dep, rig=args.rig) as node:
         clock = make_clock(node, args.fast)
         link = fsw_link.Link(transport, clock=clock.now)
-        link_thread = _start_link_node(ground, dep, args, stop) if ground is not None else None
+        em_clock = clock if isinstance(clock, SimClock) else None
+        link_thread = _start_link_node(ground, dep, args, stop, em_clock) if ground is not None else None
         try:
             n = run_em(computer, node, link, clock, stop, args.duration, "sim" if args.sensors == "sim" else None)
         finally:
@@ -62,15 +63,21 @@ def cmd_em(args: argparse.Namespace) -> int:
     return 0
 
 
-def _start_link_node(transport, dep: Deployment, args: argparse.Namespace, stop) -> threading.Thread:
+def _start_link_node(transport, dep: Deployment, args: argparse.Namespace, stop,
+                     em_clock: SimClock | None) -> threading.Thread:
     """The testbed's end of the link (fsw_link.LinkNode, telemetry tagged ``sim``) in this process, on the same
-    python-can bus: the embedded testbed's way of reaching a virtual bus, which spans one process only."""
+    python-can bus: the embedded testbed's way of reaching a virtual bus, which spans one process only. In fast
+    mode it reads the EM's clock (it stamps each record at the instant the EM sent it) and accounts for the EM's
+    records in its delivery ledger, so the clock master waits for them too."""
     ready = threading.Event()
 
     def run() -> None:
-        node = Node(args.link_name, dep, rig=args.rig)
-        clock = make_clock(node, args.fast, participant=False)
-        link_node = LinkNode(node, transport, source="sim")
+        def own_clock(n: Node):
+            return SimClock(n, participant=False, source=em_clock) if em_clock else WallClock(n)
+
+        node = Node(args.link_name, dep, rig=args.rig, clock=own_clock)
+        clock = node.clock
+        link_node = LinkNode(node, transport, source="sim", ledger_peer=args.name if em_clock else None)
         ready.set()
         try:
             link_node.run(stop)

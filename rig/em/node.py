@@ -133,6 +133,8 @@ class EmProcess:
                 self.link.send(name, vals)
             except (can.CanError, DictionaryError) as exc:
                 self._bad_input("tlm_send_error", f"{name}: telemetry not sent: {exc}")
+            else:
+                self.node.sent_extra(self.node.keys.em_link_records)  # fast mode's ledger (bridge/clock.py)
         self._report_fsw_events()
         self.node.counters["ignored_unfitted"] = self.em.latch.ignored_unfitted
 
