@@ -226,6 +226,7 @@ class SimClockMaster:
                 node.count("foreign_refused")
                 continue
             out[report.node] = report
+            self._members.add(report.node)  # from now on its ledger is required (until its token vanishes)
             if report.participant:
                 with self._cond:
                     self._expected.add(report.node)
@@ -271,14 +272,20 @@ class SimClockMaster:
         return owed
 
     def _settle(self) -> None:
-        """Block until every node has handled everything put so far (or the clock is stopped)."""
+        """Block until every node has handled everything put so far (or the clock is stopped). A member whose
+        ledger did not come back this round (busy in a long handler) counts as owing."""
         waited = time.monotonic()
-        while not self._stopped and (owed := self._owed(self._reports())):
+        while not self._stopped and (owed := self._owed_or_silent(self._reports())):
             if time.monotonic() - waited > self._stall_warn_s:
                 log.warning("fast clock held at t=%.3f s: not yet handled %s", self._t,
                             ", ".join(f"{k} from {p} by {s}" for s, p, k in owed[:5]))
                 waited = time.monotonic()
             time.sleep(0.0005)
+
+    def _owed_or_silent(self, reports: dict[str, m.ClockReport]) -> list[tuple[str, str, str]]:
+        with self._cond:
+            silent = [(n, "", "(no ledger)") for n in sorted(self._members - set(reports))]
+        return silent or self._owed(reports)
 
     def join(self, timeout_s: float = 60.0) -> bool:
         """Wait until every expected participant and member answers the ledger query (before the first step)."""

@@ -12,9 +12,16 @@ Whenever a channel's selected source is the simulation, every selected sample is
 when the hardware is back the link is told to stop injecting (`active=False`).
 
 Modes: `hw` and `sim` are fixed; `auto` uses the hardware while it is present and healthy and fails over to the
-simulation when it goes silent (no good sample for `stale_s` of testbed time, checked on every simulated sample) or
-out of its limits, and back after `recover_samples` good hardware samples in a row. `stale_s` defaults to 0.3 s,
-under the EM's 0.5 s control cycle, so a switch happens within one cycle. Every switch is a SessionEvent and a
+simulation when it goes silent or out of its limits, and back once the hardware has been healthy for `recover_s`.
+
+Time is testbed time throughout, never arrival time: "silent" means no good hardware sample stamped within
+`stale_s` of the newest simulated sample's `t` (the simulated stream is the testbed clock's own tick, stamped by the
+same clock as the hardware's samples), so a router that is itself descheduled for a while, and then reads a burst,
+judges the same as one that kept up. `stale_s` defaults to 0.3 s, under the EM's 0.5 s control cycle, so a real
+dropout switches within one cycle, while jitter below 0.3 s never does. The way back has hysteresis: the hardware
+must deliver good samples with no gap over `stale_s` for `recover_s` (default 1 s) of testbed time, not merely a few
+samples, so a flaky sensor does not flip the channel back and forth. Samples stamped far from the router's clock
+never reach this logic (bridge.node refuses them). Every switch is a SessionEvent and a
 SourceSelection on `routing/<channel>`; an operator changes a channel's mode with a SourceSelection on
 `routing/set/<channel>`.
 """
@@ -85,9 +92,19 @@ class ChannelRoute:
     mode: Mode
     selected: Literal["hw", "sim"]
     last_good_hw_t: float = -math.inf
-    good_run: int = 0
+    healthy_since: float | None = None  # testbed time since which the hardware has been good without a gap
     switches: int = 0
     last_hw: m.Msg | None = field(default=None, repr=False)
+    # A switch decided at t applies to the samples of later instants: which of the two samples of instant t is
+    # handled first (their keys arrive in no fixed order) then never changes what is selected for t.
+    previous: Literal["hw", "sim"] | None = None
+    switched_at: float = -math.inf
+    last_hw_out_t: float = -math.inf  # newest hardware sample forwarded (an older simulated one is not)
+    injecting: bool = False
+
+    def source_at(self, t: float) -> Literal["hw", "sim"]:
+        """The source selected for the samples of instant `t`."""
+        return self.previous if self.previous is not None and t <= self.switched_at + 1e-9 else self.selected
 
 
 @dataclass(frozen=True)
@@ -96,7 +113,7 @@ class RoutingConfig:
 
     modes: dict[str, Mode]
     stale_s: float = 0.3
-    recover_samples: int = 3
+    recover_s: float = 1.0
 
     def __post_init__(self) -> None:
         for ch, mode in self.modes.items():
@@ -104,6 +121,8 @@ class RoutingConfig:
                 raise ValueError(f"sources: unknown channel {ch!r} (expected one of {', '.join(CHANNELS)})")
             if mode not in ("hw", "sim", "auto"):
                 raise ValueError(f"sources.{ch}: mode must be hw, sim or auto, not {mode!r}")
+        if not (self.stale_s > 0 and self.recover_s >= 0):
+            raise ValueError(f"routing: stale_s must be > 0 and recover_s >= 0 (got {self.stale_s}, {self.recover_s})")
 
     @classmethod
     def for_em(cls, fitted_faces: tuple[int, ...], truth: Mode = "auto", **kw) -> "RoutingConfig":
@@ -147,38 +166,45 @@ class Router:
             if origin == "hw":
                 problem = within_limits(msg) if problem is None else problem
                 if problem:
-                    route.good_run = 0
+                    route.healthy_since = None
                     if route.mode == "auto" and route.selected == "hw":
                         self._switch(route, "sim", problem, msg.t)
                     return
-                route.last_good_hw_t = msg.t
-                route.good_run += 1
+                if route.healthy_since is None or msg.t - route.last_good_hw_t > self.config.stale_s:
+                    route.healthy_since = msg.t
+                route.last_good_hw_t = max(route.last_good_hw_t, msg.t)
                 route.last_hw = msg
-                if route.mode == "auto" and route.selected == "sim" and route.good_run >= self.config.recover_samples:
-                    self._switch(route, "hw", f"hardware healthy for {route.good_run} samples", msg.t)
-                    inj = injection_for(channel, msg, active=False)
-                    if inj:
-                        out.append((self.node.keys.em_inject, inj))
-                if route.selected == "hw" and route.mode != "sim":
+                healthy = msg.t - route.healthy_since
+                if route.mode == "auto" and route.selected == "sim" and healthy >= self.config.recover_s - 1e-9:
+                    self._switch(route, "hw", f"hardware healthy for {healthy:.2f} s", msg.t)
+                if route.source_at(msg.t) == "hw" and route.mode != "sim":
+                    route.last_hw_out_t = max(route.last_hw_out_t, msg.t)
+                    if route.injecting:  # the EM flies on its own sensor again
+                        route.injecting = False
+                        inj = injection_for(channel, msg, active=False)
+                        if inj:
+                            out.append((self.node.keys.em_inject, inj))
                     out.append((self.node.keys.channel(channel), msg))
             else:
-                if (route.mode == "auto" and route.selected == "hw"
-                        and msg.t - route.last_good_hw_t > self.config.stale_s):
-                    silent = msg.t - route.last_good_hw_t
-                    why = "no hardware sample yet" if math.isinf(silent) else f"hardware silent for {silent:.2f} s"
-                    self._switch(route, "sim", why, msg.t)
-                if route.selected == "sim":
+                silent = msg.t - route.last_good_hw_t
+                if silent > self.config.stale_s:
+                    route.healthy_since = None
+                    if route.mode == "auto" and route.selected == "hw":
+                        why = "no hardware sample yet" if math.isinf(silent) else f"hardware silent for {silent:.2f} s"
+                        self._switch(route, "sim", why, msg.t)
+                if route.source_at(msg.t) == "sim" and msg.t > route.last_hw_out_t:
                     out.append((self.node.keys.channel(channel), msg))
                     inj = injection_for(channel, msg)
                     if inj:
+                        route.injecting = True
                         out.append((self.node.keys.em_inject, inj))
         for key, msg_out in out:
             self.node.publish(key, msg_out)
 
     def _switch(self, route: ChannelRoute, to: Literal["hw", "sim"], reason: str, t: float) -> None:
         before, route.selected = route.selected, to
+        route.previous, route.switched_at = before, t
         route.switches += 1
-        route.good_run = 0 if to == "sim" else route.good_run
         self.node.count("source_switches")
         self.node.event("warning" if to == "sim" else "info", "source_switch",
                         f"{route.channel}: {before} -> {to} ({reason})", channel=route.channel,
@@ -198,7 +224,7 @@ class Router:
         with self._lock:
             route.mode = msg.mode
             if msg.mode != "auto":
-                route.selected = msg.mode
+                route.selected, route.previous = msg.mode, None
             self.node.event("info", "source_mode", f"{msg.channel}: mode {msg.mode} ({msg.reason or 'operator'})",
                             channel=msg.channel, mode=msg.mode)
             self._announce(route, msg.reason or "operator", msg.t)

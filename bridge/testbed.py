@@ -85,7 +85,7 @@ class TestbedConfig:
         merged = {**base.modes, **modes}
         try:
             routing = RoutingConfig(modes=merged, stale_s=float(get("routing", "stale_s", (int, float), 0.3)),
-                                    recover_samples=int(get("routing", "recover_samples", int, 3)))
+                                    recover_s=float(get("routing", "recover_s", (int, float), 1.0)))
         except ValueError as exc:
             raise TestbedConfigError(f"{path}: {exc}") from None
         nodes = tuple(get("nodes", "run", list, list(NODE_NAMES)))
@@ -108,7 +108,7 @@ class TestbedConfig:
         return self.recordings / time.strftime("session-%Y%m%d-%H%M%S.mcap")
 
     def routing_args(self) -> list[str]:
-        args = ["--stale-s", str(self.routing.stale_s), "--recover-samples", str(self.routing.recover_samples)]
+        args = ["--stale-s", str(self.routing.stale_s), "--recover-s", str(self.routing.recover_s)]
         for ch in CHANNELS:
             args += ["--source", f"{ch}={self.routing.modes.get(ch, 'sim')}"]
         return args

@@ -34,7 +34,7 @@ def cmd_route(args: argparse.Namespace) -> int:
         ch, _, mode = item.partition("=")
         modes[ch] = mode
     try:
-        config = RoutingConfig(modes=modes, stale_s=args.stale_s, recover_samples=args.recover_samples)
+        config = RoutingConfig(modes=modes, stale_s=args.stale_s, recover_s=args.recover_s)
     except ValueError as exc:
         print(f"hil route: {exc}", file=sys.stderr)
         return 2
@@ -268,8 +268,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("route", help="the sensor-source router (hw | sim | auto per channel)")
     p.add_argument("--source", action="append", metavar="CHANNEL=MODE",
                    help=f"channel mode; channels: {', '.join(CHANNELS)}; modes hw, sim, auto (default sim)")
-    p.add_argument("--stale-s", type=float, default=0.3, help="hardware silent this long -> simulation (auto)")
-    p.add_argument("--recover-samples", type=int, default=3, help="good hardware samples before switching back")
+    p.add_argument("--stale-s", type=float, default=0.3,
+                   help="hardware silent this long (testbed seconds) -> simulation (auto; default 0.3)")
+    p.add_argument("--recover-s", type=float, default=1.0,
+                   help="hardware healthy this long (testbed seconds) before switching back (default 1)")
     p.add_argument("--fast", action="store_true", help="follow the fast-mode sim clock")
     p.add_argument("--name", default="route", help="node name (default route)")
     p.set_defaults(func=cmd_route)

@@ -63,5 +63,6 @@ def cmd_run(args: argparse.Namespace) -> int:
         participants = tuple(p for p in args.participants.split(",") if p)
         members = tuple(p for p in args.members.split(",") if p)
         stats = rig.run(args.duration, stop, participants, members)
-    log.info("rig stopped at t = %.2f s: %d steps, %d missed deadlines", rig.sim.t, stats.steps, stats.missed)
+    log.info("rig stopped at t = %.2f s: %d steps, %d missed deadlines, %d ledger rounds", rig.sim.t, stats.steps,
+             stats.missed, stats.ledger_rounds)
     return 0

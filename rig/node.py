@@ -54,6 +54,7 @@ class PaceStats:
     steps: int = 0
     missed: int = 0
     worst_late_s: float = 0.0
+    ledger_rounds: int = 0  # fast mode: delivery-ledger queries the clock master made (bridge/clock.py)
 
 
 class CameraFeed:
@@ -282,6 +283,7 @@ class RigNode:
             finished.set()
             watcher.join()
             stop_master()
+            stats.ledger_rounds = master.rounds
         return stats
 
     def _run_realtime(self, duration_s: float | None, stop: threading.Event) -> PaceStats:

@@ -66,8 +66,10 @@ def load(sf: SessionFile) -> Series:
     statuses: list[m.ProcedureStatus] = []
     closed_loop_t = None
     t_first, t_last = math.inf, -math.inf
+    fast = sf.metadata.get("session", {}).get("mode") == "fast"
     for topic, msg in sf.messages(topics):
-        t_first, t_last = min(t_first, msg.t), max(t_last, msg.t)
+        if not isinstance(msg, (m.NodeHealth, m.SessionEvent)):  # heartbeats and events come on wall-clock timers
+            t_first, t_last = min(t_first, msg.t), max(t_last, msg.t)
         if isinstance(msg, m.TruthAttitude):
             if topic == truth_key:
                 truth.append((msg.t, *msg.q, msg.angle_deg, *msg.w))
@@ -95,6 +97,8 @@ def load(sf: SessionFile) -> Series:
     tr = tr[order]
     s = Series(truth_t=tr[:, 0], truth_q=tr[:, 1:5], truth_angle=tr[:, 5], truth_w=tr[:, 6:9], events=s_events,
                statuses=statuses, closed_loop_t=closed_loop_t, t_first=t_first, t_last=t_last)
+    if fast:  # the link stamps each record at the EM's own instant: exact, no clock estimate needed
+        offsets = []
     if att:
         s.est_t = _on_testbed_time(att, offsets)
         s.est_q = np.array([a.q_est for a in att], float)
@@ -168,6 +172,14 @@ def errors(s: Series) -> dict[str, np.ndarray]:
     return out
 
 
+def duration_s(s: Series) -> float:
+    """Testbed seconds the session covers: the procedure's run (first to final status) if one ran, else the span
+    of the recorded testbed messages (never a wall-clock figure: heartbeats and events do not count)."""
+    if len(s.statuses) > 1:
+        return float(s.statuses[-1].t - s.statuses[0].t)
+    return _finite(s.t_last - s.t_first) if math.isfinite(s.t_first) else 0.0
+
+
 def summarize(sf: SessionFile, s: Series) -> dict[str, Any]:
     e = errors(s)
     att, rate = e["att_err_deg"], e["rate_err_deg_s"]
@@ -190,7 +202,7 @@ def summarize(sf: SessionFile, s: Series) -> dict[str, Any]:
         "procedure": proc_name,
         "verdict": verdict if verdict in ("pass", "fail", "aborted") else None,
         "params": (final.params if final else sf.procedure_params()),
-        "duration_s": _finite(s.t_last - s.t_first) if math.isfinite(s.t_first) else 0.0,
+        "duration_s": duration_s(s),
         "attitude_determination": {
             "error_deg_rms": rms(att), "error_deg_final": _finite(att[-1]) if att.size else None,
             "error_deg_max": _finite(att.max()) if att.size else None,

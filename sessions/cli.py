@@ -213,12 +213,13 @@ def _run_embedded(args: argparse.Namespace, proc, params: dict[str, str]) -> int
     from sessions.embedded import write_setup
 
     out = Path(args.out) if args.out else None
-    nodes = tuple(n for n in NODE_NAMES if n != "link" and (args.dashboard or n != "dashboard"))
+    nodes = tuple(n for n in NODE_NAMES if n != "link" and (args.dashboard or n != "dashboard")
+                  and (args.camera or n != "vision"))
     with tempfile.TemporaryDirectory(prefix=f"hil-{proc.name}-") as tmp:
         rig_config, em_args = write_setup(proc, params, Path(tmp))
         cfg = TestbedConfig(rig=args.rig, deployment=Deployment.from_args(args), fast=args.fast, seed=args.seed,
                             nodes=nodes, rig_config=str(rig_config), em_args=em_args,
-                            recordings=Path(args.recordings))
+                            recordings=Path(args.recordings), camera="synthetic" if args.camera else "none")
         return run_testbed(cfg, out, proc.name, params, None)
 
 
@@ -270,6 +271,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", metavar="FILE.mcap", help="session recording (default recordings/session-<time>.mcap)")
     p.add_argument("--recordings", default="recordings", help="folder for recordings and node logs")
     p.add_argument("--dashboard", action="store_true", help="also start the dashboard")
+    p.add_argument("--no-camera", dest="camera", action="store_false",
+                   help="no synthetic camera and no vision encoder (the truth is the simulation's)")
     p.set_defaults(func=cmd_run)
 
     p = sub.add_parser("session-manager", help="the node that starts and aborts procedures and recordings "

@@ -12,7 +12,7 @@ from conftest import wait_for
 
 def test_auto_failover_and_recovery(make_node) -> None:
     route_node, src, probe = make_node("route"), make_node("src"), make_node("probe")
-    Router(route_node, RoutingConfig(modes={"sun/3": "auto", "truth": "auto"}, stale_s=0.2, recover_samples=3))
+    Router(route_node, RoutingConfig(modes={"sun/3": "auto", "truth": "auto"}, stale_s=0.2, recover_s=0.25))
     k = src.keys
     selected: list[m.SunSensor] = []
     injections: list[m.SensorInjection] = []
@@ -29,7 +29,7 @@ def test_auto_failover_and_recovery(make_node) -> None:
         time.sleep(0.005)
 
     t = 0.0
-    for _ in range(10):            # hardware healthy: after 3 good samples the channel is on hw
+    for _ in range(10):            # hardware healthy: after 0.25 s of good samples the channel is on hw
         t += 0.1
         tick(t, 41.0)
     for _ in range(10):            # hardware dies at t=1.0
@@ -58,7 +58,7 @@ def test_auto_failover_and_recovery(make_node) -> None:
 
 def test_truth_follows_camera_and_falls_back(make_node) -> None:
     route_node, src, probe = make_node("route"), make_node("src"), make_node("probe")
-    Router(route_node, RoutingConfig(modes={"truth": "auto"}, stale_s=0.2, recover_samples=2))
+    Router(route_node, RoutingConfig(modes={"truth": "auto"}, stale_s=0.2, recover_s=0.1))
     k = src.keys
     truth: list[m.TruthAttitude] = []
     probe.subscribe(k.truth(), lambda x, _k: truth.append(x), m.TruthAttitude)

@@ -1,0 +1,86 @@
+"""Benchmark of fast mode end to end: the real-time factor of `hil run ad-static --fast` (every node a separate
+process on the bus, lockstep), with the synthetic camera and vision (10 fps) and without them, against the peer
+measured in the same run: the in-process closed loop of the same FSW and rig (`rig.em.sim_loop.fly`, no bus).
+
+    .venv/bin/python bench/testbed.py [--duration S] [--seed N]
+
+Two figures per testbed run: "run" is the procedure's testbed seconds over the wall seconds between its start and
+its verdict (what lockstep costs per simulated second); "end to end" divides by the whole command's wall time,
+start-up and shutdown of the processes included. Also printed: the clock master's ledger rounds per simulated
+second, the quantity the round trips of the lockstep scale with.
+"""
+from __future__ import annotations
+
+import argparse
+import re
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+# Run as a script, bench/ is sys.path[0] and bench/rig.py would shadow the rig package: put the repo root there.
+ROOT = Path(__file__).resolve().parents[1]
+sys.path[0] = str(ROOT)
+
+from bridge import free_loopback_port  # noqa: E402
+from rig import RigConfig, TruthSim  # noqa: E402
+from rig.em import load_fswparam  # noqa: E402
+from rig.em.computer import EmComputer  # noqa: E402
+from rig.em.sim_loop import fly  # noqa: E402
+
+STATUS = re.compile(r"^\[\s*([0-9.]+)\] ad-static: (\w+)")
+
+
+def in_process(duration_s: float) -> float:
+    """Testbed seconds per wall second of the same FSW flown on the same rig in one process."""
+    cfg = RigConfig.load(None)
+    truth, em = TruthSim(cfg, 1), EmComputer(load_fswparam().with_(control_enabled=False), cfg.em)
+    t0 = time.perf_counter()
+    fly(truth, em, duration_s)
+    return duration_s / (time.perf_counter() - t0)
+
+
+def testbed(duration_s: float, seed: int, camera: bool) -> tuple[float, float, float]:
+    """(run factor, end-to-end factor, ledger rounds per testbed second) of one `hil run --fast`."""
+    with tempfile.TemporaryDirectory(prefix="bench-testbed-") as tmp:
+        argv = [sys.executable, "-m", "bridge.cli", "run", "ad-static", "--fast", "--seed", str(seed),
+                "--param", f"duration_s={duration_s}", "--param", f"converge_by_s={duration_s}",
+                "--recordings", tmp, "--out", f"{tmp}/s.mcap",
+                "--rendezvous", f"tcp/127.0.0.1:{free_loopback_port()}", *([] if camera else ["--no-camera"])]
+        t0 = time.monotonic()
+        proc = subprocess.Popen(argv, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        first = last = None
+        for line in proc.stdout:
+            if (hit := STATUS.match(line)) is not None:
+                now = time.monotonic(), float(hit.group(1))
+                first = first or now
+                last = now
+        proc.wait()
+        total = time.monotonic() - t0
+        rounds = 0.0
+        log = Path(tmp, "logs", "rig.log").read_text()
+        if (hit := re.search(r"(\d+) ledger rounds", log)) is not None:
+            rounds = int(hit.group(1))
+    if first is None or last is None or last[1] <= first[1]:
+        raise SystemExit(f"bench: `hil run` printed no procedure progress (exit {proc.returncode})")
+    span = last[1] - first[1]
+    return span / (last[0] - first[0]), span / total, rounds / max(span, 1e-9)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--duration", type=float, default=30.0, help="procedure length, testbed seconds (default 30)")
+    ap.add_argument("--seed", type=int, default=7)
+    args = ap.parse_args()
+    peer = in_process(args.duration)
+    print(f"in-process closed loop (rig.em.sim_loop.fly, no bus): {peer:8.1f}x real time")
+    for camera in (True, False):
+        run, e2e, rounds = testbed(args.duration, args.seed, camera)
+        what = "with camera + vision (10 fps)" if camera else "without camera"
+        print(f"hil run ad-static --fast, {what:<30}: run {run:6.2f}x real time, end to end {e2e:6.2f}x "
+              f"({run / peer:.3f} of the peer; {rounds:.0f} ledger rounds per testbed second)")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,66 @@
+"""Fast mode is lockstep end to end: the same procedure with the same seed gives the same session, message for
+message on every topic that carries physics, estimates or commands, and the same `hil analyze` figures, whether
+the machine is idle or has more busy processes than cores. Camera and vision are on (the embedded default)."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import subprocess
+import sys
+from collections import defaultdict
+from pathlib import Path
+
+from bridge import free_loopback_port
+from bridge import messages as m
+from conftest import ROOT, run_hil
+from sessions.session_file import SessionFile
+
+# Physics, estimates and commands: what a seed must fix (heartbeats, events and the routing map's periodic
+# announcements run on wall-clock timers and are left out).
+COMPARED = ("truth/", "sim/", "hw/", "sensor/", "vision/angle", "camera/frame", "em/telemetry/", "em/cmd",
+            "em/inject", "actuator/", "lamp", "session/procedure")
+DURATION_S = 3.0
+HOG = "while True: pass"
+
+
+def _run(tmp: Path, name: str) -> tuple[dict[str, list[str]], dict]:
+    out = tmp / f"{name}.mcap"
+    done = run_hil("run", "ad-static", "--fast", "--seed", "5", "--param", f"duration_s={DURATION_S}",
+                   "--param", f"converge_by_s={DURATION_S}", "--out", str(out), "--recordings", str(tmp / name),
+                   "--rendezvous", f"tcp/127.0.0.1:{free_loopback_port()}", timeout=240)
+    assert "verdict:" in done.stdout, done.stdout + done.stderr
+    sf = SessionFile.open(out)
+    rel = lambda topic: topic.split("/", 2)[2]  # noqa: E731
+    topics = {t for t in sf.counts if rel(t).startswith(COMPARED)}
+    statuses = [msg for _t, msg in sf.messages({sf.key("session/procedure")})]
+    t_end = statuses[-1].t  # the tail after the verdict is the shutdown, not the run
+    seen: dict[str, list[str]] = defaultdict(list)
+    for topic, _ns, data in sf.raw(topics):
+        if m.decode(data).t <= t_end + 1e-9:
+            seen[rel(topic)].append(hashlib.sha1(data).hexdigest())
+    report = run_hil("analyze", "--json", str(out))
+    assert report.returncode == 0, report.stderr
+    figures = json.loads(report.stdout)
+    for volatile in ("file", "messages", "events"):  # the path; wall-timed heartbeats and events
+        figures.pop(volatile)
+    return dict(seen), figures
+
+
+def test_same_seed_same_session_idle_and_loaded(tmp_path: Path) -> None:
+    quiet, quiet_figures = _run(tmp_path, "idle")
+    hogs = [subprocess.Popen([sys.executable, "-c", HOG], cwd=ROOT) for _ in range(3)]  # more hogs than cores
+    try:
+        loaded, loaded_figures = _run(tmp_path, "loaded")
+    finally:
+        for h in hogs:
+            h.kill()
+            h.wait()
+    assert {"truth/attitude", "sensor/mag", "vision/angle", "camera/frame", "em/telemetry/attitude",
+            "em/cmd", "actuator/thrusters/cmd"} <= quiet.keys()
+    assert sorted(quiet) == sorted(loaded)
+    for topic in quiet:
+        assert quiet[topic] == loaded[topic], f"{topic}: {len(quiet[topic])} vs {len(loaded[topic])} messages differ"
+    assert quiet_figures == loaded_figures
+    # duration_s is testbed time: the procedure's own length (its observation plus the 0.1 s set-up tick)
+    assert abs(quiet_figures["duration_s"] - (DURATION_S + 0.1)) < 0.05
