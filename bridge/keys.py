@@ -10,7 +10,7 @@ Layout under `tsat/<rig>/`:
     vision/angle, vision/frame     the camera encoder's measurement and its annotated JPEG
     camera/frame                   raw frames from a camera source (the synthetic camera over the bus)
     em/telemetry/<record>          decoded EM telemetry records (status, sensors, attitude, control)
-    em/cmd, em/inject              ground commands and sensor injections to the EM
+    em/cmd, em/inject[/<channel>]  ground commands and sensor injections to the EM (the router: one key a channel)
     actuator/thrusters[/cmd]       thruster state, and the flight computer's thruster commands to the rig
     lamp, lamp/cmd, fault          rig lamp state and commands, fault injections
     session/{event,procedure,operator}
@@ -100,6 +100,15 @@ class Keys:
     def em_inject(self) -> str:
         return self._k("em", "inject")
 
+    def em_inject_channel(self, channel: str) -> str:
+        """One channel's injections (`em/inject/sun/3`): each its own key, so each stream keeps its order."""
+        return self._k("em", "inject", channel)
+
+    @property
+    def em_injections(self) -> str:
+        """Every injection: em/inject and em/inject/<channel>."""
+        return self._k("em", "inject", "**")
+
     @property
     def thrusters(self) -> str:
         return self._k("actuator", "thrusters")
@@ -186,6 +195,8 @@ def message_type_for(key: str) -> type[m.Msg] | None:
     t = tuple(parts)
     if t in table:
         return table[t]
+    if t[:2] == ("em", "inject"):
+        return m.SensorInjection
     if len(t) == 3 and t[0] == "sensor":
         return {"sun": m.SunSensor, "gyro": m.Gyro}.get(t[1])
     if len(t) == 2 and t[0] == "health":

@@ -8,7 +8,7 @@ Each channel has two inputs and one output on the bus:
 and for the truth, `vision/angle` (the camera encoder, as hw) and `sim/truth/attitude` -> `truth/attitude`.
 The selected stream is what the dashboard and the recorder call the channel, each sample keeping its `source`.
 Whenever a channel's selected source is the simulation, every selected sample is also sent to the EM as a
-`SensorInjection` (`em/inject`, through the link), so the EM flies on it in place of the sensor it lacks or lost;
+`SensorInjection` (`em/inject/<channel>`, through the link), so the EM flies on it in place of the sensor it lacks or lost;
 when the hardware is back the link is told to stop injecting (`active=False`).
 
 Modes: `hw` and `sim` are fixed; `auto` uses the hardware while it is present and healthy and fails over to the
@@ -183,7 +183,7 @@ class Router:
                         route.injecting = False
                         inj = injection_for(channel, msg, active=False)
                         if inj:
-                            out.append((self.node.keys.em_inject, inj))
+                            out.append((self.node.keys.em_inject_channel(channel), inj))
                     out.append((self.node.keys.channel(channel), msg))
             else:
                 silent = msg.t - route.last_good_hw_t
@@ -197,7 +197,7 @@ class Router:
                     inj = injection_for(channel, msg)
                     if inj:
                         route.injecting = True
-                        out.append((self.node.keys.em_inject, inj))
+                        out.append((self.node.keys.em_inject_channel(channel), inj))
         for key, msg_out in out:
             self.node.publish(key, msg_out)
 

@@ -48,7 +48,7 @@ def cmd_link(args: argparse.Namespace) -> int:
         clock = make_clock(node, args.fast, participant=False)  # the node's clock, which the link stamps with
         link_node = LinkNode(node, transport, bridge_map, args.source,
                              reopen=lambda stats: open_transport(spec, stats))
-        print(f"hil link: {spec} <-> {node.keys.em_telemetry('*')}, {node.keys.em_cmd}, {node.keys.em_inject}",
+        print(f"hil link: {spec} <-> {node.keys.em_telemetry('*')}, {node.keys.em_cmd}, {node.keys.em_injections}",
               flush=True)
         try:
             link_node.run(stop)

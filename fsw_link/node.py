@@ -52,7 +52,7 @@ class LinkNode:
         if ledger_peer:
             node.handled_extra(node.keys.em_link_records, ledger_peer, 0)
         node.subscribe(node.keys.em_cmd, self._on_command, m.GroundCommand)
-        node.subscribe(node.keys.em_inject, self._on_injection, m.SensorInjection)
+        node.subscribe(node.keys.em_injections, self._on_injection, m.SensorInjection)
 
     # --- testbed -> EM ---------------------------------------------------------------------------------------------
 

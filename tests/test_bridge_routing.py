@@ -18,7 +18,7 @@ def test_auto_failover_and_recovery(make_node) -> None:
     injections: list[m.SensorInjection] = []
     events: list[m.SessionEvent] = []
     probe.subscribe(k.sun(3), lambda x, _k: selected.append(x), m.SunSensor)
-    probe.subscribe(k.em_inject, lambda x, _k: injections.append(x), m.SensorInjection)
+    probe.subscribe(k.em_injections, lambda x, _k: injections.append(x), m.SensorInjection)
     probe.subscribe(k.session("event"), lambda x, _k: events.append(x), m.SessionEvent)
     time.sleep(0.4)
 

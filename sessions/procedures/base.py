@@ -8,6 +8,7 @@ silent, truth lost, operator abort) are the context's job and apply to every pro
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from abc import ABC, abstractmethod
 from typing import TYPE_CHECKING, Any, ClassVar
@@ -104,15 +105,27 @@ class Procedure(ABC):
         ctx.step("initial condition", f"angle {ini.angle_deg:g} deg, rate {ini.rate_deg_s:g} deg/s")
 
         def there() -> bool:  # a spinning start drifts in angle while the testbed comes up: check its rate only
-            return abs(ctx.rate_deg_s - ini.rate_deg_s) < INITIAL_RATE_TOL_DEG_S and (
+            return plausible_angle(ctx.angle_deg) and abs(ctx.rate_deg_s - ini.rate_deg_s) < INITIAL_RATE_TOL_DEG_S and (
                 ini.rate_deg_s != 0.0 or abs(float(wrap180(ctx.angle_deg - ini.angle_deg))) < INITIAL_ANGLE_TOL_DEG)
 
         ok = ctx.wait_for(there, p["initial_timeout_s"], "the initial condition (operator: set the EM up)")
-        ctx.check("initial condition", ok, f"at {ctx.angle_deg:.1f} deg, {ctx.rate_deg_s:.3f} deg/s")
+        angle = ctx.angle_deg
+        where = (f"at {float(wrap180(angle)):.1f} deg" if plausible_angle(angle) else
+                 f"absurd angle {angle:.6g} deg (more than {ABSURD_ANGLE_DEG / 360:.0f} turns from the lab zero: "
+                 f"a sample of another clock or testbed?)")
+        ctx.check("initial condition", ok, f"{where}, {ctx.rate_deg_s:.3f} deg/s")
         if not ok:
             ctx.abort("initial condition not reached")
 
 
 INITIAL_RATE_TOL_DEG_S = 0.2
 INITIAL_ANGLE_TOL_DEG = 5.0
+# The truth angle is continuous (multi-turn). 100 turns is more than the EM can make in any session (30 min at the
+# 20 deg/s gyro range is 36,000 deg): an angle beyond it is no attitude but a broken or foreign sample.
+ABSURD_ANGLE_DEG = 36_000.0
+
+
+def plausible_angle(angle_deg: float) -> bool:
+    """Whether a continuous truth angle can be a real attitude of the EM (finite, within ABSURD_ANGLE_DEG)."""
+    return math.isfinite(angle_deg) and abs(angle_deg) <= ABSURD_ANGLE_DEG
 
