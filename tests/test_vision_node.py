@@ -15,7 +15,7 @@ from bridge import Deployment
 from bridge import messages as m
 from conftest import wait_for
 from rig.camera import CameraConfig, SyntheticCamera
-from vision.node import EncoderNode, bus_source
+from vision.node import EncoderNode
 
 
 def jpeg_frame(cam: SyntheticCamera, i: int, theta: float, t: float | None = None) -> m.CameraFrame:
@@ -32,11 +32,7 @@ def test_encoder_node_answers_every_frame_and_survives_bad_ones(make_node):
     jpegs: list[m.CameraFrame] = []
     watcher.subscribe(watcher.keys.vision_angle, lambda msg, _k: angles.append(msg), m.VisionAngle)
     watcher.subscribe(watcher.keys.vision_frame, lambda msg, _k: jpegs.append(msg), m.CameraFrame)
-    source = bus_source(vision, fast=True)
-    encoder = EncoderNode(vision, jpeg_hz=10.0)
-    stop = threading.Event()
-    worker = threading.Thread(target=encoder.run, args=(source, stop), daemon=True)
-    worker.start()
+    EncoderNode(vision, jpeg_hz=10.0).track_bus_in_lockstep()  # every frame answered, none dropped
     raw = zenoh.open(Deployment(connect=[vision.deployment.rendezvous]).zenoh_config())
     time.sleep(0.5)  # let the sessions meet
     theta = lambda i: 0.2 + math.radians(10.0) * i / 30  # noqa: E731
@@ -56,8 +52,6 @@ def test_encoder_node_answers_every_frame_and_survives_bad_ones(make_node):
         wait_for(lambda: vision.counters["decode_errors"] == 1)
     finally:
         raw.close()
-        stop.set()
-        worker.join(timeout=5)
     by_index = {a.frame_index: a for a in angles}
     assert sorted(by_index) == list(range(10))
     assert "raw frame of 99 bytes" in by_index[4].reason and by_index[4].lost and by_index[4].angle_deg is None
@@ -90,44 +84,43 @@ def test_hil_vision_run_publishes_a_clip(make_node, endpoint, tmp_path):
     assert abs(angles[-1].angle_deg - (5.0 + 10.0 * 29 / 30)) < 0.1  # SBF-Z truth of the spin10 scenario
 
 
-def test_fast_mode_encoder_paces_the_clock_without_deadlock(make_node):
-    """A master that waits for `vision` (as the testbed configures it) steps 10 ms, a frame every 4 steps: every
-    frame is answered before the master moves past the next one, and the run ends."""
-    from bridge import SimClockMaster, make_clock
-    from vision.node import FastModePacer
+def test_fast_mode_encoder_is_in_lockstep(make_node):
+    """In fast mode the encoder handles each frame inside its subscription, so the clock master, which settles
+    every node's delivery ledger before a participant runs, never wakes one before the frames sent so far are
+    answered: a participant waking every frame (10 ms steps, a frame every 4) has every earlier answer in hand."""
+    from bridge import SimClock, SimClockMaster, make_clock
 
     cam = SyntheticCamera(CameraConfig().replace(width=320, height=240, focal_px=380.0))
-    rig, vision = make_node("rig"), make_node("vision")
-    answered: dict[int, float] = {}
-    master_t = [0.0]
-    rig.subscribe(rig.keys.vision_angle, lambda msg, _k: answered.setdefault(msg.frame_index, master_t[0]),
-                  m.VisionAngle)
+    rig, vision, em = make_node("rig"), make_node("vision"), make_node("em")
     make_clock(vision, fast=True, participant=False)
-    source = bus_source(vision, fast=True)
-    stop = threading.Event()
-    worker = threading.Thread(target=EncoderNode(vision, jpeg_hz=0).run,
-                              args=(source, stop, FastModePacer(vision)), daemon=True)
+    EncoderNode(vision, jpeg_hz=0).track_bus_in_lockstep()
+    em_clock = SimClock(em)
+    answered: set[int] = set()
+    em.subscribe(em.keys.vision_angle, lambda msg, _k: answered.add(msg.frame_index), m.VisionAngle)
+    seen: list[int] = []
+
+    def participant() -> None:
+        for k in range(15):
+            if not em_clock.wait_until(0.04 * k):
+                return
+            seen.append(len(answered))
+
     time.sleep(0.3)
-    master = SimClockMaster(rig, participants=("vision",))
+    master = SimClockMaster(rig, participants=("em",), members=("vision",))
+    worker = threading.Thread(target=participant, daemon=True)
     worker.start()
-    frames_sent = 0
     try:
-        for k in range(60):
+        assert master.join(20)
+        for k in range(57):
             t = k * 0.01
             if k % 4 == 0:
                 rig.publish(rig.keys.camera_frame, jpeg_frame(cam, k // 4, 0.1 + 0.5 * t, t))
-                frames_sent += 1
             assert master.wait_until(t)
-            master_t[0] = t
+        worker.join(20)
     finally:
         master.stop()
-        stop.set()
-        worker.join(timeout=5)
-    wait_for(lambda: len(answered) == frames_sent)
-    assert vision.counters["clock_idle_advances"] <= 2  # the start (and at most one early frame) only
-    # Lockstep: frame i (t = 0.04 i) was answered before the master got past the next frame's time.
-    late = [i for i, t_master in answered.items() if t_master > 0.04 * (i + 1) + 1e-9]
-    assert late == [] or late == [0]  # frame 0 may be overtaken by the encoder's initial request
+        em_clock.stop()
+    assert seen == list(range(1, 16))  # at the wake at 0.04 k, frames 0..k are all answered
 
 
 def test_rig_and_encoder_in_fast_mode_agree_with_truth(make_node, endpoint, tmp_path):
@@ -149,7 +142,7 @@ def test_rig_and_encoder_in_fast_mode_agree_with_truth(make_node, endpoint, tmp_
     vision = spawn_hil("vision", "run", "--clock", "sim", "--jpeg-hz", "0", "--rendezvous", endpoint)
     try:
         time.sleep(1.5)
-        done = run_hil("rig", "run", "--fast", "--duration", "1.5", "--participants", "vision", "--config", str(cfg),
+        done = run_hil("rig", "run", "--fast", "--duration", "1.5", "--members", "vision", "--config", str(cfg),
                        "--rendezvous", endpoint, timeout=90)
         assert done.returncode == 0, done.stdout + done.stderr
         wait_for(lambda: len(angles) >= 45, timeout=20)
