@@ -102,7 +102,14 @@ class CameraFrame(Msg, tag="camera.frame"):
 # --- the EM's telemetry records (decoded by fsw_link from the DBC dictionary) -------------------------------------
 
 
-class EmStatus(Msg, tag="em.status"):
+class EmTelemetry(Msg, kw_only=True):
+    """Base of the EM's telemetry messages. `t_capture` is the link's own time stamp of the cycle (s, on the clock of
+    whatever captured the frames: the CAN interface live, the CAN log when one is replayed); `t` stays testbed time."""
+
+    t_capture: float | None = None
+
+
+class EmStatus(EmTelemetry, tag="em.status"):
     """FSW housekeeping: its own clock and cycle counter, mode and estimator switches, link sequence."""
 
     fsw_time: float
@@ -115,7 +122,7 @@ class EmStatus(Msg, tag="em.status"):
     last_gnd_cmd: int = 0  # number of the last one executed
 
 
-class EmSensors(Msg, tag="em.sensors"):
+class EmSensors(EmTelemetry, tag="em.sensors"):
     """Sensor raws as the FSW saw them and the processed sun vector (gnc_process_ss / gnc_process_gyro)."""
 
     fsw_time: float
@@ -127,7 +134,7 @@ class EmSensors(Msg, tag="em.sensors"):
     seq: int = 0
 
 
-class EmAttitude(Msg, tag="em.attitude"):
+class EmAttitude(EmTelemetry, tag="em.attitude"):
     """The FSW's attitude: TRIAD measurement and the filter's estimate (quaternions lab -> SBF, scalar last)."""
 
     fsw_time: float
@@ -139,7 +146,7 @@ class EmAttitude(Msg, tag="em.attitude"):
     seq: int = 0
 
 
-class EmControl(Msg, tag="em.control"):
+class EmControl(EmTelemetry, tag="em.control"):
     """The control law's output: commanded attitude and rate, torque command and per-thruster commands 0..1."""
 
     fsw_time: float

@@ -23,6 +23,7 @@ from fsw_link.dictionary import Dictionary, DictionaryError, Record
 
 DEFAULT_MAP = Path(__file__).with_name("bridge_map.toml")
 DOUBLE_ARGS = 4  # a fswcmd row's double arguments (A.7)
+FILLED_BY_LINK = ("t", "source", "t_capture")  # message fields the link fills, not the map
 
 
 class MapError(ValueError):
@@ -58,8 +59,8 @@ class TelemetryMessage:
     records: frozenset[str]
     bool_fields: frozenset[str]
 
-    def build(self, records: Mapping[str, Record], t: float, source: str) -> m.Msg:
-        data: dict[str, Any] = {"t": t, "source": source}
+    def build(self, records: Mapping[str, Record], t: float, source: str, t_capture: float | None = None) -> m.Msg:
+        data: dict[str, Any] = {"t": t, "source": source, "t_capture": t_capture}
         for name, ref in self.fields.items():
             value = ref.read(records)
             data[name] = bool(value) if name in self.bool_fields else value
@@ -106,7 +107,7 @@ class BridgeMap:
         msg_type = message_type_for(Keys().em_telemetry(name)) if name in EM_RECORDS else None
         if msg_type is None or not isinstance(fields, dict):
             raise MapError(f"{where}: expected a table named after an EM record key ({', '.join(EM_RECORDS)})")
-        info = {f.name: f for f in msgspec.structs.fields(msg_type) if f.name not in ("t", "source")}
+        info = {f.name: f for f in msgspec.structs.fields(msg_type) if f.name not in FILLED_BY_LINK}
         unknown = sorted(set(fields) - set(info))
         if unknown:
             raise MapError(f"{where}: {msg_type.__name__} has no field {', '.join(unknown)}")
@@ -200,17 +201,17 @@ class CycleAssembler:
     def __init__(self, bridge_map: BridgeMap, source: str):
         self.map, self.source = bridge_map, source
         self._records: dict[str, Record] = {}
-        self._t: float | None = None
+        self._start: Record | None = None
 
     def push(self, record: Record) -> list[tuple[str, m.Msg]]:
-        """(em record key, message) pairs completed by `record`."""
+        """(em record key, message) pairs completed by `record`; stamped with the cycle start's `t` and `t_capture`."""
         if record.name == self.map.cycle_start:
-            self._records, self._t = {}, record.t
+            self._records, self._start = {}, record
         self._records[record.name] = record
         present = self._records.keys()
-        t = self._t if self._t is not None else record.t
-        return [(tm.name, tm.build(self._records, t or 0.0, self.source)) for tm in self.map.telemetry
-                if record.name in tm.records and tm.records <= present]
+        start = self._start if self._start is not None else record
+        return [(tm.name, tm.build(self._records, start.t or 0.0, self.source, start.t_capture))
+                for tm in self.map.telemetry if record.name in tm.records and tm.records <= present]
 
 
 def _get(config: Mapping[str, Any], key: str, kind: type, path: Path) -> Any:

@@ -1,4 +1,4 @@
-"""`hil link`: the EM link as a node on the bridge."""
+"""`hil link`: the EM link as a node on the bridge, live or from a CAN log."""
 
 from __future__ import annotations
 
@@ -11,48 +11,95 @@ from bridge.deployment import Deployment
 from bridge.lifecycle import stop_on_signals
 from bridge.node import Node
 from fsw_link.bridge_map import BridgeMap, MapError
+from fsw_link.can_log import CanLog, CanLogError
 from fsw_link.dictionary import Dictionary, DictionaryError
 from fsw_link.node import LinkNode
-from fsw_link.transport import DEFAULT_BAUD, TransportError, open_transport
+from fsw_link.transport import DEFAULT_BAUD, ReplayBus, TransportError, open_transport
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("link", help="run the EM link: telemetry onto the bus, ground commands and injections to the EM",
-                       description="Bridge the EM's CAN or serial link and the testbed bus (see fsw_link/README.md).")
+                       description="Bridge the EM's CAN or serial link and the testbed bus, or play a CAN log onto it "
+                                   "(see fsw_link/README.md).")
     wire = p.add_mutually_exclusive_group(required=True)
     wire.add_argument("--can", metavar="INTERFACE[:CHANNEL]",
                       help="a python-can interface, e.g. socketcan:can0, slcan:/dev/ttyACM0@115200, "
                            "pcan:PCAN_USBBUS1?bitrate=500000")
     wire.add_argument("--serial", metavar="PORT", help="a serial port with the COBS+CRC framing, e.g. /dev/ttyUSB0")
+    wire.add_argument("--replay", metavar="FILE", type=Path,
+                      help="play a CAN log (candump .log, .blf, .asc, ...) through the link, then exit")
     p.add_argument("--baud", type=int, default=DEFAULT_BAUD, help=f"serial baud rate (default {DEFAULT_BAUD})")
+    p.add_argument("--speed", type=float, default=1.0,
+                   help="with --replay: times the log's pace, 0 = as fast as possible (default 1)")
+    p.add_argument("--can-log", metavar="FILE", type=Path,
+                   help="also write the raw link to this CAN log (format by suffix: .log candump, .blf, .asc)")
+    p.add_argument("--no-session-logs", action="store_true",
+                   help="do not write <session>.can.log beside each recorded session")
     p.add_argument("--dbc", type=Path, help="link dictionary (default fsw_link/tsat.dbc)")
     p.add_argument("--map", type=Path, help="dictionary-to-message map (default fsw_link/bridge_map.toml)")
-    p.add_argument("--source", choices=("hw", "sim"), default="hw",
-                   help="source tag of the published telemetry: hw for the EM, sim for a virtual EM (default hw)")
+    p.add_argument("--source", choices=("hw", "sim", "replay"),
+                   help="source tag of the published telemetry: hw for the EM, sim for a virtual EM, replay for a "
+                        "CAN log (default hw, or replay with --replay)")
     p.add_argument("--name", default="link", help="node name (default link)")
     p.add_argument("--fast", action="store_true",
-                   help="stamp telemetry with the published fast-mode clock (follows it, never holds it back)")
+                   help="stamp telemetry with the published fast-mode clock (follows it, never holds it back); "
+                        "a replay stamps with its own clock")
     p.set_defaults(func=cmd_link)
 
 
 def cmd_link(args: argparse.Namespace) -> int:
-    spec = f"can:{args.can}" if args.can else f"serial:{args.serial}?baudrate={args.baud}"
+    spec = (f"can:{args.can}" if args.can else f"serial:{args.serial}?baudrate={args.baud}" if args.serial
+            else f"replay:{args.replay}")
+    stop = stop_on_signals()
     try:
+        if args.replay and args.fast:
+            raise TransportError("--replay stamps with the log's own clock: leave out --fast")
         bridge_map = BridgeMap.load(args.map, Dictionary.load(args.dbc))
-        transport = open_transport(spec)
-    except (DictionaryError, MapError, TransportError) as exc:
+        transport = (ReplayBus(args.replay, speed=args.speed, finished=stop) if args.replay
+                     else open_transport(spec))
+        can_log = CanLog(args.can_log) if args.can_log else None
+    except (DictionaryError, MapError, TransportError, CanLogError) as exc:
         print(f"hil link: {exc}", file=sys.stderr)
         return 2
-    stop = stop_on_signals()
+    source = args.source or ("replay" if args.replay else "hw")
     with Node(args.name, Deployment.from_args(args), rig=args.rig) as node:
-        clock = make_clock(node, args.fast, participant=False)  # sets node.now, which the link stamps with
-        link_node = LinkNode(node, transport, bridge_map, args.source,
-                             reopen=lambda stats: open_transport(spec, stats))
+        if isinstance(transport, ReplayBus):
+            clock = None
+            node.now = transport.now  # testbed time follows the replay clock
+            _wait_for_listeners(node)
+        else:
+            clock = make_clock(node, args.fast, participant=False)  # sets node.now, which the link stamps with
+        link_node = LinkNode(node, transport, bridge_map, source, can_log=can_log,
+                             session_logs=not args.no_session_logs,
+                             reopen=None if args.replay else lambda stats: open_transport(spec, stats))
         print(f"hil link: {spec} <-> {node.keys.em_telemetry('*')}, {node.keys.em_cmd}, {node.keys.em_inject}",
               flush=True)
         try:
             link_node.run(stop)
         finally:
-            clock.stop()
+            if clock is not None:
+                clock.stop()
             link_node.close()
+            if isinstance(transport, ReplayBus):
+                _report_replay(node, transport, link_node)
     return 0
+
+
+def _wait_for_listeners(node: Node) -> None:
+    from sessions.replay import JOIN_TIMEOUT_S, wait_for_bus  # the same wait as `hil replay`
+    if not wait_for_bus(node):
+        print(f"hil link: no other node on the bus after {JOIN_TIMEOUT_S:g} s; replaying anyway", file=sys.stderr)
+
+
+def _report_replay(node: Node, bus: ReplayBus, link_node: LinkNode) -> None:
+    """One line and one event: what the log held, and where its bad lines are."""
+    stats = link_node.link.stats
+    text = (f"replayed {bus.frames_replayed} frames of {bus.path} ({stats.records_published} records, "
+            f"{stats.bad_log_lines} bad lines, {stats.unknown_ids} unknown ids, {stats.out_of_sequence} out of "
+            f"sequence; {bus.frames_sent_skipped} frames the testbed sent skipped)")
+    node.event("warning" if stats.bad_log_lines else "info", "link_replay_finished", text,
+               frames=bus.frames_replayed, frames_sent_skipped=bus.frames_sent_skipped, **stats.as_dict(),
+               bad_lines=bus.bad_lines)
+    print(f"hil link: {text}", flush=True)
+    for line in bus.bad_lines:
+        print(f"hil link: bad line {line}", file=sys.stderr)

@@ -36,13 +36,15 @@ class DictionaryError(ValueError):
 class Record:
     """One complete record: the DBC message name and its signal values (physical units, no seq/frame).
 
-    `seq` is the link sequence number it was sent with; `t` the testbed time its last frame arrived.
+    `seq` is the link sequence number it was sent with; `t` the testbed time its last frame arrived;
+    `t_capture` that frame's own time stamp (the CAN interface's, or the CAN log's on replay).
     """
 
     name: str
     values: dict[str, float]
     seq: int | None = None
     t: float | None = None
+    t_capture: float | None = None
 
     def array(self, prefix: str) -> list[float]:
         """The thesis's arrays (att_quat[4], thr_cmd[8], ...) are signals prefix_0..prefix_n-1."""
@@ -258,13 +260,13 @@ class RecordAssembler:
         if partial.next_index < spec.frames:
             return None
         del partials[name]
-        return self._publish(spec, partial, t)
+        return self._publish(spec, partial, t, frame.timestamp)
 
     def _abandon(self, name: str) -> None:
         self.stats.out_of_sequence += 1
         self._partial.pop(name, None)
 
-    def _publish(self, spec: RecordSpec, partial: _Partial, t: float | None) -> Record | None:
+    def _publish(self, spec: RecordSpec, partial: _Partial, t: float | None, t_capture: float) -> Record | None:
         values = partial.values
         for name, lo, hi in spec.limits:
             if not lo <= values[name] <= hi:  # NaN fails too
@@ -275,5 +277,5 @@ class RecordAssembler:
             self.stats.records_skipped += (partial.seq - last - 1) % SEQ_MODULO
         self._last_seq[spec.name] = partial.seq
         self.stats.records_published += 1
-        return Record(spec.name, values, partial.seq, t)
+        return Record(spec.name, values, partial.seq, t, t_capture)
 

@@ -13,7 +13,6 @@ import can
 from fsw_link.clock_sync import ClockSync
 from fsw_link.dictionary import SEQ_MODULO, Dictionary, Record
 from fsw_link.stats import LinkStats
-from fsw_link.transport import SerialBus
 
 FSW_TIME = "fsw_time"
 
@@ -30,7 +29,9 @@ class Link:
         self.transport = transport
         self.dictionary = dictionary if dictionary is not None else Dictionary.load()
         self.clock = clock
-        self.stats = transport.stats if isinstance(transport, SerialBus) else LinkStats()
+        own = getattr(transport, "stats", None)  # the serial and replay buses count bytes and lines themselves
+        self.stats = own if isinstance(own, LinkStats) else LinkStats()
+        self.tap: Callable[[can.Message, bool], None] | None = None  # sees every frame: (frame, received)
         self.clock_sync = ClockSync()
         self._assembler = self.dictionary.assembler(self.stats)
         self._next_seq: dict[str, int] = {}
@@ -48,6 +49,8 @@ class Link:
         try:
             for frame in frames:
                 self.transport.send(frame)
+                if self.tap is not None:
+                    self.tap(frame, False)
         except can.CanError:
             self.stats.send_errors += 1
             raise
@@ -63,6 +66,8 @@ class Link:
             frame = self.transport.recv(remaining)
             if frame is None:
                 return None
+            if self.tap is not None:
+                self.tap(frame, True)
             if frame.is_error_frame:
                 self.stats.error_frames += 1
                 continue

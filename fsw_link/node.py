@@ -11,12 +11,14 @@ import math
 import threading
 import time
 from collections.abc import Callable
+from pathlib import Path
 
 import can
 
 from bridge import messages as m
 from bridge.node import Node
 from fsw_link.bridge_map import BridgeMap, MapError
+from fsw_link.can_log import CanLog, CanLogError
 from fsw_link.dictionary import DictionaryError
 from fsw_link.link import Link
 from fsw_link.stats import LinkStats
@@ -25,7 +27,8 @@ log = logging.getLogger(__name__)
 REPORT_S = 1.0  # counters to the heartbeat, and one summary event of new link errors, at most this often
 RETRY_S = 1.0  # wait after a transport failure before reading again (or reopening)
 ERROR_COUNTERS = ("bytes_discarded", "crc_failures", "unknown_ids", "malformed_lengths", "error_frames",
-                  "out_of_sequence", "out_of_range", "records_skipped")
+                  "bad_log_lines", "out_of_sequence", "out_of_range", "records_skipped")
+SESSION_LOG_SUFFIX = ".can.log"  # beside session-X.mcap: session-X.can.log (candump format)
 
 
 class LinkNode:
@@ -34,20 +37,56 @@ class LinkNode:
     `source` tags the published telemetry (`hw` for the real EM, `sim` for the virtual one). `reopen`, if
     given, opens a fresh transport after a failure (a USB adapter unplugged and back), counting into the
     link's stats, e.g. `lambda stats: open_transport(spec, stats)`.
+
+    The raw link goes to CAN logs (`can_log.py`): to `can_log` for the node's life if given, and, with
+    `session_logs`, to `<session>.can.log` beside each session the session manager records (from its
+    `session_started` event to `session_stopped`).
     """
 
     def __init__(self, node: Node, transport: can.BusABC, bridge_map: BridgeMap | None = None, source: str = "hw",
-                 reopen: Callable[[LinkStats], can.BusABC] | None = None):
+                 reopen: Callable[[LinkStats], can.BusABC] | None = None, can_log: CanLog | None = None,
+                 session_logs: bool = True):
         self.node = node
         self.map = bridge_map if bridge_map is not None else BridgeMap.load()
         self.link = Link(transport, self.map.dictionary, clock=lambda: node.now())
+        self.link.tap = self._log_frame
         self._cycle = self.map.cycle(source)
         self._reopen = reopen
         self._send_lock = threading.Lock()
         self._reported = dict.fromkeys(ERROR_COUNTERS, 0)
         self._last_event: dict[str, float] = {}
+        self.can_log = can_log
+        self.session_log: CanLog | None = None
         node.subscribe(node.keys.em_cmd, self._on_command, m.GroundCommand)
         node.subscribe(node.keys.em_inject, self._on_injection, m.SensorInjection)
+        if session_logs:
+            node.subscribe(node.keys.session("event"), self._on_session_event, m.SessionEvent)
+
+    # --- CAN logs -------------------------------------------------------------------------------------------------
+
+    def _log_frame(self, frame: can.Message, received: bool) -> None:
+        for log in (self.can_log, self.session_log):
+            if log is not None:
+                log.write(frame, received)
+
+    def _on_session_event(self, msg: m.SessionEvent, _key: str) -> None:
+        if msg.kind == "session_started" and isinstance(msg.data.get("path"), str):
+            self._close_session_log()
+            path = Path(msg.data["path"])
+            try:
+                self.session_log = CanLog(path.with_name(path.stem + SESSION_LOG_SUFFIX))
+            except CanLogError as exc:
+                self._event("error", "link_can_log_failed", f"session CAN log not written: {exc}")
+                return
+            self.node.event("info", "link_can_log", f"raw link to {self.session_log.path}",
+                            path=str(self.session_log.path))
+        elif msg.kind == "session_stopped":
+            self._close_session_log()
+
+    def _close_session_log(self) -> None:
+        log, self.session_log = self.session_log, None
+        if log is not None:
+            log.close()
 
     # --- testbed -> EM ---------------------------------------------------------------------------------------------
 
@@ -103,6 +142,9 @@ class LinkNode:
 
     def report(self) -> None:
         """Link counters into the node's heartbeat, and one event summing up the errors since the last report."""
+        for log in (self.can_log, self.session_log):
+            if log is not None:
+                log.flush()
         health = self.link.health()
         for name, value in health.items():
             if not math.isnan(value):  # no clock estimate before the first status record
@@ -122,3 +164,6 @@ class LinkNode:
 
     def close(self) -> None:
         self.link.close()
+        self._close_session_log()
+        if self.can_log is not None:
+            self.can_log.close()

@@ -19,6 +19,7 @@ class LinkStats:
       malformed_lengths: frames of a known id with another length, or serial frames whose length byte
         disagrees with their payload although the CRC passed.
       error_frames: CAN error frames reported by the interface.
+      bad_log_lines: lines of a replayed CAN log that are no frame (replay only).
     Record-level:
       records_published: complete, consistent records handed to the caller.
       out_of_sequence: frames that did not continue the record being assembled (another seq, a skipped
@@ -35,6 +36,7 @@ class LinkStats:
     unknown_ids: int = 0
     malformed_lengths: int = 0
     error_frames: int = 0
+    bad_log_lines: int = 0
     records_published: int = 0
     out_of_sequence: int = 0
     out_of_range: int = 0

@@ -1,8 +1,9 @@
 """Transports behind one interface: a python-can bus.
 
 CAN goes through python-can itself (socketcan, slcan, pcan, virtual, ...); serial is one more python-can
-bus, `SerialBus`, speaking the link's COBS+CRC framing over pyserial. Everything above this module sees
-only `can.BusABC`, so the link code is the same whichever wire the EM sits on.
+bus, `SerialBus`, speaking the link's COBS+CRC framing over pyserial; a CAN log played back is one more,
+`ReplayBus`. Everything above this module sees only `can.BusABC`, so the link code is the same whichever
+wire the EM sits on, or whether it sat there yesterday.
 """
 
 from __future__ import annotations
@@ -12,14 +13,18 @@ import fcntl
 import os
 import select
 import termios
+import threading
 import time
 import tty
+from collections.abc import Callable
+from pathlib import Path
 from typing import Protocol
 from urllib.parse import parse_qsl
 
 import can
 import serial
 
+from fsw_link.can_log import read_log
 from fsw_link.framing import Deframer, encode_frame
 from fsw_link.stats import LinkStats
 
@@ -90,6 +95,82 @@ class SerialBus(can.BusABC):
         self.port.close()
 
 
+class ReplayBus(can.BusABC):
+    """A CAN log (python-can's formats, candump `.log` above all) played back as a bus.
+
+    Frames come at the pace of their time stamps divided by `speed` (0: as fast as they are read) and keep
+    those stamps, which the link carries as the EM-side stamp (`t_capture`). `now()` is the replay clock:
+    testbed time at the start plus the log time elapsed, whatever the speed, so a session replayed flat out
+    is stamped as it was lived. Frames the testbed sent (`T` in the link's own logs) are skipped and counted
+    in `frames_sent_skipped`: a replay plays the EM's side (a bench candump marks every frame received, so
+    commands in it are decoded and counted, never published). Lines that are no frame are counted in
+    `stats.bad_log_lines`, the first few kept in `bad_lines`; `finished` is set once the log is exhausted.
+    It takes no commands: `send` fails.
+    """
+
+    MAX_BAD_LINES_KEPT = 10
+
+    def __init__(self, channel: str | Path, speed: float = 1.0, stats: LinkStats | None = None,
+                 finished: threading.Event | None = None, clock: Callable[[], float] = time.time, **kwargs):
+        self.path = Path(channel)
+        if not self.path.is_file():
+            raise TransportError(f"CAN log {self.path}: no such file")
+        if not (speed >= 0 and speed != float("inf")):
+            raise TransportError(f"CAN log {self.path}: speed must be a number >= 0 (0: as fast as possible), got {speed}")
+        self.speed = speed
+        self.stats = stats if stats is not None else LinkStats()
+        self.finished = finished if finished is not None else threading.Event()
+        self.bad_lines: list[str] = []
+        self.frames_replayed = 0
+        self.frames_sent_skipped = 0
+        self._frames = read_log(self.path, self.stats, self._bad_line)
+        self._next: can.Message | None = None
+        self._clock = clock
+        self._start = self._wall0 = 0.0
+        self._log0: float | None = None
+        self._log_now: float | None = None
+        self.channel_info = f"replay {self.path}"
+        super().__init__(channel=str(self.path), **kwargs)
+
+    def _bad_line(self, number: int, reason: str) -> None:
+        if len(self.bad_lines) < self.MAX_BAD_LINES_KEPT:
+            self.bad_lines.append(f"{self.path}:{number}: {reason}" if number else f"{self.path}: {reason}")
+
+    def now(self) -> float:
+        """The replay clock: testbed time at the first frame plus the log time replayed so far (live before it)."""
+        if self._log0 is None or self._log_now is None:
+            return self._clock()
+        return self._start + (self._log_now - self._log0)
+
+    def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
+        while self._next is None:
+            self._next = next(self._frames, None)
+            if self._next is None:
+                self.finished.set()
+                time.sleep(timeout if timeout is not None else 0.1)
+                return None, False
+            if not self._next.is_rx:
+                self.frames_sent_skipped += 1
+                self._next = None
+            elif self._log0 is None:  # the replay starts with its first frame
+                self._log0, self._start, self._wall0 = self._next.timestamp, self._clock(), time.monotonic()
+        frame = self._next
+        if self.speed > 0:
+            due = self._wall0 + (frame.timestamp - self._log0) / self.speed - time.monotonic()
+            if due > 0:
+                if timeout is not None and due > timeout:
+                    time.sleep(timeout)
+                    return None, False
+                time.sleep(due)
+        self._next = None
+        self._log_now = max(self._log_now if self._log_now is not None else frame.timestamp, frame.timestamp)
+        self.frames_replayed += 1
+        return frame, False
+
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        raise can.CanOperationError(f"{self.channel_info}: a replayed log takes no commands")
+
+
 class PtyMaster:
     """The master end of a pty pair as a `Port`; it keeps the slave open so reads never hit EIO."""
 
@@ -135,7 +216,8 @@ def open_transport(spec: str, stats: LinkStats | None = None) -> can.BusABC:
     `can:INTERFACE[:CHANNEL][?key=value&...]`, e.g. `can:virtual:tsat`, `can:socketcan:vcan0`,
     `can:slcan:/dev/ttyACM0@115200`, `can:pcan:PCAN_USBBUS1?bitrate=500000`; keys are passed to
     `can.Bus` (numbers converted). `serial:PORT[?baudrate=N]`, e.g. `serial:/dev/pts/5`.
-    `stats` is used by the serial bus for its byte-level counters.
+    `replay:FILE[?speed=N]`, a CAN log played back, e.g. `replay:candump-2026-01-05_101500.log?speed=0`.
+    `stats` is used by the serial and replay buses for their byte- and line-level counters.
     """
     kind, _, rest = spec.partition(":")
     target, _, query = rest.partition("?")
@@ -145,6 +227,8 @@ def open_transport(spec: str, stats: LinkStats | None = None) -> can.BusABC:
         raise TransportError(f"{spec!r}: options must be key=value&...: {exc}") from exc
     if kind == "serial" and target:
         return SerialBus(target, baudrate=int(options.pop("baudrate", DEFAULT_BAUD)), stats=stats, **options)
+    if kind == "replay" and target:
+        return ReplayBus(target, speed=float(options.pop("speed", 1.0)), stats=stats, **options)
     if kind == "can" and target:
         interface, _, channel = target.partition(":")
         if interface == "virtual":
@@ -153,7 +237,7 @@ def open_transport(spec: str, stats: LinkStats | None = None) -> can.BusABC:
             return can.Bus(interface=interface, channel=channel or None, **options)
         except (can.CanError, OSError, ValueError, ImportError, NotImplementedError) as exc:
             raise TransportError(f"{spec}: {exc}") from exc
-    raise TransportError(f"{spec!r}: expected can:INTERFACE[:CHANNEL] or serial:PORT")
+    raise TransportError(f"{spec!r}: expected can:INTERFACE[:CHANNEL], serial:PORT or replay:FILE")
 
 
 def _number(text: str) -> int | float | str:
