@@ -132,7 +132,8 @@ class TestbedConfig:
                                         *(["--rig-config", self.rig_config] if self.rig_config else [])])
         else:
             kind, _, rest = self.em_link.partition(":")
-            out["link"] = NodeSpec("link", ["link", f"--{kind}", rest])
+            beside = ["--session", str(session_file)] if self.record and session_file is not None else []
+            out["link"] = NodeSpec("link", ["link", f"--{kind}", rest, *beside])  # the raw link beside the session
         vision_src = "bus" if self.camera == "synthetic" else self.camera
         out["vision"] = NodeSpec("vision", ["vision", "run", "--source", vision_src,
                                             *(["--clock", "sim"] if self.fast else []),

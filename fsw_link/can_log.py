@@ -20,11 +20,18 @@ import can
 from fsw_link.stats import LinkStats
 
 CANDUMP_SUFFIX = ".log"
+SESSION_SUFFIX = ".can.log"  # beside session-X.mcap: session-X.can.log
 DEFAULT_CHANNEL = "can0"  # a candump interface name; the link has one bus
 
 
 class CanLogError(ValueError):
     """A CAN log that cannot be written, with the reason."""
+
+
+def session_log_path(session: str | Path) -> Path:
+    """Where the raw link of a session recording goes: beside it, `<session>.can.log`."""
+    session = Path(session)
+    return session.with_name(session.stem + SESSION_SUFFIX)
 
 
 def copy_frame(frame: can.Message, check: bool = False, **changes) -> can.Message:

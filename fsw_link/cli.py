@@ -11,7 +11,7 @@ from bridge.deployment import Deployment
 from bridge.lifecycle import stop_on_signals
 from bridge.node import Node
 from fsw_link.bridge_map import BridgeMap, MapError
-from fsw_link.can_log import CanLog, CanLogError
+from fsw_link.can_log import CanLog, CanLogError, session_log_path
 from fsw_link.dictionary import Dictionary, DictionaryError
 from fsw_link.node import LinkNode
 from fsw_link.transport import DEFAULT_BAUD, ReplayBus, TransportError, open_transport
@@ -33,8 +33,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="with --replay: times the log's pace, 0 = as fast as possible (default 1)")
     p.add_argument("--can-log", metavar="FILE", type=Path,
                    help="also write the raw link to this CAN log (format by suffix: .log candump, .blf, .asc)")
+    p.add_argument("--session", metavar="FILE.mcap", type=Path,
+                   help="write the raw link beside this session recording, to FILE.can.log (the testbed passes it)")
     p.add_argument("--no-session-logs", action="store_true",
-                   help="do not write <session>.can.log beside each recorded session")
+                   help="do not write <session>.can.log beside the sessions the session manager records")
     p.add_argument("--dbc", type=Path, help="link dictionary (default fsw_link/tsat.dbc)")
     p.add_argument("--map", type=Path, help="dictionary-to-message map (default fsw_link/bridge_map.toml)")
     p.add_argument("--source", choices=("hw", "sim", "replay"),
@@ -57,7 +59,10 @@ def cmd_link(args: argparse.Namespace) -> int:
         bridge_map = BridgeMap.load(args.map, Dictionary.load(args.dbc))
         transport = (ReplayBus(args.replay, speed=args.speed, finished=stop) if args.replay
                      else open_transport(spec))
-        can_log = CanLog(args.can_log) if args.can_log else None
+        if args.can_log and args.session:
+            raise CanLogError("give --can-log FILE or --session FILE.mcap, not both")
+        log_path = args.can_log or (session_log_path(args.session) if args.session else None)
+        can_log = CanLog(log_path) if log_path else None
     except (DictionaryError, MapError, TransportError, CanLogError) as exc:
         print(f"hil link: {exc}", file=sys.stderr)
         return 2

@@ -11,14 +11,13 @@ import math
 import threading
 import time
 from collections.abc import Callable
-from pathlib import Path
 
 import can
 
 from bridge import messages as m
 from bridge.node import Node
 from fsw_link.bridge_map import BridgeMap, MapError
-from fsw_link.can_log import CanLog, CanLogError
+from fsw_link.can_log import CanLog, CanLogError, session_log_path
 from fsw_link.dictionary import DictionaryError
 from fsw_link.link import Link
 from fsw_link.stats import LinkStats
@@ -28,7 +27,6 @@ REPORT_S = 1.0  # counters to the heartbeat, and one summary event of new link e
 RETRY_S = 1.0  # wait after a transport failure before reading again (or reopening)
 ERROR_COUNTERS = ("bytes_discarded", "crc_failures", "unknown_ids", "malformed_lengths", "error_frames",
                   "bad_log_lines", "out_of_sequence", "out_of_range", "records_skipped")
-SESSION_LOG_SUFFIX = ".can.log"  # beside session-X.mcap: session-X.can.log (candump format)
 
 
 class LinkNode:
@@ -72,9 +70,8 @@ class LinkNode:
     def _on_session_event(self, msg: m.SessionEvent, _key: str) -> None:
         if msg.kind == "session_started" and isinstance(msg.data.get("path"), str):
             self._close_session_log()
-            path = Path(msg.data["path"])
             try:
-                self.session_log = CanLog(path.with_name(path.stem + SESSION_LOG_SUFFIX))
+                self.session_log = CanLog(session_log_path(msg.data["path"]))
             except CanLogError as exc:
                 self._event("error", "link_can_log_failed", f"session CAN log not written: {exc}")
                 return

@@ -16,7 +16,7 @@ def test_example_config_loads() -> None:
     names = [s.name for s in cfg.specs(Path("x.mcap"))]
     assert "link" in names and "em" not in names
     link = next(s for s in cfg.specs(Path("x.mcap")) if s.name == "link")
-    assert link.argv == ["link", "--can", "socketcan:can0"]
+    assert link.argv == ["link", "--can", "socketcan:can0", "--session", "x.mcap"]  # its CAN log beside the session
 
 
 @pytest.mark.parametrize("text, words", [

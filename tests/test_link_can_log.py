@@ -131,7 +131,7 @@ def test_a_session_can_log_replayed_through_hil_link_records_the_same_telemetry(
         wait_for(lambda: any(r.ok for r in pub.session.liveliness().get(pub.keys.alive("record"), timeout=1.0)),
                  timeout=30)
         link = spawn_hil("link", "--replay", str(damaged), "--speed", "0", "--name", "link-replay",
-                         *deployment.to_args())
+                         "--session", str(replayed), *deployment.to_args())
         out, err = link.communicate(timeout=60)
         assert link.returncode == 0, err
         assert "Traceback" not in err and "bench.log:8: " in err
@@ -141,6 +141,8 @@ def test_a_session_can_log_replayed_through_hil_link_records_the_same_telemetry(
         recorder.send_signal(signal.SIGINT)
         recorder.communicate(timeout=30)
     assert recorder.returncode == 0
+    # the replay's own raw link, beside its recording (--session): the EM's frames line for line, stamps and all
+    assert (tmp_path / "replayed.can.log").read_text().splitlines() == [line for line in lines if line.endswith(" R")]
 
     # 3. The recording decoded: the same telemetry, field by field; the log's stamps in t_capture; t on the replay clock.
     sf = SessionFile.open(replayed)
