@@ -100,7 +100,8 @@ def read_log(path: Path, stats: LinkStats, on_bad: Callable[[int, str], None]) -
                     frames = [_checked(f) for f in can.CanutilsLogReader(io.StringIO(line))]
                 except (ValueError, IndexError) as exc:
                     stats.bad_log_lines += 1
-                    on_bad(number, f"{exc or type(exc).__name__}: {line.strip()[:80]!r}")
+                    on_bad(number, f"not a candump frame `(TIME) IFACE ID#DATA` ({exc or type(exc).__name__}): "
+                                   f"{line.strip()[:80]!r}")
                     continue
                 yield from frames
         return

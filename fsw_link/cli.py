@@ -53,6 +53,7 @@ def cmd_link(args: argparse.Namespace) -> int:
     spec = (f"can:{args.can}" if args.can else f"serial:{args.serial}?baudrate={args.baud}" if args.serial
             else f"replay:{args.replay}")
     stop = stop_on_signals()
+    transport = None
     try:
         if args.replay and args.fast:
             raise TransportError("--replay stamps with the log's own clock: leave out --fast")
@@ -64,6 +65,8 @@ def cmd_link(args: argparse.Namespace) -> int:
         log_path = args.can_log or (session_log_path(args.session) if args.session else None)
         can_log = CanLog(log_path) if log_path else None
     except (DictionaryError, MapError, TransportError, CanLogError) as exc:
+        if transport is not None:
+            transport.shutdown()
         print(f"hil link: {exc}", file=sys.stderr)
         return 2
     source = args.source or ("replay" if args.replay else "hw")

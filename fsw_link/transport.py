@@ -170,6 +170,10 @@ class ReplayBus(can.BusABC):
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
         raise can.CanOperationError(f"{self.channel_info}: a replayed log takes no commands")
 
+    def shutdown(self) -> None:
+        super().shutdown()
+        self._frames.close()  # closes the log file
+
 
 class PtyMaster:
     """The master end of a pty pair as a `Port`; it keeps the slave open so reads never hit EIO."""

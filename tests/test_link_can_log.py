@@ -7,6 +7,7 @@ import itertools
 import random
 import signal
 import threading
+import time
 
 import msgspec
 import pytest
@@ -137,6 +138,7 @@ def test_a_session_can_log_replayed_through_hil_link_records_the_same_telemetry(
         assert "Traceback" not in err and "bench.log:8: " in err
         assert f"replayed {frames_up} frames" in out and "1 bad lines" in out and "5 frames the testbed sent" in out
         wait_for(lambda: any(e.kind == "link_replay_finished" for e in listener.events), timeout=20)
+        time.sleep(1.0)  # margin for the recorder, another process, to take in what the listener already has
     finally:
         recorder.send_signal(signal.SIGINT)
         recorder.communicate(timeout=30)
