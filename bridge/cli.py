@@ -1,10 +1,10 @@
-"""`hil`: the testbed's one command. Each package adds its subcommands through `<pkg>.cli.register(sub)`; this
-module adds the bus tools (`router`, `echo`, `list`) and gives every subcommand the common bus options."""
+"""`hil`: the testbed's one command. This module adds the bus tools (`router`, `echo`, `list`); every other
+subcommand comes from a package's `cli.register(sub)`, found through its entry point and loaded only when asked
+for (bridge/commands.py)."""
 
 from __future__ import annotations
 
 import argparse
-import importlib
 import json
 import sys
 import threading
@@ -12,13 +12,13 @@ import time
 from typing import Sequence
 
 from bridge import messages as m
-from bridge.deployment import Deployment, add_arguments
+from bridge.commands import PluginError, bus_options, registrars
+from bridge.deployment import Deployment
 from bridge.keys import Keys
 from bridge.lifecycle import setup_logging, stop_on_signals
 from bridge.node import Node
 
-# Packages that contribute subcommands, imported only if present so one missing extra never breaks `hil`.
-PACKAGES = ("rig.cli", "rig.em.cli", "vision.cli", "fsw_link.cli", "sessions.cli", "dashboard.cli", "bridge.testbed_cli")
+BUILTIN = ("router", "echo", "list")
 
 
 def _absolute(key: str, rig: str) -> str:
@@ -107,53 +107,54 @@ def cmd_list(args: argparse.Namespace) -> int:
     return 0
 
 
-def _add_bus_options(parser: argparse.ArgumentParser) -> None:
-    """Give every leaf subcommand the common bus options (nested subcommands included)."""
-    subs = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
-    if not subs:
-        if not any("--rig" in a.option_strings for a in parser._actions):
-            add_arguments(parser)
-        return
-    for child in subs[0].choices.values():
-        _add_bus_options(child)
+def _command(argv: Sequence[str]) -> str | None:
+    """The subcommand named on the command line (the first word that is not an option of `hil` itself)."""
+    return next((a for a in argv if not a.startswith("-")), None)
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(argv: Sequence[str] | None = None) -> argparse.ArgumentParser:
+    """The parser for `argv`: the bus tools, and the registrar of the command it names (all of them if it names
+    none, so that `hil --help` lists every command)."""
     parser = argparse.ArgumentParser(prog="hil", description="TSat maglev 1-DOF hardware-in-the-loop testbed")
     parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
-    p = sub.add_parser("router", help="run a Zenoh router (multi-machine testbed)")
+    p = bus_options(sub.add_parser("router", help="run a Zenoh router (multi-machine testbed)"))
     p.set_defaults(func=cmd_router)
 
-    p = sub.add_parser("echo", help="print decoded messages on a key expression")
+    p = bus_options(sub.add_parser("echo", help="print decoded messages on a key expression"))
     p.add_argument("key", help="key expression, absolute (tsat/rig1/truth/**) or relative to the rig (truth/**)")
     p.add_argument("--count", type=int, default=0, help="exit after N messages")
     p.add_argument("--json", action="store_true", help="one JSON object per line")
     p.add_argument("--timeout", type=float, default=0, help="give up after S seconds")
     p.set_defaults(func=cmd_echo)
 
-    p = sub.add_parser("list", help="show live nodes and their counters")
+    p = bus_options(sub.add_parser("list", help="show live nodes and their counters"))
     p.add_argument("--wait", type=float, default=1.5, help="seconds to collect heartbeats")
     p.add_argument("--json", action="store_true", help="print JSON")
     p.set_defaults(func=cmd_list)
 
-    for mod in PACKAGES:
-        try:
-            module = importlib.import_module(mod)
-        except ModuleNotFoundError as exc:
-            if exc.name and mod.startswith(exc.name):
-                continue
-            raise
-        module.register(sub)
-    _add_bus_options(parser)
+    command = _command(sys.argv[1:] if argv is None else argv)
+    if command not in BUILTIN:
+        for register in registrars(command):
+            register(sub)
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    try:
+        parser = build_parser(argv)
+    except PluginError as exc:
+        print(f"hil: {exc}", file=sys.stderr)
+        return 2
+    args = parser.parse_args(argv)
     setup_logging(args.verbose)
-    Keys(args.rig)  # validate the rig id early, with a clear message
+    if hasattr(args, "rig"):
+        try:
+            Keys(args.rig)  # validate the rig id early, with a clear message
+        except ValueError as exc:
+            print(f"hil: --rig: {exc}", file=sys.stderr)
+            return 2
     return int(args.func(args) or 0)
 
 

@@ -135,7 +135,7 @@ class TestbedConfig:
             out["link"] = NodeSpec("link", ["link", f"--{kind}", rest])
         vision_src = "bus" if self.camera == "synthetic" else self.camera
         out["vision"] = NodeSpec("vision", ["vision", "run", "--source", vision_src,
-                                            *(["--clock", "sim"] if self.fast else []),
+                                            *fast,
                                             *(["--calibration", self.calibration] if self.calibration else [])])
         out["route"] = NodeSpec("route", ["route", *self.routing_args(), *fast])
         if self.record and session_file is not None:
@@ -144,10 +144,11 @@ class TestbedConfig:
                     "camera": self.camera, "rig_config": self.rig_config or "defaults"}
             meta.update({f"sources.{ch}": mode for ch, mode in self.routing.modes.items()})
             meta_args = [a for k, v in meta.items() for a in ("--meta", f"{k}={v}")]
-            out["record"] = NodeSpec("record", ["record", "--name", "record", "--out", str(session_file), *meta_args],
+            out["record"] = NodeSpec("record", ["record", "--name", "record", "--out", str(session_file), *fast,
+                                                *meta_args],
                                      stop_timeout_s=20)
         out["session"] = NodeSpec("session", ["session-manager", *fast])
-        dash = ["dashboard", "--host", self.dashboard_host, "--port", str(self.dashboard_port)]
+        dash = ["dashboard", "--host", self.dashboard_host, "--port", str(self.dashboard_port), *fast]
         if self.dashboard_token:
             dash += ["--token", self.dashboard_token]
         out["dashboard"] = NodeSpec("dashboard", dash)

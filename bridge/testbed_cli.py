@@ -13,6 +13,7 @@ from pathlib import Path
 
 from bridge import messages as m
 from bridge.clock import SimClock
+from bridge.commands import PluginError, bus_options, node_options, testbed_hook
 from bridge.deployment import Deployment
 from bridge.lifecycle import stop_on_signals
 from bridge.node import Node
@@ -157,15 +158,13 @@ def cmd_demo(args: argparse.Namespace) -> int:
                         dashboard_port=args.port, nodes=nodes, recordings=Path(args.recordings))
     params = _params(args.param)
     if args.procedure:
-        # Start the simulated rig in the procedure's initial condition, as `hil run` does (sessions.embedded).
-        from sessions import PROCEDURES
-        from sessions.embedded import write_setup
-
-        if args.procedure not in PROCEDURES:
-            print(f"hil demo: no procedure {args.procedure!r}; `hil procedures` lists: {', '.join(PROCEDURES)}",
-                  file=sys.stderr)
+        # Start the simulated rig in the procedure's initial condition, as `hil run` does (the procedures live
+        # above the base: their set-up is the `procedure_setup` hook, sessions.embedded).
+        try:
+            rig_config, cfg.em_args = testbed_hook("procedure_setup")(args.procedure, params, cfg.recordings / "setup")
+        except (LookupError, PluginError) as exc:
+            print(f"hil demo: {exc}", file=sys.stderr)
             return 2
-        rig_config, cfg.em_args = write_setup(PROCEDURES[args.procedure], params, cfg.recordings / "setup")
         cfg.rig_config = str(rig_config)
     return run_testbed(cfg, Path(args.out) if args.out else None, args.procedure, params, args.duration)
 
@@ -215,6 +214,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                        description="Starts the rig truth simulator, the virtual EM behind the link on a python-can "
                                    "virtual bus, the synthetic camera feeding the vision encoder, source routing, "
                                    "the recorder and the dashboard; prints the dashboard URL and the session file.")
+    bus_options(p)
     _common_run(p)
     p.add_argument("--fast", action="store_true", help="fast mode: lockstep sim clock, as fast as the machine allows")
     p.add_argument("--seed", type=int, default=1, help="random seed of the simulation (default 1)")
@@ -224,21 +224,22 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=cmd_demo)
 
     p = sub.add_parser("up", help="the testbed described by a TESTBED.toml (see bridge/testbed.example.toml)")
+    bus_options(p)
     p.add_argument("--config", required=True, help="testbed config")
     _common_run(p)
     p.set_defaults(func=cmd_up)
 
     p = sub.add_parser("node", help="run one node of a testbed on this machine (multi-machine set-ups)")
+    bus_options(p)
     p.add_argument("name", choices=NODE_NAMES)
     p.add_argument("--config", help="testbed config (default: the embedded defaults)")
     p.add_argument("--out", help="recording file, for the record node")
     p.set_defaults(func=cmd_node)
 
     p = sub.add_parser("route", help="the sensor-source router (hw | sim | auto per channel)")
+    node_options(p, "route")
     p.add_argument("--source", action="append", metavar="CHANNEL=MODE",
                    help=f"channel mode; channels: {', '.join(CHANNELS)}; modes hw, sim, auto (default sim)")
     p.add_argument("--stale-s", type=float, default=0.3, help="hardware silent this long -> simulation (auto)")
     p.add_argument("--recover-samples", type=int, default=3, help="good hardware samples before switching back")
-    p.add_argument("--fast", action="store_true", help="follow the fast-mode sim clock")
-    p.add_argument("--name", default="route", help="node name (default route)")
     p.set_defaults(func=cmd_route)

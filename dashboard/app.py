@@ -14,7 +14,6 @@ from __future__ import annotations
 import dataclasses
 import getpass
 import logging
-import math
 import threading
 import time
 
@@ -23,6 +22,7 @@ import numpy as np
 import viser
 
 from bridge import messages as m
+from bridge.clock import make_clock
 from bridge.deployment import Deployment
 from bridge.node import Node
 from dashboard.access import Access, Commander
@@ -111,7 +111,7 @@ class Dashboard:
 
     def __init__(self, cfg: DashboardConfig, deployment: Deployment | None = None, rig: str = "rig1",
                  host: str | None = None, port: int | None = None, token: str | None = None,
-                 name: str = "dashboard") -> None:
+                 name: str = "dashboard", fast: bool = False) -> None:
         self.cfg = cfg
         self.host = host or cfg.host
         self.access = Access(self.host, token)
@@ -119,7 +119,7 @@ class Dashboard:
         self.status = Status(cfg.event_lines)
         self.specs = plot_specs(len(cfg.thrusters))
         self.node = Node(name, deployment, rig)
-        self.node.now = self.now
+        self.clock = make_clock(self.node, fast, participant=False)  # operator commands carry testbed time
         self.commander = Commander(self.node, self.access, self.now)
         self._pages: dict[int, _Page] = {}
         self._pages_lock = threading.Lock()
@@ -157,8 +157,7 @@ class Dashboard:
         return f"http://{host}:{self.port}"
 
     def now(self) -> float:
-        t = self.telemetry.t_latest
-        return t if math.isfinite(t) else time.time()
+        return self.clock.now()
 
     def _subscribe(self) -> None:
         k, tm, st, sub = self.node.keys, self.telemetry, self.status, self.node.subscribe
@@ -285,6 +284,7 @@ class Dashboard:
         self._stop.set()
         self._thread.join(timeout=2)
         self.server.stop()
+        self.clock.stop()
         self.node.close()
 
     def __enter__(self) -> "Dashboard":

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
+from bridge.commands import node_options
 from bridge.deployment import Deployment
 from bridge.lifecycle import stop_on_signals
 from dashboard.config import ConfigError, load_config
@@ -20,7 +21,7 @@ def cmd_dashboard(args: argparse.Namespace) -> int:
         return 2
     stop = stop_on_signals()
     with Dashboard(cfg, Deployment.from_args(args), rig=args.rig, host=args.host, port=args.port,
-                   token=args.token, name=args.name) as dash:
+                   token=args.token, name=args.name, fast=args.fast) as dash:
         print(f"dashboard: {dash.url}", flush=True)
         wanted = cfg.port if args.port is None else args.port
         if wanted and dash.port != wanted:
@@ -40,5 +41,5 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--port", type=int, help="port (default from the config: 8080; the next free one if taken)")
     p.add_argument("--token", help="operator token (made up and printed if listening beyond loopback without one)")
     p.add_argument("--config", help="dashboard TOML overriding dashboard/dashboard.toml")
-    p.add_argument("--name", default="dashboard", help="node name on the bus (default dashboard)")
+    node_options(p, "dashboard", fast_help="fast mode: stamp operator commands with the published sim clock")
     p.set_defaults(func=cmd_dashboard)

@@ -189,20 +189,12 @@ def read_truth(path: str | Path) -> dict[str, np.ndarray]:
     return {c: np.array([float(r[c]) for r in rows]) for c in TRUTH_COLUMNS}
 
 
-def register_render_clip(sub) -> None:  # sub: argparse._SubParsersAction of `hil rig`
-    """Add `render-clip OUT.avi --scenario NAME` to the rig's subcommands."""
-    p = sub.add_parser("render-clip", help="render a synthetic camera clip plus a ground-truth CSV (OUT.csv)")
-    p.add_argument("out", help="output video, e.g. clip.avi; the truth goes to the same name with .csv")
-    p.add_argument("--scenario", required=True, choices=sorted(SCENARIOS), help="what the clip shows")
-    p.add_argument("--codec", default="ffv1", choices=sorted(CODECS), help="ffv1 (lossless) or mjpg")
-    p.add_argument("--duration", type=float, default=3.0, help="seconds (default 3)")
-    p.add_argument("--size", default=None, help="WIDTHxHEIGHT, e.g. 320x240 (default from the camera config)")
-    p.add_argument("--fps", type=float, default=None, help="frame rate (default from the camera config)")
-    p.add_argument("--camera-config", default=None, help="TOML file with a [camera] table of CameraConfig keys")
-    p.set_defaults(func=_render_clip_command)
-
-
-def _render_clip_command(args) -> int:
+def render_clip_command(args) -> int:
+    """`hil rig render-clip` (its options: rig/cli.py)."""
+    for option, value, known in (("--scenario", args.scenario, SCENARIOS), ("--codec", args.codec, CODECS)):
+        if value not in known:
+            print(f"render-clip: {option} {value!r}: choose one of {', '.join(sorted(known))}")
+            return 2
     try:
         base = CameraConfig.from_toml(args.camera_config, "camera") if args.camera_config else CameraConfig()
         if args.fps is not None:

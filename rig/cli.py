@@ -1,11 +1,12 @@
-"""`hil rig ...`: run the rig truth simulator node; `render-clip` writes a synthetic camera clip (rig.camera_clip)."""
+"""`hil rig ...`: run the rig truth simulator node; `render-clip` writes a synthetic camera clip (rig.camera_clip).
+Only argparse at import time: the simulator and OpenCV are imported when their command runs."""
 from __future__ import annotations
 
 import argparse
 import dataclasses
 import logging
 
-from rig.config import ConfigError, RigConfig
+from bridge.commands import node_options
 
 log = logging.getLogger(__name__)
 
@@ -14,7 +15,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("rig", help="the rig truth simulator (dynamics, lamp, sensors, thrusters, camera)")
     rig_sub = p.add_subparsers(dest="rig_command", required=True, metavar="RIG_COMMAND")
     run = rig_sub.add_parser("run", help="run the rig node: truth and simulated sensors on the bus")
-    run.add_argument("--fast", action="store_true", help="fast mode: the rig is the sim-clock master")
+    node_options(run, "rig", fast_help="fast mode: the rig is the sim-clock master")
     run.add_argument("--seed", type=int, default=None, help="random seed (default: the config's sim.seed)")
     run.add_argument("--config", default=None, help="rig TOML file (default: built-in EM defaults)")
     run.add_argument("--duration", type=float, default=None, help="stop after S testbed seconds (default: run on)")
@@ -27,14 +28,30 @@ def register(sub: argparse._SubParsersAction) -> None:
     run.add_argument("--emulate-em", action="store_true",
                      help="also publish the EM's fitted sensors, with their faults, on the hw/ keys (virtual EM)")
     run.set_defaults(func=cmd_run)
-    from rig.camera_clip import register_render_clip
-    register_render_clip(rig_sub)
+
+    p = rig_sub.add_parser("render-clip", help="render a synthetic camera clip plus a ground-truth CSV (OUT.csv)")
+    p.add_argument("out", help="output video, e.g. clip.avi; the truth goes to the same name with .csv")
+    p.add_argument("--scenario", required=True, help="what the clip shows: static, spin10, spin45, ... "
+                                                     "(rig/camera_clip.py; a wrong name lists them)")
+    p.add_argument("--codec", default="ffv1", help="ffv1 (lossless, default), huffyuv or mjpg")
+    p.add_argument("--duration", type=float, default=3.0, help="seconds (default 3)")
+    p.add_argument("--size", default=None, help="WIDTHxHEIGHT, e.g. 320x240 (default from the camera config)")
+    p.add_argument("--fps", type=float, default=None, help="frame rate (default from the camera config)")
+    p.add_argument("--camera-config", default=None, help="TOML file with a [camera] table of CameraConfig keys")
+    p.set_defaults(func=cmd_render_clip)
+
+
+def cmd_render_clip(args: argparse.Namespace) -> int:
+    from rig.camera_clip import render_clip_command
+
+    return render_clip_command(args)
 
 
 def cmd_run(args: argparse.Namespace) -> int:
     from bridge.deployment import Deployment
     from bridge.lifecycle import stop_on_signals
     from bridge.node import Node
+    from rig.config import ConfigError, RigConfig
     from rig.node import RigNode
 
     try:
@@ -48,7 +65,7 @@ def cmd_run(args: argparse.Namespace) -> int:
             camera["fps"] = args.camera_fps
         cfg = dataclasses.replace(cfg, camera=camera)
     stop = stop_on_signals()
-    with Node("rig", Deployment.from_args(args), rig=args.rig) as node:
+    with Node(args.name, Deployment.from_args(args), rig=args.rig) as node:
         try:
             rig = RigNode(node, cfg, seed=args.seed, fast=args.fast, camera=not args.no_camera,
                           emulate_em=args.emulate_em)

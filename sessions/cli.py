@@ -9,6 +9,7 @@ import sys
 import threading
 from pathlib import Path
 
+from bridge.commands import bus_options, node_options
 from bridge.deployment import Deployment
 from bridge.lifecycle import stop_on_signals
 from bridge.node import Node
@@ -27,13 +28,19 @@ def parse_meta(items: list[str] | None) -> dict[str, dict[str, str]]:
 
 
 def cmd_record(args: argparse.Namespace) -> int:
+    from bridge.clock import make_clock
     from sessions.recorder import record
 
     meta = parse_meta(args.meta)
     stop = stop_on_signals()
     with Node(args.name, Deployment.from_args(args), rig=args.rig) as node:
+        clock = make_clock(node, args.fast, participant=False)  # the recorder's own events carry testbed time
         print(f"hil record: recording {node.keys.all} to {args.out}", flush=True)
-        result = record(node, Path(args.out), meta, stop, duration_s=args.duration, flush_every_s=args.flush_every)
+        try:
+            result = record(node, Path(args.out), meta, stop, duration_s=args.duration,
+                            flush_every_s=args.flush_every)
+        finally:
+            clock.stop()
     print(json.dumps(result), flush=True)
     if result["dropped"]:
         print(f"hil record: WARNING: {result['dropped']} message(s) were not recorded (disk too slow)",
@@ -113,8 +120,11 @@ def cmd_replay(args: argparse.Namespace) -> int:
     if args.speed < 0:
         print("hil replay: --speed must be >= 0", file=sys.stderr)
         return 2
+    from bridge.clock import make_clock
+
     stop = stop_on_signals()
     with Node(args.name, Deployment.from_args(args), rig=args.rig) as node:
+        clock = make_clock(node, args.fast, participant=False)  # the replay's own events carry testbed time
         if not wait_for_bus(node):
             print(f"hil replay: no other node on the bus after {JOIN_TIMEOUT_S:g} s; replaying anyway", file=sys.stderr)
         try:
@@ -122,6 +132,8 @@ def cmd_replay(args: argparse.Namespace) -> int:
         except SessionFileError as exc:
             print(f"hil replay: {exc}", file=sys.stderr)
             return 2
+        finally:
+            clock.stop()
     print(f"replayed {r.messages} messages spanning {r.span_s:.1f} s as recorded in {r.wall_s:.1f} s")
     return 0
 
@@ -229,7 +241,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--duration", type=float, metavar="S", help="stop after S seconds (default: until SIGINT/SIGTERM)")
     p.add_argument("--flush-every", type=float, default=0.5, metavar="S",
                    help="close a chunk at least this often (crash safety; default 0.5 s)")
-    p.add_argument("--name", default="recorder", help="node name on the bus (default recorder)")
+    node_options(p, "recorder")
     p.set_defaults(func=cmd_record)
 
     p = sub.add_parser("sessions", help="session file tools")
@@ -248,7 +260,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("replay", help="republish a recorded session on the bus (source=replay)")
     p.add_argument("session", metavar="SESSION.mcap")
     p.add_argument("--speed", type=float, default=1.0, help="times the original pace (default 1; 0: flat out)")
-    p.add_argument("--name", default="replay", help="node name (default replay)")
+    node_options(p, "replay")
     p.set_defaults(func=cmd_replay)
 
     p = sub.add_parser("procedures", help="list the chamber procedures and their parameters")
@@ -267,11 +279,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", metavar="FILE.mcap", help="session recording (default recordings/session-<time>.mcap)")
     p.add_argument("--recordings", default="recordings", help="folder for recordings and node logs")
     p.add_argument("--dashboard", action="store_true", help="also start the dashboard")
+    bus_options(p)
     p.set_defaults(func=cmd_run)
 
     p = sub.add_parser("session-manager", help="the node that starts and aborts procedures and recordings "
                                                "on operator commands")
-    p.add_argument("--fast", action="store_true", help="follow the fast-mode sim clock as a participant")
+    node_options(p, "session", fast_help="fast mode: follow the published sim clock as a participant")
     p.add_argument("--recordings", default="recordings", help="folder for recordings it starts")
-    p.add_argument("--name", default="session", help="node name (default session)")
     p.set_defaults(func=cmd_session_manager)

@@ -11,7 +11,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from sessions.procedures import Procedure
+from sessions.procedures import PROCEDURES, Procedure
 
 
 def write_setup(procedure: Procedure, params: dict[str, Any], folder: Path) -> tuple[Path, list[str]]:
@@ -29,3 +29,11 @@ def write_setup(procedure: Procedure, params: dict[str, Any], folder: Path) -> t
     fsw.write_text("# the virtual EM boots with its control law off; the procedure turns it on\n"
                    "[cycle]\ncontrol_enabled = false\n")
     return rig, ["--fswparam", str(fsw)]
+
+
+def procedure_setup(name: str, params: dict[str, Any], folder: Path) -> tuple[Path, list[str]]:
+    """`write_setup` by procedure name: the hook `hil demo --procedure` reaches through the `tsat_hil.testbed`
+    entry point (the launcher lives in bridge/, which imports nothing above it). LookupError names the choices."""
+    if name not in PROCEDURES:
+        raise LookupError(f"no procedure {name!r}; `hil procedures` lists: {', '.join(PROCEDURES)}")
+    return write_setup(PROCEDURES[name], params, folder)

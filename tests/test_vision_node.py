@@ -131,7 +131,7 @@ def test_fast_mode_encoder_paces_the_clock_without_deadlock(make_node):
 
 
 def test_rig_and_encoder_in_fast_mode_agree_with_truth(make_node, endpoint, tmp_path):
-    """`hil rig run --fast` with its synthetic camera and `hil vision run --clock sim`, as the testbed runs them:
+    """`hil rig run --fast` with its synthetic camera and `hil vision run --fast`, as the testbed runs them:
     the encoder's SBF-Z angle matches the simulator's truth at the same instants, for every frame."""
     import signal
 
@@ -146,7 +146,7 @@ def test_rig_and_encoder_in_fast_mode_agree_with_truth(make_node, endpoint, tmp_
     watcher.subscribe(watcher.keys.truth("sim"), lambda msg, _k: truth.__setitem__(round(msg.t, 6), msg.angle_deg),
                       m.TruthAttitude)
     watcher.subscribe(watcher.keys.vision_angle, lambda msg, _k: angles.append(msg), m.VisionAngle)
-    vision = spawn_hil("vision", "run", "--clock", "sim", "--jpeg-hz", "0", "--rendezvous", endpoint)
+    vision = spawn_hil("vision", "run", "--fast", "--jpeg-hz", "0", "--rendezvous", endpoint)
     try:
         time.sleep(1.5)
         done = run_hil("rig", "run", "--fast", "--duration", "1.5", "--participants", "vision", "--config", str(cfg),

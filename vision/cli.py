@@ -1,13 +1,15 @@
-"""`hil vision calibrate | track | run`."""
+"""`hil vision calibrate | track | run`. Only argparse at import time: OpenCV comes with the command that runs."""
 
 from __future__ import annotations
 
 import argparse
 import logging
+from typing import TYPE_CHECKING
 
-from vision.calibration import Calibration
-from vision.offline import calibrate, track_to_csv
-from vision.sources import SourceError, open_source
+from bridge.commands import node_options
+
+if TYPE_CHECKING:
+    from vision.calibration import Calibration
 
 log = logging.getLogger(__name__)
 SOURCE_HELP = ("camera index (0) or /dev/videoN, a video file, a folder of images, or a GStreamer pipeline "
@@ -36,19 +38,23 @@ def register(sub: argparse._SubParsersAction) -> None:
     t.set_defaults(func=_track)
 
     r = vsub.add_parser("run", help="the encoder node: angle messages at the camera rate, annotated JPEGs")
+    node_options(r, "vision")
     r.add_argument("--source", default="bus", help=f"'bus' (camera/frame topic, default) or {SOURCE_HELP}")
     r.add_argument("--calibration", help="calibration file (default: self-calibrate)")
     r.add_argument("--jpeg-hz", type=float, default=5.0, help="annotated JPEG rate (default 5 Hz, 0: none)")
-    r.add_argument("--clock", choices=("wall", "sim"), default="wall",
-                   help="testbed time: wall (real time) or sim (fast mode, follow the published clock)")
     r.set_defaults(func=_run)
 
 
 def _load_calibration(path: str | None) -> Calibration | None:
+    from vision.calibration import Calibration
+
     return Calibration.load(path) if path else None
 
 
 def _calibrate(args: argparse.Namespace) -> int:
+    from vision.offline import calibrate
+    from vision.sources import SourceError, open_source
+
     try:
         with open_source(args.source, fps=args.fps) as source:
             cal, summary = calibrate(source, args.frames, args.sbf_sign, args.sbf_zero_deg)
@@ -63,6 +69,9 @@ def _calibrate(args: argparse.Namespace) -> int:
 
 
 def _track(args: argparse.Namespace) -> int:
+    from vision.offline import track_to_csv
+    from vision.sources import SourceError, open_source
+
     try:
         cal = _load_calibration(args.calibration)
         with open_source(args.source, fps=args.fps) as source:
@@ -80,6 +89,7 @@ def _run(args: argparse.Namespace) -> int:
     from bridge.lifecycle import stop_on_signals
     from bridge.node import Node
     from vision.node import EncoderNode, FastModePacer, bus_source
+    from vision.sources import SourceError, open_source
 
     try:
         cal = _load_calibration(args.calibration)
@@ -87,10 +97,10 @@ def _run(args: argparse.Namespace) -> int:
         print(f"hil vision run: {exc}")
         return 2
     stop = stop_on_signals()
-    with Node("vision", Deployment.from_args(args), rig=args.rig) as node:
-        clock = make_clock(node, fast=args.clock == "sim", participant=False)
+    with Node(args.name, Deployment.from_args(args), rig=args.rig) as node:
+        clock = make_clock(node, fast=args.fast, participant=False)
         try:
-            source = bus_source(node, args.clock == "sim") if args.source == "bus" else open_source(
+            source = bus_source(node, args.fast) if args.source == "bus" else open_source(
                 args.source, now=clock.now)
         except SourceError as exc:
             node.event("error", "vision_source", str(exc))
@@ -98,7 +108,7 @@ def _run(args: argparse.Namespace) -> int:
             return 2
         encoder = EncoderNode(node, cal, jpeg_hz=args.jpeg_hz)
         # In fast mode, frames from the bus pace the clock; a device or file source has its own time.
-        pacer = FastModePacer(node) if args.clock == "sim" and args.source == "bus" else None
+        pacer = FastModePacer(node) if args.fast and args.source == "bus" else None
         print(f"hil vision run: tracking {source.name}", flush=True)
         try:
             return encoder.run(source, stop, pacer)

@@ -1,28 +1,34 @@
-"""`hil em`: the virtual engineering model as a process, on a CAN bus or a serial line."""
+"""`hil em`: the virtual engineering model as a process, on a CAN bus or a serial line. Only argparse at import
+time: the FSW, the link and python-can come with the command."""
 from __future__ import annotations
 
 import argparse
 import logging
 import sys
 import threading
+from typing import TYPE_CHECKING
 
-import fsw_link
-from bridge.clock import make_clock
-from bridge.deployment import Deployment
-from bridge.lifecycle import stop_on_signals
-from bridge.node import Node
-from fsw_link.node import LinkNode
-from rig.config import ConfigError, RigConfig
+from bridge.commands import node_options
 
-from .computer import EmClock, EmComputer
-from .fswparam import FswConfigError, load_fswparam
-from .guidance import load_command_script
-from .node import run_em
+if TYPE_CHECKING:
+    from bridge.deployment import Deployment
 
 log = logging.getLogger(__name__)
 
 
 def cmd_em(args: argparse.Namespace) -> int:
+    import fsw_link
+    from bridge.clock import make_clock
+    from bridge.deployment import Deployment
+    from bridge.lifecycle import stop_on_signals
+    from bridge.node import Node
+    from rig.config import ConfigError, RigConfig
+
+    from .computer import EmClock, EmComputer
+    from .fswparam import FswConfigError, load_fswparam
+    from .guidance import load_command_script
+    from .node import run_em
+
     try:
         param = load_fswparam(args.fswparam)
         commands = load_command_script(args.commands, param) if args.commands else []
@@ -65,6 +71,10 @@ def cmd_em(args: argparse.Namespace) -> int:
 def _start_link_node(transport, dep: Deployment, args: argparse.Namespace, stop) -> threading.Thread:
     """The testbed's end of the link (fsw_link.LinkNode, telemetry tagged ``sim``) in this process, on the same
     python-can bus: the embedded testbed's way of reaching a virtual bus, which spans one process only."""
+    from bridge.clock import make_clock
+    from bridge.node import Node
+    from fsw_link.node import LinkNode
+
     ready = threading.Event()
 
     def run() -> None:
@@ -98,7 +108,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--fswparam", metavar="TOML", help="FSW parameters over the defaults of rig/em/fswparam.toml")
     p.add_argument("--commands", metavar="FILE", help="ground-command script (.toml) or thesis fswcmd table")
     p.add_argument("--rig-config", metavar="TOML", help="rig config whose [em] names the fitted panels")
-    p.add_argument("--fast", action="store_true", help="fast mode: follow the published sim clock in lockstep")
     p.add_argument("--clock-offset", type=float, default=0.0, metavar="S", help="EM clock offset from testbed time")
     p.add_argument("--clock-drift-ppm", type=float, default=0.0, metavar="PPM", help="EM clock rate error")
     p.add_argument("--sensors", choices=("selected", "sim"), default="selected",
@@ -106,6 +115,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--duration", type=float, metavar="S", help="stop after S seconds of testbed time")
     p.add_argument("--with-link", action="store_true",
                    help="also run the link node (fsw_link) in this process, on the other end of the --can bus")
-    p.add_argument("--name", default="em", help="node name on the bus (default em)")
+    node_options(p, "em", fast_help="fast mode: follow the published sim clock in lockstep")
     p.add_argument("--link-name", default="link", help="node name of the --with-link link node (default link)")
     p.set_defaults(func=cmd_em)
