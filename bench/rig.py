@@ -25,7 +25,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from bridge.deployment import Deployment, free_loopback_port  # noqa: E402
 from bridge.node import Node  # noqa: E402
 from rig.config import RigConfig  # noqa: E402
-from rig.dynamics import RigidBody, quat_about_z  # noqa: E402
+from bridge.attitude import quat_z  # noqa: E402
+from rig.dynamics import RigidBody  # noqa: E402
 from rig.node import PaceStats, RigNode  # noqa: E402
 from rig.truth import TruthSim  # noqa: E402
 
@@ -46,7 +47,7 @@ def truth_sim_rtf(mode: str, duration: float) -> tuple[float, int]:
 
 def rigid_body_rtf(duration: float, dt: float) -> tuple[float, float]:
     cfg = RigConfig()
-    body = RigidBody(cfg.body.inertia(), testbed=False, q=quat_about_z(0.0), w=(0.0, 0.0, W0))
+    body = RigidBody(cfg.body.inertia(), testbed=False, q=quat_z(0.0), w=(0.0, 0.0, W0))
     torque = (0.0, 0.0, TORQUE_NM)
     t0 = time.perf_counter()
     for _ in range(round(duration / dt)):

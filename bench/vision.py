@@ -26,6 +26,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from bridge.attitude import wrap  # noqa: E402
 from rig.camera import CameraConfig  # noqa: E402
 from rig.camera_clip import scenario_camera, write_video  # noqa: E402
 from vision import Frame, Tracker  # noqa: E402
@@ -93,7 +94,7 @@ def run_aruco(frames: list[np.ndarray], cfg: CameraConfig) -> tuple[list[float |
         ok, rvec, _ = cv2.solvePnP(obj, hit[0].reshape(4, 2), k, dist, flags=cv2.SOLVEPNP_IPPE_SQUARE)
         r, _ = cv2.Rodrigues(rvec)
         angle = math.degrees(math.atan2(-r[1, 0], r[0, 0]))  # marker x axis, counter-clockwise on the display
-        unwrap = angle if unwrap is None else unwrap + ((angle - unwrap + 180) % 360 - 180)
+        unwrap = angle if unwrap is None else unwrap + wrap(angle - unwrap, 360.0)
         out.append(unwrap if ok else None)
     return out, time.perf_counter() - start
 

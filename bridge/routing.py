@@ -27,6 +27,7 @@ from dataclasses import dataclass, field
 from typing import Callable, Literal
 
 from bridge import messages as m
+from bridge.attitude import quat_z
 from bridge.node import Node
 
 Mode = Literal["hw", "sim", "auto"]
@@ -57,8 +58,7 @@ def within_limits(msg: m.Msg) -> str:
 
 def vision_to_truth(msg: m.VisionAngle) -> m.TruthAttitude:
     """The camera's Z angle as a truth sample (the camera sees no x/y tilt, so those are taken as zero)."""
-    half = math.radians(msg.angle_deg or 0.0) / 2
-    return m.TruthAttitude(t=msg.t, source="vision", q=(0.0, 0.0, math.sin(half), math.cos(half)),
+    return m.TruthAttitude(t=msg.t, source="vision", q=quat_z(math.radians(msg.angle_deg or 0.0)),
                            w=(0.0, 0.0, math.radians(msg.rate_deg_s or 0.0)), angle_deg=msg.angle_deg or 0.0,
                            rate_deg_s=msg.rate_deg_s or 0.0)
 

@@ -15,6 +15,7 @@ import numpy as np
 import viser
 
 from bridge import messages as m
+from bridge.attitude import attitude_error
 from dashboard.config import DashboardConfig
 from dashboard.telemetry import Scene
 
@@ -112,8 +113,7 @@ class RigScene:
         """Whether q is at least `min_turn_deg` from the attitude last shown under `key` (then it is shown)."""
         last = self._last.get(key)
         if last is not None:
-            dot = min(1.0, abs(sum(a * b for a, b in zip(q, last))))  # type: ignore[arg-type]
-            if math.degrees(2.0 * math.acos(dot)) < self.cfg.min_turn_deg:
+            if abs(math.degrees(attitude_error(q, last))) < self.cfg.min_turn_deg:  # type: ignore[arg-type]
                 return False
         self._last[key] = q
         return True

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from bridge import messages as m
+from bridge.attitude import attitude_error, wrap, yaw
 
 DEG = 180.0 / math.pi
 N_FACES = 6
@@ -70,29 +71,6 @@ class Trace:
         return self._v[np.clip(idx, 0, self._n - 1)]
 
 
-def yaw(q: m.Quat) -> float:
-    """Rotation of SBF-X about the vertical from lab X (rad): the rig's degree of freedom (scalar-last q)."""
-    x, y, z, w = q
-    return math.atan2(2.0 * (x * y + w * z), w * w + x * x - y * y - z * z)
-
-
-def wrap_deg(a: float) -> float:
-    return (a + 180.0) % 360.0 - 180.0
-
-
-def attitude_error_deg(q_true: m.Quat, q_est: m.Quat) -> float:
-    """Signed rotation angle of q_true^-1 q_est (both lab -> SBF, scalar last), deg."""
-    x1, y1, z1, w1 = q_true
-    x2, y2, z2, w2 = q_est
-    # conj(q1) * q2 (Hamilton product on the vector/scalar parts; the sign of z is what the 1-DOF rig needs)
-    w = w1 * w2 + x1 * x2 + y1 * y2 + z1 * z2
-    x = w1 * x2 - x1 * w2 - y1 * z2 + z1 * y2
-    y = w1 * y2 - y1 * w2 - z1 * x2 + x1 * z2
-    z = w1 * z2 - z1 * w2 - x1 * y2 + y1 * x2
-    angle = 2.0 * math.atan2(math.sqrt(x * x + y * y + z * z), abs(w)) * DEG
-    return math.copysign(angle, z if w >= 0 else -z)
-
-
 class Unwrapper:
     """A continuous (multi-turn) angle from wrapped ones, starting in the turn of a reference angle."""
 
@@ -101,7 +79,7 @@ class Unwrapper:
 
     def __call__(self, wrapped_deg: float, reference_deg: float) -> float:
         base = reference_deg if self.value is None else self.value
-        self.value = base + wrap_deg(wrapped_deg - base)
+        self.value = base + wrap(wrapped_deg - base, 360.0)
         return self.value
 
 
@@ -161,7 +139,7 @@ class Telemetry:
             ad_err = rate_err = 0.0
             if truth is not None:
                 q_true, w_true = tuple(truth[2:6]), truth[6:9]
-                ad_err = attitude_error_deg(q_true, msg.q_est)
+                ad_err = attitude_error(msg.q_est, q_true) * DEG
                 dw = [a - b for a, b in zip(msg.w_est, w_true)]
                 rate_err = math.copysign(math.sqrt(sum(d * d for d in dw)), dw[2]) * DEG
             self.estimate.append(msg.t, (angle, rate, ad_err, rate_err, msg.cov_trace))

@@ -11,15 +11,12 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 
-Quat = tuple[float, float, float, float]
+from bridge.attitude import quat_z, yaw
+from bridge.messages import Quat
+
 Vec3 = tuple[float, float, float]
 Mat3 = tuple[Vec3, Vec3, Vec3]
 TorqueFn = Callable[[Quat, Vec3], Vec3]
-
-
-def quat_about_z(angle_rad: float) -> Quat:
-    """Lab -> SBF quaternion of the body turned by ``angle_rad`` about the vertical (lab Z = SBF-Z)."""
-    return (0.0, 0.0, math.sin(0.5 * angle_rad), math.cos(0.5 * angle_rad))
 
 
 def quat_normalize(q: Sequence[float]) -> Quat:
@@ -47,12 +44,6 @@ def to_lab(q: Quat, v: Sequence[float]) -> Vec3:
     return (a[0][0] * v[0] + a[1][0] * v[1] + a[2][0] * v[2],
             a[0][1] * v[0] + a[1][1] * v[1] + a[2][1] * v[2],
             a[0][2] * v[0] + a[1][2] * v[1] + a[2][2] * v[2])
-
-
-def yaw(q: Quat) -> float:
-    """Angle of SBF-X about the vertical, measured from lab X (rad, -pi..pi): the rig's one degree of freedom."""
-    x, y, z, w = q
-    return math.atan2(2.0 * (x * y + w * z), w * w + x * x - y * y - z * z)
 
 
 def _matvec(m: Mat3, v: Sequence[float]) -> Vec3:
@@ -89,7 +80,7 @@ class RigidBody:
 
     @property
     def q(self) -> Quat:
-        return quat_about_z(self._angle) if self.testbed else self._q
+        return quat_z(self._angle) if self.testbed else self._q
 
     @property
     def w(self) -> Vec3:
@@ -117,10 +108,10 @@ class RigidBody:
     def _step_testbed(self, dt: float, torque: TorqueFn) -> None:
         k = dt / self.inertia[2][2]
         a0, w0 = self._angle, self._wz
-        a1 = k * torque(quat_about_z(a0), (0.0, 0.0, w0))[2]
-        a2 = k * torque(quat_about_z(a0 + 0.5 * dt * w0), (0.0, 0.0, w0 + 0.5 * a1))[2]
-        a3 = k * torque(quat_about_z(a0 + 0.5 * dt * (w0 + 0.5 * a1)), (0.0, 0.0, w0 + 0.5 * a2))[2]
-        a4 = k * torque(quat_about_z(a0 + dt * (w0 + 0.5 * a2)), (0.0, 0.0, w0 + a3))[2]
+        a1 = k * torque(quat_z(a0), (0.0, 0.0, w0))[2]
+        a2 = k * torque(quat_z(a0 + 0.5 * dt * w0), (0.0, 0.0, w0 + 0.5 * a1))[2]
+        a3 = k * torque(quat_z(a0 + 0.5 * dt * (w0 + 0.5 * a1)), (0.0, 0.0, w0 + 0.5 * a2))[2]
+        a4 = k * torque(quat_z(a0 + dt * (w0 + 0.5 * a2)), (0.0, 0.0, w0 + a3))[2]
         # angle' = w: its RK4 stages are the stage rates w0, w0+a1/2, w0+a2/2, w0+a3.
         self._angle = a0 + dt * (6.0 * w0 + a1 + a2 + a3) / 6.0
         self._wz = w0 + (a1 + 2.0 * a2 + 2.0 * a3 + a4) / 6.0

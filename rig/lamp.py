@@ -8,6 +8,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from bridge.attitude import wrap
 from rig.config import LampConfig
 from rig.dynamics import Vec3
 
@@ -38,7 +39,7 @@ class Lamp:
     def state(self, t: float) -> LampState:
         a = self._anchor
         az = a.azimuth_deg + a.path_rate_deg_s * (t - a.t)
-        return LampState(t, a.on, a.intensity, (az + 180.0) % 360.0 - 180.0, a.elevation_deg, a.distance_m,
+        return LampState(t, a.on, a.intensity, wrap(az, 360.0), a.elevation_deg, a.distance_m,
                          a.path_rate_deg_s)
 
     def command(self, t: float, *, on: bool | None = None, intensity: float | None = None,

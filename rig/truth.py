@@ -14,7 +14,8 @@ import numpy as np
 
 from rig.config import RigConfig
 from rig.disturbances import RigDisturbances
-from rig.dynamics import Quat, RigidBody, Vec3, quat_about_z
+from bridge.attitude import quat_z
+from rig.dynamics import Quat, RigidBody, Vec3
 from rig.faults import Fault, FaultBook
 from rig.lamp import Lamp, LampState
 from rig.sensors import SensorReading, SensorSuite
@@ -63,7 +64,7 @@ class TruthSim:
         self.dt = cfg.sim.step_s
         testbed = cfg.sim.mode == "testbed"
         ini = cfg.initial
-        q0 = ini.quaternion if (ini.quaternion and not testbed) else quat_about_z(math.radians(ini.angle_deg))
+        q0 = ini.quaternion if (ini.quaternion and not testbed) else quat_z(math.radians(ini.angle_deg))
         w0 = ini.omega_rad_s if (ini.omega_rad_s and not testbed) else (0.0, 0.0, math.radians(ini.rate_deg_s))
         self.body = RigidBody(cfg.body.inertia(), testbed, q0, w0)
         self.faults = FaultBook(fault_rng, cfg.faults)

@@ -18,7 +18,8 @@ from typing import Any
 import numpy as np
 
 from bridge import messages as m
-from sessions.metrics import attitude_error_deg, converged_s, rms, wrap180, z_angle_deg
+from bridge.attitude import attitude_error, converged_s, wrap, yaw
+from sessions.metrics import rms
 from sessions.session_file import SessionFile
 
 ATT_CONVERGED_DEG = 1.0
@@ -159,11 +160,12 @@ def analyze(path: str | Path) -> tuple[Series, dict[str, Any]]:
 def errors(s: Series) -> dict[str, np.ndarray]:
     """Estimate-vs-truth and command-vs-truth error series (used by the figures and the plots alike)."""
     q_t, angle_t, w_t = truth_at(s, s.est_t)
-    out = {"att_err_deg": attitude_error_deg(s.est_q, q_t) if s.est_t.size else np.zeros(0),
+    out = {"att_err_deg": np.abs(np.degrees(attitude_error(s.est_q, q_t))) if s.est_t.size else np.zeros(0),
            "rate_err_deg_s": np.degrees(np.linalg.norm(s.est_w - w_t, axis=1)) if s.est_t.size else np.zeros(0),
-           "est_angle_deg": angle_t + wrap180(z_angle_deg(s.est_q) - angle_t) if s.est_t.size else np.zeros(0)}
+           "est_angle_deg": angle_t + wrap(np.degrees(yaw(s.est_q)) - angle_t, 360.0) if s.est_t.size
+           else np.zeros(0)}
     cq, c_angle, cw = truth_at(s, s.ctl_t)
-    out["ctl_err_deg"] = wrap180(c_angle - z_angle_deg(s.ctl_q)) if s.ctl_t.size else np.zeros(0)
+    out["ctl_err_deg"] = wrap(c_angle - np.degrees(yaw(s.ctl_q)), 360.0) if s.ctl_t.size else np.zeros(0)
     out["ctl_rate_err_deg_s"] = np.degrees(cw[:, 2] - s.ctl_w[:, 2]) if s.ctl_t.size else np.zeros(0)
     return out
 
@@ -177,7 +179,7 @@ def summarize(sf: SessionFile, s: Series) -> dict[str, Any]:
     closed = s.closed_loop_t is not None and s.ctl_t.size > 0
     if closed:
         in_loop = s.ctl_t >= s.closed_loop_t
-        settling = converged_s(s.ctl_t[in_loop], ctl_err[in_loop], SETTLED_DEG, s.closed_loop_t)
+        settling = converged_s(s.ctl_t[in_loop], np.abs(ctl_err[in_loop]) < SETTLED_DEG, s.closed_loop_t)
     impulse = {}
     if s.thr_t.size:
         dt = np.diff(np.append(s.thr_t, s.t_last))  # each level held until the next command (zero-order hold)
@@ -194,10 +196,10 @@ def summarize(sf: SessionFile, s: Series) -> dict[str, Any]:
         "attitude_determination": {
             "error_deg_rms": rms(att), "error_deg_final": _finite(att[-1]) if att.size else None,
             "error_deg_max": _finite(att.max()) if att.size else None,
-            "converged_s": converged_s(s.est_t, att, ATT_CONVERGED_DEG, t0_est)},
+            "converged_s": converged_s(s.est_t, att < ATT_CONVERGED_DEG, t0_est)},
         "rate_determination": {
             "error_deg_s_rms": rms(rate), "error_deg_s_final": _finite(rate[-1]) if rate.size else None,
-            "converged_s": converged_s(s.est_t, rate, RATE_CONVERGED_DEG_S, t0_est)},
+            "converged_s": converged_s(s.est_t, rate < RATE_CONVERGED_DEG_S, t0_est)},
         "control": {
             "error_deg_final": _finite(ctl_err[-1]) if closed else None,
             "rate_deg_s_final": _finite(e["ctl_rate_err_deg_s"][-1]) if closed else None,

@@ -20,9 +20,9 @@ from typing import Any, Callable
 import numpy as np
 
 from bridge import messages as m
+from bridge.attitude import attitude_error, quat_z
 from bridge.clock import Clock
 from bridge.node import Node
-from sessions.metrics import attitude_error_deg
 from sessions.procedures.base import Procedure
 
 log = logging.getLogger(__name__)
@@ -95,7 +95,7 @@ class ProcedureContext:
             elif isinstance(msg, m.EmAttitude):
                 self.attitude = msg
                 if self.truth is not None:
-                    err = float(attitude_error_deg(np.array(msg.q_est), np.array(self.truth.q))[0])
+                    err = math.degrees(attitude_error(msg.q_est, self.truth.q))
                     rate = math.degrees(float(np.linalg.norm(np.subtract(msg.w_est, self.truth.w))))
                     self.errors.append((self._tlm_at[0], err, rate))
 
@@ -151,8 +151,7 @@ class ProcedureContext:
 
     def attitude_command(self, angle_deg: float, rate_deg_s: float = 0.0) -> None:
         """Command the attitude `angle_deg` about SBF-Z and the body rate `rate_deg_s` about it."""
-        h = math.radians(angle_deg) / 2.0
-        self.command("ATT_QUAT", args=(0.0, 0.0, math.sin(h), math.cos(h)))
+        self.command("ATT_QUAT", args=quat_z(math.radians(angle_deg)))
         self.command("BODY_RATES", args=(0.0, 0.0, math.radians(rate_deg_s)))
 
     def lamp(self, **fields: Any) -> None:

@@ -15,12 +15,8 @@ import math
 from pathlib import Path
 
 from bridge import messages as m
+from bridge.attitude import quat_z
 from sessions.writer import SessionWriter
-
-
-def quat_z(angle_deg: float) -> m.Quat:
-    h = math.radians(angle_deg) / 2.0
-    return (0.0, 0.0, math.sin(h), math.cos(h))
 
 
 def estimate_error_deg(t: float, err0: float, tau: float) -> float:
@@ -50,8 +46,8 @@ def write_session(path: str | Path, duration_s: float, rate_deg_s: float = 10.0,
     for i in range(n_steps + 1):
         t = i / 100.0
         angle = rate_deg_s * t
-        truth = m.TruthAttitude(t=t, q=quat_z(angle), w=(0.0, 0.0, math.radians(rate_deg_s)), angle_deg=angle,
-                                rate_deg_s=rate_deg_s)
+        truth = m.TruthAttitude(t=t, q=quat_z(math.radians(angle)), w=(0.0, 0.0, math.radians(rate_deg_s)),
+                                angle_deg=angle, rate_deg_s=rate_deg_s)
         put("sim/truth/attitude", truth)
         put("truth/attitude", truth)
         mag = m.Magnetometer(t=t, b_tesla=(0.0, 0.0, 5e-5))
@@ -66,7 +62,7 @@ def write_session(path: str | Path, duration_s: float, rate_deg_s: float = 10.0,
                                                       torque=(0.0, 0.0, 2.5e-7)))
             put("lamp", m.Lamp(t=t, position_m=(-1.0, 0.0, 0.0), on=True, intensity=1.0, azimuth_deg=180.0))
         if i % 50 == 0:
-            est = quat_z(angle + estimate_error_deg(t, err0_deg, tau_s))
+            est = quat_z(math.radians(angle + estimate_error_deg(t, err0_deg, tau_s)))
             fsw_time, t = t - clock_offset_s, t + link_latency_s  # EM clock behind; the record arrives later
             put("em/telemetry/status", m.EmStatus(t=t, fsw_time=fsw_time, cycle=i // 50, mode=1, estimator=1,
                                                   flags=0))
@@ -75,7 +71,7 @@ def write_session(path: str | Path, duration_s: float, rate_deg_s: float = 10.0,
                                                     sun_valid=(i // 50) % 4 == 0, mag_tesla=(0.0, 0.0, 5e-5)))
             put("em/telemetry/attitude", m.EmAttitude(t=t, fsw_time=fsw_time, q_meas=est, q_meas_valid=True,
                                                       q_est=est, w_est=truth.w, cov_trace=1e-3 * math.exp(-t / 60)))
-            put("em/telemetry/control", m.EmControl(t=t, fsw_time=fsw_time, q_cmd=quat_z(angle), w_cmd=truth.w,
+            put("em/telemetry/control", m.EmControl(t=t, fsw_time=fsw_time, q_cmd=quat_z(math.radians(angle)), w_cmd=truth.w,
                                                     torque_cmd=(0.0, 0.0, 2.5e-7), thruster_cmd=[thrust, 0.0]))
             put("actuator/thrusters/cmd", m.ThrusterCommand(t=t, levels=[thrust, 0.0]))
             t -= link_latency_s

@@ -8,30 +8,15 @@ import numpy as np
 import pytest
 
 from bridge import messages as m
+from bridge.attitude import quat_z
 from dashboard.access import Access, is_loopback
 from dashboard.config import ConfigError, load_config
 from dashboard.plots import plot_specs, window_data
-from dashboard.telemetry import Telemetry, Trace, attitude_error_deg
+from dashboard.telemetry import Telemetry, Trace
 
 
 def qz(deg: float) -> m.Quat:
-    """Lab -> SBF quaternion (scalar last) of the body turned by `deg` about Z."""
-    h = math.radians(deg) / 2
-    return (0.0, 0.0, math.sin(h), math.cos(h))
-
-
-def qx(deg: float) -> m.Quat:
-    h = math.radians(deg) / 2
-    return (math.sin(h), 0.0, 0.0, math.cos(h))
-
-
-@pytest.mark.parametrize("true, est, err", [(10, 15, 5), (15, 10, -5), (179, -179, 2), (-179, 179, -2), (0, 0, 0)])
-def test_attitude_error_is_signed_estimate_minus_truth_qz(true, est, err):
-    assert attitude_error_deg(qz(true), qz(est)) == pytest.approx(err, abs=1e-9)
-
-
-def test_attitude_error_counts_tilt_on_the_3dof_sim():
-    assert abs(attitude_error_deg((0, 0, 0, 1), qx(3.0))) == pytest.approx(3.0)
+    return quat_z(math.radians(deg))
 
 
 def truth(t: float, angle: float, rate: float) -> m.TruthAttitude:

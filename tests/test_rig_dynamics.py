@@ -4,7 +4,8 @@ import math
 import pytest
 
 from rig.config import RigConfig
-from rig.dynamics import RigidBody, dcm, quat_about_z, to_body, to_lab, yaw
+from bridge.attitude import quat_z, wrap, yaw
+from rig.dynamics import RigidBody, dcm, to_body, to_lab
 from rig.truth import TruthSim
 
 # An asymmetric body with products of inertia, so torque-free motion is a genuine tumble.
@@ -31,7 +32,7 @@ def test_torque_free_tumble_conserves_momentum_and_energy():
 def test_constant_z_torque_gives_the_analytic_angle(mode):
     izz, tau, w0, a0 = 2.2e-3, 1.0e-6, 0.01, 0.3
     inertia = ((2.0e-3, 0.0, 0.0), (0.0, 2.1e-3, 0.0), (0.0, 0.0, izz))
-    body = RigidBody(inertia, testbed=(mode == "testbed"), q=quat_about_z(a0), w=(0.0, 0.0, w0))
+    body = RigidBody(inertia, testbed=(mode == "testbed"), q=quat_z(a0), w=(0.0, 0.0, w0))
     for _ in range(20_000):    # 200 s
         body.step(0.01, lambda q, w: (0.0, 0.0, tau))
     t = 200.0
@@ -40,12 +41,12 @@ def test_constant_z_torque_gives_the_analytic_angle(mode):
     if mode == "testbed":
         assert body.angle == pytest.approx(expected, abs=1e-9)
     else:
-        assert (yaw(body.q) - expected + math.pi) % (2 * math.pi) - math.pi == pytest.approx(0.0, abs=1e-9)
+        assert wrap(yaw(body.q) - expected) == pytest.approx(0.0, abs=1e-9)
 
 
 def test_quaternion_convention_is_lab_to_sbf_scalar_last():
     # The body turned +90 deg about the vertical: the lab X axis is seen along SBF -Y.
-    q = quat_about_z(math.pi / 2)
+    q = quat_z(math.pi / 2)
     assert to_body(q, (1.0, 0.0, 0.0)) == pytest.approx((0.0, -1.0, 0.0), abs=1e-15)
     assert to_lab(q, to_body(q, (0.3, -0.2, 0.9))) == pytest.approx((0.3, -0.2, 0.9), abs=1e-15)
     a = dcm((0.1, 0.2, 0.3, math.sqrt(1 - 0.14)))

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from rig.config import GyroConfig, MagnetometerConfig, RigConfig, SunSensorConfig
-from rig.dynamics import quat_about_z
+from bridge.attitude import quat_z
 from rig.lamp import Lamp
 from rig.sensors import Gyros, Magnetometer, SunSensors
 from rig.truth import TruthSim
@@ -52,7 +52,7 @@ def _far_lamp_sensors(**over):
 @pytest.mark.parametrize("beta_deg", [0.0, 20.0, 45.0, 60.0, 80.0])
 def test_sun_sensor_follows_the_cosine_law_on_average(beta_deg):
     sensors, lamp = _far_lamp_sensors()
-    q = quat_about_z(beta_deg * DEG)      # face 3 (-X) faces the lamp at angle 0
+    q = quat_z(beta_deg * DEG)      # face 3 (-X) faces the lamp at angle 0
     v = np.array([sensors.measure(q, (0.0, 0.0, 0.0), lamp)[3] for _ in range(2000)])
     signal = v.mean() - 12.0              # ambient bias 12 mV
     assert signal == pytest.approx(42.0 * math.cos(beta_deg * DEG), rel=0.05)
@@ -60,7 +60,7 @@ def test_sun_sensor_follows_the_cosine_law_on_average(beta_deg):
 
 def test_sun_sensor_beyond_field_of_view_reads_only_ambient():
     sensors, lamp = _far_lamp_sensors(noise_mV=0.0)
-    v = sensors.measure(quat_about_z(0.0), (0.0, 0.0, 0.0), lamp)
+    v = sensors.measure(quat_z(0.0), (0.0, 0.0, 0.0), lamp)
     assert v[3] == pytest.approx(54.0, rel=2e-3) and v[0] == v[1] == v[2] == v[4] == v[5] == pytest.approx(12.0)
 
 
@@ -69,32 +69,32 @@ def test_sun_sensor_adc_quantises_and_clips_at_full_scale():
     lsb = 3300.0 / 1024
     sensors = SunSensors(cfg, 0.1, _rng())
     lamp = Lamp(RigConfig().lamp).state(0.0)
-    for v in sensors.measure(quat_about_z(0.3), (0.0, 0.0, 0.0), lamp):
+    for v in sensors.measure(quat_z(0.3), (0.0, 0.0, 0.0), lamp):
         assert v / lsb == pytest.approx(round(v / lsb), abs=1e-9)
     bright = Lamp(RigConfig.from_dict({"lamp": {"intensity": 1000.0}}).lamp).state(0.0)
-    assert sensors.measure(quat_about_z(0.0), (0.0, 0.0, 0.0), bright)[3] == pytest.approx(1023 * lsb)
+    assert sensors.measure(quat_z(0.0), (0.0, 0.0, 0.0), bright)[3] == pytest.approx(1023 * lsb)
 
 
 def test_sun_sensor_inverse_square_with_lamp_distance():
     sensors, _ = _far_lamp_sensors(noise_mV=0.0, ambient_bias_mV=0.0)
     near = Lamp(RigConfig.from_dict({"lamp": {"distance_m": 50.0}}).lamp).state(0.0)
-    assert sensors.measure(quat_about_z(0.0), (0.0, 0.0, 0.0), near)[3] == pytest.approx(42.0 * (100 / 49.95) ** 2)  # face 5 cm nearer
+    assert sensors.measure(quat_z(0.0), (0.0, 0.0, 0.0), near)[3] == pytest.approx(42.0 * (100 / 49.95) ** 2)  # face 5 cm nearer
 
 
 def test_edge_reflection_and_spin_blind_the_em_sensors():
     sensors = SunSensors(SunSensorConfig(), 0.1, _rng())
     lamp = Lamp(RigConfig().lamp).state(0.0)
     still = (0.0, 0.0, 0.0)
-    facing = sensors.illumination_mV(quat_about_z(0.0), still, lamp)[3][0]
-    edge_on = sensors.illumination_mV(quat_about_z(45 * DEG), still, lamp)[3][0]
+    facing = sensors.illumination_mV(quat_z(0.0), still, lamp)[3][0]
+    edge_on = sensors.illumination_mV(quat_z(45 * DEG), still, lamp)[3][0]
     assert edge_on < 0.5 * 42.0 * math.cos(45 * DEG)          # the edge eats the light (5.2.3)
-    spinning = sensors.illumination_mV(quat_about_z(0.0), (0.0, 0.0, 45 * DEG), lamp)[3][0]
+    spinning = sensors.illumination_mV(quat_z(0.0), (0.0, 0.0, 45 * DEG), lamp)[3][0]
     assert spinning < 0.15 * facing                            # blind at 45 deg/s (6.1.2)
 
 
 def test_magnetometer_reads_the_fed_field_in_sbf_with_resolution():
     mag = Magnetometer(MagnetometerConfig(field_uT=(20.0, 0.0, 50.0)), _rng())
-    x = np.array([mag.measure(quat_about_z(math.pi / 2)) for _ in range(3000)]) * 1e6
+    x = np.array([mag.measure(quat_z(math.pi / 2)) for _ in range(3000)]) * 1e6
     assert x.mean(axis=0) == pytest.approx([0.0, -20.0, 50.0], abs=0.35)   # within half a 0.7 uT step
     assert np.allclose(x / 0.7, np.round(x / 0.7), atol=1e-6)
 

@@ -24,6 +24,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from bridge.attitude import wrap
 from vision.calibration import Calibration
 from vision.detect import Blob, DetectorParams, DotDetector, plate_white_balance
 from vision.fit import RigidFit, rigid_fit, rotation, rotation_centre
@@ -269,7 +270,7 @@ class Tracker:
                 # Past a quarter turn unseen, an unexpected acceleration could put us on the wrong turn.
                 self._count("turn count uncertain after dropout")
             predicted = angle_last + travel
-            unwrapped = predicted + _wrap(fit.angle - predicted)
+            unwrapped = predicted + wrap(fit.angle - predicted)
         self._last = (frame.t, unwrapped, fit, frame.index)
         self._history.append((frame.t, unwrapped))
         while self._history and self._history[0][0] < frame.t - self.p.rate_window_s:
@@ -360,7 +361,7 @@ class Tracker:
 
     def _find_centre(self, fit: RigidFit, used: dict[str, Blob]) -> None:
         """Once the plate has turned enough, solve for the axis and move the pattern's origin onto it."""
-        angle = fit.angle if not self._poses else self._poses[-1][0] + _wrap(fit.angle - self._poses[-1][0])
+        angle = fit.angle if not self._poses else self._poses[-1][0] + wrap(fit.angle - self._poses[-1][0])
         if self._poses and abs(angle - self._poses[-1][0]) < math.radians(0.5):
             return  # keep poses spread in angle: a resting plate adds nothing, memory stays bounded
         self._poses.append((angle, fit.translation.copy()))
@@ -373,10 +374,6 @@ class Tracker:
         self._shapes = [s + o for s in self._shapes]
         self._learn_centre = False
         self._poses.clear()
-
-def _wrap(a: float) -> float:
-    return (a + math.pi) % (2 * math.pi) - math.pi
-
 
 def _product(pools: list[list[Blob]]):
     if not pools:

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from bridge.attitude import converged_s
 from rig.truth import TruthSim
 
 from .computer import EmComputer
@@ -30,10 +31,7 @@ class FlightLog:
 
     def settled_after(self, ok: np.ndarray) -> float | None:
         """First time from which every later cycle satisfies ``ok`` (a mask over cycles); None if never."""
-        bad = np.flatnonzero(~np.asarray(ok, dtype=bool))
-        if len(bad) == 0:
-            return float(self.t[0])
-        return None if bad[-1] + 1 >= len(self.t) else float(self.t[bad[-1] + 1])
+        return converged_s(self.t, ok)
 
     def converged_after(self, att_deg: float = 1.0, rate_deg_s: float = 0.05) -> float | None:
         """When the estimate settles within the attitude and rate error limits of the issue (1 deg, 0.05 deg/s)."""

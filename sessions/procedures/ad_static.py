@@ -8,7 +8,9 @@ from __future__ import annotations
 
 from typing import Any
 
-from sessions.metrics import converged_s
+import numpy as np
+
+from bridge.attitude import converged_s
 from sessions.procedures.base import Initial, Param, Procedure
 
 
@@ -43,7 +45,7 @@ def observe_attitude_determination(ctx, p: dict[str, Any]) -> None:
     ctx.step("judge", f"{t.size} estimates")
     for what, err, tol, unit in (("attitude", att, p["att_tol_deg"], "deg"),
                                  ("rate", rate, p["rate_tol_deg_s"], "deg/s")):
-        conv = converged_s(t, err, tol, t0)
+        conv = converged_s(t, np.abs(err) < tol, t0)
         final = f"final error {abs(err[-1]):.3g} {unit}" if err.size else "no estimates"
         ctx.check(f"{what} converged", conv is not None and conv <= p["converge_by_s"],
                   f"below {tol:g} {unit} from {conv:.1f} s, {final}" if conv is not None else f"never, {final}")

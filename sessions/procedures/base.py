@@ -12,7 +12,7 @@ from dataclasses import dataclass
 from abc import ABC, abstractmethod
 from typing import TYPE_CHECKING, Any, ClassVar
 
-from sessions.metrics import wrap180
+from bridge.attitude import wrap
 
 if TYPE_CHECKING:
     from sessions.runner import ProcedureContext
@@ -105,7 +105,7 @@ class Procedure(ABC):
 
         def there() -> bool:  # a spinning start drifts in angle while the testbed comes up: check its rate only
             return abs(ctx.rate_deg_s - ini.rate_deg_s) < INITIAL_RATE_TOL_DEG_S and (
-                ini.rate_deg_s != 0.0 or abs(float(wrap180(ctx.angle_deg - ini.angle_deg))) < INITIAL_ANGLE_TOL_DEG)
+                ini.rate_deg_s != 0.0 or abs(wrap(ctx.angle_deg - ini.angle_deg, 360.0)) < INITIAL_ANGLE_TOL_DEG)
 
         ok = ctx.wait_for(there, p["initial_timeout_s"], "the initial condition (operator: set the EM up)")
         ctx.check("initial condition", ok, f"at {ctx.angle_deg:.1f} deg, {ctx.rate_deg_s:.3f} deg/s")

@@ -6,7 +6,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from sessions.metrics import wrap180
+from bridge.attitude import wrap
 
 
 def close_loop(ctx, angle_deg: float, rate_deg_s: float) -> None:
@@ -35,7 +35,7 @@ def hold(ctx, seconds: float, error_deg: Callable[[], float], rate_err_deg_s: Ca
 def angle_error(ctx, target_deg: Callable[[], float] | float) -> Callable[[], float]:
     """The true angle's error from a (possibly moving) target, wrapped to +-180 deg."""
     target = target_deg if callable(target_deg) else (lambda: target_deg)
-    return lambda: float(wrap180(ctx.angle_deg - target()))
+    return lambda: wrap(ctx.angle_deg - target(), 360.0)
 
 
 def settle_and_hold(ctx, p: dict[str, Any], target_deg: float, t0: float) -> None:

@@ -16,7 +16,8 @@ from typing import Any
 
 import numpy as np
 
-from sessions.metrics import rms, wrap180
+from bridge.attitude import wrap
+from sessions.metrics import rms
 from sessions.procedures.base import Initial, Param, Procedure
 from sessions.procedures.control import angle_error, close_loop, hold, track
 
@@ -47,10 +48,10 @@ class SunTracking(Procedure):
             return ctx.lamp_state.azimuth_deg if ctx.lamp_state else p["fsw_sun_azimuth_deg"]
 
         def target() -> float:  # face 3 on the lamp, taken the short way from where the EM is now
-            return ctx.angle_deg + float(wrap180(azimuth() - 180.0 - ctx.angle_deg))
+            return ctx.angle_deg + wrap(azimuth() - 180.0 - ctx.angle_deg, 360.0)
 
         def command() -> float:  # the same attitude in the FSW's lamp-relative frame
-            return target() - float(wrap180(azimuth() - p["fsw_sun_azimuth_deg"]))
+            return target() - wrap(azimuth() - p["fsw_sun_azimuth_deg"], 360.0)
 
         err = angle_error(ctx, target)
         close_loop(ctx, command(), rate)
