@@ -28,30 +28,29 @@ from typing import Callable, Literal
 
 from bridge import messages as m
 from bridge.attitude import quat_z
+from bridge.em_model import N_FACES, EMConfig
 from bridge.node import Node
 
 Mode = Literal["hw", "sim", "auto"]
-SENSOR_CHANNELS = tuple([f"sun/{f}" for f in range(6)] + [f"gyro/{f}" for f in range(6)] + ["mag"])
+SENSOR_CHANNELS = tuple([f"sun/{f}" for f in range(N_FACES)] + [f"gyro/{f}" for f in range(N_FACES)] + ["mag"])
 CHANNELS = ("truth",) + SENSOR_CHANNELS
-GYRO_RANGE_RAD_S = math.radians(20.0)  # ADIS16251 (thesis 2.1.3)
-SUN_MAX_MV = 1000.0  # well above the 400 mV full Sun (2.1.2): anything beyond is a broken channel
-MAG_MAX_T = 1e-3  # a thousand times the Earth's field
 
 
-def within_limits(msg: m.Msg) -> str:
-    """Why a hardware sample cannot be trusted, or '' if it can."""
+def within_limits(msg: m.Msg, em: EMConfig) -> str:
+    """Why a hardware sample cannot be trusted (beyond the ranges of the EM model's sensors), or '' if it can."""
     if isinstance(msg, m.TruthAttitude):
         return "" if math.isfinite(msg.angle_deg) else "non-finite angle"
     if isinstance(msg, m.VisionAngle):
         return f"camera lost: {msg.reason or 'no angle'}" if msg.lost or msg.angle_deg is None else ""
     if isinstance(msg, m.SunSensor):
-        ok = math.isfinite(msg.voltage_mv) and -50.0 <= msg.voltage_mv <= SUN_MAX_MV
+        ok = math.isfinite(msg.voltage_mv) and -50.0 <= msg.voltage_mv <= em.sun_max_mV
         return "" if ok else f"sun sensor reads {msg.voltage_mv} mV"
     if isinstance(msg, m.Gyro):
-        ok = math.isfinite(msg.rate_rad_s) and abs(msg.rate_rad_s) <= GYRO_RANGE_RAD_S and not msg.saturated
+        ok = (math.isfinite(msg.rate_rad_s) and abs(msg.rate_rad_s) <= math.radians(em.gyro_range_deg_s)
+              and not msg.saturated)
         return "" if ok else f"gyro reads {msg.rate_rad_s} rad/s (saturated={msg.saturated})"
     if isinstance(msg, m.Magnetometer):
-        ok = all(math.isfinite(b) for b in msg.b_tesla) and math.hypot(*msg.b_tesla) <= MAG_MAX_T
+        ok = all(math.isfinite(b) for b in msg.b_tesla) and math.hypot(*msg.b_tesla) <= em.mag_range_uT * 1e-6
         return "" if ok else f"field {msg.b_tesla} T out of range"
     return ""
 
@@ -92,11 +91,12 @@ class ChannelRoute:
 
 @dataclass(frozen=True)
 class RoutingConfig:
-    """Per-channel modes and the failover thresholds."""
+    """Per-channel modes, the failover thresholds, and the EM model whose sensor ranges judge hardware samples."""
 
     modes: dict[str, Mode]
     stale_s: float = 0.3
     recover_samples: int = 3
+    em: EMConfig = field(default_factory=EMConfig)
 
     def __post_init__(self) -> None:
         for ch, mode in self.modes.items():
@@ -106,12 +106,12 @@ class RoutingConfig:
                 raise ValueError(f"sources.{ch}: mode must be hw, sim or auto, not {mode!r}")
 
     @classmethod
-    def for_em(cls, fitted_faces: tuple[int, ...], truth: Mode = "auto", **kw) -> "RoutingConfig":
+    def for_em(cls, em: EMConfig, truth: Mode = "auto", **kw) -> "RoutingConfig":
         """The testbed default: the EM's fitted sensors `auto`, the rest (and the fed field) `sim`."""
         modes: dict[str, Mode] = {"truth": truth, "mag": "sim"}
-        for f in range(6):
-            modes[f"sun/{f}"] = modes[f"gyro/{f}"] = "auto" if f in fitted_faces else "sim"
-        return cls(modes=modes, **kw)
+        for f in range(N_FACES):
+            modes[f"sun/{f}"] = modes[f"gyro/{f}"] = "auto" if em.is_fitted(f) else "sim"
+        return cls(modes=modes, em=em, **kw)
 
 
 class Router:
@@ -136,7 +136,7 @@ class Router:
         return lambda msg, _k: self.on_sample(channel, origin, msg)
 
     def _on_vision(self, msg: m.VisionAngle, _key: str) -> None:
-        problem = within_limits(msg)
+        problem = within_limits(msg, self.config.em)
         self.on_sample("truth", "hw", vision_to_truth(msg) if not problem else msg, problem)
 
     def on_sample(self, channel: str, origin: str, msg: m.Msg, problem: str | None = None) -> None:
@@ -145,7 +145,7 @@ class Router:
         out: list[tuple[str, m.Msg]] = []
         with self._lock:
             if origin == "hw":
-                problem = within_limits(msg) if problem is None else problem
+                problem = within_limits(msg, self.config.em) if problem is None else problem
                 if problem:
                     route.good_run = 0
                     if route.mode == "auto" and route.selected == "hw":

@@ -15,11 +15,12 @@ from pathlib import Path
 from typing import Any
 
 from bridge.deployment import Deployment
+from bridge.em_model import EMConfig
 from bridge.routing import CHANNELS, RoutingConfig
+from bridge.tables import ConfigError
 from bridge.supervisor import NodeSpec
 
 NODE_NAMES = ("rig", "em", "link", "vision", "route", "record", "session", "dashboard")
-EM_FITTED_FACES = (2, 3, 4)  # thesis 5.1.2: the EM carries sun sensors and gyros on +Z, -X, -Y only
 
 
 class TestbedConfigError(ValueError):
@@ -35,7 +36,7 @@ class TestbedConfig:
     em_args: list[str] = field(default_factory=list)
     camera: str = "synthetic"  # "synthetic": the rig renders; else a vision source spec (device, file, ...)
     calibration: str | None = None
-    routing: RoutingConfig = field(default_factory=lambda: RoutingConfig.for_em(EM_FITTED_FACES))
+    routing: RoutingConfig = field(default_factory=lambda: RoutingConfig.for_em(EMConfig()))
     recordings: Path = Path("recordings")
     record: bool = True
     dashboard_host: str = "127.0.0.1"
@@ -81,11 +82,19 @@ class TestbedConfig:
         if dep.mode not in ("peer", "client", "router"):
             raise TestbedConfigError(f"{path}: zenoh.mode must be peer, client or router, not {dep.mode!r}")
         modes = get("", "sources", dict, {})
-        base = RoutingConfig.for_em(tuple(get("em", "fitted_faces", list, list(EM_FITTED_FACES))))
+        if "fitted_faces" in doc.get("em", {}):
+            raise TestbedConfigError(f"{path}: em.fitted_faces: the EM model lives in the rig config's [em] table "
+                                     "(em.rig_config = \"rig.toml\"; see rig/README.md)")
+        rig_config = get("em", "rig_config", str, None)
+        try:
+            em = EMConfig.load(rig_config)
+        except ConfigError as exc:
+            raise TestbedConfigError(str(exc)) from None
+        base = RoutingConfig.for_em(em)
         merged = {**base.modes, **modes}
         try:
             routing = RoutingConfig(modes=merged, stale_s=float(get("routing", "stale_s", (int, float), 0.3)),
-                                    recover_samples=int(get("routing", "recover_samples", int, 3)))
+                                    recover_samples=int(get("routing", "recover_samples", int, 3)), em=em)
         except ValueError as exc:
             raise TestbedConfigError(f"{path}: {exc}") from None
         nodes = tuple(get("nodes", "run", list, list(NODE_NAMES)))
@@ -102,13 +111,15 @@ class TestbedConfig:
                    dashboard_port=get("dashboard", "port", int, 8080),
                    dashboard_token=get("dashboard", "token", str, None), nodes=nodes,
                    fast=get("", "fast", bool, False), seed=get("", "seed", int, 1),
-                   rig_config=get("em", "rig_config", str, None), source=path)
+                   rig_config=rig_config, source=path)
 
     def session_file(self) -> Path:
         return self.recordings / time.strftime("session-%Y%m%d-%H%M%S.mcap")
 
     def routing_args(self) -> list[str]:
         args = ["--stale-s", str(self.routing.stale_s), "--recover-samples", str(self.routing.recover_samples)]
+        if self.rig_config:
+            args += ["--rig-config", self.rig_config]
         for ch in CHANNELS:
             args += ["--source", f"{ch}={self.routing.modes.get(ch, 'sim')}"]
         return args
@@ -147,8 +158,9 @@ class TestbedConfig:
             out["record"] = NodeSpec("record", ["record", "--name", "record", "--out", str(session_file), *fast,
                                                 *meta_args],
                                      stop_timeout_s=20)
-        out["session"] = NodeSpec("session", ["session-manager", *fast])
-        dash = ["dashboard", "--host", self.dashboard_host, "--port", str(self.dashboard_port), *fast]
+        em_model = ["--rig-config", self.rig_config] if self.rig_config else []  # the EM every node must agree on
+        out["session"] = NodeSpec("session", ["session-manager", *fast, *em_model])
+        dash = ["dashboard", "--host", self.dashboard_host, "--port", str(self.dashboard_port), *fast, *em_model]
         if self.dashboard_token:
             dash += ["--token", self.dashboard_token]
         out["dashboard"] = NodeSpec("dashboard", dash)

@@ -15,6 +15,7 @@ from bridge import messages as m
 from bridge.clock import SimClock
 from bridge.commands import PluginError, bus_options, node_options, testbed_hook
 from bridge.deployment import Deployment
+from bridge.em_model import EMConfig
 from bridge.lifecycle import stop_on_signals
 from bridge.node import Node
 from bridge.routing import CHANNELS, Router, RoutingConfig
@@ -33,8 +34,9 @@ def cmd_route(args: argparse.Namespace) -> int:
         ch, _, mode = item.partition("=")
         modes[ch] = mode
     try:
-        config = RoutingConfig(modes=modes, stale_s=args.stale_s, recover_samples=args.recover_samples)
-    except ValueError as exc:
+        config = RoutingConfig(modes=modes, stale_s=args.stale_s, recover_samples=args.recover_samples,
+                               em=EMConfig.load(args.rig_config))
+    except ValueError as exc:  # ConfigError included
         print(f"hil route: {exc}", file=sys.stderr)
         return 2
     stop = stop_on_signals()
@@ -242,4 +244,5 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help=f"channel mode; channels: {', '.join(CHANNELS)}; modes hw, sim, auto (default sim)")
     p.add_argument("--stale-s", type=float, default=0.3, help="hardware silent this long -> simulation (auto)")
     p.add_argument("--recover-samples", type=int, default=3, help="good hardware samples before switching back")
+    p.add_argument("--rig-config", help="rig config whose [em] table is the EM model (sensor ranges)")
     p.set_defaults(func=cmd_route)

@@ -117,7 +117,7 @@ class Dashboard:
         self.access = Access(self.host, token)
         self.telemetry = Telemetry(cfg.history_s)
         self.status = Status(cfg.event_lines)
-        self.specs = plot_specs(len(cfg.thrusters))
+        self.specs = plot_specs(cfg.em.n_thrusters)
         self.node = Node(name, deployment, rig)
         self.clock = make_clock(self.node, fast, participant=False)  # operator commands carry testbed time
         self.commander = Commander(self.node, self.access, self.now)

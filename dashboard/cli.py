@@ -14,9 +14,12 @@ from dashboard.config import ConfigError, load_config
 def cmd_dashboard(args: argparse.Namespace) -> int:
     from dashboard.app import Dashboard  # viser and OpenCV only for this command
 
+    from bridge.em_model import EMConfig
+    from bridge.tables import ConfigError as EMConfigError
+
     try:
-        cfg = load_config(args.config)
-    except ConfigError as exc:
+        cfg = load_config(args.config, EMConfig.load(args.rig_config))
+    except (ConfigError, EMConfigError) as exc:
         print(f"hil dashboard: {exc}", file=sys.stderr)
         return 2
     stop = stop_on_signals()
@@ -41,5 +44,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--port", type=int, help="port (default from the config: 8080; the next free one if taken)")
     p.add_argument("--token", help="operator token (made up and printed if listening beyond loopback without one)")
     p.add_argument("--config", help="dashboard TOML overriding dashboard/dashboard.toml")
+    p.add_argument("--rig-config", help="rig config whose [em] table is the EM model drawn (its thrusters)")
     node_options(p, "dashboard", fast_help="fast mode: stamp operator commands with the published sim clock")
     p.set_defaults(func=cmd_dashboard)

@@ -1,28 +1,25 @@
 """The dashboard's configuration: server, plots, scene geometry and the procedures it offers, from TOML.
 
 Defaults live in `dashboard.toml` beside this file; a user file overrides any of its keys. Every value is checked
-on load, and a bad one raises ConfigError naming the key and the file.
+on load, and a bad one raises ConfigError naming the key and the file. What the EM is (its thrusters, its faces) is
+not the dashboard's to say: it draws the one EM model (bridge/em_model.py) it is given.
 """
 
 from __future__ import annotations
 
 import math
 import tomllib
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
+
+from bridge.em_model import EMConfig
 
 DEFAULT_FILE = Path(__file__).with_name("dashboard.toml")
 
 
 class ConfigError(ValueError):
     """A configuration value that cannot be used; the message names the key and the file."""
-
-
-@dataclass(frozen=True)
-class Thruster:
-    position_m: tuple[float, float, float]
-    direction: tuple[float, float, float]
 
 
 @dataclass(frozen=True)
@@ -41,8 +38,8 @@ class DashboardConfig:
     camera_below_m: float
     sun_arrow_m: float
     plume_m: float
-    thrusters: tuple[Thruster, ...]
     procedures: dict[str, dict[str, Any]]
+    em: EMConfig = field(default_factory=EMConfig)  # the EM drawn: its thrusters
     source: str = str(DEFAULT_FILE)
 
 
@@ -84,15 +81,9 @@ class _Reader:
             raise self.fail(key, f"expected an integer >= {lo}, got {v!r}")
         return v
 
-    def vec3(self, key: str, value: Any) -> tuple[float, float, float]:
-        if (not isinstance(value, list) or len(value) != 3
-                or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in value)):
-            raise self.fail(key, f"expected 3 numbers, got {value!r}")
-        return (float(value[0]), float(value[1]), float(value[2]))
 
-
-def load_config(path: str | Path | None = None) -> DashboardConfig:
-    """The defaults, overridden by `path` (a TOML file of the same shape) if given."""
+def load_config(path: str | Path | None = None, em: EMConfig | None = None) -> DashboardConfig:
+    """The defaults, overridden by `path` (a TOML file of the same shape) if given, drawing the EM model `em`."""
     data = tomllib.loads(DEFAULT_FILE.read_text())
     source = str(DEFAULT_FILE)
     if path is not None:
@@ -117,17 +108,6 @@ def load_config(path: str | Path | None = None) -> DashboardConfig:
     if default_window not in windows_s:
         raise r.fail("server.default_window_s", f"{default_window:g} is not one of server.windows_s")
 
-    thrusters_raw = r.get("thrusters")
-    if not isinstance(thrusters_raw, list) or not all(isinstance(t, dict) for t in thrusters_raw):
-        raise r.fail("thrusters", "expected an array of tables [[thrusters]]")
-    thrusters = []
-    for i, t in enumerate(thrusters_raw):
-        pos = r.vec3(f"thrusters[{i}].position_m", t.get("position_m"))
-        d = r.vec3(f"thrusters[{i}].direction", t.get("direction"))
-        if not any(d):
-            raise r.fail(f"thrusters[{i}].direction", "must be a non-zero vector")
-        thrusters.append(Thruster(pos, d))
-
     procedures = r.get("procedures")
     if not isinstance(procedures, dict) or not all(isinstance(p, dict) for p in procedures.values()):
         raise r.fail("procedures", "expected tables [procedures.<name>] of default parameters")
@@ -147,7 +127,7 @@ def load_config(path: str | Path | None = None) -> DashboardConfig:
         camera_below_m=r.number("scene.camera_below_m", positive=True),
         sun_arrow_m=r.number("scene.sun_arrow_m", positive=True),
         plume_m=r.number("scene.plume_m", positive=True),
-        thrusters=tuple(thrusters),
         procedures={k: dict(v) for k, v in procedures.items()},
+        em=em or EMConfig(),
         source=source,
     )

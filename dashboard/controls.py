@@ -64,7 +64,7 @@ class Controls:
             gui.add_button("Send lamp command").on_click(lambda _e: self._lamp())
         with gui.add_folder("Fault injection", expand_by_default=False):
             gui.add_markdown("Faults act on the simulated parts (rig sensors, thrusters, camera).")
-            targets = fault_targets(len(cfg.thrusters))
+            targets = fault_targets(cfg.em.n_thrusters)
             self.fault_target = gui.add_dropdown("Target", targets, initial_value=targets[0])
             self.fault_kind = gui.add_dropdown("Kind", FAULT_KINDS, initial_value=FAULT_KINDS[0])
             self.fault_value = gui.add_number("Value", 0.0, hint="bias, sigma, delay s or efficiency")

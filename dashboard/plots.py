@@ -12,7 +12,8 @@ from typing import Callable
 
 import numpy as np
 
-from dashboard.telemetry import N_FACES, Telemetry, Trace
+from bridge.em_model import N_FACES
+from dashboard.telemetry import Telemetry, Trace
 
 STALE_S = 5.0
 FACE_COLOURS = ("#d62728", "#2ca02c", "#1f77b4", "#ff7f0e", "#9467bd", "#17becf")

@@ -16,11 +16,10 @@ import viser
 
 from bridge import messages as m
 from bridge.attitude import attitude_error
+from bridge.em_model import FACE_NAMES, FACE_NORMALS
 from dashboard.config import DashboardConfig
 from dashboard.telemetry import Scene
 
-FACE_LABELS = ("+X 0", "+Y 1", "+Z 2", "-X 3", "-Y 4", "-Z 5")
-FACE_NORMALS = ((1, 0, 0), (0, 1, 0), (0, 0, 1), (-1, 0, 0), (0, -1, 0), (0, 0, -1))
 # The standard dot plate (vision/plate.py, rig/camera.py): red, green, yellow, blue counter-clockwise about SBF+Z
 # from the +X/+Y corner, seen from above; the camera below sees them mirrored.
 PLATE_DOTS = (("red", 45.0, (220, 30, 30)), ("green", 135.0, (30, 170, 60)),
@@ -67,7 +66,7 @@ class RigScene:
                                 thickness=1.0, thickness_units="screen")  # lines, not viser's grid shader: cheap
         self.em = scene.add_frame("/em", show_axes=True, axes_length=0.09, axes_radius=0.002)
         scene.add_box("/em/body", **NO_SHADOW, color=(185, 190, 200), dimensions=(cube, cube, cube), opacity=0.9)
-        for label, n in zip(FACE_LABELS, FACE_NORMALS):
+        for label, n in zip((f"{name} {f}" for f, name in enumerate(FACE_NAMES)), FACE_NORMALS):
             scene.add_label(f"/em/face{label[-1]}", label, position=tuple(0.62 * s * c for c in n),
                             font_screen_scale=0.8, anchor="center-center")
         plate_z = -half - 0.002
@@ -82,7 +81,7 @@ class RigScene:
         # difference is the PPU's voltage rise (several hundred ms, 2.2.4) or a fault.
         self.plumes = [(self._plume(scene, f"/em/plume{i}", PLUME_RGB, 0.005),
                         self._plume(scene, f"/em/plume_cmd{i}", PLUME_CMD_RGB, 0.0015))
-                       for i in range(len(cfg.thrusters))]
+                       for i in range(cfg.em.n_thrusters)]
         self.sun_measured = scene.add_arrows("/em/sun_measured", points=np.zeros((1, 2, 3), np.float32),
                                              colors=SUN_MEASURED_RGB, shaft_radius=0.003, head_radius=0.008,
                                              head_length=0.02, visible=False)
@@ -168,7 +167,7 @@ class RigScene:
                                 head_radius=1.6 * radius, head_length=0.01, visible=False)
 
     def _update_plumes(self, actual: tuple[float, ...], commanded: tuple[float, ...]) -> None:
-        for i, (handles, th) in enumerate(zip(self.plumes, self.cfg.thrusters)):
+        for i, (handles, th) in enumerate(zip(self.plumes, self.cfg.em.thrusters.units)):
             p = np.asarray(th.position_m, dtype=np.float32)
             d = np.asarray(th.direction, dtype=np.float32)
             d = d / float(np.linalg.norm(d))

@@ -19,9 +19,9 @@ import numpy as np
 
 from bridge import messages as m
 from bridge.attitude import attitude_error, wrap, yaw
+from bridge.em_model import N_FACES
 
 DEG = 180.0 / math.pi
-N_FACES = 6
 
 
 class Trace:

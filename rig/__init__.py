@@ -4,10 +4,9 @@ from bridge.lazy import lazy_exports
 
 __getattr__, __dir__ = lazy_exports(__name__, {
     "rig.config": ("ConfigError", "RigConfig"),
-    "rig.em_config": ("FACE_NAMES", "FACE_NORMALS", "EMConfig"),
     "rig.faults": ("Fault", "FaultBook"),
     "rig.truth": ("ThrusterSample", "Tick", "TruthSample", "TruthSim"),
 })
 
-__all__ = ["ConfigError", "RigConfig", "EMConfig", "FACE_NAMES", "FACE_NORMALS", "Fault", "FaultBook",
+__all__ = ["ConfigError", "RigConfig", "Fault", "FaultBook",
            "TruthSim", "Tick", "TruthSample", "ThrusterSample"]

@@ -6,33 +6,14 @@ choice. A file only needs the keys it changes; unknown keys, wrong types and out
 """
 from __future__ import annotations
 
-import math
-import tomllib
-import types
-import typing
-from dataclasses import dataclass, field, fields, is_dataclass, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-from rig.em_config import N_FACES, EMConfig
+from bridge.em_model import EMConfig
+from bridge.tables import ConfigError, build, read_toml
+from bridge.tables import param as _p
 from rig.faults import Fault
-
-
-class ConfigError(ValueError):
-    """A config value that cannot be used; the message names the file and the key."""
-
-    def __init__(self, source: str, key: str, problem: str):
-        super().__init__(f"{source}: [{key}] {problem}")
-        self.source, self.key, self.problem = source, key, problem
-
-
-def _p(default: Any, *, gt: float | None = None, ge: float | None = None, le: float | None = None,
-       choices: tuple[str, ...] | None = None) -> Any:
-    """A field with a default and the bounds the loader checks."""
-    meta = {k: v for k, v in (("gt", gt), ("ge", ge), ("le", le), ("choices", choices)) if v is not None}
-    if isinstance(default, list):
-        return field(default_factory=lambda: tuple(default), metadata=meta)
-    return field(default=default, metadata=meta)
 
 
 @dataclass(frozen=True)
@@ -54,7 +35,7 @@ class BodyConfig:
     size_m: float = _p(0.10, gt=0.0)                  # 10 cm cube (4.4.3)
     # Full 3x3 inertia about the centre of mass, row-major. Empty: a uniform cube, I = m s^2 / 6 = 2.217e-3 kg m^2.
     # Choice: the thesis's 0.12 rad/s^2 per uN m (1.2.2) is inconsistent with any 1U body; this one gives 4.5e-4.
-    inertia_kgm2: tuple[float, ...] = _p([])
+    inertia_kgm2: tuple[float, ...] = _p([], length=9)
 
     def problems(self) -> list[tuple[str, str]]:
         i = self.inertia()
@@ -78,8 +59,8 @@ class BodyConfig:
 class InitialConfig:
     angle_deg: float = 0.0            # about SBF-Z; 0 with the lamp at azimuth 180 puts face 3 (-X) on the lamp (5.2.1)
     rate_deg_s: float = 0.0
-    quaternion: tuple[float, ...] = _p([])      # free mode: scalar-last lab->SBF, overrides angle_deg
-    omega_rad_s: tuple[float, ...] = _p([])     # free mode: body rates, overrides rate_deg_s
+    quaternion: tuple[float, ...] = _p([], length=4)  # free mode: scalar-last lab->SBF, overrides angle_deg
+    omega_rad_s: tuple[float, ...] = _p([], length=3)  # free mode: body rates, overrides rate_deg_s
 
 
 @dataclass(frozen=True)
@@ -91,7 +72,7 @@ class DisturbanceConfig:
     # The balance's magnet aligns SBF-Z with the vertical and damps x/y motion (5.1); acts in free mode only.
     magnetic_stiffness_Nm_rad: float = _p(2.0e-4, ge=0.0)
     magnetic_damping_Nms: float = _p(2.0e-4, ge=0.0)
-    residual_torque_Nm: tuple[float, ...] = _p([0.0, 0.0, 0.0])   # constant, body frame
+    residual_torque_Nm: tuple[float, ...] = _p([0.0, 0.0, 0.0], length=3)  # constant, body frame
     # Random-walk torque per axis (N m / sqrt(s)): ~0.5 deg of wander over a 5 min static test.
     random_walk_Nm_per_sqrt_s: float = _p(5.0e-11, ge=0.0)
 
@@ -133,7 +114,6 @@ class GyroConfig:
     rate_hz: float = _p(10.0, gt=0.0)               # ADIS16251 (2.1.3)
     latency_s: float = _p(0.0, ge=0.0)
     resolution_deg_s: float = _p(0.00458, ge=0.0)   # 0: no quantisation
-    range_deg_s: float = _p(20.0, gt=0.0)
     noise_deg_s: float = _p(0.14, ge=0.0)           # white, RMS
     bias_sigma_deg_s: float = _p(0.2, ge=0.0)       # choice: turn-on bias spread; the FSW ignores bias (6.1.2)
     bias_drift_deg_s_per_sqrt_s: float = _p(1.0e-4, ge=0.0)  # choice: in-run bias random walk
@@ -145,32 +125,10 @@ class MagnetometerConfig:
     latency_s: float = _p(0.0, ge=0.0)
     resolution_uT: float = _p(0.7, ge=0.0)
     noise_uT: float = _p(0.1, ge=0.0)               # choice: 70 dB SNR is below one resolution step at 50 uT
-    range_uT: float = _p(400.0, gt=0.0)
     # The rig feeds the "measured" field artificially along +Z SBF (5.1.3, 5.2.1). frame "lab" rotates it with the
     # body (the same thing in testbed mode, and the physical field in free mode); "sbf" holds it fixed in the body.
-    field_uT: tuple[float, ...] = _p([0.0, 0.0, 50.0])
+    field_uT: tuple[float, ...] = _p([0.0, 0.0, 50.0], length=3)
     field_frame: str = _p("lab", choices=("lab", "sbf"))
-
-
-@dataclass(frozen=True)
-class ThrusterConfig:
-    position_m: tuple[float, ...] = _p([0.05, 0.0, 0.0])    # from the centre of mass, body frame
-    direction: tuple[float, ...] = _p([0.0, 1.0, 0.0])      # force on the body (unit vector after normalising)
-    max_thrust_N: float = _p(20.0e-6, gt=0.0)               # ~20 uN per pair: 1 uN m at 5 cm (1.2.2, 2.2)
-    efficiency: float = _p(1.0, ge=0.0, le=1.0)             # relative to max_thrust_N (phi/phi_nominal)
-    misalignment_deg: tuple[float, ...] = _p([0.0, 0.0, 0.0])  # rotation vector applied to direction
-    tau_s: float = _p(0.15, gt=0.0)   # first-order PPU voltage rise: 10-90 % in 0.33 s, "several hundred ms" (2.2.4)
-
-    def problems(self) -> list[tuple[str, str]]:
-        return [] if any(self.direction) else [("direction", "must be a non-zero vector")]
-
-
-@dataclass(frozen=True)
-class ThrustersConfig:
-    command_bits: int = _p(16, ge=1)            # 16-bit PPU command resolution (2.2.3)
-    # Testbed configuration (Fig. 3-2): two thrusters on the +X face, thruster 0 torques +Z, thruster 1 torques -Z.
-    units: tuple[ThrusterConfig, ...] = field(default_factory=lambda: (
-        ThrusterConfig(direction=(0.0, 1.0, 0.0)), ThrusterConfig(direction=(0.0, -1.0, 0.0))))
 
 
 @dataclass(frozen=True)
@@ -183,115 +141,28 @@ class RigConfig:
     sun_sensors: SunSensorConfig = field(default_factory=SunSensorConfig)
     gyros: GyroConfig = field(default_factory=GyroConfig)
     magnetometer: MagnetometerConfig = field(default_factory=MagnetometerConfig)
-    thrusters: ThrustersConfig = field(default_factory=ThrustersConfig)
-    em: EMConfig = field(default_factory=EMConfig)
+    em: EMConfig = field(default_factory=EMConfig)     # the EM's build: panels, thrusters, sensor ranges
     faults: tuple[Fault, ...] = ()          # scheduled faults, as [[faults]] tables
     # A [camera] table (even empty) turns the synthetic camera on; its keys go to rig.camera.CameraConfig.from_dict.
     camera: dict[str, Any] | None = None
     source: str = "<defaults>"
 
     def problems(self) -> list[tuple[str, str]]:
-        n = len(self.thrusters.units)
+        n = self.em.n_thrusters
         return [(f"faults[{i}].target", f"no such thruster: {n} configured")
                 for i, f in enumerate(self.faults) if f.thruster_index is not None and f.thruster_index >= n]
 
     @classmethod
     def from_dict(cls, data: dict[str, Any], source: str = "<dict>") -> RigConfig:
-        return replace(_build(cls, data, "", source), source=source)
+        return replace(build(cls, data, "", source), source=source)
 
     @classmethod
     def load(cls, path: str | Path | None = None) -> RigConfig:
         """Defaults, overridden by the TOML file at ``path`` if given."""
         if path is None:
             return cls()
-        p = Path(path)
-        try:
-            data = tomllib.loads(p.read_text())
-        except OSError as e:
-            raise ConfigError(str(p), "", f"cannot read: {e.strerror}") from None
-        except tomllib.TOMLDecodeError as e:
-            raise ConfigError(str(p), "", f"not valid TOML: {e}") from None
-        return cls.from_dict(data, str(p))
-
-
-# Fixed lengths of vector-valued keys; empty is allowed where the default is empty (meaning "not given").
-_LENGTHS = {"inertia_kgm2": 9, "quaternion": 4, "omega_rad_s": 3, "residual_torque_Nm": 3, "field_uT": 3,
-            "position_m": 3, "direction": 3, "misalignment_deg": 3, "panel_to_face": N_FACES}
-
-
-def _build(cls: type, table: Any, prefix: str, source: str) -> Any:
-    if not isinstance(table, dict):
-        raise ConfigError(source, prefix, f"must be a table, got {type(table).__name__}")
-    hints = typing.get_type_hints(cls)
-    names = {f.name for f in fields(cls)} - {"source"}
-    for key in table:
-        if key not in names:
-            raise ConfigError(source, _join(prefix, key), f"unknown key (known: {', '.join(sorted(names))})")
-    kwargs: dict[str, Any] = {}
-    for f in fields(cls):
-        if f.name in table:
-            key = _join(prefix, f.name)
-            kwargs[f.name] = _convert(hints[f.name], table[f.name], key, source, f.metadata)
-    obj = cls(**kwargs)
-    for key, problem in getattr(obj, "problems", lambda: [])():
-        raise ConfigError(source, _join(prefix, key), problem)
-    return obj
-
-
-def _join(prefix: str, key: str) -> str:
-    return f"{prefix}.{key}" if prefix else key
-
-
-def _convert(tp: Any, value: Any, key: str, source: str, meta: Any) -> Any:
-    name = key.rsplit(".", 1)[-1]
-    if is_dataclass(tp):
-        return _build(tp, value, key, source)
-    origin = typing.get_origin(tp)
-    if origin is types.UnionType:          # "X | None": TOML has no null, so a given value is an X
-        return _convert(typing.get_args(tp)[0], value, key, source, meta)
-    if origin is tuple:
-        item = typing.get_args(tp)[0]
-        if not isinstance(value, list):
-            raise ConfigError(source, key, f"must be an array, got {type(value).__name__}")
-        want = _LENGTHS.get(name)
-        if want is not None and value and len(value) != want:
-            raise ConfigError(source, key, f"must have {want} elements, got {len(value)}")
-        return tuple(_convert(item, v, f"{key}[{i}]", source, {}) for i, v in enumerate(value))
-    if origin is dict:
-        if not isinstance(value, dict):
-            raise ConfigError(source, key, f"must be a table, got {type(value).__name__}")
-        return dict(value)
-    if tp is bool:
-        if not isinstance(value, bool):
-            raise ConfigError(source, key, f"must be true or false, got {value!r}")
-        return value
-    if tp is int:
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise ConfigError(source, key, f"must be an integer, got {value!r}")
-    elif tp is float:
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or math.isnan(value):
-            raise ConfigError(source, key, f"must be a number, got {value!r}")
-        value = float(value)
-    elif tp is str:
-        if not isinstance(value, str):
-            raise ConfigError(source, key, f"must be a string, got {value!r}")
-    else:
-        raise ConfigError(source, key, f"unsupported type {tp}")
-    _check_bounds(value, key, source, meta)
-    return value
-
-
-def _check_bounds(value: Any, key: str, source: str, meta: Any) -> None:
-    if "choices" in meta and value not in meta["choices"]:
-        raise ConfigError(source, key, f"must be one of {', '.join(meta['choices'])}, got {value!r}")
-    if "gt" in meta and not value > meta["gt"]:
-        raise ConfigError(source, key, f"must be > {meta['gt']}, got {value!r}")
-    if "ge" in meta and not value >= meta["ge"]:
-        raise ConfigError(source, key, f"must be >= {meta['ge']}, got {value!r}")
-    if "le" in meta and not value <= meta["le"]:
-        raise ConfigError(source, key, f"must be <= {meta['le']}, got {value!r}")
+        return cls.from_dict(read_toml(path), str(path))
 
 
 __all__ = ["ConfigError", "RigConfig", "SimConfig", "BodyConfig", "InitialConfig", "DisturbanceConfig",
-           "LampConfig", "SunSensorConfig", "GyroConfig", "MagnetometerConfig", "ThrusterConfig",
-           "ThrustersConfig"]
+           "LampConfig", "SunSensorConfig", "GyroConfig", "MagnetometerConfig"]

@@ -20,7 +20,7 @@ import numpy as np
 
 from rig.config import GyroConfig, MagnetometerConfig, RigConfig, SunSensorConfig
 from rig.dynamics import Quat, Vec3, to_body
-from rig.em_config import FACE_NORMALS, N_FACES
+from bridge.em_model import FACE_NORMALS, N_FACES, EMConfig
 from rig.faults import MAG_TARGET, FaultBook, Reading, gyro_target, sun_target
 from rig.lamp import LampState
 
@@ -105,13 +105,13 @@ class SunSensors:
 class Gyros:
     """Six ADIS16251 1-axis gyros, axis = the face's outward normal."""
 
-    def __init__(self, cfg: GyroConfig, rng: np.random.Generator):
+    def __init__(self, cfg: GyroConfig, rng: np.random.Generator, range_deg_s: float = EMConfig().gyro_range_deg_s):
         self.cfg = cfg
         self._rng = rng
         self.bias_rad_s = [cfg.bias_sigma_deg_s * _DEG * float(b) for b in rng.standard_normal(N_FACES)]
         self._drift = cfg.bias_drift_deg_s_per_sqrt_s * _DEG * math.sqrt(1.0 / cfg.rate_hz)
         self._res = cfg.resolution_deg_s * _DEG
-        self._range = cfg.range_deg_s * _DEG
+        self._range = range_deg_s * _DEG
         self._noise = cfg.noise_deg_s * _DEG
         self.limit_rad_s = saturate_quantize(self._range, self._res, self._range)   # the largest output
 
@@ -132,12 +132,13 @@ class Gyros:
 class Magnetometer:
     """The HMC5843 reading the field the rig feeds (5.1.3), in tesla along SBF axes."""
 
-    def __init__(self, cfg: MagnetometerConfig, rng: np.random.Generator):
+    def __init__(self, cfg: MagnetometerConfig, rng: np.random.Generator,
+                 range_uT: float = EMConfig().mag_range_uT):
         self.cfg = cfg
         self._rng = rng
         self._field = tuple(b * 1e-6 for b in cfg.field_uT)
         self._res = cfg.resolution_uT * 1e-6
-        self._range = cfg.range_uT * 1e-6
+        self._range = range_uT * 1e-6
         self._noise = cfg.noise_uT * 1e-6
 
     def measure(self, q: Quat) -> Vec3:
@@ -182,8 +183,8 @@ class SensorSuite:
     def __init__(self, cfg: RigConfig, rngs: tuple[np.random.Generator, ...], faults: FaultBook):
         sun_rng, gyro_rng, mag_rng = rngs
         self.sun = SunSensors(cfg.sun_sensors, cfg.body.size_m, sun_rng)
-        self.gyros = Gyros(cfg.gyros, gyro_rng)
-        self.mag = Magnetometer(cfg.magnetometer, mag_rng)
+        self.gyros = Gyros(cfg.gyros, gyro_rng, cfg.em.gyro_range_deg_s)
+        self.mag = Magnetometer(cfg.magnetometer, mag_rng, cfg.em.mag_range_uT)
         self._faults = faults
         self._plan = ((_Schedule(cfg.sun_sensors.rate_hz), cfg.sun_sensors.latency_s),
                       (_Schedule(cfg.gyros.rate_hz), cfg.gyros.latency_s),

@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from rig.config import ThrusterConfig, ThrustersConfig
+from bridge.em_model import ThrusterConfig, ThrustersConfig
 from rig.dynamics import Vec3
 from rig.faults import FaultBook
 

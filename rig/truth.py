@@ -70,7 +70,7 @@ class TruthSim:
         self.faults = FaultBook(fault_rng, cfg.faults)
         self.disturbances = RigDisturbances(cfg.disturbances, dist_rng, axes=1 if testbed else 3)
         self.lamp = Lamp(cfg.lamp)
-        self.thrusters = ThrusterBank(cfg.thrusters, self.faults)
+        self.thrusters = ThrusterBank(cfg.em.thrusters, self.faults)
         self.sensors = SensorSuite(cfg, (sun_rng, gyro_rng, mag_rng), self.faults)
         self._k = 0
         self._truth_every = _every(cfg.sim.truth_rate_hz, self.dt)

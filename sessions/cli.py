@@ -155,14 +155,21 @@ def cmd_procedures(args: argparse.Namespace) -> int:
 
 def cmd_session_manager(args: argparse.Namespace) -> int:
     from bridge.clock import make_clock
+    from bridge.em_model import EMConfig
+    from bridge.tables import ConfigError
     from sessions.manager import SessionManager
 
+    try:
+        em = EMConfig.load(args.rig_config)
+    except ConfigError as exc:
+        print(f"hil session-manager: {exc}", file=sys.stderr)
+        return 2
     stop = stop_on_signals()
     dep = Deployment.from_args(args)
     with Node(args.name, dep, rig=args.rig) as node:
         clock = make_clock(node, args.fast)
         manager = SessionManager(node, clock, dep.to_args(), Path(args.recordings),
-                                 echo=lambda line: print(line, flush=True))
+                                 echo=lambda line: print(line, flush=True), em=em)
         print(f"hil session-manager: listening on {node.keys.session('operator')}", flush=True)
         watcher = threading.Thread(target=lambda: (stop.wait(), clock.stop()), daemon=True)
         watcher.start()
@@ -199,15 +206,22 @@ def _run_live(args: argparse.Namespace, proc, params: dict[str, str]) -> int:
     import getpass
 
     from bridge.clock import WallClock
+    from bridge.em_model import EMConfig
+    from bridge.tables import ConfigError
     from sessions.runner import ProcedureContext
 
+    try:
+        em = EMConfig.load(args.rig_config)
+    except ConfigError as exc:
+        print(f"hil run: {exc}", file=sys.stderr)
+        return 2
     stop = stop_on_signals()
     with Node(f"run-{proc.name}", Deployment.from_args(args), rig=args.rig) as node:
         clock = WallClock()
         node.now = clock.now
         threading.Thread(target=lambda: (stop.wait(), clock.stop()), daemon=True).start()
         ctx = ProcedureContext(node, clock, proc, proc.resolve(params), operator=getpass.getuser(),
-                               echo=lambda line: print(line, flush=True))
+                               echo=lambda line: print(line, flush=True), em=em)
         verdict = ctx.execute()
         ctx.close()
     return 0 if verdict == "pass" else 1
@@ -279,6 +293,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", metavar="FILE.mcap", help="session recording (default recordings/session-<time>.mcap)")
     p.add_argument("--recordings", default="recordings", help="folder for recordings and node logs")
     p.add_argument("--dashboard", action="store_true", help="also start the dashboard")
+    p.add_argument("--rig-config", help="with --connect: the live rig's config, whose [em] table is the EM model")
     bus_options(p)
     p.set_defaults(func=cmd_run)
 
@@ -286,4 +301,5 @@ def register(sub: argparse._SubParsersAction) -> None:
                                                "on operator commands")
     node_options(p, "session", fast_help="fast mode: follow the published sim clock as a participant")
     p.add_argument("--recordings", default="recordings", help="folder for recordings it starts")
+    p.add_argument("--rig-config", help="rig config whose [em] table is the EM model (the thrusters an abort stops)")
     p.set_defaults(func=cmd_session_manager)

@@ -22,9 +22,9 @@ from typing import Any, Callable
 
 from bridge import messages as m
 from bridge.clock import Clock
+from bridge.em_model import EMConfig
 from bridge.node import Node
 from sessions.procedures import PROCEDURES, ParamError, Procedure
-from sessions.procedures.base import TESTBED_THRUSTERS
 from sessions.runner import TICK_S, ProcedureContext, thrusters_off
 
 log = logging.getLogger(__name__)
@@ -32,8 +32,9 @@ log = logging.getLogger(__name__)
 
 class SessionManager:
     def __init__(self, node: Node, clock: Clock, recorder_args: list[str], recordings: Path = Path("recordings"),
-                 echo: Callable[[str], None] = print) -> None:
+                 echo: Callable[[str], None] = print, em: EMConfig | None = None) -> None:
         self.node, self.clock, self.echo = node, clock, echo
+        self.em = em or EMConfig()  # the EM model whose thrusters an abort stops
         self.recorder_args = recorder_args  # bus options for a `hil record` child
         self.recordings = recordings
         self._starts: queue.Queue[tuple[Procedure, dict[str, Any], str]] = queue.Queue()
@@ -51,7 +52,7 @@ class SessionManager:
             self._request(cmd)
         elif cmd.action == "abort":
             if self.running is None:  # the running procedure hears the abort itself; none running: safe anyway
-                thrusters_off(self.node, self.clock.now(), TESTBED_THRUSTERS)
+                thrusters_off(self.node, self.clock.now(), self.em)
                 self.node.event("critical", "operator_abort",
                                 f"operator abort by {who} with no procedure running: all thrusters commanded off")
         elif cmd.action == "start_session":
@@ -87,7 +88,7 @@ class SessionManager:
         self._starts.put((proc, params, cmd.operator))
 
     def _run(self, proc: Procedure, params: dict[str, Any], operator: str) -> None:
-        ctx = ProcedureContext(self.node, self.clock, proc, params, operator=operator, echo=self.echo)
+        ctx = ProcedureContext(self.node, self.clock, proc, params, operator=operator, echo=self.echo, em=self.em)
         self.running = ctx
         try:
             self.verdicts.append((proc.name, ctx.execute()))

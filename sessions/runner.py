@@ -22,6 +22,7 @@ import numpy as np
 from bridge import messages as m
 from bridge.attitude import attitude_error, quat_z
 from bridge.clock import Clock
+from bridge.em_model import EMConfig
 from bridge.node import Node
 from sessions.procedures.base import Procedure
 
@@ -37,10 +38,11 @@ def ground_command(node: Node, t: float, command: str, int_arg: int = 0, args: t
                                                    args=a))
 
 
-def thrusters_off(node: Node, t: float, thrusters: int) -> None:
-    """Control law off, then every thruster to level 0: with control off the FSW holds the ground's levels."""
+def thrusters_off(node: Node, t: float, em: EMConfig) -> None:
+    """Control law off, then every thruster of the EM model to level 0 (with control off the FSW holds the
+    ground's levels): an abort stops them all, whatever any parameter says."""
     ground_command(node, t, "CONTROL", 0)
-    for i in range(thrusters):
+    for i in range(em.n_thrusters):
         ground_command(node, t, "THRUSTLEVEL", i, (0.0,))
 
 
@@ -52,8 +54,9 @@ class ProcedureContext:
     """One run of one procedure: what it sees, what it may command, how it waits and how it is judged."""
 
     def __init__(self, node: Node, clock: Clock, procedure: Procedure, params: dict[str, Any],
-                 operator: str = "", echo: Callable[[str], None] | None = None) -> None:
+                 operator: str = "", echo: Callable[[str], None] | None = None, em: EMConfig | None = None) -> None:
         self.node, self.clock, self.procedure, self.p = node, clock, procedure, params
+        self.em = em or EMConfig()  # the EM model: its thrusters go off on an abort, its gyro range bounds a run
         self.operator = operator
         self._echo = echo or (lambda line: None)
         self._lock = threading.Lock()
@@ -82,8 +85,8 @@ class ProcedureContext:
     def _on_truth(self, msg: m.TruthAttitude, _key: str) -> None:
         with self._lock:
             self.truth, self._truth_at = msg, self._arrival()
-        if abs(msg.rate_deg_s) > self.p["gyro_range_deg_s"]:
-            self.abort(f"rate {msg.rate_deg_s:.2f} deg/s beyond the gyro range +-{self.p['gyro_range_deg_s']:g}")
+        if abs(msg.rate_deg_s) > self.em.gyro_range_deg_s:
+            self.abort(f"rate {msg.rate_deg_s:.2f} deg/s beyond the gyro range +-{self.em.gyro_range_deg_s:g}")
 
     def _on_telemetry(self, msg: m.Msg, _key: str) -> None:
         with self._lock:
@@ -158,7 +161,7 @@ class ProcedureContext:
         self.node.publish(self.node.keys.lamp_cmd, m.LampCommand(t=self.now(), source="sim", **fields))
 
     def thrusters_off(self) -> None:
-        thrusters_off(self.node, self.now(), int(self.p["thrusters"]))
+        thrusters_off(self.node, self.now(), self.em)
 
     def wait(self, seconds: float) -> None:
         """Let `seconds` of testbed time pass (aborts still apply)."""

@@ -77,9 +77,6 @@ def test_config_errors_name_the_key_and_the_file(tmp_path):
     bad.write_text("[server]\nupdate_hz = -3\n")
     with pytest.raises(ConfigError, match=r"dash.toml: server.update_hz: must be > 0"):
         load_config(bad)
-    bad.write_text("[[thrusters]]\nposition_m = [0, 0]\ndirection = [0, 1, 0]\n")
-    with pytest.raises(ConfigError, match=r"thrusters\[0\].position_m: expected 3 numbers"):
-        load_config(bad)
     bad.write_text("[server]\ndefault_window_s = 7\n")
     with pytest.raises(ConfigError, match="not one of server.windows_s"):
         load_config(bad)

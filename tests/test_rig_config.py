@@ -14,7 +14,7 @@ def test_file_overrides_only_what_it_names(tmp_path):
 
 @pytest.mark.parametrize("text, key", [
     ('[sim]\nmode = "spin"\n', "sim.mode"),
-    ("[gyros]\nrange_deg_s = -1\n", "gyros.range_deg_s"),
+    ("[em]\ngyro_range_deg_s = -1\n", "em.gyro_range_deg_s"),
     ("[lamp]\ncolour = 1\n", "lamp.colour"),
     ('[sun_sensors]\nc_mV = "42"\n', "sun_sensors.c_mV"),
     ("[em]\npanel_to_face = [0, 0, 1, 2, 3, 4]\n", "em.panel_to_face"),

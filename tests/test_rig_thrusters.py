@@ -20,8 +20,8 @@ def test_commands_are_quantised_to_16_bits_and_clipped():
 
 @pytest.mark.parametrize("tau", [0.15, 0.4])
 def test_thrust_rises_with_the_configured_time_constant(tau):
-    cfg = RigConfig.from_dict({"thrusters": {"units": [{"tau_s": tau}, {"direction": [0, -1, 0], "tau_s": tau}]},
-                               "disturbances": {"random_walk_Nm_per_sqrt_s": 0.0}})
+    units = [{"tau_s": tau}, {"direction": [0, -1, 0], "tau_s": tau}]
+    cfg = RigConfig.from_dict({"em": {"thrusters": {"units": units}}, "disturbances": {"random_walk_Nm_per_sqrt_s": 0.0}})
     sim = TruthSim(cfg)
     sim.command_thrusters([1.0, 0.0])
     steps = round(tau / sim.dt)
@@ -49,7 +49,7 @@ def test_weak_and_failed_thrusters():
 
 
 def test_misalignment_tilts_the_force():
-    cfg = RigConfig.from_dict({"thrusters": {"units": [{"misalignment_deg": [10.0, 0.0, 0.0]}]}})
+    cfg = RigConfig.from_dict({"em": {"thrusters": {"units": [{"misalignment_deg": [10.0, 0.0, 0.0]}]}}})
     g = TruthSim(cfg).thrusters.geometry[0]
     assert g.direction == pytest.approx((0.0, math.cos(math.radians(10)), math.sin(math.radians(10))))
     assert g.full_torque_Nm[2] == pytest.approx(1e-6 * math.cos(math.radians(10)))

@@ -4,7 +4,7 @@ import math
 import pytest
 
 from rig.config import RigConfig
-from rig.em_config import EMConfig
+from bridge.em_model import EMConfig
 from rig.faults import Fault
 from rig.truth import TruthSim
 

@@ -2,7 +2,7 @@
 
 Transport-free, so the same object runs behind the bridge (rig/em/node.py) and directly on a TruthSim
 (rig/em/sim_loop.py). Sensor values are face-indexed (3.1.1), as the rig publishes them and the link injects them;
-the EM's harness swap of panels 0 and 3 (5.1.3) is the rig's business (rig/em_config.py), since the FSW's own
+the EM's harness swap of panels 0 and 3 (5.1.3) is the rig's business (bridge/em_model.py), since the FSW's own
 remap turns harness channels back into faces.
 """
 from __future__ import annotations
@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rig.em_config import N_FACES, EMConfig
+from bridge.em_model import N_FACES, EMConfig
 
 from .fsw import tsat_gnc
 from .fswparam import FswParam

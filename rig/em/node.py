@@ -2,7 +2,7 @@
 commands over the EM link (fsw_link) like the real EM.
 
 What the EM reads from the bridge is what its own hardware would measure: the selected sun sensor and gyro of
-each fitted face (rig/em_config.py) and the magnetometer. Everything else reaches it as the link's sensor
+each fitted face (bridge/em_model.py) and the magnetometer. Everything else reaches it as the link's sensor
 injections (INJ_SUN / INJ_GYRO / INJ_MAG), sent by the testbed for the channels the EM lacks; ground commands come
 as CMD_GROUND. It commands the rig's thrusters by publishing ThrusterCommand, and sends its telemetry records at the
 end of every cycle. Cycles fall when its own clock (offset, drift) says; in fast mode ``clock.wait_until`` makes the

@@ -18,9 +18,6 @@ if TYPE_CHECKING:
     from sessions.runner import ProcedureContext
 
 
-TESTBED_THRUSTERS = 2  # the testbed configuration: two thrusters about Z (Fig. 3-2)
-
-
 class ParamError(ValueError):
     """A procedure parameter that is unknown or not of its type; the message names it."""
 
@@ -66,11 +63,9 @@ class Procedure(ABC):
     thesis: ClassVar[str]  # where the thesis describes it
     params: ClassVar[tuple[Param, ...]]
     COMMON: ClassVar[tuple[Param, ...]] = (
-        Param("gyro_range_deg_s", 20.0, "deg/s", "abort if the body turns faster (ADIS16251 range, 2.1.3)"),
         Param("telemetry_timeout_s", 3.0, "s", "abort if no EM telemetry for this long (6 cycles at 2 Hz)"),
         Param("truth_timeout_s", 1.0, "s", "abort if the truth angle is missing for this long"),
         Param("start_timeout_s", 30.0, "s", "fail if telemetry and truth have not both arrived by then"),
-        Param("thrusters", TESTBED_THRUSTERS, "", "thrusters to command off on abort"),
         Param("initial_timeout_s", 60.0, "s", "fail if the EM is not in the initial condition by then"),
     )
 
