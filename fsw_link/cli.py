@@ -1,4 +1,5 @@
-"""`hil link`: the EM link as a node on the bridge, live or from a CAN log."""
+"""`hil link`: the EM link as a node on the bridge, live or from a CAN log. Only argparse at import time: cantools
+and python-can come with the command."""
 
 from __future__ import annotations
 
@@ -6,15 +7,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from bridge.clock import make_clock
-from bridge.deployment import Deployment
-from bridge.lifecycle import stop_on_signals
-from bridge.node import Node
-from fsw_link.bridge_map import BridgeMap, MapError
-from fsw_link.can_log import CanLog, CanLogError, session_log_path
-from fsw_link.dictionary import Dictionary, DictionaryError
-from fsw_link.node import LinkNode
-from fsw_link.transport import DEFAULT_BAUD, ReplayBus, TransportError, open_transport
+from bridge.commands import node_options
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -28,7 +21,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     wire.add_argument("--serial", metavar="PORT", help="a serial port with the COBS+CRC framing, e.g. /dev/ttyUSB0")
     wire.add_argument("--replay", metavar="FILE", type=Path,
                       help="play a CAN log (candump .log, .blf, .asc, ...) through the link, then exit")
-    p.add_argument("--baud", type=int, default=DEFAULT_BAUD, help=f"serial baud rate (default {DEFAULT_BAUD})")
+    p.add_argument("--baud", type=int, help="serial baud rate (default: fsw_link.transport.DEFAULT_BAUD)")
     p.add_argument("--speed", type=float, default=1.0,
                    help="with --replay: times the log's pace, 0 = as fast as possible (default 1)")
     p.add_argument("--can-log", metavar="FILE", type=Path,
@@ -42,16 +35,24 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--source", choices=("hw", "sim", "replay"),
                    help="source tag of the published telemetry: hw for the EM, sim for a virtual EM, replay for a "
                         "CAN log (default hw, or replay with --replay)")
-    p.add_argument("--name", default="link", help="node name (default link)")
-    p.add_argument("--fast", action="store_true",
-                   help="stamp telemetry with the published fast-mode clock (follows it, never holds it back); "
-                        "a replay stamps with its own clock")
+    node_options(p, "link", fast_help="stamp telemetry with the published fast-mode clock (follows it, never "
+                                      "holds it back); a replay stamps with its own clock")
     p.set_defaults(func=cmd_link)
 
 
 def cmd_link(args: argparse.Namespace) -> int:
-    spec = (f"can:{args.can}" if args.can else f"serial:{args.serial}?baudrate={args.baud}" if args.serial
-            else f"replay:{args.replay}")
+    from bridge.clock import make_clock
+    from bridge.deployment import Deployment
+    from bridge.lifecycle import JOIN_TIMEOUT_S, stop_on_signals, wait_for_bus
+    from bridge.node import Node
+    from fsw_link.bridge_map import BridgeMap, MapError
+    from fsw_link.can_log import CanLog, CanLogError, session_log_path
+    from fsw_link.dictionary import Dictionary, DictionaryError
+    from fsw_link.node import LinkNode
+    from fsw_link.transport import DEFAULT_BAUD, ReplayBus, TransportError, open_transport
+
+    spec = (f"can:{args.can}" if args.can else f"serial:{args.serial}?baudrate={args.baud or DEFAULT_BAUD}"
+            if args.serial else f"replay:{args.replay}")
     stop = stop_on_signals()
     transport = None
     try:
@@ -74,7 +75,9 @@ def cmd_link(args: argparse.Namespace) -> int:
         if isinstance(transport, ReplayBus):
             clock = None
             node.now = transport.now  # testbed time follows the replay clock
-            _wait_for_listeners(node)
+            if not wait_for_bus(node):  # flat out, the first records would go before anyone subscribed
+                print(f"hil link: no other node on the bus after {JOIN_TIMEOUT_S:g} s; replaying anyway",
+                      file=sys.stderr)
         else:
             clock = make_clock(node, args.fast, participant=False)  # sets node.now, which the link stamps with
         link_node = LinkNode(node, transport, bridge_map, source, can_log=can_log,
@@ -93,13 +96,7 @@ def cmd_link(args: argparse.Namespace) -> int:
     return 0
 
 
-def _wait_for_listeners(node: Node) -> None:
-    from sessions.replay import JOIN_TIMEOUT_S, wait_for_bus  # the same wait as `hil replay`
-    if not wait_for_bus(node):
-        print(f"hil link: no other node on the bus after {JOIN_TIMEOUT_S:g} s; replaying anyway", file=sys.stderr)
-
-
-def _report_replay(node: Node, bus: ReplayBus, link_node: LinkNode) -> None:
+def _report_replay(node, bus, link_node) -> None:
     """One line and one event: what the log held, and where its bad lines are."""
     stats = link_node.link.stats
     text = (f"replayed {bus.frames_replayed} frames of {bus.path} ({stats.records_published} records, "

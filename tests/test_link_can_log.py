@@ -13,11 +13,11 @@ import msgspec
 import pytest
 
 from bridge import messages as m
+from bridge.lifecycle import wait_for_bus
 from conftest import spawn_hil, wait_for
 from fsw_link import Dictionary, Link, open_transport
 from fsw_link.node import LinkNode
 from fsw_link.transport import ReplayBus, TransportError
-from sessions.replay import wait_for_bus
 from sessions.session_file import SessionFile
 from test_link_node import Listener, em_cycle, warm_up
 
