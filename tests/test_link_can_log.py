@@ -13,7 +13,6 @@ import msgspec
 import pytest
 
 from bridge import messages as m
-from bridge.lifecycle import wait_for_bus
 from conftest import spawn_hil, wait_for
 from fsw_link import Dictionary, Link, open_transport
 from fsw_link.node import LinkNode
@@ -52,7 +51,8 @@ def test_a_candump_log_written_by_hand_becomes_em_status_messages(make_node, tmp
     node.now = bus.now
     link_node = LinkNode(node, bus, source="replay", session_logs=False)
     listener = Listener(make_node("listener"))
-    assert wait_for_bus(node)
+    wait_for(lambda: node.event("debug", "probe", "probe") or listener.events, every=0.1)  # the bus is through
+    listener.events.clear()
     link_node.run(finished)  # returns once the log is played
     link_node.close()
     wait_for(lambda: len(listener.telemetry.get("status", [])) == 2)
