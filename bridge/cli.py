@@ -18,7 +18,7 @@ from bridge.lifecycle import setup_logging, stop_on_signals
 from bridge.node import Node
 
 # Packages that contribute subcommands, imported only if present so one missing extra never breaks `hil`.
-PACKAGES = ("rig.cli", "rig.em.cli", "vision.cli", "fsw_link.cli", "sessions.cli", "dashboard.cli", "bridge.testbed_cli")
+PACKAGES = ("rig.cli", "rig.em.cli", "vision.cli", "fsw_link.cli", "sessions.cli", "sessions.study_cli", "dashboard.cli", "bridge.testbed_cli")
 
 
 def _absolute(key: str, rig: str) -> str:

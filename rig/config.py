@@ -91,6 +91,10 @@ class DisturbanceConfig:
     # The balance's magnet aligns SBF-Z with the vertical and damps x/y motion (5.1); acts in free mode only.
     magnetic_stiffness_Nm_rad: float = _p(2.0e-4, ge=0.0)
     magnetic_damping_Nms: float = _p(2.0e-4, ge=0.0)
+    # The balance's weak restoring torque about the vertical, -k sin(angle - equilibrium) (a dipole's form): the
+    # thesis gives no figure; 0 by default. `hil identify` measures it from a session (sessions/identify.py).
+    yaw_stiffness_Nm_rad: float = _p(0.0, ge=0.0)
+    yaw_equilibrium_deg: float = 0.0
     residual_torque_Nm: tuple[float, ...] = _p([0.0, 0.0, 0.0])   # constant, body frame
     # Random-walk torque per axis (N m / sqrt(s)): ~0.5 deg of wander over a 5 min static test.
     random_walk_Nm_per_sqrt_s: float = _p(5.0e-11, ge=0.0)

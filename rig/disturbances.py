@@ -3,6 +3,7 @@
 * air drag outside the chamber: viscous -c w and quadratic -k w|w| per body axis; none in vacuum;
 * the balance's magnetic alignment: a restoring torque k (z_sbf x z_lab) and damping -d w on x/y (free mode; in
   testbed mode the constraint already holds x/y at zero);
+* the balance's yaw stiffness: -k sin(angle - equilibrium) about Z (both modes; 0 by default);
 * a constant residual torque (body frame), e.g. from field inhomogeneity or cable stiffness;
 * a random-walk torque per axis, Wiener increments of ``random_walk_Nm_per_sqrt_s`` sqrt(dt) each step.
 """
@@ -13,7 +14,7 @@ import math
 import numpy as np
 
 from rig.config import DisturbanceConfig
-from rig.dynamics import Quat, Vec3
+from rig.dynamics import Quat, Vec3, yaw
 
 
 class RigDisturbances:
@@ -25,6 +26,8 @@ class RigDisturbances:
         self._c = 0.0 if cfg.vacuum else cfg.air_viscous_Nms
         self._k = 0.0 if cfg.vacuum else cfg.air_quadratic_Nms2
         self._walk = [0.0, 0.0, 0.0]
+        self._yaw_k = cfg.yaw_stiffness_Nm_rad
+        self._yaw_eq = math.radians(cfg.yaw_equilibrium_deg)
 
     def advance(self, dt: float) -> None:
         """Move the random-walk torque on by one step (held constant within the step)."""
@@ -43,6 +46,8 @@ class RigDisturbances:
         tx = r[0] + walk[0] - c * w[0] - k * w[0] * abs(w[0])
         ty = r[1] + walk[1] - c * w[1] - k * w[1] * abs(w[1])
         tz = r[2] + walk[2] - c * w[2] - k * w[2] * abs(w[2])
+        if self._yaw_k:
+            tz -= self._yaw_k * math.sin(yaw(q) - self._yaw_eq)
         if q[0] != 0.0 or q[1] != 0.0 or w[0] != 0.0 or w[1] != 0.0:
             # Lab vertical in SBF is the third column of A(q): (2(xz - wy), 2(yz + wx), .); z_sbf x that.
             x, y, z, s = q
