@@ -14,7 +14,8 @@ import math
 import numpy as np
 
 from rig.config import DisturbanceConfig
-from rig.dynamics import Quat, Vec3, yaw
+from bridge.attitude import yaw
+from rig.dynamics import Quat, Vec3
 
 
 class RigDisturbances:

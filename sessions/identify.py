@@ -329,7 +329,7 @@ def _search(t: np.ndarray, y: np.ndarray, w: np.ndarray, tick: Callable[[], None
 def nominal_torques(cfg: RigConfig) -> list[float]:
     """Each thruster's full-thrust torque about Z as designed: efficiency 1, no misalignment."""
     return [ThrusterGeometry.of(replace(u, efficiency=1.0, misalignment_deg=(0.0, 0.0, 0.0))).full_torque_Nm[2]
-            for u in cfg.thrusters.units]
+            for u in cfg.em.thrusters.units]
 
 
 def _estimate(value: float, std: float, unit: str, identified: bool, note: str = "") -> Estimate:
@@ -347,7 +347,7 @@ def identify(inp: Inputs, cfg: RigConfig, progress: Callable[[], None] = lambda:
     A thruster that never fired, and the stiffness when the EM hardly turned, are left out of the fit (and said
     so): the data hold nothing on them, and fitting them anyway would only blur the rest."""
     inertia = cfg.body.inertia()[2][2]
-    units = cfg.thrusters.units
+    units = cfg.em.thrusters.units
     n_thr = max(inp.cmd.shape[1], len(units))
     cmd = np.zeros((len(inp.cmd_t), n_thr))
     cmd[:, :inp.cmd.shape[1]] = inp.cmd
@@ -471,9 +471,9 @@ def parameter_files(res: Identification, cfg: RigConfig, session: str) -> tuple[
     else:
         rig.append(f"# yaw_stiffness_Nm_rad: {st.note}")
     mags = []
-    for thr, unit in zip(res.thrusters, cfg.thrusters.units):
+    for thr, unit in zip(res.thrusters, cfg.em.thrusters.units):
         eff, torque = thr["efficiency"], thr["torque_Nm"]
-        rig += ["", f"[[thrusters.units]]   # thruster {thr['index']}: {_fmt(torque)}"
+        rig += ["", f"[[em.thrusters.units]]   # thruster {thr['index']}: {_fmt(torque)}"
                     f"{'; ' + torque['note'] if torque['note'] else ''}"]
         value, max_thrust = unit.efficiency, unit.max_thrust_N
         if torque["identified"]:

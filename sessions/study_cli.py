@@ -77,4 +77,4 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--params-dir", metavar="DIR", help="where to write the parameter files (default: beside the "
                                                         "session)")
     p.add_argument("--no-params", action="store_true", help="do not write parameter files")
-    p.set_defaults(func=cmd_identify, offline=True)
+    p.set_defaults(func=cmd_identify)

@@ -29,7 +29,7 @@ def rig(**tables) -> RigConfig:
 
 
 def true_torques(cfg: RigConfig, scale: list[float]) -> list[float]:
-    return [n * u.efficiency * s for n, u, s in zip(nominal_torques(cfg), cfg.thrusters.units, scale)]
+    return [n * u.efficiency * s for n, u, s in zip(nominal_torques(cfg), cfg.em.thrusters.units, scale)]
 
 
 def fit(path: Path, cfg: RigConfig):
@@ -39,7 +39,7 @@ def fit(path: Path, cfg: RigConfig):
 def test_thruster_torques_within_5_percent_from_ten_minutes_of_camera_angle(tmp_path: Path) -> None:
     """Default disturbances (random-walk torque), camera noise 0.05 deg, 2 % of frames lost, two gross outliers;
     thruster 0 at 85 % efficiency, thruster 1 weak (a fault halving its thrust from the start)."""
-    cfg = rig(thrusters={"units": [{"direction": [0, 1, 0], "efficiency": 0.85}, {"direction": [0, -1, 0]}]},
+    cfg = rig(em={"thrusters": {"units": [{"direction": [0, 1, 0], "efficiency": 0.85}, {"direction": [0, -1, 0]}]}},
               faults=[{"target": "thruster/1", "kind": "weak", "value": 0.5, "start_s": 0.0}])
     write_identify_session(tmp_path / "s.mcap", 600, seed=11, cfg=cfg, outliers=2)
     res = fit(tmp_path / "s.mcap", cfg)
@@ -108,7 +108,7 @@ def test_cli_writes_json_report_and_parameter_files_it_never_replaces(tmp_path: 
     assert {p.name for p in (tmp_path / "rep").iterdir()} >= {"index.html", "residuals.png", "commands.png"}
     rig_file, fsw_file = map(Path, out["parameter_files"])
     loaded = RigConfig.load(rig_file)
-    for unit, thr in zip(loaded.thrusters.units, out["thrusters"]):   # efficiency above 1 raises max_thrust_N
+    for unit, thr in zip(loaded.em.thrusters.units, out["thrusters"]):   # efficiency above 1 raises max_thrust_N
         assert unit.efficiency * unit.max_thrust_N / 2e-5 == pytest.approx(abs(thr["torque_Nm"]["value"]) / 1e-6)
     assert list(load_fswparam(fsw_file).thr_torque_mag) == pytest.approx(
         [abs(t["torque_Nm"]["value"]) for t in out["thrusters"]])
