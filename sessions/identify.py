@@ -44,7 +44,8 @@ FINE_S = 0.01          # grid of the thrust and stiffness integrals: the truth s
 OUTLIER_SIGMA = 5.0
 THRUSTER_REL_TOL = 0.025   # a thruster is identified when its 95 % interval is within +-5 %
 MIN_FIRING_S = 1.0         # full-thrust seconds below which a thruster counts as not excited
-MIN_TURN_DEG = 30.0        # angle span below which stiffness cannot be told from the constant torque
+MIN_TURN_DEG = 30.0        # angle span below which stiffness and the constant torque are hard to tell apart
+NO_TURN_DEG = 1.0          # below it the session holds nothing on stiffness: left out of the fit
 LOG_LAMBDA_BOUNDS = (-36.0, 0.0)  # log10 of (q / I / r)^2, s^-3: from no random walk to one swamping the camera
 
 
@@ -177,7 +178,9 @@ def lagged_levels(cmd_t: np.ndarray, cmd: np.ndarray, tau_s: list[float], s0: fl
 def regressors(inp: Inputs, tau_s: list[float], thrusters: list[int], stiffness: bool
                ) -> tuple[list[str], np.ndarray]:
     """The fixed-effect columns W (intervals, 3, p) of the state transition, in acceleration units: the initial
-    angle and rate, the constant torque, the `thrusters` that fired and, if asked, the two stiffness terms."""
+    angle and rate, the constant torque, the `thrusters` that fired and, if asked, the stiffness as
+    -k sin(x - d) = k cos(d) (-sin x) + k sin(d) (cos x - 1) + k sin(d), x the angle from the session's mean (the
+    last term goes into the constant column, and is taken back out of it in `identify`)."""
     t = inp.t
     n_fine = int(math.ceil((t[-1] - t[0]) / FINE_S)) + 1
     s_mid = t[0] + FINE_S * (np.arange(n_fine) + 0.5)
@@ -186,10 +189,10 @@ def regressors(inp: Inputs, tau_s: list[float], thrusters: list[int], stiffness:
     levels = lagged_levels(inp.cmd_t, inp.cmd, tau_s, t[0], n_fine)
     for i in thrusters:
         cols.append((f"b{i}", *_interval_integrals(t, s_mid, levels[:, i])))
-    if stiffness:
-        angle = np.interp(s_mid, t, inp.angle_rad)
-        cols.append(("k_cos", *_interval_integrals(t, s_mid, -np.sin(angle))))
-        cols.append(("k_sin", *_interval_integrals(t, s_mid, np.cos(angle))))
+    if stiffness:   # about the session's mean angle, so neither term is the constant torque in disguise
+        x = np.interp(s_mid, t, inp.angle_rad) - float(np.mean(inp.angle_rad))
+        cols.append(("k_cos", *_interval_integrals(t, s_mid, -np.sin(x))))
+        cols.append(("k_sin", *_interval_integrals(t, s_mid, np.cos(x) - 1.0)))
     names = ["angle0", "rate0"] + [c[0] for c in cols]
     w = np.zeros((len(h), 3, len(names)))
     for j, (_, u1, u2) in enumerate(cols):
@@ -355,7 +358,7 @@ def identify(inp: Inputs, cfg: RigConfig, progress: Callable[[], None] = lambda:
     firing = [_full_thrust_seconds(inp.cmd_t, cmd[:, i], float(inp.t[-1])) for i in range(n_thr)]
     fired = [i for i in range(n_thr) if firing[i] > 1e-6]
     span = float(np.degrees(inp.angle_rad.max() - inp.angle_rad.min()))
-    stiff = span >= MIN_TURN_DEG
+    stiff = span >= NO_TURN_DEG
     work = replace(inp, cmd=cmd)
     outliers = 0
     for attempt in range(3):                 # fit, drop > 5 sigma innovations, refit (at most twice)
@@ -394,22 +397,29 @@ def identify(inp: Inputs, cfg: RigConfig, progress: Callable[[], None] = lambda:
             eff = _estimate(b / nominal[i], abs(sb / nominal[i]), "", ok, note) if nominal[i] else _absent("", note)
         thrusters.append({"index": i, "torque_Nm": asdict(tq), "nominal_Nm": nominal[i], "efficiency": asdict(eff),
                           "full_thrust_seconds": firing[i]})
-    c, sc = torque("c")
     equilibrium = None
     if not stiff:
-        stiffness = _absent("N m/rad", f"angle span {span:.1f} deg: needs {MIN_TURN_DEG:g} deg of turn to tell "
-                                       f"stiffness from a constant torque")
+        c, sc = torque("c")
+        stiffness = _absent("N m/rad", f"angle span {span:.2f} deg: no information on stiffness")
     else:
         kc, ks = torque("k_cos")[0], torque("k_sin")[0]
         k = math.hypot(kc, ks)
-        # Delta method for |(kc, ks)|: the gradient is the unit vector of (kc, ks).
-        sub = cov[np.ix_([ix["k_cos"], ix["k_sin"]], [ix["k_cos"], ix["k_sin"]])] * inertia ** 2
-        g = np.array([kc, ks]) / k if k > 0 else np.array([1.0, 0.0])
+        sel = [ix["k_cos"], ix["k_sin"], ix["c"]]
+        sub = cov[np.ix_(sel, sel)] * inertia ** 2
+        # Delta method: |(kc, ks)| has the gradient (kc, ks)/k; the constant torque is c' - ks.
+        g = np.array([kc, ks, 0.0]) / k if k > 0 else np.array([1.0, 0.0, 0.0])
         sk = float(math.sqrt(max(g @ sub @ g, 0.0)))
+        gc = np.array([0.0, -1.0, 1.0])
+        c, sc = torque("c")[0] - ks, float(math.sqrt(max(gc @ sub @ gc, 0.0)))
         significant = k > 2.0 * sk
-        stiffness = _estimate(k, sk, "N m/rad", significant,
-                              "" if significant else f"not significant: below {k + Z95 * sk:.3g} N m/rad at 95 %")
-        equilibrium = math.degrees(math.atan2(ks, kc)) if significant else None
+        if span < MIN_TURN_DEG and not significant:
+            note = (f"angle span {span:.1f} deg: turn it {MIN_TURN_DEG:g} deg or more to tell stiffness from a "
+                    f"constant torque (below {k + Z95 * sk:.3g} N m/rad at 95 %)")
+        else:
+            note = "" if significant else f"not significant: below {k + Z95 * sk:.3g} N m/rad at 95 %"
+        stiffness = _estimate(k, sk, "N m/rad", significant, note)
+        if significant:
+            equilibrium = math.degrees(float(np.mean(inp.angle_rad)) + math.atan2(ks, kc))
     q = inertia * r * math.sqrt(10.0 ** best.log_lambda)
     q_lo = inertia * r * math.sqrt(10.0 ** lam_lo) if lam_lo is not None else 0.0
     q_hi = inertia * r * math.sqrt(10.0 ** lam_hi) if lam_hi is not None else None

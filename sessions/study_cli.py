@@ -55,6 +55,8 @@ def _print_identification(s: dict) -> None:
                       ("random-walk torque", "random_walk")):
         e = s[key]
         print(f"  {name}: {_fmt(e)}{'  (' + e['note'] + ')' if e['note'] else ''}")
+        if key == "stiffness" and s["equilibrium_deg"] is not None:
+            print(f"  balance equilibrium: {s['equilibrium_deg']:.1f} deg")
     for p in s["parameter_files"]:
         print(f"  wrote {p}")
     if s.get("report"):

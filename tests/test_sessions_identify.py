@@ -74,7 +74,7 @@ def test_a_session_too_short_says_what_it_cannot_identify(tmp_path: Path) -> Non
     t0, t1 = res.thrusters
     assert not t0["torque_Nm"]["identified"] and "not excited" in t0["torque_Nm"]["note"]
     assert not t1["torque_Nm"]["identified"] and "0.00 full-thrust seconds" in t1["torque_Nm"]["note"]
-    assert not res.stiffness.identified and "angle span" in res.stiffness.note
+    assert not res.stiffness.identified and "angle span" in res.stiffness.note, res.stiffness
     assert not res.random_walk.identified
 
 
