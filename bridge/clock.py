@@ -79,9 +79,11 @@ class SimClock:
 
     `participant`: the master waits for its time-advance requests. `phase` 0 for a commander (see the module
     docstring). `source`: read the time of another clock in this process instead of the bus (the embedded link
-    stamps the EM's telemetry at the instant the EM sent it, not whenever the clock message reaches its thread)."""
+    stamps the EM's telemetry at the instant the EM sent it, not whenever the clock message reaches its thread).
+    `ledger` False: an onlooker off the simulation's path (the dashboard), which the master never waits for."""
 
-    def __init__(self, node: Node, participant: bool = True, phase: int = 1, source: "SimClock | None" = None) -> None:
+    def __init__(self, node: Node, participant: bool = True, phase: int = 1, source: "SimClock | None" = None,
+                 ledger: bool = True) -> None:
         self._node = node
         self._participant = participant
         self._phase = phase
@@ -94,7 +96,8 @@ class SimClock:
         node.attach_clock(self)
         if source is None:
             node.subscribe(node.keys.clock, self._on_clock, m.Clock)
-        self._queryable = node.session.declare_queryable(node.keys.clock_report(node.name), self._on_query)
+        self._queryable = (node.session.declare_queryable(node.keys.clock_report(node.name), self._on_query)
+                           if ledger else None)
 
     def _on_clock(self, msg: m.Clock, _key: str) -> None:
         with self._cond:
@@ -143,7 +146,9 @@ class SimClock:
         with self._cond:
             self._stopped = True
             self._cond.notify_all()
-        self._queryable.undeclare()
+        queryable, self._queryable = self._queryable, None
+        if queryable is not None:
+            queryable.undeclare()
 
 
 class SimClockMaster:
@@ -360,6 +365,6 @@ class SimClockMaster:
         self._live.undeclare()
 
 
-def make_clock(node: Node, fast: bool, participant: bool = True, phase: int = 1) -> Clock:
+def make_clock(node: Node, fast: bool, participant: bool = True, phase: int = 1, ledger: bool = True) -> Clock:
     """The clock a follower node uses: WallClock in real time, SimClock in fast mode (attached to `node`)."""
-    return SimClock(node, participant, phase) if fast else WallClock(node)
+    return SimClock(node, participant, phase, ledger=ledger) if fast else WallClock(node)

@@ -147,7 +147,7 @@ class Node:
                 try:
                     msg = m.decode(sample.payload.to_bytes(), msg_type)
                 except m.DecodeError as exc:
-                    self._refuse("decode_errors", k, f"undecodable payload on {k}: {exc}")
+                    self._refuse("decode_errors", k, f"undecodable payload on {k}: {exc}", kind="decode_error")
                     return
                 if self.max_skew_s is not None and not isinstance(msg, UNGUARDED):
                     skew = msg.t - self.now()
@@ -232,8 +232,9 @@ class Node:
             self._subscribers.remove(sub)
             sub.undeclare()
 
-    def _refuse(self, counter: str, key: str, text: str, **data: Any) -> None:
-        """Count a refused message; report it as an event at most once a second per kind and key."""
+    def _refuse(self, counter: str, key: str, text: str, kind: str | None = None, **data: Any) -> None:
+        """Count a refused message; report it as an event (`kind`, default the counter's name) at most once a
+        second per counter and key."""
         self.counters[counter] += 1
         last, pending = self._err_report.get(counter + key, (0.0, 0))
         now = time.monotonic()
@@ -241,8 +242,7 @@ class Node:
             self._err_report[counter + key] = (last, pending + 1)
             return
         self._err_report[counter + key] = (now, 0)
-        self.event("warning", counter.removesuffix("s") if counter == "decode_errors" else counter, text,
-                   key=key, suppressed_since_last=pending, **data)
+        self.event("warning", kind or counter, text, key=key, suppressed_since_last=pending, **data)
 
     # --- health ---------------------------------------------------------------------------------------------------
 

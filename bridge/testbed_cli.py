@@ -74,6 +74,7 @@ def run_testbed(cfg: TestbedConfig, out: Path | None, procedure: str | None, par
     node = Node("supervisor", dep, rig=cfg.rig, clock=(lambda n: SimClock(n, participant=False)) if cfg.fast else None)
     node.subscribe(node.keys.health("*"), lambda _msg, _k: None, m.NodeHealth)  # to see (and refuse) strangers
     statuses: list[m.ProcedureStatus] = []
+    strangers = [0.0]  # refused messages of other instances already said
     done = threading.Event()
     acked = threading.Event()
 
@@ -130,7 +131,7 @@ def run_testbed(cfg: TestbedConfig, out: Path | None, procedure: str | None, par
                 sup.add(specs[held])
             while not (done.is_set() or stop.is_set()):
                 done.wait(0.2)
-                _report_strangers(node)
+                _report_strangers(node, strangers)
             final = next((s for s in reversed(statuses) if s.state in FINAL_STATES), None)
             print(f"verdict: {final.verdict if final else 'none (stopped)'}", flush=True)
             code = 0 if final and final.verdict == "pass" else 1
@@ -142,24 +143,21 @@ def run_testbed(cfg: TestbedConfig, out: Path | None, procedure: str | None, par
                 if duration is not None and now - start >= duration:
                     break
                 stop.wait(0.1)
-                _report_strangers(node)
+                _report_strangers(node, strangers)
     finally:
         sup.stop(STOP_ORDER)
-        _report_strangers(node)
+        _report_strangers(node, strangers)
         node.close()
         if session_file:
             print(f"session recorded: {session_file}", flush=True)
     return code
 
 
-_reported_strangers: dict[int, float] = {}
-
-
-def _report_strangers(node: Node) -> None:
+def _report_strangers(node: Node, said: list[float]) -> None:
     """Say on the console when messages of another testbed instance have been refused since the last time."""
     n = node.counters["foreign_refused"]
-    if n > _reported_strangers.get(id(node), 0):
-        _reported_strangers[id(node)] = n
+    if n > said[0]:
+        said[0] = n
         print(f"hil: refused {n:.0f} message(s) from another testbed instance on this bus (a second testbed, or "
               f"nodes left over from a dead one); this testbed is instance {node.instance}", file=sys.stderr,
               flush=True)

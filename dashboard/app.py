@@ -119,7 +119,8 @@ class Dashboard:
         self.status = Status(cfg.event_lines)
         self.specs = plot_specs(cfg.em.n_thrusters)
         self.node = Node(name, deployment, rig)
-        self.clock = make_clock(self.node, fast, participant=False)  # operator commands carry testbed time
+        # Operator commands carry testbed time; an onlooker, the fast clock never waits for the dashboard.
+        self.clock = make_clock(self.node, fast, participant=False, ledger=False)
         self.commander = Commander(self.node, self.access, self.now)
         self._pages: dict[int, _Page] = {}
         self._pages_lock = threading.Lock()

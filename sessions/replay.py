@@ -3,7 +3,9 @@
 Every testbed message is republished on its own key (moved to the rig given, so a replay can run beside a live rig
 under another rig id), paced by the time the recorder received it divided by the speed: one time base for every
 node (in a fast-mode session, nodes off the sim clock stamp `t` in wall time, the others in testbed time), and the
-pace the bus really had. Messages keep their own `t`. Not replayed: the fast-mode clock and
+pace the bus really had. Each message is stamped anew with the replaying node's clock (`t` is always testbed time
+by the publisher's clock: a live testbed's nodes refuse samples stamped far from their own time); the recorded
+stamps stay in the file. Not replayed: the fast-mode clock and
 its requests (they would drive the clocks of live nodes), the recorder's own Foxglove views (`foxglove/...`, not
 bus traffic) and payloads that were never testbed messages.
 """
@@ -58,6 +60,6 @@ def replay(path: str | Path, node: Node, speed: float = 1.0, stop: threading.Eve
                 break
         if stop.is_set():
             break
-        node.publish(dst + topic[len(src):], msgspec.structs.replace(msg, source="replay"))
+        node.publish(dst + topic[len(src):], msgspec.structs.replace(msg, source="replay", t=node.now()))
         n += 1
     return Replayed(n, (last_ns - first_ns) * 1e-9 if first_ns is not None else 0.0, time.monotonic() - wall0)

@@ -11,6 +11,8 @@ import sys
 from collections import defaultdict
 from pathlib import Path
 
+import pytest
+
 from bridge import free_loopback_port
 from bridge import messages as m
 from conftest import ROOT, run_hil
@@ -47,6 +49,7 @@ def _run(tmp: Path, name: str) -> tuple[dict[str, list[str]], dict]:
     return dict(seen), figures
 
 
+@pytest.mark.timeout(900)  # two whole testbeds, one beside three busy loops on a shared 2-core machine
 def test_same_seed_same_session_idle_and_loaded(tmp_path: Path) -> None:
     quiet, quiet_figures = _run(tmp_path, "idle")
     hogs = [subprocess.Popen([sys.executable, "-c", HOG], cwd=ROOT) for _ in range(3)]  # more hogs than cores
