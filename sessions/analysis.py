@@ -93,6 +93,11 @@ def load(sf: SessionFile) -> Series:
                              "text": msg.text})
         elif isinstance(msg, m.ProcedureStatus):
             statuses.append(msg)
+    if len(statuses) > 1:  # a procedure ran: its figures are of its run, not of the start-up or the shutdown after
+        lo, hi = statuses[0].t - 1e-9, statuses[-1].t + 1e-9
+        att, ctl = [a for a in att if lo <= a.t <= hi], [c for c in ctl if lo <= c.t <= hi]
+        sens, thr = [x for x in sens if lo <= x[0] <= hi], [x for x in thr if lo <= x[0] <= hi]
+        t_first, t_last = max(t_first, statuses[0].t), min(t_last, statuses[-1].t)
     tr = np.array(truth, float).reshape(-1, 9)
     order = np.argsort(tr[:, 0], kind="stable")
     tr = tr[order]

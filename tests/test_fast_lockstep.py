@@ -22,6 +22,7 @@ from sessions.session_file import SessionFile
 # announcements run on wall-clock timers and are left out).
 COMPARED = ("truth/", "sim/", "hw/", "sensor/", "vision/angle", "camera/frame", "em/telemetry/", "em/cmd",
             "em/inject", "actuator/", "lamp", "session/procedure")
+WALL_FIELDS = ("t_capture",)  # another clock's stamp in its own field: the wall time a CAN frame was captured
 DURATION_S = 3.0
 HOG = "while True: pass"
 
@@ -40,7 +41,8 @@ def _run(tmp: Path, name: str) -> tuple[dict[str, list[str]], dict]:
     seen: dict[str, list[str]] = defaultdict(list)
     for topic, _ns, data in sf.raw(topics):
         if m.decode(data).t <= t_end + 1e-9:
-            seen[rel(topic)].append(hashlib.sha1(data).hexdigest())
+            fields = {k: v for k, v in json.loads(bytes(data)).items() if k not in WALL_FIELDS}
+            seen[rel(topic)].append(hashlib.sha1(json.dumps(fields, sort_keys=True).encode()).hexdigest())
     report = run_hil("analyze", "--json", str(out))
     assert report.returncode == 0, report.stderr
     figures = json.loads(report.stdout)
