@@ -93,11 +93,6 @@ def load(sf: SessionFile) -> Series:
                              "text": msg.text})
         elif isinstance(msg, m.ProcedureStatus):
             statuses.append(msg)
-    if len(statuses) > 1:  # a procedure ran: its figures are of its run, not of the start-up or the shutdown after
-        lo, hi = statuses[0].t - 1e-9, statuses[-1].t + 1e-9
-        att, ctl = [a for a in att if lo <= a.t <= hi], [c for c in ctl if lo <= c.t <= hi]
-        sens, thr = [x for x in sens if lo <= x[0] <= hi], [x for x in thr if lo <= x[0] <= hi]
-        t_first, t_last = max(t_first, statuses[0].t), min(t_last, statuses[-1].t)
     tr = np.array(truth, float).reshape(-1, 9)
     order = np.argsort(tr[:, 0], kind="stable")
     tr = tr[order]
@@ -122,7 +117,24 @@ def load(sf: SessionFile) -> Series:
         width = max(len(levels) for _, levels in thr)
         s.thr_t = np.array([t for t, _ in thr])
         s.thr_levels = np.array([list(lv) + [0.0] * (width - len(lv)) for _, lv in thr], float)
+    if len(statuses) > 1:  # a procedure ran: its figures are of its run, not of the start-up or the shutdown after
+        _keep_run(s, statuses[0].t, statuses[-1].t)
     return s
+
+
+def _keep_run(s: Series, t0: float, t1: float) -> None:
+    """Only what falls between a procedure's first and final status (testbed time, estimates on the EM's clock)."""
+    def inside(t: np.ndarray) -> np.ndarray:
+        return (t >= t0 - 1e-9) & (t <= t1 + 1e-9)
+    k = inside(s.est_t)
+    s.est_t, s.est_q, s.est_w, s.cov_trace = s.est_t[k], s.est_q[k], s.est_w[k], s.cov_trace[k]
+    k = inside(s.ctl_t)
+    s.ctl_t, s.ctl_q, s.ctl_w = s.ctl_t[k], s.ctl_q[k], s.ctl_w[k]
+    k = inside(s.sun_t)
+    s.sun_t, s.sun_valid = s.sun_t[k], s.sun_valid[k]
+    k = inside(s.thr_t)
+    s.thr_t, s.thr_levels = s.thr_t[k], s.thr_levels[k]
+    s.t_first, s.t_last = max(s.t_first, t0), min(s.t_last, t1)
 
 
 def _on_testbed_time(records: list, offsets: list[tuple[float, float]]) -> np.ndarray:

@@ -45,7 +45,7 @@ def test_figures_match_the_known_answers(spinning):
     assert r["thrusters"]["impulse_fraction_s"]["0"] == pytest.approx(0.25 * 120.0, rel=0.01)
     assert r["thrusters"]["impulse_fraction_s"]["1"] == 0.0
     assert r["procedure"] == "ad-rotating" and r["verdict"] == "pass"
-    assert r["duration_s"] == pytest.approx(120.0 + 0.3)  # the last EM record arrives 0.3 s after its cycle
+    assert r["duration_s"] == pytest.approx(120.0)  # the procedure's run, first to final status, testbed time
     sf = SessionFile.open(spinning)
     assert r["messages"]["count"] == sf.message_count == sum(r["messages"]["by_topic"].values())
 
