@@ -280,12 +280,14 @@ class SimClockMaster:
         """Block until every node has handled everything put so far (or the clock is stopped). A member whose
         ledger did not come back this round (busy in a long handler) counts as owing."""
         waited = time.monotonic()
+        pause = 0.0005  # between rounds, growing to 8 ms: each round queries every node
         while not self._stopped and (owed := self._owed_or_silent(self._reports())):
             if time.monotonic() - waited > self._stall_warn_s:
                 log.warning("fast clock held at t=%.3f s: not yet handled %s", self._t,
                             ", ".join(f"{k} from {p} by {s}" for s, p, k in owed[:5]))
                 waited = time.monotonic()
-            time.sleep(0.0005)
+            time.sleep(pause)
+            pause = min(2 * pause, 0.008)
 
     def _owed_or_silent(self, reports: dict[str, m.ClockReport]) -> list[tuple[str, str, str]]:
         with self._cond:

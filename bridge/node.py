@@ -84,7 +84,8 @@ class Node:
             self.counters[c] = 0.0
         self._publishers: dict[str, zenoh.Publisher] = {}
         self._subscribers: list[Any] = []
-        self._typed_exprs: list[zenoh.KeyExpr] = []
+        self._typed_exprs: list[zenoh.KeyExpr | None] = []  # by subscription id; None once unsubscribed
+        self._sid_of: dict[int, int] = {}  # id(subscriber) -> subscription id
         self._pub_lock = threading.RLock()  # reentrant: a local subscriber may publish from inside a put
         self._err_report: dict[str, tuple[float, int]] = {}
         self._started = time.monotonic()
@@ -171,6 +172,7 @@ class Node:
         sub = self.session.declare_subscriber(key, on_sample)
         self._subscribers.append(sub)
         self._typed_exprs.append(zenoh.KeyExpr(key))
+        self._sid_of[id(sub)] = sid
         return sub
 
     def handled_extra(self, key: str, publisher: str, n: int = 1) -> None:
@@ -199,17 +201,14 @@ class Node:
             if key in handled:
                 continue
             ke = zenoh.KeyExpr(key)
-            subs = [i for i, expr in enumerate(self._typed_exprs) if expr.intersects(ke)]
+            subs = [i for i, expr in enumerate(self._typed_exprs) if expr is not None and expr.intersects(ke)]
+            if not subs:  # every subscription that heard it is gone (a procedure's run ended)
+                continue
             pubs = set().union(*(raw.get((i, key), {}).keys() for i in subs))
             handled[key] = {p: min(raw.get((i, key), {}).get(p, 0) for i in subs) for p in pubs}
         handled.update(extra)
-        subscriptions = [str(e) for e in self._typed_exprs] + list(extra)
+        subscriptions = [str(e) for e in self._typed_exprs if e is not None] + list(extra)
         return handled, published, subscriptions
-
-    def subscribes_to(self, key: str) -> bool:
-        """Whether one of this node's typed subscriptions matches the concrete `key`."""
-        ke = zenoh.KeyExpr(key)
-        return any(expr.intersects(ke) for expr in self._typed_exprs)
 
     def subscribe_raw(self, key: str, callback: Callable[[str, bytes], None]) -> Any:
         """Call `callback(key, payload)` with undecoded payloads (the recorder keeps bytes as they came)."""
@@ -230,6 +229,9 @@ class Node:
         """Undeclare one subscriber returned by subscribe/subscribe_raw (a procedure run ends, the node lives on)."""
         if sub in self._subscribers:
             self._subscribers.remove(sub)
+            sid = self._sid_of.pop(id(sub), None)
+            if sid is not None:  # out of the delivery ledger: nothing more is owed to it
+                self._typed_exprs[sid] = None
             sub.undeclare()
 
     def _refuse(self, counter: str, key: str, text: str, kind: str | None = None, **data: Any) -> None:

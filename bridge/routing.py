@@ -17,7 +17,10 @@ simulation when it goes silent or out of its limits, and back once the hardware 
 Time is testbed time throughout, never arrival time: "silent" means no good hardware sample stamped within
 `stale_s` of the newest simulated sample's `t` (the simulated stream is the testbed clock's own tick, stamped by the
 same clock as the hardware's samples), so a router that is itself descheduled for a while, and then reads a burst,
-judges the same as one that kept up. `stale_s` defaults to 0.3 s, under the EM's 0.5 s control cycle, so a real
+judges the same as one that kept up. In real time the hardware must also have been silent for `stale_s` by the
+router's own clock (no good sample *received*), so a camera encoder whose angles come late under load, but keep
+coming, is not taken for a dead one; in fast mode, where the lockstep bounds every lag, the stamps alone decide, so
+the decision is the same in every run. `stale_s` defaults to 0.3 s, under the EM's 0.5 s control cycle, so a real
 dropout switches within one cycle, while jitter below 0.3 s never does. The way back has hysteresis: the hardware
 must deliver good samples with no gap over `stale_s` for `recover_s` (default 1 s) of testbed time, not merely a few
 samples, so a flaky sensor does not flip the channel back and forth. Samples stamped far from the router's clock
@@ -36,6 +39,7 @@ from typing import Callable, Literal
 from bridge import messages as m
 from bridge.attitude import quat_z
 from bridge.em_model import N_FACES, EMConfig
+from bridge.clock import SimClock
 from bridge.node import Node
 
 Mode = Literal["hw", "sim", "auto"]
@@ -91,6 +95,7 @@ class ChannelRoute:
     mode: Mode
     selected: Literal["hw", "sim"]
     last_good_hw_t: float = -math.inf
+    last_good_hw_rx: float = -math.inf  # the router's clock when it received that sample
     healthy_since: float | None = None  # testbed time since which the hardware has been good without a gap
     switches: int = 0
     last_hw: m.Msg | None = field(default=None, repr=False)
@@ -140,6 +145,7 @@ class Router:
         self.node = node
         self.config = config
         self._lock = threading.Lock()
+        self._lockstep = isinstance(node.clock, SimClock)
         # An `auto` channel starts on the simulation and takes the hardware once it has proved healthy.
         self.routes = {ch: ChannelRoute(ch, mode, "hw" if mode == "hw" else "sim")
                        for ch, mode in ((c, config.modes.get(c, "sim")) for c in CHANNELS)}
@@ -173,6 +179,7 @@ class Router:
                 if route.healthy_since is None or msg.t - route.last_good_hw_t > self.config.stale_s:
                     route.healthy_since = msg.t
                 route.last_good_hw_t = max(route.last_good_hw_t, msg.t)
+                route.last_good_hw_rx = self.node.now()
                 route.last_hw = msg
                 healthy = msg.t - route.healthy_since
                 if route.mode == "auto" and route.selected == "sim" and healthy >= self.config.recover_s - 1e-9:
@@ -187,7 +194,8 @@ class Router:
                     out.append((self.node.keys.channel(channel), msg))
             else:
                 silent = msg.t - route.last_good_hw_t
-                if silent > self.config.stale_s:
+                if silent > self.config.stale_s and (self._lockstep or
+                                                     self.node.now() - route.last_good_hw_rx > self.config.stale_s):
                     route.healthy_since = None
                     if route.mode == "auto" and route.selected == "hw":
                         why = "no hardware sample yet" if math.isinf(silent) else f"hardware silent for {silent:.2f} s"

@@ -10,8 +10,20 @@ from bridge.routing import Router, RoutingConfig
 from conftest import wait_for
 
 
+class StampClock:
+    """The router's clock for a test that publishes samples faster than real time: testbed time is the newest
+    stamp sent, as it would be in a real-time run paced by the wall clock."""
+
+    t = 0.0
+
+    def now(self) -> float:
+        return self.t
+
+
 def test_auto_failover_and_recovery(make_node) -> None:
     route_node, src, probe = make_node("route"), make_node("src"), make_node("probe")
+    clock = StampClock()
+    route_node.attach_clock(clock)
     Router(route_node, RoutingConfig(modes={"sun/3": "auto", "truth": "auto"}, stale_s=0.2, recover_s=0.25))
     k = src.keys
     selected: list[m.SunSensor] = []
@@ -23,6 +35,7 @@ def test_auto_failover_and_recovery(make_node) -> None:
     time.sleep(0.4)
 
     def tick(t: float, hw: float | None) -> None:
+        clock.t = t
         if hw is not None:
             src.publish(k.sun(3, "hw"), m.SunSensor(t=t, source="hw", face=3, voltage_mv=hw))
         src.publish(k.sun(3, "sim"), m.SunSensor(t=t, source="sim", face=3, voltage_mv=40.0))
@@ -58,6 +71,8 @@ def test_auto_failover_and_recovery(make_node) -> None:
 
 def test_truth_follows_camera_and_falls_back(make_node) -> None:
     route_node, src, probe = make_node("route"), make_node("src"), make_node("probe")
+    clock = StampClock()
+    route_node.attach_clock(clock)
     Router(route_node, RoutingConfig(modes={"truth": "auto"}, stale_s=0.2, recover_s=0.1))
     k = src.keys
     truth: list[m.TruthAttitude] = []
@@ -65,6 +80,7 @@ def test_truth_follows_camera_and_falls_back(make_node) -> None:
     time.sleep(0.4)
     for i in range(1, 21):
         t = i * 0.05
+        clock.t = t
         lost = 0.5 < t < 0.8
         src.publish(k.vision_angle, m.VisionAngle(t=t, source="vision", frame_index=i,
                                                   angle_deg=None if lost else 10.0, rate_deg_s=None if lost else 0.0,

@@ -16,6 +16,7 @@ from bridge import Deployment, Node
 from bridge import messages as m
 from bridge.routing import Router, RoutingConfig
 from conftest import run_hil, spawn_hil, wait_for
+from test_bridge_routing import StampClock
 from sessions.procedures import PROCEDURES
 from sessions.procedures.base import plausible_angle
 
@@ -97,13 +98,15 @@ def test_initial_condition_judges_wrapped_and_refuses_absurd_angles(angle: float
 def test_routing_ignores_jitter_and_switches_on_a_dropout(make_node) -> None:
     """Hardware samples arriving late (up to 0.25 s behind the simulated stream, in any order) never flip the
     channel; a real dropout does within the EM's 0.5 s cycle; the way back needs recover_s of healthy hardware."""
-    router = Router(make_node("route"), RoutingConfig(modes={"sun/3": "auto"}, stale_s=0.3, recover_s=1.0))
+    node = make_node("route")
+    node.attach_clock(clock := StampClock())  # real time: the router's clock runs with the simulated stream
+    router = Router(node, RoutingConfig(modes={"sun/3": "auto"}, stale_s=0.3, recover_s=1.0))
     route = router.routes["sun/3"]
     hw = lambda t: m.SunSensor(t=t, source="hw", face=3, voltage_mv=41.0)  # noqa: E731
     sim = lambda t: m.SunSensor(t=t, source="sim", face=3, voltage_mv=40.0)  # noqa: E731
     late: list[float] = []
     for k in range(400):  # 4 s at 100 Hz; hardware delivered in bursts, up to 25 steps late
-        t = round(k * 0.01, 6)
+        clock.t = t = round(k * 0.01, 6)
         late.append(t)
         router.on_sample("sun/3", "sim", sim(t))
         if k % 25 == 24:
@@ -112,7 +115,8 @@ def test_routing_ignores_jitter_and_switches_on_a_dropout(make_node) -> None:
             late.clear()
     assert route.selected == "hw" and route.switches == 1  # once, after 1 s healthy; never back on the jitter
     for k in range(400, 460):  # the hardware goes silent at t = 4.0
-        router.on_sample("sun/3", "sim", sim(round(k * 0.01, 6)))
+        clock.t = round(k * 0.01, 6)
+        router.on_sample("sun/3", "sim", sim(clock.t))
         if route.selected == "sim":
             break
     assert route.selected == "sim" and k * 0.01 - 3.99 <= 0.5
