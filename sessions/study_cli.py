@@ -1,4 +1,4 @@
-"""`hil identify`: what a session teaches beyond its verdict (offline tools: they take no bus options)."""
+"""`hil identify`, `hil resim`: what a session teaches beyond its verdict (offline tools: no bus options)."""
 
 from __future__ import annotations
 
@@ -63,6 +63,72 @@ def _print_identification(s: dict) -> None:
         print(f"  report {s['report']}")
 
 
+def cmd_resim(args: argparse.Namespace) -> int:
+    from rig.em.fswparam import FswConfigError
+    from sessions.resim import ResimError, resim
+    from sessions.session_file import SessionFileError
+
+    names = [n for item in args.estimator for n in item.split(",") if n]
+    try:
+        with _progress(f"resim {Path(args.session).name}") as bar:
+            out = resim(args.session, names, args.fswparam, args.rig_config, progress=lambda: bar.update(1))
+    except (ResimError, SessionFileError, FswConfigError, ValueError) as exc:
+        print(f"hil resim: {exc}", file=sys.stderr)
+        return 2
+    if args.plot:
+        _plot_resim(out, names, Path(args.plot))
+    for key in ("live", *names):
+        out[key].pop("series")
+    if args.json:
+        print(json.dumps(out))
+        return 0
+    crit = out["live"]["criteria"]
+    print(f"{out['session']}: {out['cycles']} FSW cycles ({out['procedure'] or 'no procedure'}); converged = "
+          f"attitude < {crit['att_tol_deg']:g} deg and rate < {crit['rate_tol_deg_s']:g} deg/s by "
+          f"{crit['converge_by_s']:g} s")
+    print(f"  {'estimator':<12}{'att RMS':>9}{'att final':>10}{'rate RMS':>10}{'conv. att':>10}{'conv. rate':>11}"
+          f"  verdict")
+    for key in ("live", *names):
+        r = out[key]
+
+        def s_(x: float | None) -> str:
+            return "never" if x is None else f"{x:.0f} s"
+        print(f"  {('EM live' if key == 'live' else key):<12}{r['attitude_error_deg_rms']:>8.2f}°"
+              f"{r['attitude_error_deg_final']:>9.2f}°{r['rate_error_deg_s_rms']:>9.3f}°/s"
+              f"{s_(r['attitude_converged_s']):>8}{s_(r['rate_converged_s']):>11}  {r['verdict']}")
+    if "ukf" in out:
+        v = out["ukf"]["vs_live"]
+        print(f"  ukf re-run vs the EM's recorded estimate: {v['attitude_deg_max']:.2g} deg, "
+              f"{v['rate_deg_s_max']:.2g} deg/s at most")
+    return 0
+
+
+def _plot_resim(out: dict, names: list[str], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
+    for key in ("live", *names):
+        ser = out[key]["series"]
+        label = "EM live" if key == "live" else key
+        a1.semilogy(ser["t"], ser["att_err_deg"].clip(1e-3), label=label, lw=1)
+        a2.semilogy(ser["t"], ser["rate_err_deg_s"].clip(1e-4), label=label, lw=1)
+    crit = out["live"]["criteria"]
+    a1.axhline(crit["att_tol_deg"], color="k", ls=":", lw=0.8)
+    a2.axhline(crit["rate_tol_deg_s"], color="k", ls=":", lw=0.8)
+    a1.set(ylabel="attitude error (deg)", title=f"Estimators on {Path(out['session']).name}")
+    a2.set(ylabel="rate error (deg/s)", xlabel="time from the first estimate (s)")
+    a1.legend()
+    for ax in (a1, a2):
+        ax.grid(alpha=0.3)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("identify", help="thruster torques, disturbances and balance stiffness from a session",
                        description="Fits the rig's rigid-body model to the session's camera angle and thrust "
@@ -80,3 +146,17 @@ def register(sub: argparse._SubParsersAction) -> None:
                                                         "session)")
     p.add_argument("--no-params", action="store_true", help="do not write parameter files")
     p.set_defaults(func=cmd_identify)
+
+    p = sub.add_parser("resim", help="re-run estimators on a session's recorded sensor stream and compare",
+                       description="Re-runs the thesis UKF (the EM's own code), the gyro-driven dynamic-model-"
+                                   "replacement filter (6.1.4) and a multiplicative EKF on what the EM read each "
+                                   "cycle, against the truth and the EM's live estimate (sessions/resim.py).")
+    p.add_argument("session", metavar="SESSION.mcap")
+    p.add_argument("--estimator", action="append", default=[], metavar="NAME[,NAME]", required=True,
+                   help="ukf, dmr or mekf (repeatable, or comma-separated)")
+    p.add_argument("--fswparam", metavar="FILE", help="the FSW parameters the session ran with (default: rebuilt "
+                                                       "from the recorded procedure, else the packaged defaults)")
+    p.add_argument("--rig-config", metavar="RIG.toml", help="the EM model (faces it lacks), default built-in")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--plot", metavar="FILE.png", help="write the error plot of every estimator")
+    p.set_defaults(func=cmd_resim)

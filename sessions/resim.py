@@ -1,0 +1,204 @@
+"""`hil resim`: estimators re-run on the sensor stream a session recorded, judged against the truth and against
+what the EM estimated live.
+
+What the EM read each cycle is in its TLM_SENSORS record (the six sun-sensor and gyro registers, the field); which
+filter it ran is in TLM_STATUS; the thruster torque its UKF propagated with follows from the previous cycle's
+TLM_CONTROL. Each estimator is run on exactly those inputs through the FSW's own sensor processing and TRIAD:
+
+* ``ukf``: the thesis filter, the EM's own code (rig/em), so the re-run reproduces the recorded estimate (to the
+  link's telemetry resolution: what is compared is the re-run's estimate against the recorded one);
+* ``dmr`` and ``mekf``: the gyro-driven filters of rig/em/estimators.py.
+
+The FSW parameters are the session's: the set-up the embedded testbed wrote for its procedure, rebuilt from the
+recording's procedure and parameters (sessions.embedded), or `--fswparam FILE`. A sun sensor the testbed injected
+on a face the EM lacks is read as the EM read it (the FSW reads injected channels whatever `channels_used` says);
+injections are known from the registers: a face the EM lacks reads zero unless injected.
+"""
+
+from __future__ import annotations
+
+import math
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from bridge import messages as m
+from bridge.attitude import attitude_error, converged_s
+from bridge.em_model import EMConfig
+from rig.em.estimators import ESTIMATORS, make_estimator
+from rig.em.fsw import gnc_attitude_determination, gnc_sensor_processing
+from rig.em.fswparam import FswParam, load_fswparam
+from rig.em.sensor_processing import gnc_process_gyro, gnc_process_ss
+from rig.em.state import FswState
+from rig.em.triad import gnc_TRIAD
+from sessions.analysis import ATT_CONVERGED_DEG, RATE_CONVERGED_DEG_S, load, truth_at
+from sessions.session_file import SessionFile
+
+
+class ResimError(ValueError):
+    """A session that holds no EM sensor stream to re-run on; the message says what is missing."""
+
+
+@dataclass
+class Cycles:
+    """One row per FSW cycle the session recorded (sensors and estimate both)."""
+
+    t: np.ndarray            # testbed time of the cycle (the analysis's clock mapping)
+    fsw_time: np.ndarray
+    sun_raw: np.ndarray      # (n, 6) mV
+    gyro_raw: np.ndarray     # (n, 6) rad/s
+    mag: np.ndarray          # (n, 3) T
+    use_kf: np.ndarray       # (n,) bool: the UKF was on (TLM_STATUS)
+    thr_cmd: np.ndarray      # (n, k) the previous cycle's thruster commands (what M_tot was made of)
+    live_q: np.ndarray       # (n, 4) the EM's estimate
+    live_w: np.ndarray       # (n, 3)
+    truth_q: np.ndarray = field(default_factory=lambda: np.zeros((0, 4)))
+    truth_w: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+
+
+def load_cycles(sf: SessionFile) -> Cycles:
+    k = sf.key
+    sensors: dict[float, m.EmSensors] = {}
+    attitude: dict[float, m.EmAttitude] = {}
+    status: dict[float, m.EmStatus] = {}
+    control: dict[float, m.EmControl] = {}
+    att_order: list[float] = []              # the estimates' FSW times in file order, as analysis.load meets them
+    for _topic, msg in sf.messages({k("em/telemetry/sensors"), k("em/telemetry/attitude"),
+                                    k("em/telemetry/status"), k("em/telemetry/control")}):
+        for kind, table in ((m.EmSensors, sensors), (m.EmAttitude, attitude), (m.EmStatus, status),
+                            (m.EmControl, control)):
+            if isinstance(msg, kind):
+                table[round(msg.fsw_time, 6)] = msg
+        if isinstance(msg, m.EmAttitude):
+            att_order.append(round(msg.fsw_time, 6))
+    times = sorted(set(sensors) & set(attitude))
+    if len(times) < 2:
+        raise ResimError(f"{sf.path}: {len(times)} FSW cycle(s) with both sensor and estimate telemetry: a session "
+                         f"with the EM (or the virtual EM) and its link is needed")
+    series = load(sf)                        # the analysis's mapping of FSW time onto testbed time
+    on_testbed = dict(zip(att_order, series.est_t))
+    t = np.array([on_testbed[x] for x in times])
+    width = max((len(c.thruster_cmd) for c in control.values()), default=0)
+    prev, thr = np.zeros(width), []
+    for x in times:                          # M_tot of a cycle comes from the cycle before it
+        thr.append(prev)
+        if x in control:
+            c = control[x].thruster_cmd
+            prev = np.array(list(c) + [0.0] * (width - len(c)))
+    cyc = Cycles(t=np.asarray(t, float), fsw_time=np.array(times),
+                 sun_raw=np.array([sensors[x].ss_raw_mv for x in times], float),
+                 gyro_raw=np.array([sensors[x].gyro_raw_rad_s for x in times], float),
+                 mag=np.array([sensors[x].mag_tesla for x in times], float),
+                 use_kf=np.array([bool(status[x].estimator) if x in status else True for x in times]),
+                 thr_cmd=np.array(thr, float).reshape(len(times), width),
+                 live_q=np.array([attitude[x].q_est for x in times], float),
+                 live_w=np.array([attitude[x].w_est for x in times], float))
+    cyc.truth_q, _, cyc.truth_w = truth_at(series, cyc.t)
+    return cyc
+
+
+def session_fswparam(sf: SessionFile, override: str | Path | None) -> FswParam:
+    """The FSW parameters the session ran with: `override`, else the embedded testbed's set-up for the recorded
+    procedure and parameters, else the packaged defaults."""
+    if override:
+        return load_fswparam(override)
+    name = sf.metadata.get("procedure", {}).get("name")
+    if name:
+        from sessions.embedded import write_setup
+        from sessions.procedures import PROCEDURES
+
+        if name in PROCEDURES:
+            with tempfile.TemporaryDirectory() as tmp:
+                _rig, em_args = write_setup(PROCEDURES[name], sf.procedure_params(), Path(tmp))
+                return load_fswparam(em_args[em_args.index("--fswparam") + 1])
+    return load_fswparam()
+
+
+def _channels(raw: np.ndarray, param: FswParam, em: EMConfig) -> frozenset[int]:
+    injected = {f for f in em.missing_faces if raw[f] != 0.0}
+    return frozenset(param.ss_channels_used) | injected
+
+
+def run_ukf(cyc: Cycles, param: FswParam, em: EMConfig, tick: Callable[[], None]) -> tuple[np.ndarray, np.ndarray]:
+    """The EM's own attitude determination on the recorded registers, cycle by cycle."""
+    fsw = FswState.initial(param)
+    qs, ws = [], []
+    for i in range(len(cyc.t)):
+        fsw.sunsensor_raw, fsw.gy_gyro_out, fsw.B_magnetometer = cyc.sun_raw[i], cyc.gyro_raw[i], cyc.mag[i]
+        fsw.ss_channels = _channels(cyc.sun_raw[i], param, em)
+        fsw.use_attitude_kf = bool(cyc.use_kf[i])
+        n = min(len(param.thr_torque_mag), cyc.thr_cmd.shape[1])
+        fsw.M_tot = (cyc.thr_cmd[i, :n] * param.thr_torque_mag[:n]) @ param.thr_torque_uvecs[:n]
+        gnc_sensor_processing(fsw, param)
+        gnc_attitude_determination(fsw, param)
+        qs.append(fsw.att_quat.copy())
+        ws.append(fsw.body_rates.copy())
+        tick()
+    return np.array(qs), np.array(ws)
+
+
+def run_gyro_driven(name: str, cyc: Cycles, param: FswParam, em: EMConfig, tick: Callable[[], None]
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """A gyro-driven filter on the FSW's processed sensors of each recorded cycle."""
+    est = make_estimator(name, param.att_quat0, param.sunvec_actual, param.B_actual)
+    qs, ws = [], []
+    last = None
+    for i in range(len(cyc.t)):
+        valid, sun = gnc_process_ss(cyc.sun_raw[i], param, _channels(cyc.sun_raw[i], param, em))
+        rates = gnc_process_gyro(cyc.gyro_raw[i], param)
+        q_triad = gnc_TRIAD(cyc.mag[i], sun, param.B_actual, param.sunvec_actual) if valid else None
+        dt = 0.0 if last is None else float(cyc.fsw_time[i] - last)
+        last = cyc.fsw_time[i]
+        q, w = est.cycle(dt, rates, sun if valid else None, cyc.mag[i], q_triad)
+        qs.append(q)
+        ws.append(w)
+        tick()
+    return np.array(qs), np.array(ws)
+
+
+def figures(cyc: Cycles, q: np.ndarray, w: np.ndarray, p: dict[str, Any]) -> dict[str, Any]:
+    """Errors against the truth, and the ad procedures' verdict with the session's tolerances."""
+    att = np.abs(np.degrees(attitude_error(q, cyc.truth_q)))
+    rate = np.degrees(np.linalg.norm(w - cyc.truth_w, axis=1))
+    att_tol = float(p.get("att_tol_deg", ATT_CONVERGED_DEG))
+    rate_tol = float(p.get("rate_tol_deg_s", RATE_CONVERGED_DEG_S))
+    by = float(p.get("converge_by_s", math.inf))
+    t0 = float(cyc.t[0])
+    att_c, rate_c = converged_s(cyc.t, att < att_tol, t0), converged_s(cyc.t, rate < rate_tol, t0)
+    ok = att_c is not None and rate_c is not None and att_c <= by and rate_c <= by
+    return {"attitude_error_deg_rms": float(np.sqrt(np.mean(att ** 2))), "attitude_error_deg_final": float(att[-1]),
+            "rate_error_deg_s_rms": float(np.sqrt(np.mean(rate ** 2))), "rate_error_deg_s_final": float(rate[-1]),
+            "attitude_converged_s": att_c, "rate_converged_s": rate_c,
+            "verdict": "pass" if ok else "fail", "criteria": {"att_tol_deg": att_tol, "rate_tol_deg_s": rate_tol,
+                                                              "converge_by_s": by},
+            "series": {"t": cyc.t - t0, "att_err_deg": att, "rate_err_deg_s": rate}}
+
+
+def resim(path: str | Path, estimators: list[str], fswparam: str | Path | None = None,
+          rig_config: str | Path | None = None, progress: Callable[[], None] = lambda: None) -> dict[str, Any]:
+    """Re-run `estimators` on the session at `path`; per estimator its figures, plus the live estimate's, and for
+    the UKF its largest departure from the recorded estimate."""
+    unknown = [e for e in estimators if e not in ESTIMATORS]
+    if unknown:
+        raise ResimError(f"unknown estimator {unknown[0]!r}: expected {', '.join(ESTIMATORS)}")
+    sf = SessionFile.open(path)
+    cyc = load_cycles(sf)
+    param = session_fswparam(sf, fswparam)
+    em = EMConfig.load(rig_config)
+    p = sf.procedure_params()
+    out: dict[str, Any] = {"session": str(path), "cycles": len(cyc.t), "procedure":
+                           sf.metadata.get("procedure", {}).get("name"), "live": figures(cyc, cyc.live_q,
+                                                                                         cyc.live_w, p)}
+    for name in estimators:
+        if name == "ukf":
+            q, w = run_ukf(cyc, param, em, progress)
+            res = figures(cyc, q, w, p)
+            res["vs_live"] = {"attitude_deg_max": float(np.degrees(np.max(np.abs(attitude_error(q, cyc.live_q))))),
+                              "rate_deg_s_max": float(np.degrees(np.max(np.linalg.norm(w - cyc.live_w, axis=1))))}
+        else:
+            res = figures(cyc, *run_gyro_driven(name, cyc, param, em, progress), p)
+        out[name] = res
+    return out
