@@ -19,6 +19,7 @@ from bridge.routing import CHANNELS, RoutingConfig
 from bridge.supervisor import NodeSpec
 
 NODE_NAMES = ("rig", "em", "link", "vision", "route", "record", "session", "dashboard")
+ALL_NODES = (*NODE_NAMES, "foxglove")  # the Foxglove live server only when asked (`hil demo --foxglove`, nodes.run)
 EM_FITTED_FACES = (2, 3, 4)  # thesis 5.1.2: the EM carries sun sensors and gyros on +Z, -X, -Y only
 
 
@@ -41,6 +42,7 @@ class TestbedConfig:
     dashboard_host: str = "127.0.0.1"
     dashboard_port: int = 8080
     dashboard_token: str | None = None
+    foxglove_port: int = 8765
     nodes: tuple[str, ...] = NODE_NAMES
     fast: bool = False
     seed: int = 1
@@ -70,7 +72,8 @@ class TestbedConfig:
                 raise TestbedConfigError(f"{path}: {name} must be {getattr(kind, '__name__', kind)}, got {value!r}")
             return value
 
-        known = {"rig", "seed", "fast", "zenoh", "em", "camera", "sources", "routing", "recorder", "dashboard", "nodes"}
+        known = {"rig", "seed", "fast", "zenoh", "em", "camera", "sources", "routing", "recorder", "dashboard",
+                 "foxglove", "nodes"}
         for key in doc:
             if key not in known:
                 raise TestbedConfigError(f"{path}: unknown key {key!r} (expected one of {', '.join(sorted(known))})")
@@ -90,8 +93,8 @@ class TestbedConfig:
             raise TestbedConfigError(f"{path}: {exc}") from None
         nodes = tuple(get("nodes", "run", list, list(NODE_NAMES)))
         for n in nodes:
-            if n not in NODE_NAMES:
-                raise TestbedConfigError(f"{path}: nodes.run: unknown node {n!r} (known: {', '.join(NODE_NAMES)})")
+            if n not in ALL_NODES:
+                raise TestbedConfigError(f"{path}: nodes.run: unknown node {n!r} (known: {', '.join(ALL_NODES)})")
         cal = get("camera", "calibration", str, None)
         return cls(rig=get("", "rig", str, "rig1"), deployment=dep, em_link=get("em", "link", str, "virtual"),
                    em_args=list(get("em", "args", list, [])), camera=str(get("camera", "source", (str, int), "synthetic")),
@@ -100,7 +103,8 @@ class TestbedConfig:
                    record=get("recorder", "enabled", bool, True),
                    dashboard_host=get("dashboard", "host", str, "127.0.0.1"),
                    dashboard_port=get("dashboard", "port", int, 8080),
-                   dashboard_token=get("dashboard", "token", str, None), nodes=nodes,
+                   dashboard_token=get("dashboard", "token", str, None),
+                   foxglove_port=get("foxglove", "port", int, 8765), nodes=nodes,
                    fast=get("", "fast", bool, False), seed=get("", "seed", int, 1),
                    rig_config=get("em", "rig_config", str, None), source=path)
 
@@ -151,5 +155,6 @@ class TestbedConfig:
         if self.dashboard_token:
             dash += ["--token", self.dashboard_token]
         out["dashboard"] = NodeSpec("dashboard", dash)
+        out["foxglove"] = NodeSpec("foxglove", ["foxglove", "--port", str(self.foxglove_port), *fast])
         wanted = set(self.nodes) | ({"link"} if "em" in self.nodes and self.em_link != "virtual" else set())
         return [spec for name, spec in out.items() if name in wanted]

@@ -18,10 +18,10 @@ from bridge.lifecycle import stop_on_signals
 from bridge.node import Node
 from bridge.routing import CHANNELS, Router, RoutingConfig
 from bridge.supervisor import Supervisor
-from bridge.testbed import NODE_NAMES, TestbedConfig, TestbedConfigError
+from bridge.testbed import ALL_NODES, NODE_NAMES, TestbedConfig, TestbedConfigError
 
-STOP_ORDER = ["session", "dashboard", "route", "vision", "em", "link", "rig", "record"]
-START_ORDER = ["record", "route", "dashboard", "session", "vision", "em", "link", "rig"]
+STOP_ORDER = ["session", "dashboard", "foxglove", "route", "vision", "em", "link", "rig", "record"]
+START_ORDER = ["record", "route", "dashboard", "foxglove", "session", "vision", "em", "link", "rig"]
 FINAL_STATES = ("passed", "failed", "aborted", "error")
 
 
@@ -89,6 +89,8 @@ def run_testbed(cfg: TestbedConfig, out: Path | None, procedure: str | None, par
     sup.start()
     if "dashboard" in specs:
         print(f"dashboard: http://{cfg.dashboard_host}:{cfg.dashboard_port}", flush=True)
+    if "foxglove" in specs:
+        print(f"foxglove: ws://127.0.0.1:{cfg.foxglove_port}", flush=True)
     if session_file:
         print(f"session: {session_file}", flush=True)
     mode = "fast (lockstep sim clock)" if cfg.fast else "real time"
@@ -154,7 +156,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
     """The whole embedded, all-simulated testbed on this machine."""
     nodes = tuple(n for n in NODE_NAMES if n != "link" and not (args.no_dashboard and n == "dashboard"))
     cfg = TestbedConfig(rig=args.rig, deployment=Deployment.from_args(args), fast=args.fast, seed=args.seed,
-                        dashboard_port=args.port, nodes=nodes, recordings=Path(args.recordings))
+                        dashboard_port=args.port, nodes=nodes + (("foxglove",) if args.foxglove else ()),
+                        foxglove_port=args.foxglove_port, recordings=Path(args.recordings))
     params = _params(args.param)
     if args.procedure:
         # Start the simulated rig in the procedure's initial condition, as `hil run` does (sessions.embedded).
@@ -220,6 +223,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=1, help="random seed of the simulation (default 1)")
     p.add_argument("--no-dashboard", action="store_true", help="run without the web dashboard")
     p.add_argument("--port", type=int, default=8080, help="dashboard port (default 8080)")
+    p.add_argument("--foxglove", action="store_true", help="also serve the live bus to Foxglove (`hil foxglove`)")
+    p.add_argument("--foxglove-port", type=int, default=8765, help="its port (default 8765)")
     p.add_argument("--recordings", default="recordings", help="folder for session recordings and node logs")
     p.set_defaults(func=cmd_demo)
 
@@ -229,7 +234,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=cmd_up)
 
     p = sub.add_parser("node", help="run one node of a testbed on this machine (multi-machine set-ups)")
-    p.add_argument("name", choices=NODE_NAMES)
+    p.add_argument("name", choices=ALL_NODES)
     p.add_argument("--config", help="testbed config (default: the embedded defaults)")
     p.add_argument("--out", help="recording file, for the record node")
     p.set_defaults(func=cmd_node)

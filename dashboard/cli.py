@@ -1,12 +1,15 @@
-"""`hil dashboard`: the web dashboard as a node (started by `hil demo`, or alone to watch a running testbed)."""
+"""`hil dashboard` and `hil foxglove`: the web dashboard and the Foxglove live server as nodes (started by
+`hil demo`, or alone to watch a running testbed)."""
 
 from __future__ import annotations
 
 import argparse
 import sys
 
+from bridge.clock import SimClock
 from bridge.deployment import Deployment
 from bridge.lifecycle import stop_on_signals
+from bridge.node import Node
 from dashboard.config import ConfigError, load_config
 
 
@@ -32,6 +35,27 @@ def cmd_dashboard(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_foxglove(args: argparse.Namespace) -> int:
+    from dashboard.foxglove_live import FoxgloveLive  # the Foxglove SDK only for this command
+
+    stop = stop_on_signals()
+    with Node(args.name, Deployment.from_args(args), rig=args.rig) as node:
+        if args.fast:
+            node.now = SimClock(node, participant=False).now
+        try:
+            live = FoxgloveLive(node, host=args.host, port=args.port)
+        except RuntimeError as exc:  # the SDK's bind error (port taken, address not ours)
+            print(f"hil foxglove: cannot serve on {args.host}:{args.port}: {exc}; choose another --port",
+                  file=sys.stderr)
+            return 2
+        print(f"foxglove: ws://{args.host}:{live.port}", flush=True)
+        print(f"foxglove: open it in the app with Open connection > Foxglove WebSocket, or {live.server.app_url()}",
+              flush=True)
+        stop.wait()
+        live.close()
+    return 0
+
+
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("dashboard", help="the web dashboard (viser): live 3D view, plots, status and controls",
                        description="Serves the dashboard and prints its URL. Listens on 127.0.0.1 unless --host "
@@ -42,3 +66,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--config", help="dashboard TOML overriding dashboard/dashboard.toml")
     p.add_argument("--name", default="dashboard", help="node name on the bus (default dashboard)")
     p.set_defaults(func=cmd_dashboard)
+
+    p = sub.add_parser("foxglove", help="serve the live bus to Foxglove / Lichtblick (Foxglove WebSocket protocol)",
+                       description="Every testbed topic with its JSON Schema, plus Foxglove views (frame transforms "
+                                   "of truth and estimate, camera images, the event log, the estimate errors). "
+                                   "Watch only: apps cannot publish. Layout: dashboard/foxglove-layout.json.")
+    p.add_argument("--host", default="127.0.0.1", help="address to listen on (default 127.0.0.1)")
+    p.add_argument("--port", type=int, default=8765, help="port (default 8765, Foxglove's)")
+    p.add_argument("--fast", action="store_true", help="follow the fast-mode sim clock (its own events' stamps)")
+    p.add_argument("--name", default="foxglove", help="node name on the bus (default foxglove)")
+    p.set_defaults(func=cmd_foxglove)

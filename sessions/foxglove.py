@@ -74,3 +74,17 @@ def derived(msg: m.Msg) -> tuple[str, str, dict[str, Any]] | None:
             "timestamp": stamp(msg.t), "level": LOG_LEVEL.get(msg.severity, 0), "name": msg.node,
             "message": f"[{msg.kind}] {msg.text}", "file": "", "line": 0}
     return None
+
+
+def view_on(key: str, msg: m.Msg) -> tuple[str, str, dict[str, Any]] | None:
+    """The Foxglove view of `msg` as it arrived on `key`: (topic beside the rig's own keys,
+    `tsat/<rig>/foxglove/...`, schema name, JSON object), or None. One 3D truth: the selected one on
+    `truth/attitude`, not also each origin's own (`sim/`, `hw/`). The recorder and `hil foxglove` both use this."""
+    parts = key.split("/")
+    if isinstance(msg, m.TruthAttitude) and len(parts) > 2 and parts[2] in ("sim", "hw"):
+        return None
+    view = derived(msg)
+    if view is None:
+        return None
+    suffix, schema_name, obj = view
+    return "/".join(parts[:2] + [suffix]), schema_name, obj

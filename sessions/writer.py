@@ -129,11 +129,9 @@ class SessionWriter:
             self.procedure = msg
         elif isinstance(msg, m.SourceSelection):
             self.sources[msg.channel] = msg
-        view = foxglove.derived(msg)
-        if view is not None and not (isinstance(msg, m.TruthAttitude) and key.split("/")[2] in ("sim", "hw")):
-            # (one 3D truth: the selected one on truth/attitude, not also each origin's own)
-            suffix, schema_name, obj = view
-            topic = "/".join(key.split("/")[:2] + [suffix])  # beside the rig's own keys: tsat/<rig>/foxglove/...
+        view = foxglove.view_on(key, msg)
+        if view is not None:
+            topic, schema_name, obj = view
             cid = self._channel(topic, schema_name, lambda: foxglove.SCHEMAS[schema_name])
             self._add(cid, topic, log_ns, msg.t, msgspec.json.encode(obj))
 
