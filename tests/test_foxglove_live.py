@@ -23,6 +23,7 @@ import pytest
 from bridge import Deployment, Node, free_loopback_port
 from bridge import messages as m
 from bridge.testbed import TestbedConfig
+from dashboard import foxglove_layout
 from tests.conftest import ROOT
 
 JS = ROOT / "tests" / "js"
@@ -112,6 +113,7 @@ def test_a_foxglove_client_receives_the_live_bus_against_its_schemas(live_bus, e
     # selected one (the simulator's own truth is a channel, but not a frame transform).
     assert sorted(channels) == sorted(WANTED) and len(advertised) == len(set(advertised))
     assert "tsat/rig1/sim/truth/attitude" in advertised
+    assert set(foxglove_layout.topics().values()) <= set(advertised)  # the shipped layout shows what is served
     assert {t for t in advertised if "/foxglove/tf/" in t} == {"tsat/rig1/foxglove/tf/truth",
                                                                 "tsat/rig1/foxglove/tf/estimate"}
     expect = {"truth/attitude": "tsat.TruthAttitude", "foxglove/tf/truth": "foxglove.FrameTransform",
@@ -159,3 +161,16 @@ def test_hil_demo_starts_foxglove_only_when_asked(tmp_path: Path):
     cfg = TestbedConfig(nodes=(*TestbedConfig().nodes, "foxglove"), foxglove_port=9123)
     spec = next(s for s in cfg.specs(tmp_path / "s.mcap") if s.name == "foxglove")
     assert spec.argv == ["foxglove", "--port", "9123"]
+
+
+def test_the_shipped_layout_is_the_generated_one():
+    shipped = json.loads((ROOT / "dashboard" / "foxglove-layout.json").read_text())
+    assert shipped == foxglove_layout.layout(), "regenerate: python -m dashboard.foxglove_layout > " \
+                                                "dashboard/foxglove-layout.json"
+    panels = set(shipped["configById"])
+
+    def leaves(node):
+        return [node] if isinstance(node, str) else leaves(node["first"]) + leaves(node["second"])
+
+    assert sorted(leaves(shipped["layout"])) == sorted(panels)
+    assert {p.split("!")[0] for p in panels} == {"3D", "Image", "Plot", "RosOut"}
