@@ -24,10 +24,12 @@ import viser
 
 from bridge import messages as m
 from bridge.deployment import Deployment
+from bridge.keys import PREFIX
 from bridge.node import Node
 from dashboard.access import Access, Commander
 from dashboard.config import DashboardConfig
 from dashboard.controls import Controls
+from dashboard.glance import Glance
 from dashboard.plots import headings, plot_specs, uplot_options, window_data, x_scale
 from dashboard.scene import RigScene
 from dashboard.status import Status, block, esc
@@ -117,6 +119,7 @@ class Dashboard:
         self.access = Access(self.host, token)
         self.telemetry = Telemetry(cfg.history_s)
         self.status = Status(cfg.event_lines)
+        self.glance = Glance(self.status, cfg.att_tol_deg, cfg.rate_tol_deg_s)
         self.specs = plot_specs(len(cfg.thrusters))
         self.node = Node(name, deployment, rig)
         self.node.now = self.now
@@ -128,6 +131,8 @@ class Dashboard:
         self._camera_at = 0.0
         self._status_version = -1
         self._status_at = 0.0
+        self._glance_at = 0.0
+        self._glance_seen: tuple[int, float | None] = (-1, None)  # status version and estimate time last shown
 
         self.server = viser.ViserServer(host=self.host, port=cfg.port if port is None else port,
                                         label=f"TSat HIL · {rig}", verbose=False)
@@ -173,6 +178,8 @@ class Dashboard:
         sub(k.vision_angle, tm.on_vision, m.VisionAngle)
         sub(k.vision_frame, self._on_frame, m.CameraFrame)
         sub(k.health("*"), st.on_health, m.NodeHealth)
+        sub(k.health("*"), self.glance.on_health, m.NodeHealth)
+        sub(f"{PREFIX}/{k.rig}/chamber/**", self.glance.on_chamber)  # any testbed message: see glance.py
         sub(k.routing("**"), st.on_source, m.SourceSelection)
         sub(k.session("procedure"), st.on_procedure, m.ProcedureStatus)
         sub(k.session("event"), st.on_event, m.SessionEvent)
@@ -184,6 +191,8 @@ class Dashboard:
         plots.dock_left()
         plots.set_width(520)
         tabs = gui.add_tab_group()
+        with tabs.add_tab("Glance", viser.Icon.GAUGE):  # the first tab: what the page opens on
+            self.glance_html = gui.add_html(self.glance.html(None, math.nan))
         with tabs.add_tab("Status", viser.Icon.HEART_RATE_MONITOR):
             gui.add_html(block(RigScene.LEGEND))
             self.procedure_html = gui.add_html(self.status.procedure_html())
@@ -257,6 +266,15 @@ class Dashboard:
             sources = dict(self.status.sources)
             for p in pages:
                 p.controls.show_sources(sources)
+        with tm.lock:
+            estimate = tm.estimate.latest()
+        seen = (self.status.version, estimate[0] if estimate else None)
+        since = now - self._glance_at
+        if since > STATUS_INTERVAL_S or (seen != self._glance_seen and since > STATUS_MIN_INTERVAL_S):
+            self._glance_at, self._glance_seen = now, seen
+            glance = self.glance.html(estimate, tm.t_latest)
+            if glance != self.glance_html.content:  # unchanged: nothing sent to the pages
+                self.glance_html.content = glance
         if vision is not None and now - self._camera_at > CAMERA_MIN_INTERVAL_S:
             self._show_camera(vision)
             self._camera_at = now

@@ -1,4 +1,5 @@
-"""The dashboard's configuration: server, plots, scene geometry and the procedures it offers, from TOML.
+"""The dashboard's configuration: server, plots, scene geometry, the first glance's tolerances and the procedures
+it offers, from TOML.
 
 Defaults live in `dashboard.toml` beside this file; a user file overrides any of its keys. Every value is checked
 on load, and a bad one raises ConfigError naming the key and the file.
@@ -43,6 +44,8 @@ class DashboardConfig:
     plume_m: float
     thrusters: tuple[Thruster, ...]
     procedures: dict[str, dict[str, Any]]
+    att_tol_deg: float
+    rate_tol_deg_s: float
     source: str = str(DEFAULT_FILE)
 
 
@@ -149,5 +152,7 @@ def load_config(path: str | Path | None = None) -> DashboardConfig:
         plume_m=r.number("scene.plume_m", positive=True),
         thrusters=tuple(thrusters),
         procedures={k: dict(v) for k, v in procedures.items()},
+        att_tol_deg=r.number("glance.att_tol_deg", positive=True),
+        rate_tol_deg_s=r.number("glance.rate_tol_deg_s", positive=True),
         source=source,
     )

@@ -147,6 +147,11 @@ class Status:
         cells = [f"{esc(s.channel)} {esc(s.mode)}→<b>{esc(s.selected)}</b>" for s in sources]
         return block("<b>Sources</b> (mode→in use): " + " · ".join(cells))
 
+    def snapshot(self) -> tuple[dict[str, tuple[m.NodeHealth, float]], list[m.SourceSelection]]:
+        """The latest heartbeats (with when each arrived, on this board's clock) and the source map, by channel."""
+        with self._lock:
+            return dict(self.health), sorted(self.sources.values(), key=lambda s: s.channel)
+
     def source_of(self, channel: str) -> m.SourceSelection | None:
         with self._lock:
             return self.sources.get(channel)
