@@ -80,7 +80,10 @@ def test_a_viewer_without_the_token_cannot_command_anything(deployment: Deployme
         tried = try_every_control(viewer)
         wait_for(lambda: refusals() >= tried, timeout=15)
         assert commands() == []
-        assert viewer.get_by_text("Refused").count() >= 1
+        # Each refusal is in the event log, one click away on the Status tab.
+        viewer.get_by_role("tab", name="Status").click()
+        viewer.get_by_text("command_refused", exact=False).first.wait_for(timeout=10_000)
+        viewer.get_by_role("tab", name="Controls").click()
 
         # A wrong token changes nothing.
         field(viewer, "Operator name").fill("ana")
