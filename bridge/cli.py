@@ -9,7 +9,10 @@ import json
 import sys
 import threading
 import time
-from typing import Sequence
+from collections import deque
+from typing import Any, Sequence
+
+import msgspec
 
 from bridge import messages as m
 from bridge.deployment import Deployment, add_arguments
@@ -45,12 +48,36 @@ def _onlooker(args: argparse.Namespace) -> Deployment:
     return dep
 
 
+def _field(obj: Any, path: str) -> Any:
+    """The `a.b.0` part of a message as plain data (`ros2 topic echo --field`); KeyError/IndexError if absent."""
+    for part in path.split("."):
+        obj = obj[int(part)] if isinstance(obj, (list, tuple)) else obj[part]
+    return obj
+
+
+def rate_report(times: Sequence[float]) -> str:
+    """`ros2 topic hz`'s report of a window of arrival times (here testbed `t`, so a fast-mode run shows the rate
+    in testbed seconds)."""
+    gaps = [b - a for a, b in zip(times, times[1:])]
+    if not gaps or times[-1] <= times[0]:
+        return "no new messages"
+    mean = sum(gaps) / len(gaps)
+    std = (sum((g - mean) ** 2 for g in gaps) / len(gaps)) ** 0.5
+    return (f"average rate: {len(gaps) / (times[-1] - times[0]):.3f}\n"
+            f"\tmin: {min(gaps):.3f}s max: {max(gaps):.3f}s std dev: {std:.5f}s window: {len(times)}")
+
+
 def cmd_echo(args: argparse.Namespace) -> int:
-    """Print decoded messages on a key expression, like `ros2 topic echo`."""
+    """Print decoded messages on a key expression, like `ros2 topic echo` (or their rate, like `ros2 topic hz`)."""
+    if args.window < 2:
+        print(f"hil echo: --window {args.window}: a rate needs at least 2 messages", file=sys.stderr)
+        return 2
     key = _absolute(args.key, args.rig)
     done = threading.Event()
     lock = threading.Lock()
     seen = 0
+    bad_field: list[str] = []
+    windows: dict[str, deque[float]] = {}
     stop = stop_on_signals()
 
     def show(msg: m.Msg, k: str) -> None:
@@ -58,10 +85,22 @@ def cmd_echo(args: argparse.Namespace) -> int:
         with lock:
             if done.is_set():
                 return
+            if args.rate:
+                windows.setdefault(k, deque(maxlen=args.window)).append(msg.t)
+                return
+            data: Any = m.to_builtins(msg)
+            if args.field:
+                try:
+                    data = _field(data, args.field)
+                except (KeyError, IndexError, ValueError, TypeError):
+                    bad_field.append(f"hil echo: {k} has no field {args.field!r} (a {type(msg).__name__}: "
+                                     f"{', '.join(msgspec.structs.asdict(msg))}); --field takes a dotted path like q.3")
+                    done.set()
+                    return
             if args.json:
-                sys.stdout.write(json.dumps({"key": k, **m.to_builtins(msg)}) + "\n")
+                sys.stdout.write(json.dumps({"key": k, "data": data} if args.field else {"key": k, **data}) + "\n")
             else:
-                sys.stdout.write(f"--- {k}\n{json.dumps(m.to_builtins(msg), indent=2)}\n")
+                sys.stdout.write(f"--- {k}\n{json.dumps(data, indent=2)}\n")
             sys.stdout.flush()
             seen += 1
             if args.count and seen >= args.count:
@@ -70,12 +109,25 @@ def cmd_echo(args: argparse.Namespace) -> int:
     with Node(f"echo-{id(show):x}", _onlooker(args), rig=args.rig, heartbeat_s=5.0) as node:
         node.subscribe(key, show)
         deadline = time.monotonic() + args.timeout if args.timeout else None
+        report_at = time.monotonic() + 1.0
         while not (done.is_set() or stop.is_set()):
             if deadline and time.monotonic() > deadline:
                 break
             done.wait(0.1)
+            if args.rate and time.monotonic() >= report_at:
+                report_at += 1.0
+                with lock:
+                    reports = {k: rate_report(list(w)) for k, w in sorted(windows.items())}
+                for k, text in reports.items():
+                    print(f"{k}: {text}" if len(reports) > 1 else text, flush=True)
+                seen += 1 if reports else 0
+                if args.count and seen >= args.count:
+                    break
         if node.counters["decode_errors"]:
             print(f"hil echo: {int(node.counters['decode_errors'])} undecodable payload(s) skipped", file=sys.stderr)
+    if bad_field:
+        print(bad_field[0], file=sys.stderr)
+        return 2
     return 0 if (not args.count or seen >= args.count) else 1
 
 
@@ -128,8 +180,13 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("echo", help="print decoded messages on a key expression")
     p.add_argument("key", help="key expression, absolute (tsat/rig1/truth/**) or relative to the rig (truth/**)")
-    p.add_argument("--count", type=int, default=0, help="exit after N messages")
+    p.add_argument("--count", type=int, default=0, help="exit after N messages (with --rate: N reports)")
+    p.add_argument("--once", dest="count", action="store_const", const=1, help="exit after the first message")
+    p.add_argument("--field", help="print only this part of each message, a dotted path (q.3, counters.msgs_in)")
     p.add_argument("--json", action="store_true", help="one JSON object per line")
+    p.add_argument("--rate", action="store_true", help="print the rate once a second instead, like `ros2 topic hz` "
+                                                        "(over the messages' testbed time)")
+    p.add_argument("--window", type=int, default=100, help="messages the rate is taken over (default 100)")
     p.add_argument("--timeout", type=float, default=0, help="give up after S seconds")
     p.set_defaults(func=cmd_echo)
 

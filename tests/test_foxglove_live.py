@@ -1,6 +1,7 @@
-"""`hil foxglove` seen by a real client of the Foxglove WebSocket protocol (Foxglove's @foxglove/ws-protocol under
-Node.js): it connects, subscribes, and receives live bus messages and Foxglove views that decode against the
-schemas the server advertised; the estimate error is the dashboard's; a taken port is one line and exit 2."""
+"""The live bus in the tools the lab already uses. `hil foxglove` seen by a real client of the Foxglove WebSocket
+protocol (Foxglove's @foxglove/ws-protocol under Node.js): it connects, subscribes, and receives live bus messages
+and Foxglove views that decode against the schemas the server advertised; the estimate error is the dashboard's; a
+taken port is one line and exit 2. `hil echo` as `ros2 topic echo` / `ros2 topic hz` users expect it."""
 
 from __future__ import annotations
 
@@ -64,9 +65,14 @@ def publish_rig(node: Node, stop: threading.Event) -> None:
         i += 1
 
 
-@pytest.fixture
-def live_bus(deployment: Deployment):
-    with Node("test-rig", deployment) as node:
+@pytest.fixture(scope="module")
+def bus_endpoint() -> str:
+    return f"tcp/127.0.0.1:{free_loopback_port()}"
+
+
+@pytest.fixture(scope="module")
+def live_bus(bus_endpoint: str):
+    with Node("test-rig", Deployment(rendezvous=bus_endpoint)) as node:
         stop = threading.Event()
         pub = threading.Thread(target=publish_rig, args=(node, stop), daemon=True)
         pub.start()
@@ -93,9 +99,9 @@ def stop(proc: subprocess.Popen) -> str:
 
 @needs_node
 @pytest.mark.timeout(120)
-def test_a_foxglove_client_receives_the_live_bus_against_its_schemas(live_bus, endpoint):
+def test_a_foxglove_client_receives_the_live_bus_against_its_schemas(live_bus, bus_endpoint):
     port = free_loopback_port()
-    proc = start_foxglove(endpoint, port)
+    proc = start_foxglove(bus_endpoint, port)
     try:
         first = proc.stdout.readline()
         assert first.strip() == f"foxglove: ws://127.0.0.1:{port}", first
@@ -153,6 +159,26 @@ def test_a_taken_port_is_one_line_and_exit_2(endpoint):
     assert proc.returncode == 2, (out, err)
     lines = [line for line in err.splitlines() if line.startswith("hil foxglove:")]
     assert len(lines) == 1 and "choose another --port" in lines[0] and "Traceback" not in err
+
+
+def hil(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "bridge.cli", *args], capture_output=True, text=True, timeout=60,
+                          cwd=ROOT)
+
+
+def test_hil_echo_as_ros2_topic_echo_and_hz(live_bus, bus_endpoint):
+    bus = ("--rendezvous", bus_endpoint, "--timeout", "30")
+    once = hil("echo", "truth/attitude", "--once", "--field", "q.3", "--json", *bus)
+    assert once.returncode == 0, once.stderr
+    (line,) = once.stdout.splitlines()
+    assert json.loads(line) == {"key": "tsat/rig1/truth/attitude", "data": pytest.approx(quat_z(10.0)[3])}
+    # The rate over the messages' testbed time, in `ros2 topic hz`'s words: truth is published at about 20 Hz.
+    hz = hil("echo", "truth/attitude", "--rate", "--window", "20", "--count", "2", *bus)
+    assert hz.returncode == 0, hz.stderr
+    lines = hz.stdout.splitlines()
+    assert len(lines) == 4 and lines[0].startswith("average rate: ") and lines[1].startswith("\tmin: ")
+    assert 5.0 < float(lines[2].removeprefix("average rate: ")) < 25.0
+    assert lines[3].endswith("window: 20")
 
 
 def test_hil_demo_starts_foxglove_only_when_asked(tmp_path: Path):
