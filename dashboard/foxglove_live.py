@@ -45,6 +45,7 @@ class FoxgloveLive:
         self.node = node
         self.context = foxglove.Context()
         self._channels: dict[tuple[str, str], foxglove.Channel] = {}
+        self._views: dict[str, foxglove.Channel] = {}  # bus key -> its view's channel, once known
         self._lock = threading.Lock()
         self._errors = Telemetry(history_s=10.0)
         self.server = foxglove.start_server(name=f"tsat {node.keys.rig}", host=host, port=port,
@@ -70,12 +71,14 @@ class FoxgloveLive:
         ch = self._channel(key, m.type_name(type(msg)), lambda: m.json_schema(type(msg)))
         if ch.has_sinks():
             ch.log(m.encode(msg), log_time=log_time(msg.t))
-        view = views.view_on(key, msg)
-        if view is not None:
-            topic, schema_name, obj = view
-            vch = self._channel(topic, schema_name, lambda: views.SCHEMAS[schema_name])
-            if vch.has_sinks():
-                vch.log(obj, log_time=log_time(msg.t))
+        known = self._views.get(key)
+        if known is None or known.has_sinks():  # (a camera frame's view base64-encodes it: only when watched)
+            view = views.view_on(key, msg)
+            if view is not None:
+                topic, schema_name, obj = view
+                vch = self._views[key] = self._channel(topic, schema_name, lambda: views.SCHEMAS[schema_name])
+                if vch.has_sinks():
+                    vch.log(obj, log_time=log_time(msg.t))
         if isinstance(msg, m.TruthAttitude) and key == self.node.keys.truth():
             self._errors.on_truth(msg)
         elif isinstance(msg, m.EmAttitude):

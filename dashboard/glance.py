@@ -97,11 +97,13 @@ class Glance:
         rate = float(rate) if _finite(rate) else self.rate_tol_deg_s
         return att, rate, (f"tolerances of {esc(p.procedure)}" if params and p is not None else "default tolerances")
 
-    def errors_row(self, latest: tuple[float, Any] | None, t_now: float) -> str:
-        """`latest` is the estimate trace's last row (t, (angle, rate, AD error, rate error, trace P))."""
+    def errors_row(self, latest: tuple[float, Any] | None, t_now: float, truth_since: float | None) -> str:
+        """`latest` is the estimate trace's last row (t, (angle, rate, AD error, rate error, trace P));
+        `truth_since` the time of the first truth the dashboard has (an estimate before it has no error)."""
         att_tol, rate_tol, origin = self.tolerances()
-        if latest is None:
-            return _row("errors", "Errors now", f"no estimate yet · tolerance {att_tol:g}° / {rate_tol:g}°/s", GREY)
+        if latest is None or truth_since is None or latest[0] < truth_since:
+            what = "no estimate yet" if latest is None else "no truth to compare the estimate with"
+            return _row("errors", "Errors now", f"{what} · tolerances ±{att_tol:g}° / ±{rate_tol:g}°/s", GREY)
         t, row = latest
         att, rate = float(row[2]), float(row[3])
         att_ok, rate_ok = abs(att) <= att_tol, abs(rate) <= rate_tol
@@ -156,9 +158,9 @@ class Glance:
         return _row("sources", "On simulation", f"{len(off)} of {len(meant)} hardware channels: " + " · ".join(cells),
                     RED)
 
-    def html(self, latest_estimate: tuple[float, Any] | None, t_now: float) -> str:
-        rows = (self.procedure_row(), self.errors_row(latest_estimate, t_now), self.chamber_row(), self.nodes_row(),
-                self.sources_row())
+    def html(self, latest_estimate: tuple[float, Any] | None, t_now: float, truth_since: float | None) -> str:
+        rows = (self.procedure_row(), self.errors_row(latest_estimate, t_now, truth_since), self.chamber_row(),
+                self.nodes_row(), self.sources_row())
         return '<div style="padding:4px 8px 8px">' + "".join(rows) + "</div>"
 
 

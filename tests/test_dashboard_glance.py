@@ -51,7 +51,7 @@ def test_glance_rows_from_the_bus():
     clock = FakeClock()
     status = Status(10, clock=clock)
     g = Glance(status, att_tol_deg=1.0, rate_tol_deg_s=0.05, clock=clock)
-    html = g.html(None, math.nan)
+    html = g.html(None, math.nan, None)
     assert "none running" in html and "no estimate yet" in html and "no heartbeat yet" in html
     assert 'data-glance="chamber"' not in html  # no chamber on the bus: no row
 
@@ -60,14 +60,15 @@ def test_glance_rows_from_the_bus():
     row = g.procedure_row()
     assert "rate-slew" in row and "slew" in row and "running" in row
     assert g.tolerances()[:2] == (5.0, 0.2)
-    ok = g.errors_row((10.0, (0.0, 0.0, -4.5, 0.1, 0.0)), 10.5)
+    assert "no truth to compare" in g.errors_row((10.0, (0.0, 0.0, 0.0, 0.0, 0.0)), 10.5, truth_since=None)
+    ok = g.errors_row((10.0, (0.0, 0.0, -4.5, 0.1, 0.0)), 10.5, 0.0)
     assert f"border-left:6px solid {GREEN}" in ok and "-4.50°" in ok and "±5°" in ok and "rate-slew" in ok
     status.on_procedure(procedure("failed", verdict="fail", att_tol_deg=5.0))
     assert f"solid {RED}" in g.procedure_row() and "fail" in g.procedure_row()
     assert g.tolerances()[:2] == (1.0, 0.05)  # it no longer runs: the defaults
-    over = g.errors_row((10.0, (0.0, 0.0, 0.2, -0.08, 0.0)), 10.5)
+    over = g.errors_row((10.0, (0.0, 0.0, 0.2, -0.08, 0.0)), 10.5, 0.0)
     assert f"solid {RED}" in over and "-0.080°/s" in over and "default tolerances" in over
-    assert "estimate silent 9 s" in g.errors_row((10.0, (0.0, 0.0, 0.2, 0.0, 0.0)), 19.0)
+    assert "estimate silent 9 s" in g.errors_row((10.0, (0.0, 0.0, 0.2, 0.0, 0.0)), 19.0, 0.0)
 
     # Nodes: all healthy; one erring in the last 10 s (amber); one silent (red); old errors are history.
     for n in ("rig", "vision"):
@@ -92,7 +93,7 @@ def test_glance_rows_from_the_bus():
     # The chamber row appears with the first chamber message; an interlock not made turns it red.
     g.on_chamber(ChamberState(t=0.0, pressure_pa=2e-3, door_interlock="closed", hv_interlock_ok=True))
     row = g.chamber_row()
-    assert 'data-glance="chamber"' in g.html(None, 0.0) and "pressure_pa 0.002" in row and f"solid {GREEN}" in row
+    assert 'data-glance="chamber"' in g.html(None, 0.0, None) and "pressure_pa 0.002" in row and f"solid {GREEN}" in row
     g.on_chamber(ChamberState(t=1.0, pressure_pa=2e-3, door_interlock="open", hv_interlock_ok=True))
     assert f"solid {RED}" in g.chamber_row()
 
