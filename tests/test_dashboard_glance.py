@@ -102,6 +102,13 @@ sync_api = pytest.importorskip("playwright.sync_api")
 from dashboard.browser import CHROMIUM, dismiss_notifications, launch  # noqa: E402
 
 ROWS = ("procedure", "errors", "nodes", "sources")
+ROWS_JS = """(keys) => Object.fromEntries(keys.map((k) => {
+  const el = document.querySelector(`[data-glance="${k}"]`);
+  if (!el) return [k, null];
+  const r = el.getBoundingClientRect(), style = getComputedStyle(el);
+  return [k, {top: r.top, bottom: r.bottom, left: r.left, right: r.right, text: el.innerText,
+              visible: r.width > 0 && r.height > 0 && style.visibility !== "hidden" && el.checkVisibility()}];
+}))"""
 
 
 def feed(node: Node, stop_at: float) -> None:
@@ -129,29 +136,32 @@ def test_the_page_opens_on_the_glance_above_the_fold_at_both_sizes(deployment: D
     port = free_loopback_port()
     with Dashboard(load_config(), deployment, port=port) as dash, Node("test-rig", deployment) as rig, \
             sync_api.sync_playwright() as pw:
-        with Node("vision", deployment, heartbeat_s=0.2) as dead:  # beats, then dies: silent on the glance
+        with Node("vision", deployment, heartbeat_s=0.2):  # beats, then dies: silent on the glance
             wait_for(lambda: "vision" in dash.status.health, timeout=15)
         wait_for(lambda: "test-rig" in dash.status.health, timeout=15)
         feed(rig, time.time() + 5.0)
         browser = launch(pw)
         page = browser.new_page(viewport={"width": 1280, "height": 800})
         page.goto(dash.url)
+        expect = {"procedure": ("ad-static", "observe", "running"), "errors": ("+2.50°", "±1°", "ad-static"),
+                  "nodes": ("vision", "silent"), "sources": ("truth", "auto→sim", "camera lost")}
         for width, height in ((1280, 800), (1920, 1080)):
             page.set_viewport_size({"width": width, "height": height})
             feed(rig, time.time() + 2.0)  # fresh errors: the estimate is not stale
-            glance = page.locator('[data-glance="errors"]')
-            glance.wait_for(state="visible", timeout=60_000)
-            page.get_by_text("vision").first.wait_for(timeout=20_000)
-            expect = {"procedure": ("ad-static", "observe", "running"), "errors": ("+2.50°", "±1°", "ad-static"),
-                      "nodes": ("vision", "silent"), "sources": ("truth", "auto→sim", "camera lost")}
-            for key in ROWS:
-                row = page.locator(f'[data-glance="{key}"]')
-                assert row.is_visible(), key
-                box = row.bounding_box()
-                assert box is not None and box["y"] >= 0 and box["y"] + box["height"] <= height, (key, box, height)
-                assert box["x"] >= 0 and box["x"] + box["width"] <= width, (key, box, width)
-                text = row.inner_text()
-                assert all(word in text for word in expect[key]), (key, text)
+
+            def shown() -> dict | None:
+                rows = page.evaluate(ROWS_JS, list(ROWS))  # one look at all rows: the fragment is re-rendered
+                done = all(r and all(w in r["text"] for w in expect[k]) for k, r in rows.items())
+                return rows if done else None
+
+            end = time.monotonic() + 60
+            while (rows := shown()) is None:
+                assert time.monotonic() < end, page.evaluate(ROWS_JS, list(ROWS))
+                page.wait_for_timeout(300)
+            for key, r in rows.items():
+                assert r["visible"], key
+                assert 0 <= r["top"] and r["bottom"] <= height and 0 <= r["left"] and r["right"] <= width, \
+                    (key, r, width, height)
             assert page.evaluate("window.scrollY") == 0
             assert page.locator('[data-glance="chamber"]').count() == 0  # no chamber on the bus: no row
             dismiss_notifications(page)
