@@ -6,24 +6,26 @@ from __future__ import annotations
 import argparse
 import sys
 
-from bridge.clock import SimClock
+from bridge.commands import node_options
 from bridge.deployment import Deployment
 from bridge.lifecycle import stop_on_signals
-from bridge.node import Node
 from dashboard.config import ConfigError, load_config
 
 
 def cmd_dashboard(args: argparse.Namespace) -> int:
     from dashboard.app import Dashboard  # viser and OpenCV only for this command
 
+    from bridge.em_model import EMConfig
+    from bridge.tables import ConfigError as EMConfigError
+
     try:
-        cfg = load_config(args.config)
-    except ConfigError as exc:
+        cfg = load_config(args.config, EMConfig.load(args.rig_config))
+    except (ConfigError, EMConfigError) as exc:
         print(f"hil dashboard: {exc}", file=sys.stderr)
         return 2
     stop = stop_on_signals()
     with Dashboard(cfg, Deployment.from_args(args), rig=args.rig, host=args.host, port=args.port,
-                   token=args.token, name=args.name) as dash:
+                   token=args.token, name=args.name, fast=args.fast) as dash:
         print(f"dashboard: {dash.url}", flush=True)
         wanted = cfg.port if args.port is None else args.port
         if wanted and dash.port != wanted:
@@ -36,12 +38,13 @@ def cmd_dashboard(args: argparse.Namespace) -> int:
 
 
 def cmd_foxglove(args: argparse.Namespace) -> int:
+    from bridge.clock import make_clock
+    from bridge.node import Node
     from dashboard.foxglove_live import FoxgloveLive  # the Foxglove SDK only for this command
 
     stop = stop_on_signals()
     with Node(args.name, Deployment.from_args(args), rig=args.rig) as node:
-        if args.fast:
-            node.now = SimClock(node, participant=False).now
+        make_clock(node, args.fast, participant=False)  # its own events and heartbeats carry testbed time
         try:
             live = FoxgloveLive(node, host=args.host, port=args.port)
         except RuntimeError as exc:  # the SDK's bind error (port taken, address not ours)
@@ -64,7 +67,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--port", type=int, help="port (default from the config: 8080; the next free one if taken)")
     p.add_argument("--token", help="operator token (made up and printed if listening beyond loopback without one)")
     p.add_argument("--config", help="dashboard TOML overriding dashboard/dashboard.toml")
-    p.add_argument("--name", default="dashboard", help="node name on the bus (default dashboard)")
+    p.add_argument("--rig-config", help="rig config whose [em] table is the EM model drawn (its thrusters)")
+    node_options(p, "dashboard", fast_help="fast mode: stamp operator commands with the published sim clock")
     p.set_defaults(func=cmd_dashboard)
 
     p = sub.add_parser("foxglove", help="serve the live bus to Foxglove / Lichtblick (Foxglove WebSocket protocol)",
@@ -73,6 +77,5 @@ def register(sub: argparse._SubParsersAction) -> None:
                                    "Watch only: apps cannot publish. Layout: dashboard/foxglove-layout.json.")
     p.add_argument("--host", default="127.0.0.1", help="address to listen on (default 127.0.0.1)")
     p.add_argument("--port", type=int, default=8765, help="port (default 8765, Foxglove's)")
-    p.add_argument("--fast", action="store_true", help="follow the fast-mode sim clock (its own events' stamps)")
-    p.add_argument("--name", default="foxglove", help="node name on the bus (default foxglove)")
+    node_options(p, "foxglove")
     p.set_defaults(func=cmd_foxglove)
