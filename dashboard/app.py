@@ -191,7 +191,7 @@ class Dashboard:
         plots.set_width(520)
         tabs = gui.add_tab_group()
         with tabs.add_tab("Glance", viser.Icon.GAUGE):  # the first tab: what the page opens on
-            self.glance_html = gui.add_html(self.glance.html(None, math.nan, None))
+            self.glance_html = gui.add_html(self.glance.html(None, 0.0, None))
         with tabs.add_tab("Status", viser.Icon.HEART_RATE_MONITOR):
             gui.add_html(block(RigScene.LEGEND))
             self.procedure_html = gui.add_html(self.status.procedure_html())
@@ -271,7 +271,7 @@ class Dashboard:
         since = now - self._glance_at
         if since > STATUS_INTERVAL_S or (seen != self._glance_seen and since > STATUS_MIN_INTERVAL_S):
             self._glance_at, self._glance_seen = now, seen
-            glance = self.glance.html(estimate, tm.t_latest, truth_since)
+            glance = self.glance.html(estimate, self.now(), truth_since)
             if glance != self.glance_html.content:  # unchanged: nothing sent to the pages
                 self.glance_html.content = glance
         if vision is not None and now - self._camera_at > CAMERA_MIN_INTERVAL_S:

@@ -41,7 +41,7 @@ def _split(direction: str, nodes: list[Node]) -> Node:
 def topics(rig: str = DEFAULT_RIG) -> dict[str, str]:
     """The topics the layout shows, by role."""
     k = Keys(rig)
-    views = f"{PREFIX}/{rig}/foxglove"  # where sessions.foxglove.view_on puts the views
+    views = f"{PREFIX}/{rig}/foxglove"  # where bridge.foxglove_views.view_on puts the views
     return {"truth_tf": f"{views}/tf/truth", "estimate_tf": f"{views}/tf/estimate", "error": f"{views}/error",
             "image": f"{views}/image/vision", "log": f"{views}/log", "truth": k.truth(), "thrusters": k.thrusters}
 

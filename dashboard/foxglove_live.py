@@ -3,7 +3,7 @@
 The server is the Foxglove SDK's own (`foxglove-sdk`); this node only feeds it. Every testbed key becomes a channel
 of the same name (`tsat/<rig>/truth/attitude`, ...) with its message's JSON Schema from `bridge/messages.py`, and
 the payload as it was on the bus (re-encoded after validation: what reaches the app decoded here first). Beside
-them, the Foxglove views the recorder also writes (`sessions/foxglove.py`: frame transforms of truth and estimate,
+them, the Foxglove views the recorder also writes (`bridge/foxglove_views.py`: frame transforms of truth and estimate,
 the camera as compressed images, events as a log), so one layout (`dashboard/foxglove-layout.json`) serves the live
 bus and a recording alike; and one live-only view, `tsat/<rig>/foxglove/error`: the attitude- and rate-
 determination errors computed exactly as the dashboard computes them (`dashboard/telemetry.py`).
@@ -24,7 +24,7 @@ from foxglove.websocket import ChannelView, Client
 from bridge import messages as m
 from bridge.node import Node
 from dashboard.telemetry import Telemetry
-from sessions import foxglove as views
+from bridge import foxglove_views as views
 
 ERROR_SCHEMA: dict[str, Any] = {
     "title": "tsat.EstimateError", "type": "object",

@@ -2,7 +2,7 @@
 
 A channel is opened the first time a (key, message type) pair is seen, with the JSON Schema of that bridge message
 type, so any MCAP reader can decode every message without this code. Beside each payload the writer adds the
-Foxglove view where one exists (sessions/foxglove.py). Payloads are kept byte for byte as they came off the bus; a
+Foxglove view where one exists (bridge/foxglove_views.py). Payloads are kept byte for byte as they came off the bus; a
 payload that is not a testbed message at all is kept too, wrapped (base64) on a `tsat.Undecodable` channel, and
 counted. Chunks are closed and the file flushed (and fsynced) at least every `flush_every_s`, so a recorder killed
 at any moment leaves all but the last chunk readable (see sessions/recover.py).
@@ -23,7 +23,7 @@ import msgspec
 from mcap.writer import CompressionType, Writer
 
 from bridge import messages as m
-from sessions import foxglove
+from bridge import foxglove_views as foxglove
 
 PROFILE = "tsat-hil"
 UNDECODABLE = "tsat.Undecodable"

@@ -1,8 +1,10 @@
 """Foxglove's well-known schemas (JSON encoding) for the parts of a session Foxglove can draw: the truth and the
 estimated attitude as frame transforms (a 3D view of both bodies), camera frames as images, events as a log.
 
-The recorder writes these as extra channels beside the testbed's own (`foxglove/...` topics), so the tsat channels
-stay exactly what was on the bus. Schemas follow foxglove-sdk's schemas/jsonschema (only the fields used here).
+The recorder (sessions/writer.py) writes these as extra channels beside the testbed's own (`foxglove/...` topics),
+so the tsat channels stay exactly what was on the bus, and `hil foxglove` (dashboard/foxglove_live.py) serves the
+same views live: pure conversions of bus messages, here in the base so that both layers above use one copy.
+Schemas follow foxglove-sdk's schemas/jsonschema (only the fields used here).
 """
 
 from __future__ import annotations
