@@ -151,10 +151,10 @@ class DemoTestbed:
     """`hil demo` (the whole embedded testbed) on a private bus for a browser to look at; its output is kept
     (and drained, so the pipes never fill)."""
 
-    def __init__(self, endpoint: str, recordings: Path, duration_s: float = 600.0) -> None:
+    def __init__(self, endpoint: str, recordings: Path, duration_s: float = 600.0, extra: tuple[str, ...] = ()) -> None:
         self.port = free_loopback_port()
         argv = [sys.executable, "-m", "bridge.cli", "demo", "--rendezvous", endpoint, "--port", str(self.port),
-                "--recordings", str(recordings), "--duration", str(duration_s)]
+                "--recordings", str(recordings), "--duration", str(duration_s), *extra]
         self.proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT)
         self.lines: list[str] = []
         for stream in (self.proc.stdout, self.proc.stderr):

@@ -74,7 +74,7 @@ class Glance:
         """How many errors and overruns `node` counted in about the last RECENT_S."""
         with self._lock:
             hist = self._errors.get(node)
-            return hist[-1][1] - hist[0][1] if hist else 0.0
+            return max(0.0, hist[-1][1] - hist[0][1]) if hist else 0.0  # (a restarted node counts from 0)
 
     # --- rows -----------------------------------------------------------------------------------------------------
 
