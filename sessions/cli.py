@@ -114,7 +114,8 @@ def _print_summary(s: dict) -> None:
 
 
 def cmd_replay(args: argparse.Namespace) -> int:
-    from sessions.replay import JOIN_TIMEOUT_S, replay, wait_for_bus
+    from bridge.lifecycle import JOIN_TIMEOUT_S, wait_for_bus
+    from sessions.replay import replay
     from sessions.session_file import SessionFileError
 
     if args.speed < 0:
