@@ -16,6 +16,8 @@ Layout under `tsat/<rig>/`:
     session/{event,procedure,operator}
     routing/<channel>              the sensor-source map
     health/<node>, alive/<node>    heartbeats and liveliness tokens
+    chamber/...                    the vacuum chamber and its interlocks (no message type yet; the dashboard shows
+                                   whatever testbed message arrives there)
     clock, clock/request           the fast-mode clock and its time-advance requests
 """
 
@@ -124,6 +126,9 @@ class Keys:
 
     def routing(self, channel: str = "**") -> str:
         return self._k("routing", channel)
+
+    def chamber(self, what: str = "**") -> str:
+        return self._k("chamber", what)
 
     def health(self, node: str = "*") -> str:
         return self._k("health", node)

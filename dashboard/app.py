@@ -24,7 +24,6 @@ import viser
 from bridge import messages as m
 from bridge.clock import make_clock
 from bridge.deployment import Deployment
-from bridge.keys import PREFIX
 from bridge.node import Node
 from dashboard.access import Access, Commander
 from dashboard.config import DashboardConfig
@@ -178,7 +177,7 @@ class Dashboard:
         sub(k.vision_frame, self._on_frame, m.CameraFrame)
         sub(k.health("*"), st.on_health, m.NodeHealth)
         sub(k.health("*"), self.glance.on_health, m.NodeHealth)
-        sub(f"{PREFIX}/{k.rig}/chamber/**", self.glance.on_chamber)  # any testbed message: see glance.py
+        sub(k.chamber(), self.glance.on_chamber)  # any testbed message: see glance.py
         sub(k.routing("**"), st.on_source, m.SourceSelection)
         sub(k.session("procedure"), st.on_procedure, m.ProcedureStatus)
         sub(k.session("event"), st.on_event, m.SessionEvent)

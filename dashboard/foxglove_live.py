@@ -21,10 +21,10 @@ from typing import Any
 import foxglove
 from foxglove.websocket import ChannelView, Client
 
+from bridge import foxglove_views as views
 from bridge import messages as m
 from bridge.node import Node
 from dashboard.telemetry import Telemetry
-from bridge import foxglove_views as views
 
 ERROR_SCHEMA: dict[str, Any] = {
     "title": "tsat.EstimateError", "type": "object",
