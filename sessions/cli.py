@@ -228,6 +228,24 @@ def _run_live(args: argparse.Namespace, proc, params: dict[str, str]) -> int:
     return 0 if verdict == "pass" else 1
 
 
+def merge_rig_config(setup: Path, given: Path) -> Path:
+    """The procedure's set-up with the tables of `given` over it (`given` wins key by key): a dispersed campaign row
+    or a rig of one's own, started in the procedure's initial condition unless `given` says otherwise."""
+    import tomllib
+
+    import tomli_w
+
+    from sessions.campaign import merge_tables
+
+    try:
+        table = tomllib.loads(given.read_text())
+    except (OSError, tomllib.TOMLDecodeError) as exc:
+        raise SystemExit(f"hil run: --rig-config {given}: {exc}") from None
+    merged = setup.with_name(f"{setup.stem}.merged.toml")
+    merged.write_text(tomli_w.dumps(merge_tables(tomllib.loads(setup.read_text()), table)))
+    return merged
+
+
 def _run_embedded(args: argparse.Namespace, proc, params: dict[str, str]) -> int:
     """The embedded simulated testbed started in the procedure's initial condition, the procedure run by its session
     manager, everything recorded (bridge.testbed_cli.run_testbed prints the steps and the verdict)."""
@@ -241,6 +259,8 @@ def _run_embedded(args: argparse.Namespace, proc, params: dict[str, str]) -> int
     nodes = tuple(n for n in NODE_NAMES if n != "link" and (args.dashboard or n != "dashboard"))
     with tempfile.TemporaryDirectory(prefix=f"hil-{proc.name}-") as tmp:
         rig_config, em_args = write_setup(proc, params, Path(tmp))
+        if args.rig_config:
+            rig_config = merge_rig_config(rig_config, Path(args.rig_config))
         cfg = TestbedConfig(rig=args.rig, deployment=Deployment.from_args(args), fast=args.fast, seed=args.seed,
                             nodes=nodes, rig_config=str(rig_config), em_args=em_args,
                             recordings=Path(args.recordings))
@@ -294,7 +314,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", metavar="FILE.mcap", help="session recording (default recordings/session-<time>.mcap)")
     p.add_argument("--recordings", default="recordings", help="folder for recordings and node logs")
     p.add_argument("--dashboard", action="store_true", help="also start the dashboard")
-    p.add_argument("--rig-config", help="with --connect: the live rig's config, whose [em] table is the EM model")
+    p.add_argument("--rig-config", help="with --connect: the live rig's config, whose [em] table is the EM model; "
+                                        "embedded: tables laid over the procedure's set-up (a campaign row)")
     bus_options(p)
     p.set_defaults(func=cmd_run)
 

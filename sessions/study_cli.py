@@ -1,4 +1,5 @@
-"""`hil identify`, `hil resim`: what a session teaches beyond its verdict (offline tools: no bus options)."""
+"""`hil identify`, `hil resim`, `hil campaign`: what sessions teach beyond a verdict (offline tools: no bus
+options; a campaign's `--bus` check starts its own embedded testbed through `hil run`)."""
 
 from __future__ import annotations
 
@@ -129,6 +130,93 @@ def _plot_resim(out: dict, names: list[str], path: Path) -> None:
     plt.close(fig)
 
 
+def cmd_campaign(args: argparse.Namespace) -> int:
+    from sessions.campaign import CampaignError, Spec, run_campaign, write_outputs
+
+    try:
+        spec = Spec.load(args.spec)
+    except CampaignError as exc:
+        print(f"hil campaign: {exc}", file=sys.stderr)
+        return 2
+    if args.rerun is not None:
+        return _rerun(args, spec)
+    with _progress(f"campaign {spec.procedure}", spec.runs) as bar:
+        rows = run_campaign(spec, args.workers, args.scheduler, progress=lambda: bar.update(1))
+    out = write_outputs(spec, rows, Path(args.out))
+    if args.json:
+        print(json.dumps(out, default=float))
+    else:
+        lo, hi = out["pass_rate_95"]
+        print(f"{spec.procedure}: {out['passed']}/{out['runs']} passed ({out['pass_rate']:.0%}, 95 % {lo:.0%}-"
+              f"{hi:.0%}); verdicts {out['verdicts']}; table {out['table']}")
+        for name, f in out["figures"].items():
+            if f["median"] is not None:
+                print(f"  {name}: median {f['median']:.4g}, 95th percentile {f['p95']:.4g} ({f['finite']} runs)")
+    return 0
+
+
+def _rerun(args: argparse.Namespace, spec) -> int:
+    """One row again: in this process (must give the campaign's figures), or on the whole testbed (--bus)."""
+    import math
+    import subprocess
+    import tempfile
+    import time
+
+    import tomli_w
+
+    from sessions.campaign import FIGURES, _tables, read_row, run_row, setup
+
+    if not 0 <= args.rerun < spec.runs:
+        print(f"hil campaign: --rerun {args.rerun}: the campaign has runs 0..{spec.runs - 1}", file=sys.stderr)
+        return 2
+    values = spec.draw(args.rerun)
+    seed = spec.seed + args.rerun
+    row = run_row(spec, args.rerun)
+    if args.bus:
+        from bridge import free_loopback_port
+        from sessions.analysis import analyze
+
+        cfg, _param, _p = setup(spec.procedure, spec.params_of(values), spec.rig, spec.rig_values(values))
+        Path(args.out).mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryDirectory(prefix="hil-campaign-") as tmp:
+            rig_file = Path(tmp) / "row.rig.toml"
+            rig_file.write_text(tomli_w.dumps(_tables(cfg)))
+            session = Path(args.out) / f"{spec.procedure}-run{args.rerun}-seed{seed}-{int(time.time())}.mcap"
+            argv = [sys.executable, "-m", "bridge.cli", "run", spec.procedure, "--fast", "--seed", str(seed),
+                    "--rig-config", str(rig_file), "--recordings", args.out, "--out", str(session),
+                    "--rendezvous", f"tcp/127.0.0.1:{free_loopback_port()}",
+                    *[a for k, v in spec.params_of(values).items() for a in ("--param", f"{k}={v}")]]
+            print("$ " + " ".join(argv[2:]), flush=True)
+            subprocess.call(argv, stdout=subprocess.DEVNULL)
+        if not session.exists():
+            print(f"hil campaign: the testbed run of row {args.rerun} recorded nothing", file=sys.stderr)
+            return 1
+        _s, bus = analyze(session)
+        ad, rd = bus["attitude_determination"], bus["rate_determination"]
+        print(f"{'':<28}{'in-process':>12}{'bus (hil run)':>15}")
+        for name, a, b in (("verdict", row["verdict"], bus["verdict"]),
+                           ("attitude error final (deg)", row["attitude_error_deg_final"], ad["error_deg_final"]),
+                           ("rate error final (deg/s)", row["rate_error_deg_s_final"], rd["error_deg_s_final"]),
+                           ("attitude converged (s)", row["attitude_converged_s"], ad["converged_s"])):
+            fmt = (lambda x: f"{x:.4g}" if isinstance(x, float) else str(x))
+            print(f"{name:<28}{fmt(a):>12}{fmt(b):>15}")
+        print(f"recording: {session}")
+        return 0
+    print(json.dumps({k: row[k] for k in ("run", "seed", *sorted(values), "verdict", *FIGURES)}, default=float))
+    if args.table:
+        stored = next(read_row(Path(args.table), args.rerun), None)
+        if stored is None:
+            print(f"hil campaign: {args.table} has no run {args.rerun}", file=sys.stderr)
+            return 2
+        differ = [f for f in ("verdict", *FIGURES[:5]) if not (
+            stored[f] == str(row[f]) or (stored[f] not in ("", "verdict") and f != "verdict"
+                                         and math.isclose(float(stored[f]), float(row[f]), rel_tol=1e-12)))
+                  and not (stored[f] == "nan" and math.isnan(float(row[f])))]
+        print("same figures as the campaign" if not differ else f"differs from the campaign in {', '.join(differ)}")
+        return 0 if not differ else 1
+    return 0
+
+
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("identify", help="thruster torques, disturbances and balance stiffness from a session",
                        description="Fits the rig's rigid-body model to the session's camera angle and thrust "
@@ -160,3 +248,19 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--plot", metavar="FILE.png", help="write the error plot of every estimator")
     p.set_defaults(func=cmd_resim)
+
+    p = sub.add_parser("campaign", help="Monte Carlo: a procedure over seeds and dispersed parameters (in-process)",
+                       description="Runs SPEC.toml's procedure over its seeds and dispersions on the in-process loop "
+                                   "(sessions/loop.py), in parallel on Dask (local worker processes, or --scheduler); "
+                                   "writes campaign.csv, campaign.json and plots (sessions/campaign.py).")
+    p.add_argument("spec", metavar="SPEC.toml")
+    p.add_argument("--out", default="campaigns", metavar="DIR", help="results folder (default campaigns)")
+    p.add_argument("--workers", type=int, metavar="N", help="local worker processes (default: one per core; 0: "
+                                                             "run here)")
+    p.add_argument("--scheduler", metavar="tcp://HOST:8786", help="an existing Dask cluster instead")
+    p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    p.add_argument("--rerun", type=int, metavar="RUN", help="fly one run again (its seed and values) and print its "
+                                                            "figures")
+    p.add_argument("--table", metavar="campaign.csv", help="with --rerun: check the figures against this table")
+    p.add_argument("--bus", action="store_true", help="with --rerun: on the whole embedded testbed (hil run --fast)")
+    p.set_defaults(func=cmd_campaign)
