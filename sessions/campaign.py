@@ -244,8 +244,11 @@ def run_campaign(spec: Spec, workers: int | None = None, scheduler: str | None =
             rows.append(run_row(spec, i))
             progress()
         return rows
+    import logging
+
     from dask.distributed import Client, LocalCluster, as_completed
 
+    logging.getLogger("distributed").setLevel(logging.WARNING)     # its INFO lines would drown the progress bar
     cluster = None
     if scheduler is None:
         import os
