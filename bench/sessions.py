@@ -41,7 +41,7 @@ def payload_mix(tmp: Path) -> list[tuple[str, bytes]]:
     src = tmp / "mix.mcap"
     write_session(src, 60.0)
     sf = SessionFile.open(src)
-    return [(t, bytes(d)) for t, _ns, d in sf.raw({t for t in sf.topics.values() if "/foxglove/" not in t})]
+    return [(t, bytes(d)) for t, _ns, d in sf.raw({t for t in sf.counts if "/foxglove/" not in t})]
 
 
 def bench_recorder(mix: list[tuple[str, bytes]], n: int, tmp: Path) -> tuple[float, int, int]:

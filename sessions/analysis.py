@@ -153,7 +153,7 @@ def analyze(path: str | Path) -> tuple[Series, dict[str, Any]]:
     """The series of one session and its figures, as `hil analyze --json` prints them."""
     sf = SessionFile.open(path)
     s = load(sf)
-    return s, summarize(sf, s)
+    return s, summarize(sf, s, sf.integrity())
 
 
 def errors(s: Series) -> dict[str, np.ndarray]:
@@ -168,7 +168,9 @@ def errors(s: Series) -> dict[str, np.ndarray]:
     return out
 
 
-def summarize(sf: SessionFile, s: Series) -> dict[str, Any]:
+def summarize(sf: SessionFile, s: Series, integrity: dict[str, Any]) -> dict[str, Any]:
+    """The figures; a verdict over a damaged or incomplete session says so in `verdict_note` (the `integrity`
+    object lists what is missing)."""
     e = errors(s)
     att, rate = e["att_err_deg"], e["rate_err_deg_s"]
     t0_est = float(s.est_t[0]) if s.est_t.size else 0.0
@@ -189,6 +191,8 @@ def summarize(sf: SessionFile, s: Series) -> dict[str, Any]:
         "file": str(sf.path),
         "procedure": proc_name,
         "verdict": verdict if verdict in ("pass", "fail", "aborted") else None,
+        "verdict_note": None if integrity["status"] == "complete" else
+        f"over a {integrity['status']} session: {'; '.join(integrity['problems'])}",
         "params": (final.params if final else sf.procedure_params()),
         "duration_s": _finite(s.t_last - s.t_first) if math.isfinite(s.t_first) else 0.0,
         "attitude_determination": {
@@ -206,4 +210,5 @@ def summarize(sf: SessionFile, s: Series) -> dict[str, Any]:
         "sun_vector": {"valid_fraction": float(s.sun_valid.mean()) if s.sun_valid.size else None},
         "messages": {"count": sf.message_count, "by_topic": dict(sorted(sf.counts.items()))},
         "events": s.events,
+        "integrity": integrity,
     }

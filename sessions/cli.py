@@ -27,39 +27,81 @@ def parse_meta(items: list[str] | None) -> dict[str, dict[str, str]]:
 
 
 def cmd_record(args: argparse.Namespace) -> int:
-    from sessions.recorder import record
+    import signal
+
+    from sessions.recorder import disk_fault, record
 
     meta = parse_meta(args.meta)
+    out = Path(args.out)
+    if out.is_dir():
+        print(f"hil record: --out {out} is a folder: give a file name, e.g. {out / 'session.mcap'}", file=sys.stderr)
+        return 2
     stop = stop_on_signals()
+    if hasattr(signal, "SIGXFSZ"):  # a file-size limit is a write error (EFBIG) to handle, not a signal to die of
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
     with Node(args.name, Deployment.from_args(args), rig=args.rig) as node:
-        print(f"hil record: recording {node.keys.all} to {args.out}", flush=True)
-        result = record(node, Path(args.out), meta, stop, duration_s=args.duration, flush_every_s=args.flush_every)
-    print(json.dumps(result), flush=True)
+        _say(f"hil record: recording {node.keys.all} to {out}")
+        try:
+            result = record(node, out, meta, stop, duration_s=args.duration, flush_every_s=args.flush_every)
+        except OSError as exc:
+            node.event("error", "recorder_disk_fault", f"cannot record to {out}: {disk_fault(exc)}", path=str(out))
+            print(f"hil record: cannot create {out}: {disk_fault(exc)}; give a writable folder (--out, "
+                  f"--recordings) or free space there", file=sys.stderr)
+            return 2
+    _say(json.dumps(result))
     if result["dropped"]:
-        print(f"hil record: WARNING: {result['dropped']} message(s) were not recorded (disk too slow)",
-              file=sys.stderr)
-    return 1 if "error" in result else 0
+        _say(f"hil record: WARNING: {result['dropped']} message(s) were not recorded", err=True)
+    return 1 if "disk_faults" in result else 0
+
+
+def _say(line: str, err: bool = False) -> None:
+    """A line for the node's log, which may sit on the full disk being recorded to: never an error of its own."""
+    try:
+        print(line, file=sys.stderr if err else sys.stdout, flush=True)
+    except OSError:
+        pass
 
 
 def cmd_recover(args: argparse.Namespace) -> int:
-    from sessions.recover import recover
+    """0: the input was whole; 1: recovered what was readable, data was lost (listed); 2: no recording / bad use."""
+    from sessions.recover import default_out, recover
+    from sessions.scan import NotMcap
 
     src = Path(args.file)
+    dst = Path(args.out) if args.out else default_out(src)
     if not src.is_file():
         print(f"hil sessions recover: {src}: no such file", file=sys.stderr)
         return 2
-    r = recover(src, args.out)
-    state = "was already complete" if r.complete else f"was cut short ({r.stopped_at or 'no footer'})"
-    print(f"{args.out or src}: {r.messages} messages on {r.channels} channels, {r.metadata} metadata records; "
-          f"the input {state}")
-    return 0
+    if dst.exists() or dst.resolve() == src.resolve():
+        print(f"hil sessions recover: {dst} exists (recover never replaces a file): give another --out",
+              file=sys.stderr)
+        return 2
+    try:
+        r = recover(src, dst)
+    except NotMcap as exc:
+        print(f"hil sessions recover: {src}: not an MCAP recording ({exc}); nothing written, the file is untouched",
+              file=sys.stderr)
+        return 2
+    except OSError as exc:
+        print(f"hil sessions recover: cannot write {dst} ({exc.strerror}): give a writable --out", file=sys.stderr)
+        return 2
+    print(f"{dst}: {r.messages} messages on {r.channels} channels, {r.metadata} metadata records (from {src}, "
+          f"which is left as it was)")
+    for x in r.lost:
+        print(f"  lost bytes {x.start}-{x.end} ({x.end - x.start} B): {x.reason}")
+    if r.complete:
+        return 0
+    cut = "" if r.lost else "the input ends without its summary (recording cut short): what was not yet written is lost"
+    print(f"hil sessions recover: DATA LOST: {cut or f'{len(r.lost)} damaged range(s) skipped'}", file=sys.stderr)
+    return 1
 
 
 def cmd_analyze(args: argparse.Namespace) -> int:
+    """0: every session analysed whole; 1: a session was damaged or incomplete (its verdict is marked); 2: unreadable."""
     from sessions.analysis import analyze
     from sessions.session_file import SessionFileError
 
-    runs = []
+    runs, code = [], 0
     for path in args.sessions:
         try:
             series, summary = analyze(path)
@@ -67,6 +109,8 @@ def cmd_analyze(args: argparse.Namespace) -> int:
             print(f"hil analyze: {exc}", file=sys.stderr)
             return 2
         runs.append((_label(Path(path), args.sessions), series, summary))
+        if summary["integrity"]["status"] != "complete":
+            code = 1
         if args.json:
             print(json.dumps(summary), flush=True)
         else:
@@ -75,7 +119,7 @@ def cmd_analyze(args: argparse.Namespace) -> int:
         from sessions.report import write_report
 
         print(f"report: {write_report(runs, Path(args.report))}", file=sys.stderr if args.json else sys.stdout)
-    return 0
+    return code
 
 
 def _label(path: Path, all_paths: list[str]) -> str:
@@ -90,8 +134,15 @@ def _print_summary(s: dict) -> None:
     def f(x, unit=""):
         return "-" if x is None else f"{x:.3g}{unit}"
 
-    print(f"{s['file']}: {s['procedure'] or 'no procedure'} -> {s['verdict'] or 'no verdict'}, "
-          f"{f(s['duration_s'], ' s')}, {s['messages']['count']} messages")
+    integrity = s["integrity"]
+    mark = "" if integrity["status"] == "complete" else f" [{integrity['status'].upper()} SESSION]"
+    print(f"{s['file']}: {s['procedure'] or 'no procedure'} -> {s['verdict'] or 'no verdict'}{mark}, "
+          f"{f(s['duration_s'], ' s')}, {s['messages']['count']} messages in {len(integrity['segments'])} file(s)")
+    for problem in integrity["problems"]:
+        print(f"  {integrity['status'].upper()}: {problem}")
+    for d in integrity["damaged_chunks"]:
+        print(f"    damaged chunk in {d['file']}, bytes {d['bytes'][0]}-{d['bytes'][1]}: {d['reason']} "
+              f"({d['seconds']:.2f} s missing)")
     print(f"  attitude determination: rms {f(ad['error_deg_rms'], ' deg')}, final {f(ad['error_deg_final'], ' deg')}, "
           f"max {f(ad['error_deg_max'], ' deg')}, converged after {f(ad['converged_s'], ' s')}")
     print(f"  rate determination:     rms {f(rd['error_deg_s_rms'], ' deg/s')}, final "
@@ -234,9 +285,10 @@ def register(sub: argparse._SubParsersAction) -> None:
 
     p = sub.add_parser("sessions", help="session file tools")
     ss = p.add_subparsers(dest="sessions_command", required=True, metavar="COMMAND")
-    r = ss.add_parser("recover", help="rewrite a truncated recording into a valid, indexed MCAP")
+    r = ss.add_parser("recover", help="rewrite what is readable of a cut-short or damaged recording into a new, "
+                                      "indexed MCAP beside it (exit 1 if data was lost)")
     r.add_argument("file", metavar="FILE.mcap")
-    r.add_argument("--out", metavar="OUT.mcap", help="write here instead of replacing FILE")
+    r.add_argument("--out", metavar="OUT.mcap", help="the new file (default FILE.recovered.mcap; never replaced)")
     r.set_defaults(func=cmd_recover)
 
     p = sub.add_parser("analyze", help="truth-vs-estimate analysis of recorded sessions, optionally an HTML report")

@@ -1,75 +1,80 @@
-"""`hil sessions recover`: turn a recording cut short (recorder killed, machine lost power) into a valid, indexed MCAP.
+"""`hil sessions recover`: a recording cut short or damaged, rewritten into a new, valid, indexed MCAP beside it.
 
-A recorder killed mid-run leaves the header, every chunk closed before the kill (at least one a second) and perhaps
-the start of one more chunk, but no summary or footer. Recovery reads records in order until the first one that is
-cut off or fails its CRC, and writes everything before it through a fresh writer, which rebuilds the chunk and
-message indexes, statistics and summary. What is lost is the chunk that was open at the kill.
+The original is never touched: a file that lost its end (recorder killed, disk full) or a block in the middle is
+evidence, and a recovery that goes wrong must not take it with it. Everything readable is found by the scanner
+(sessions/scan.py: every chunk's CRC checked, reading resumed at the next record that parses after damage) and
+written through a fresh writer, which rebuilds chunk and message indexes, statistics and summary. A `recovery`
+metadata record in the new file says what was lost (byte ranges, reasons).
 """
 
 from __future__ import annotations
 
-import os
-from dataclasses import dataclass
+import json
+from dataclasses import dataclass, field
 from pathlib import Path
 
-import zstandard
-from mcap.exceptions import McapError
-from mcap.records import Attachment, Channel, DataEnd, Footer, Header, Message, Metadata, Schema
-from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
+from sessions.scan import OP_MESSAGE, Lost, Scan, chunk_records, records, scan
 from sessions.writer import PROFILE
+
+_MSG_HEAD = 22  # channel id u16, sequence u32, log time u64, publish time u64
 
 
 @dataclass
 class Recovered:
+    out: Path
     messages: int
     channels: int
     metadata: int
-    complete: bool        # the input already ended with a footer: nothing was lost
-    stopped_at: str       # why reading stopped, if it stopped early
+    complete: bool                  # the input was whole (nothing lost, data section finished)
+    lost: list[Lost] = field(default_factory=list)
+
+    @property
+    def data_lost(self) -> bool:
+        return not self.complete
+
+
+def default_out(src: Path) -> Path:
+    return src.with_name(f"{src.stem}.recovered.mcap")
 
 
 def recover(src: str | Path, dst: str | Path | None = None) -> Recovered:
-    """Rewrite `src` into `dst` (default: `src` itself, replaced atomically once the new file is complete)."""
+    """Rewrite what is readable in `src` into `dst` (default `<stem>.recovered.mcap` beside it), which must not exist.
+    Raises sessions.scan.NotMcap for input that is no recording, FileExistsError if `dst` exists."""
     src = Path(src)
-    dst = Path(dst) if dst is not None else src
-    tmp = dst.with_name(dst.name + ".recovering")
-    schemas: dict[int, int] = {}
-    channels: dict[int, int] = {}
-    n_msgs = n_meta = 0
-    complete, stopped_at = False, ""
-    with open(src, "rb") as f, open(tmp, "wb") as out:
-        w = Writer(out, compression=CompressionType.ZSTD)
-        started = False
-        try:
-            for rec in StreamReader(f, validate_crcs=True).records:
-                if isinstance(rec, Header):
-                    w.start(profile=rec.profile or PROFILE, library=rec.library)
-                    started = True
-                elif not started:
-                    raise McapError("no header record")
-                elif isinstance(rec, Schema) and rec.id not in schemas:
-                    schemas[rec.id] = w.register_schema(rec.name, rec.encoding, rec.data)
-                elif isinstance(rec, Channel) and rec.id not in channels:
-                    channels[rec.id] = w.register_channel(rec.topic, rec.message_encoding,
-                                                          schemas.get(rec.schema_id, 0), rec.metadata)
-                elif isinstance(rec, Message) and rec.channel_id in channels:
-                    w.add_message(channels[rec.channel_id], rec.log_time, rec.data, rec.publish_time, rec.sequence)
-                    n_msgs += 1
-                elif isinstance(rec, Metadata):
-                    w.add_metadata(rec.name, rec.metadata)
-                    n_meta += 1
-                elif isinstance(rec, Attachment):
-                    w.add_attachment(rec.create_time, rec.log_time, rec.name, rec.media_type, rec.data)
-                elif isinstance(rec, (DataEnd, Footer)):
-                    complete = True
-                    break
-        except (McapError, EOFError, ValueError, OSError, zstandard.ZstdError) as exc:  # a record cut off or corrupted: stop before it
-            stopped_at = f"{type(exc).__name__}: {exc}"
-        if not started:
-            w.start(profile=PROFILE, library="tsat-hil sessions (recovered, no header)")
-        w.add_metadata("recovery", {"source": str(src), "messages": str(n_msgs), "stopped_at": stopped_at})
-        w.finish()
-    os.replace(tmp, dst)
-    return Recovered(n_msgs, len(channels), n_meta, complete, stopped_at)
+    dst = Path(dst) if dst is not None else default_out(src)
+    s = scan(src)
+    with open(dst, "xb") as out:
+        n = _rewrite(s, src, out)
+    return Recovered(dst, n, len(s.channels), len(s.metadata), s.complete, list(s.lost))
+
+
+def _rewrite(s: Scan, src: Path, out) -> int:
+    w = Writer(out, compression=CompressionType.ZSTD)
+    w.start(profile=s.profile or PROFILE, library=s.library or "tsat-hil sessions (recovered)")
+    schemas = {sid: w.register_schema(name, enc, data) for sid, (name, enc, data) in sorted(s.schemas.items())}
+    channels = {cid: w.register_channel(topic, enc, schemas.get(sid, 0), meta)
+                for cid, (topic, enc, sid, meta) in sorted(s.channels.items())}
+    for name, values in s.metadata:
+        w.add_metadata(name, values)
+    n = 0
+    with open(src, "rb") as f:
+        for c in s.chunks:
+            f.seek(c.offset + 9)
+            data = chunk_records(f.read(c.length - 9))
+            for op, a, b in records(data):
+                if op == OP_MESSAGE:
+                    cid = int.from_bytes(data[a:a + 2], "little")
+                    seq = int.from_bytes(data[a + 2:a + 6], "little")
+                    log_ns = int.from_bytes(data[a + 6:a + 14], "little")
+                    pub_ns = int.from_bytes(data[a + 14:a + 22], "little")
+                    if cid in channels:
+                        w.add_message(channels[cid], log_ns, data[a + _MSG_HEAD:b], pub_ns, seq)
+                        n += 1
+    w.add_metadata("recovery", {
+        "source": str(src), "messages": str(n), "complete": json.dumps(s.complete),
+        "data_section_finished": json.dumps(s.data_end is not None),
+        "lost": json.dumps([{"bytes": [x.start, x.end], "reason": x.reason} for x in s.lost])})
+    w.finish()
+    return n

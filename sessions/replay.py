@@ -36,8 +36,8 @@ class Replayed:
 
 def replayable(sf: SessionFile) -> set[str]:
     prefix = f"tsat/{sf.rig}/"
-    return {t for cid, t in sf.topics.items()
-            if t.startswith(prefix) and sf.schemas.get(cid) != UNDECODABLE
+    return {t for t, schemas in sf.channels.items()
+            if t.startswith(prefix) and schemas != {UNDECODABLE}
             and t[len(prefix):] not in SKIPPED and not t[len(prefix):].startswith("foxglove/")}
 
 

@@ -1,17 +1,22 @@
-"""One session's MCAP file: bus payloads in, indexed zstd-chunked MCAP out.
+"""One session segment's MCAP file: bus payloads in, indexed zstd-chunked MCAP out, never overwriting a file.
 
 A channel is opened the first time a (key, message type) pair is seen, with the JSON Schema of that bridge message
 type, so any MCAP reader can decode every message without this code. Beside each payload the writer adds the
 Foxglove view where one exists (sessions/foxglove.py). Payloads are kept byte for byte as they came off the bus; a
-payload that is not a testbed message at all is kept too, wrapped (base64) on a `tsat.Undecodable` channel, and
-counted. Chunks are closed and the file flushed (and fsynced) at least every `flush_every_s`, so a recorder killed
-at any moment leaves all but the last chunk readable (see sessions/recover.py).
+payload that is not a testbed message at all, or one the file cannot hold as one (a testbed time outside MCAP's
+unsigned 64-bit nanoseconds, such as t = 2e10 s), is kept too, wrapped (base64, with the reason) on a
+`tsat.Undecodable` channel, and counted: no single message stops the writer. Chunks are closed and the file flushed
+(and fsynced) at least every `flush_every_s`, so a recorder killed at any moment leaves all but the last chunk
+readable (sessions/scan.py reads it). The file is created exclusively (`x`): an existing file is never truncated. On
+a disk fault (full, file-size limit) `abandon` cuts the file back to its last flushed chunk, so what stays on disk is
+a valid MCAP up to there, and says how many messages since are lost.
 """
 
 from __future__ import annotations
 
 import base64
 import json
+import math
 import os
 import time
 from collections import Counter
@@ -42,24 +47,68 @@ class _Head(msgspec.Struct):
 _head = msgspec.json.Decoder(_Head)
 
 
+_NS_MAX = 2**64  # MCAP times are unsigned 64-bit nanoseconds
+
+
 @dataclass
 class WriteStats:
     written: int = 0
     undecodable: int = 0
+    refused: int = 0                     # testbed messages the file could not hold as such (kept wrapped)
     by_topic: Counter = field(default_factory=Counter)
     flushes: int = 0
+    last_refusal: str = ""
+
+
+class _SegmentFile:
+    """An exclusively created file written with unbuffered `os.write`, so after a failed write nothing is left in a
+    buffer to land later, and the offset of everything acknowledged is known exactly."""
+
+    def __init__(self, path: Path) -> None:
+        self.fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_CLOEXEC", 0), 0o644)
+        self.pos = 0
+
+    def write(self, data: bytes) -> int:
+        view = memoryview(data)
+        while view:
+            n = os.write(self.fd, view)
+            self.pos += n
+            view = view[n:]
+        return len(data)
+
+    def tell(self) -> int:
+        return self.pos
+
+    def flush(self) -> None:
+        pass
+
+    def fileno(self) -> int:
+        return self.fd
+
+    def close(self) -> None:
+        if self.fd >= 0:
+            os.close(self.fd)
+            self.fd = -1
 
 
 class SessionWriter:
-    """Writes one session. Not thread-safe: one writer thread owns it (sessions/recorder.py)."""
+    """Writes one session segment. Not thread-safe: one writer thread owns it (sessions/recorder.py).
+    Raises FileExistsError if `path` exists, OSError if it cannot be created."""
 
     def __init__(self, path: str | Path, chunk_size: int = 4 << 20, flush_every_s: float = 0.5,
                  fsync: bool = True) -> None:
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._file = open(self.path, "wb")
-        self._mcap = Writer(self._file, chunk_size=chunk_size, compression=CompressionType.ZSTD, enable_data_crcs=True)
-        self._mcap.start(profile=PROFILE, library="tsat-hil sessions")
+        self._file = _SegmentFile(self.path)
+        try:
+            self._mcap = Writer(self._file, chunk_size=chunk_size, compression=CompressionType.ZSTD,
+                                enable_data_crcs=True)
+            self._mcap.start(profile=PROFILE, library="tsat-hil sessions")
+        except OSError:
+            self._file.close()
+            self.path.unlink()  # this writer's own file, holding not even a header
+            raise
+        self._durable = (0, 0, Counter())  # (offset, messages, per topic) at the last completed flush
         self._schemas: dict[str, int] = {}  # schema name -> id
         self._channels: dict[tuple[str, str], int] = {}
         self._seq: Counter = Counter()
@@ -98,17 +147,35 @@ class SessionWriter:
     # --- writing ------------------------------------------------------------------------------------------------
 
     def write(self, key: str, payload: bytes, log_ns: int) -> None:
-        """Record one payload that arrived on `key` at wall time `log_ns` (ns since the epoch)."""
+        """Record one payload that arrived on `key` at wall time `log_ns` (ns since the epoch). Raises only OSError
+        (the disk); anything the file cannot hold as a testbed message is kept wrapped and counted."""
         head = self._tag(payload)
         if head is None:
             self.stats.undecodable += 1
-            data = json.dumps({"key": key, "data_b64": base64.b64encode(payload).decode("ascii")}).encode()
-            self._add(self._channel(key, UNDECODABLE, _undecodable_schema), key, log_ns, log_ns * 1e-9, data)
+            self._keep_wrapped(key, payload, log_ns, "")
             return
         msg_type, t = head
+        if not (math.isfinite(t) and t * 1e9 < _NS_MAX):
+            self.stats.refused += 1
+            self.stats.last_refusal = f"{key}: t = {t!r} s is outside MCAP's 64-bit nanosecond times"
+            self._keep_wrapped(key, payload, log_ns, self.stats.last_refusal)
+            return
         self._add(self._channel(key, m.type_name(msg_type), lambda: m.json_schema(msg_type)), key, log_ns, t, payload)
         if msg_type in _DECODED:
-            self._observe(key, payload, msg_type, log_ns)
+            try:
+                self._observe(key, payload, msg_type, log_ns)
+            except OSError:
+                raise
+            except Exception as exc:  # the payload is recorded; only its derived view or metadata is refused
+                self.stats.refused += 1
+                self.stats.last_refusal = f"{key}: no view of this {m.type_name(msg_type)} ({type(exc).__name__})"
+
+    def _keep_wrapped(self, key: str, payload: bytes, log_ns: int, reason: str) -> None:
+        obj = {"key": key, "data_b64": base64.b64encode(payload).decode("ascii")}
+        if reason:
+            obj["reason"] = reason
+        self._add(self._channel(key, UNDECODABLE, _undecodable_schema), key, log_ns, log_ns * 1e-9,
+                  json.dumps(obj).encode())
 
     @staticmethod
     def _tag(payload: bytes) -> tuple[type[m.Msg], float] | None:
@@ -116,7 +183,7 @@ class SessionWriter:
         try:
             head = _head.decode(payload)
             return _BY_TAG[head.type], head.t
-        except (msgspec.DecodeError, msgspec.ValidationError, KeyError):
+        except (msgspec.DecodeError, msgspec.ValidationError, KeyError, RecursionError, ValueError):
             return None
 
     def _observe(self, key: str, payload: bytes, msg_type: type[m.Msg], log_ns: int) -> None:
@@ -152,6 +219,25 @@ class SessionWriter:
             os.fsync(self._file.fileno())
         self._last_flush = time.monotonic()
         self.stats.flushes += 1
+        self._durable = (self._file.tell(), self.stats.written, Counter(self.stats.by_topic))
+
+    def abandon(self) -> Counter:
+        """After a disk fault: cut the file back to its last completed flush (every record before it whole: a valid
+        MCAP without a summary, read by sessions/scan.py), close it, and return the messages lost since, per topic."""
+        self._closed = True
+        offset, written, by_topic = self._durable
+        try:
+            os.ftruncate(self._file.fileno(), offset)
+        except OSError:
+            pass  # the records after `offset` fail to parse and are skipped when read
+        self._file.close()
+        lost = self.stats.by_topic - by_topic
+        self.stats.written, self.stats.by_topic = written, by_topic
+        return lost
+
+    @property
+    def bytes_written(self) -> int:
+        return self._file.tell()
 
     def close(self, final_metadata: dict[str, dict[str, Any]] | None = None) -> WriteStats:
         """Write the metadata known only at the end (procedure, sensor-source map, counts), the index and summary."""
@@ -167,10 +253,13 @@ class SessionWriter:
         for name, values in (final_metadata or {}).items():
             self.metadata(name, values)
         self._mcap.finish()
+        if self._fsync:
+            os.fsync(self._file.fileno())
         self._file.close()
         return self.stats
 
 
 def _undecodable_schema() -> dict[str, Any]:
     return {"title": UNDECODABLE, "type": "object", "required": ["key", "data_b64"],
-            "properties": {"key": {"type": "string"}, "data_b64": {"type": "string", "contentEncoding": "base64"}}}
+            "properties": {"key": {"type": "string"}, "data_b64": {"type": "string", "contentEncoding": "base64"},
+                           "reason": {"type": "string"}}}

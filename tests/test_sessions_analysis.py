@@ -89,11 +89,15 @@ def test_json_cli_and_report_for_two_sessions(spinning, tmp_path):
     assert "spin" in html and "slow" in html
 
 
-def test_truncated_session_is_refused_with_the_fix(spinning, tmp_path):
+def test_truncated_session_is_analysed_and_marked_with_the_fix(spinning, tmp_path):
     cut = tmp_path / "cut.mcap"
     cut.write_bytes(spinning.read_bytes()[: spinning.stat().st_size // 2])
     out = run_hil("analyze", str(cut))
-    assert out.returncode == 2 and "hil sessions recover" in out.stderr
+    assert out.returncode == 1 and "INCOMPLETE SESSION" in out.stdout and "hil sessions recover" in out.stdout
+    r = json.loads(run_hil("analyze", "--json", str(cut)).stdout)
+    assert r["integrity"]["status"] in ("incomplete", "damaged") and r["verdict_note"]
+    assert 0 < r["messages"]["count"] < json.loads(run_hil("analyze", "--json", str(spinning)).stdout)[
+        "messages"]["count"]
 
 
 def test_replay_republishes_everything_marked_replay(tmp_path, make_node):

@@ -140,8 +140,11 @@ def test_sigkill_loses_at_most_the_last_second(tmp_path, make_node, deployment):
     stop.set()
     th.join()
 
+    before = out.read_bytes()
     r = run_hil("sessions", "recover", str(out))
-    assert r.returncode == 0, r.stderr
+    assert r.returncode == 1 and "DATA LOST" in r.stderr, r.stderr  # cut short: what was in memory is gone
+    assert out.read_bytes() == before  # the original is evidence: never rewritten
+    out = out.with_name("killed.recovered.mcap")
     with open(out, "rb") as f:
         reader = make_reader(f)
         got = {m.decode(msg.data).t for _s, ch, msg in reader.iter_messages() if ch.topic == node.keys.gyro(3)}
