@@ -61,8 +61,8 @@ def run_testbed(cfg: TestbedConfig, out: Path | None, procedure: str | None, par
               f"this one its own bus with --rendezvous tcp/127.0.0.1:PORT", file=sys.stderr)
         return 2
     session_file = (out or cfg.session_file()) if cfg.record else None
-    if session_file:
-        session_file.parent.mkdir(parents=True, exist_ok=True)
+    if not preflight(session_file.parent if session_file else cfg.recordings, duration):
+        return 2
     stop = stop_on_signals()
     node = Node("supervisor", dep, rig=cfg.rig)
     clock = SimClock(node, participant=False) if cfg.fast else None
@@ -131,6 +131,19 @@ def run_testbed(cfg: TestbedConfig, out: Path | None, procedure: str | None, par
     return code
 
 
+def preflight(folder: Path, duration: float | None) -> bool:
+    """The recordings folder (and the node logs in it) checked before anything starts (sessions.preflight)."""
+    from sessions.preflight import PreflightError, check_recordings
+
+    try:
+        for warning in check_recordings(folder, duration):
+            print(f"hil: WARNING: {warning}", file=sys.stderr)
+    except PreflightError as exc:
+        print(f"hil: {exc}", file=sys.stderr)
+        return False
+    return True
+
+
 def _wait_alive(node: Node, name: str, timeout: float) -> bool:
     end = time.monotonic() + timeout
     while time.monotonic() < end:
@@ -164,6 +177,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
         if args.procedure not in PROCEDURES:
             print(f"hil demo: no procedure {args.procedure!r}; `hil procedures` lists: {', '.join(PROCEDURES)}",
                   file=sys.stderr)
+            return 2
+        if not preflight(cfg.recordings, args.duration):
             return 2
         rig_config, cfg.em_args = write_setup(PROCEDURES[args.procedure], params, cfg.recordings / "setup")
         cfg.rig_config = str(rig_config)

@@ -192,7 +192,8 @@ def summarize(sf: SessionFile, s: Series, integrity: dict[str, Any]) -> dict[str
         "procedure": proc_name,
         "verdict": verdict if verdict in ("pass", "fail", "aborted") else None,
         "verdict_note": None if integrity["status"] == "complete" else
-        f"over a {integrity['status']} session: {'; '.join(integrity['problems'])}",
+        f"over {'an' if integrity['status'] == 'incomplete' else 'a'} {integrity['status']} session: "
+        f"{'; '.join(integrity['problems'])}",
         "params": (final.params if final else sf.procedure_params()),
         "duration_s": _finite(s.t_last - s.t_first) if math.isfinite(s.t_first) else 0.0,
         "attitude_determination": {

@@ -117,6 +117,10 @@ class SessionManager:
             self.node.event("warning", "session_busy", "a session is already being recorded")
             return
         out = Path(args.get("out") or self.recordings / time.strftime("session-%Y%m%d-%H%M%S.mcap"))
+        if out.exists():  # a recording is append-only: a new session never lands on an existing file
+            self.node.event("error", "session_refused", f"start_session refused: {out} exists (a recording is "
+                            f"never overwritten); give a new file name", path=str(out))
+            return
         meta = [f"--meta={k}={v}" for k, v in dict(args.get("meta") or {}).items()]
         self.recorder = self._hil("record", "--out", str(out), "--name", "session-recorder", *meta)
         self.node.event("info", "session_started", f"recording to {out}", path=str(out))

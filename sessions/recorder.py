@@ -342,6 +342,7 @@ def record(node: Node, out: Path, meta: dict[str, dict[str, str]], stop: threadi
     rec.close()
     result = {"path": str(writer.path), "session_id": session_id,
               "segments_written": next_index[0] - max(indexes, default=0) - 1, "written": rec.written, "dropped": rec.dropped_total,
+              "dropped_by_topic": dict(rec.dropped),
               "refused": rec.refused, "undecodable": rec.undecodable, "by_topic": dict(rec.written_by_topic())}
     if rec.faults:
         result["disk_faults"] = rec.faults

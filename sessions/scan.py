@@ -262,8 +262,8 @@ def scan(path: str | Path) -> Scan:
             if buf[:len(MAGIC)] != MAGIC:
                 raise NotMcap("no MCAP magic at the start")
             s = _Reader(path, buf).run()
-    if not s.profile and not s.chunks and not s.metadata:
-        raise NotMcap("no readable record after the magic")
+    if not s.chunks and not s.metadata:
+        raise NotMcap("no message or metadata record in it")
     return s
 
 

@@ -1,0 +1,299 @@
+"""Fault injection on the recording: each fault reproduced, survived, nothing the recorder acknowledged lost (message
+counts by topic before and after, across segments), and the reason on record.
+
+Faults: a SessionEvent at t = 2e10 s (beyond MCAP's uint64 nanoseconds); the recorder SIGKILLed mid-session and
+restarted on the same --out; start_session onto an existing file; a full disk (a 4 MB tmpfs); a file-size limit
+(RLIMIT_FSIZE); a read-only recordings folder; 4 KB flipped inside a chunk; random, empty and 100-byte input to
+`hil sessions recover`.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import resource
+import signal
+import subprocess
+import threading
+import time
+from collections import Counter
+from pathlib import Path
+
+import pytest
+
+from bridge import messages as m
+from bridge.clock import WallClock
+from conftest import run_hil, spawn_hil, wait_for
+from sessions.manager import SessionManager
+from sessions.recorder import Recorder
+from sessions.session_file import SessionFile, segment_path
+from sessions.writer import SessionWriter
+
+
+def digest(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def recorded(path: Path, prefix: str = "tsat/rig1/sensor/") -> Counter:
+    """Messages per topic in the session `path` (every segment), of the topics under `prefix`."""
+    sf = SessionFile.open(path)
+    return Counter({t: n for t, n in sf.counts.items() if t.startswith(prefix)})
+
+
+def health_of(node, name: str) -> dict[str, float]:
+    beats: dict[str, float] = {}
+    node.subscribe(node.keys.health(name), lambda h, _k: beats.update(h.counters), m.NodeHealth)
+    return beats
+
+
+def gyros(node, n: int, sent: Counter, t0: float = 0.0) -> None:
+    for i in range(n):
+        face = 2 + i % 3
+        node.publish(node.keys.gyro(face), m.Gyro(t=t0 + i * 0.01, face=face, rate_rad_s=0.001))
+        sent[node.keys.gyro(face)] += 1
+
+
+def raw_event(t: float) -> bytes:
+    """A SessionEvent as any bus client can put it (the encoder of a careful node would refuse it)."""
+    return json.dumps({"type": m.tag_of(m.SessionEvent), "t": t, "source": "sim", "severity": "info", "node": "ghost",
+                       "kind": "probe", "text": "far future", "data": {}}).encode()
+
+
+@pytest.fixture
+def tmpfs(tmp_path):
+    """A mount point for small or read-only file systems (root only); skipped where mount is not permitted."""
+    mounted: list[Path] = []
+
+    def mount(name: str, options: str) -> Path:
+        point = tmp_path / name
+        point.mkdir()
+        r = subprocess.run(["mount", "-t", "tmpfs", "-o", options, "tmpfs", str(point)], capture_output=True)
+        if r.returncode != 0:
+            pytest.skip(f"cannot mount a tmpfs here ({r.stderr.decode().strip() or 'not root'})")
+        mounted.append(point)
+        return point
+
+    yield mount
+    for point in mounted:
+        subprocess.run(["umount", "-l", str(point)], check=False)
+
+
+def test_one_message_and_a_sigkill_lose_nothing(tmp_path, make_node, deployment):
+    out = tmp_path / "s.mcap"
+    node = make_node("traffic")
+    health = health_of(node, "recorder")
+    proc = spawn_hil("record", "--out", str(out), *deployment.to_args())
+    try:
+        wait_for(lambda: health, timeout=30)
+        sent: Counter = Counter()
+        gyros(node, 300, sent)
+        node.session.put(node.keys.session("event"), raw_event(2e10))  # int(t * 1e9) overflows uint64
+        gyros(node, 300, sent, t0=3.0)
+        wait_for(lambda: health.get("recorded", 0) >= 601 and health.get("refused", 0) >= 1, timeout=20)
+        time.sleep(1.5)  # three flush periods: everything heard so far is in closed chunks on disk
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(timeout=10)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        proc.communicate(timeout=10)
+    first = digest(out)
+    health.clear()
+    proc = spawn_hil("record", "--out", str(out), *deployment.to_args())  # as the supervisor restarts it
+    try:
+        wait_for(lambda: health, timeout=30)
+        gyros(node, 300, sent, t0=6.0)
+        wait_for(lambda: health.get("recorded", 0) >= 300, timeout=20)
+    finally:
+        proc.send_signal(signal.SIGINT)
+        said = json.loads(proc.communicate(timeout=30)[0].strip().splitlines()[-1])
+    assert proc.returncode == 0 and said["path"] == str(segment_path(out, 2)) and said["dropped"] == 0
+    assert digest(out) == first  # the first segment was never reopened
+    assert recorded(out) == sent  # 900 gyro samples, by topic, across both segments
+    sf = SessionFile.open(out)
+    assert [s.path.name for s in sf.segments] == ["s.mcap", "s.seg2.mcap"]
+    assert sf.segments[0].session_id == sf.segments[1].session_id != ""
+    refused = [e for _t, e in sf.messages({sf.key("session/event")}) if e.kind == "recorder_refused"]
+    assert refused and "20000000000" in refused[0].text
+    kept = [json.loads(bytes(d)) for t, _n, d in sf.raw({sf.key("session/event")}) if b"data_b64" in bytes(d)]
+    assert len(kept) == 1 and "outside MCAP" in kept[0]["reason"]  # the refused payload itself is kept, wrapped
+
+    r = run_hil("analyze", "--json", str(out))
+    summary = json.loads(r.stdout)
+    assert r.returncode == 1 and summary["integrity"]["status"] == "incomplete"
+    assert any("s.mcap ended without its summary" in p for p in summary["integrity"]["problems"])
+    assert summary["integrity"]["gaps"][0]["seconds"] > 0 and summary["verdict_note"].startswith("over an")
+
+
+def test_start_session_onto_an_existing_file_is_refused(tmp_path, make_node, deployment):
+    existing = tmp_path / "taken.mcap"
+    existing.write_bytes(b"an earlier session")
+    with pytest.raises(FileExistsError):
+        SessionWriter(existing)
+    manager_node, operator = make_node("session"), make_node("operator")
+    events: list[m.SessionEvent] = []
+    operator.subscribe(operator.keys.session("event"), lambda e, _k: events.append(e), m.SessionEvent)
+    clock, stop = WallClock(), threading.Event()
+    manager = SessionManager(manager_node, clock, deployment.to_args(), tmp_path)
+    loop = threading.Thread(target=manager.loop, args=(stop,))
+    loop.start()
+    try:
+        def ask() -> bool:
+            operator.publish(operator.keys.session("operator"), m.OperatorCommand(
+                t=0.0, action="start_session", args={"out": str(existing)}, operator="ci"))
+            return any(e.kind == "session_refused" for e in events)
+        wait_for(ask, timeout=20, every=0.5)
+    finally:
+        stop.set()
+        clock.stop()
+        loop.join(10)
+        manager.close()
+    assert existing.read_bytes() == b"an earlier session" and manager.recorder is None
+    assert "exists" in next(e for e in events if e.kind == "session_refused").text
+
+
+def _padded(i: int, pad: bytes) -> tuple[str, bytes]:
+    key = f"tsat/rig1/sensor/gyro/{2 + i % 3}"
+    return key, json.dumps({"type": m.tag_of(m.Gyro), "t": i * 0.001, "source": "sim", "face": 2 + i % 3,
+                            "rate_rad_s": 0.0, "pad": pad.hex()}).encode()
+
+
+def test_full_disk_stops_cleanly_and_resumes_in_a_new_segment(tmpfs):
+    disk = tmpfs("small", "size=4m")
+    filler = disk / "filler"
+    filler.write_bytes(os.urandom(2 << 20))
+    events: list[tuple[str, str, str]] = []
+    base = disk / "full.mcap"
+    index = [1]
+
+    def reopen() -> SessionWriter:
+        index[0] += 1
+        return SessionWriter(segment_path(base, index[0]), flush_every_s=0.05)
+
+    rec = Recorder(SessionWriter(base, flush_every_s=0.05), events=lambda s, k, t, d: events.append((s, k, t)),
+                   reopen=reopen).start()
+    offered: Counter = Counter()
+    i = 0
+    while not any(k == "recorder_disk_fault" for _s, k, _t in events) and i < 20000:
+        key, payload = _padded(i, os.urandom(300))  # incompressible: the disk fills
+        rec.offer(key, payload)
+        offered[key] += 1
+        i += 1
+        if i % 200 == 0:
+            time.sleep(0.05)
+    fault = next(t for s, k, t in events if k == "recorder_disk_fault")
+    assert "disk full" in fault and "keeps running" in fault
+    filler.unlink()  # space returns
+    for _ in range(200):
+        key, payload = _padded(i, os.urandom(300))
+        rec.offer(key, payload)
+        offered[key] += 1
+        i += 1
+    wait_for(lambda: any(k == "recorder_resumed" for _s, k, _t in events), timeout=20)
+    rec.close()
+    sf = SessionFile.open(base)
+    assert len(sf.segments) >= 2 and not any(seg.damaged for seg in sf.segments)
+    got = Counter({t: n for t, n in sf.counts.items()})
+    assert got == rec.written_by_topic()  # every message the recorder kept is readable
+    assert got + rec.dropped == offered  # and every other one was counted, per topic
+    assert sf.segments[0].cut_short and not sf.segments[-1].cut_short
+    assert sum(sf.counts.values()) > 1000
+
+
+def test_file_size_limit_rolls_over_to_new_segments(tmp_path, make_node, deployment):
+    out = tmp_path / "limited.mcap"
+    limit = 256 << 10
+
+    def limit_file_size() -> None:
+        resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
+
+    node = make_node("traffic")
+    health = health_of(node, "recorder")
+    proc = spawn_hil("record", "--out", str(out), "--flush-every", "0.1", *deployment.to_args(),
+                     preexec_fn=limit_file_size)
+    sent: Counter = Counter()
+    try:
+        wait_for(lambda: health, timeout=30)
+        for burst in range(12):  # about 700 kB of incompressible payload, at a pace the queue absorbs
+            for i in range(200):
+                key, payload = _padded(burst * 200 + i, os.urandom(300))
+                node.session.put(key, payload)
+                sent[key] += 1
+            time.sleep(0.2)
+        wait_for(lambda: health.get("recorded", 0) + health.get("dropped", 0) >= sum(sent.values()), timeout=30)
+    finally:
+        proc.send_signal(signal.SIGINT)
+        outs, errs = proc.communicate(timeout=30)
+    said = json.loads(outs.strip().splitlines()[-1])
+    assert proc.returncode == 1 and any("file-size limit" in f for f in said["disk_faults"]), errs
+    assert "Traceback" not in errs
+    sf = SessionFile.open(out)
+    assert len(sf.segments) >= 3 and all(seg.path.stat().st_size <= limit for seg in sf.segments)
+    got = recorded(out)
+    sensors = "tsat/rig1/sensor/"
+    assert got == Counter({t: n for t, n in said["by_topic"].items() if t.startswith(sensors)})  # kept = readable
+    assert got + Counter({t: n for t, n in said["dropped_by_topic"].items() if t.startswith(sensors)}) == sent
+
+
+def test_read_only_recordings_folder_is_one_line(tmpfs, deployment):
+    ro = tmpfs("ro", "size=1m,ro")
+    for args in (["record", "--out", str(ro / "x.mcap"), *deployment.to_args()],
+                 ["demo", "--recordings", str(ro), "--no-dashboard", "--duration", "5", *deployment.to_args()]):
+        r = run_hil(*args, timeout=60)
+        assert r.returncode == 2, (args[0], r.stderr)
+        lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
+        assert "Traceback" not in r.stderr and str(ro) in lines[-1] and "read-only" in lines[-1], r.stderr
+    assert list(ro.iterdir()) == []
+
+
+def _chunked_session(path: Path, chunks: int = 12, per_chunk: int = 400) -> Counter:
+    w = SessionWriter(path, flush_every_s=1e9, fsync=False)
+    sent: Counter = Counter()
+    for c in range(chunks):
+        for i in range(per_chunk):
+            key, payload = _padded(c * per_chunk + i, os.urandom(16))
+            w.write(key, payload, (1_000 + c) * 10**9 + i * 10**6)  # chunk c holds second c of log time
+            sent[key] += 1
+        w.flush()
+    w.close()
+    return sent
+
+
+def test_a_flipped_block_is_found_skipped_and_never_hides(tmp_path):
+    path = tmp_path / "flipped.mcap"
+    sent = _chunked_session(path)
+    sf = SessionFile.open(path)
+    victim = sorted(sf.segments[0].chunks, key=lambda c: c.offset)[6]
+    data = bytearray(path.read_bytes())
+    at = victim.offset + 200
+    data[at:at + 4096] = bytes(b ^ 0xFF for b in data[at:at + 4096])
+    path.write_bytes(bytes(data))
+    before = digest(path)
+
+    r = run_hil("analyze", "--json", str(path))
+    integrity = json.loads(r.stdout)["integrity"]
+    assert r.returncode == 1 and integrity["status"] == "damaged"
+    [bad] = integrity["damaged_chunks"]
+    assert bad["bytes"][0] == victim.offset and bad["seconds"] == pytest.approx(0.399, abs=0.01)
+    text = run_hil("analyze", str(path)).stdout
+    assert "DAMAGED SESSION" in text and f"bytes {victim.offset}-" in text
+
+    r = run_hil("sessions", "recover", str(path))
+    assert r.returncode == 1 and "DATA LOST" in r.stderr and f"lost bytes {victim.offset}-" in r.stdout
+    assert digest(path) == before  # the original stays as it was
+    rec = SessionFile.open(tmp_path / "flipped.recovered.mcap")
+    assert sum(rec.counts.values()) == sum(sent.values()) - 400  # everything but the one damaged chunk
+    assert rec.integrity()["status"] == "complete"
+    lost = json.loads(rec.metadata["recovery"]["lost"])
+    assert lost[0]["bytes"][0] == victim.offset
+
+
+@pytest.mark.parametrize("content", [b"", os.urandom(100), os.urandom(50_000), b"\x89MCAP0\r\n" + os.urandom(92)],
+                         ids=["empty", "100-random", "50k-random", "magic-then-noise"])
+def test_recover_refuses_what_is_no_recording(tmp_path, content):
+    path = tmp_path / "junk.mcap"
+    path.write_bytes(content)
+    r = run_hil("sessions", "recover", str(path))
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and "Traceback" not in r.stderr
+    assert path.read_bytes() == content and sorted(p.name for p in tmp_path.iterdir()) == ["junk.mcap"]
