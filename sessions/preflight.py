@@ -17,7 +17,7 @@ from pathlib import Path
 
 from mcap.reader import make_reader
 
-DEFAULT_RATE_BYTES_S = 150_000.0
+DEFAULT_RATE_BYTES_S = 2_000_000.0  # `hil demo` with its camera: 1.7 and 2.4 MB/s measured
 PLANNED_S = 3600.0  # a session with no duration given is planned as an hour
 PROBE_BYTES = 64 << 10
 
