@@ -16,6 +16,7 @@ carries `recorded`, `dropped`, `refused`, `queue_depth`, `undecodable`, `segment
 from __future__ import annotations
 
 import errno
+import json
 import logging
 import os
 import shutil
@@ -32,7 +33,7 @@ from typing import Any, Callable
 from bridge.node import Node
 from sessions.scan import head_metadata
 from sessions.session_file import segment_indexes, segment_path
-from sessions.writer import SessionWriter, WriteStats
+from sessions.writer import SessionWriter, WriteStats, seal
 
 log = logging.getLogger(__name__)
 ROOT = Path(__file__).resolve().parents[1]
@@ -91,6 +92,7 @@ class Recorder:
         self._reopen = reopen
         self.finished: list[WriteStats] = []  # segments closed or abandoned during this run
         self.faults: list[str] = []
+        self._unsealed: list[tuple[Path, dict[str, dict[str, str]]]] = []  # cut-back segments awaiting a summary
         self.folder = writer.path.parent
         self._next_try = 0.0
         self._warned_at = -1e9
@@ -179,6 +181,9 @@ class Recorder:
         self.finished.append(w.stats)
         reason = disk_fault(exc)
         self.faults.append(reason)
+        self._unsealed.append((w.path, {"recorder": {"written": str(w.stats.written), "dropped": str(sum(
+            lost.values())), "dropped_by_topic": json.dumps(dict(lost)), "disk_fault": reason}}))
+        self._seal_pending()
         self._next_try = time.monotonic() + 1.0
         log.error("recorder: %s: %s", w.path, reason)
         self._events("error", "recorder_disk_fault",
@@ -187,6 +192,10 @@ class Recorder:
                      f"segment when the disk has room. The testbed keeps running.",
                      {"path": str(w.path), "kept": w.stats.written, "lost": sum(lost.values()), "reason": reason})
 
+    def _seal_pending(self) -> None:
+        """Give the cut-back segments their summary, as soon as the disk takes it."""
+        self._unsealed = [(path, meta) for path, meta in self._unsealed if not seal(path, meta)]
+
     def _resume(self) -> bool:
         """After a fault: the next segment, once a second at most and once the disk has room."""
         if self._reopen is None or time.monotonic() < self._next_try:
@@ -194,6 +203,7 @@ class Recorder:
         self._next_try = time.monotonic() + 1.0
         if free_bytes(self.folder) < RESUME_FREE_BYTES:
             return False
+        self._seal_pending()
         try:
             self.writer = self._reopen()
         except OSError as exc:
@@ -259,6 +269,7 @@ class Recorder:
             self._report_drops()
         if self.refused != self._reported_refusals:
             self._report_refusals()
+        self._seal_pending()
         if self.writer is None:
             return self.finished[-1]
         w = self.writer

@@ -52,6 +52,11 @@ class ScannedChunk:
     start_ns: int
     end_ns: int
     counts: Counter     # channel id -> messages
+    compression: str = ""
+    compressed_size: int = 0
+    uncompressed_size: int = 0
+    message_index: dict[int, int] = field(default_factory=dict)  # channel id -> offset of its MessageIndex record
+    message_index_length: int = 0
 
 
 @dataclass
@@ -63,6 +68,7 @@ class Scan:
     schemas: dict[int, tuple[str, str, bytes]] = field(default_factory=dict)      # id -> name, encoding, data
     channels: dict[int, tuple[str, str, int, dict]] = field(default_factory=dict)  # id -> topic, enc, schema, meta
     metadata: list[tuple[str, dict[str, str]]] = field(default_factory=list)
+    metadata_at: list[tuple[int, int]] = field(default_factory=list)  # (offset, record length) of each metadata
     chunks: list[ScannedChunk] = field(default_factory=list)
     lost: list[Lost] = field(default_factory=list)
     data_end: int | None = None     # offset of the DataEnd record: the data section was finished
@@ -155,7 +161,9 @@ class _Reader:
             s.channels.setdefault(cid, (topic, enc, sid, meta))
 
     def chunk(self, pos: int, a: int, b: int) -> None:
-        start_ns, end_ns = struct.unpack_from("<QQ", self.buf, a)
+        start_ns, end_ns, usize = struct.unpack_from("<QQQ", self.buf, a)
+        compression, p = _string(self.buf, a + 28)
+        (csize,) = struct.unpack_from("<Q", self.buf, p)
         data = chunk_records(self.buf[a:b])
         counts: Counter = Counter()
         for op, x, y in records(data):
@@ -163,7 +171,7 @@ class _Reader:
                 counts[struct.unpack_from("<H", data, x)[0]] += 1
             else:
                 self.definition(op, data, x)
-        self.scan.chunks.append(ScannedChunk(pos, b - pos, start_ns, end_ns, counts))
+        self.scan.chunks.append(ScannedChunk(pos, b - pos, start_ns, end_ns, counts, compression, csize, usize))
 
     def top(self, op: int, pos: int, a: int, b: int) -> None:
         buf, s = self.buf, self.scan
@@ -175,6 +183,12 @@ class _Reader:
             name, p = _string(buf, a)
             meta, _ = _map(buf, p)
             s.metadata.append((name, meta))
+            s.metadata_at.append((pos, b - pos))
+        elif op == OP_MESSAGE_INDEX and s.chunks and pos == s.chunks[-1].offset + s.chunks[-1].length + \
+                s.chunks[-1].message_index_length:  # the indexes that directly follow their chunk
+            last = s.chunks[-1]
+            last.message_index.setdefault(struct.unpack_from("<H", buf, a)[0], pos)
+            last.message_index_length += b - pos
         elif op == OP_HEADER:
             s.profile, p = _string(buf, a)
             s.library, _ = _string(buf, p)

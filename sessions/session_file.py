@@ -267,6 +267,9 @@ class SessionFile:
             if seg.cut_short:
                 problems.append(f"{seg.path.name} ended without its summary (recorder killed or disk fault): "
                                 f"its last open chunk is lost; `hil sessions recover {seg.path}` indexes the rest")
+            fault = seg.metadata.get("recorder", {}).get("disk_fault")
+            if fault:
+                problems.append(f"{seg.path.name} was stopped by a disk fault: {fault}")
             dropped = int(seg.metadata.get("recorder", {}).get("dropped", "0") or 0)
             if dropped:
                 problems.append(f"{seg.path.name}: the recorder dropped {dropped} message(s)")

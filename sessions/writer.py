@@ -9,7 +9,8 @@ unsigned 64-bit nanoseconds, such as t = 2e10 s), is kept too, wrapped (base64, 
 (and fsynced) at least every `flush_every_s`, so a recorder killed at any moment leaves all but the last chunk
 readable (sessions/scan.py reads it). The file is created exclusively (`x`): an existing file is never truncated. On
 a disk fault (full, file-size limit) `abandon` cuts the file back to its last flushed chunk, so what stays on disk is
-a valid MCAP up to there, and says how many messages since are lost.
+a valid MCAP up to there, and says how many messages since are lost; `seal` then appends the summary it lacks (and
+a record of the fault) once the disk has room.
 """
 
 from __future__ import annotations
@@ -25,10 +26,15 @@ from pathlib import Path
 from typing import Any, Callable
 
 import msgspec
+from mcap.data_stream import RecordBuilder
+from mcap.opcode import Opcode
+from mcap.records import Channel, ChunkIndex, DataEnd, Footer, MetadataIndex, Schema, Statistics, SummaryOffset
+from mcap.records import Metadata as MetadataRecord
 from mcap.writer import CompressionType, Writer
 
 from bridge import messages as m
 from sessions import foxglove
+from sessions.scan import MAGIC, scan
 
 PROFILE = "tsat-hil"
 UNDECODABLE = "tsat.Undecodable"
@@ -223,7 +229,8 @@ class SessionWriter:
 
     def abandon(self) -> Counter:
         """After a disk fault: cut the file back to its last completed flush (every record before it whole: a valid
-        MCAP without a summary, read by sessions/scan.py), close it, and return the messages lost since, per topic."""
+        MCAP without a summary, read by sessions/scan.py, given one by `seal` once there is room), close it, and
+        return the messages lost since, per topic."""
         self._closed = True
         offset, written, by_topic = self._durable
         try:
@@ -257,6 +264,84 @@ class SessionWriter:
             os.fsync(self._file.fileno())
         self._file.close()
         return self.stats
+
+
+def seal(path: Path, metadata: dict[str, dict[str, str]] | None = None) -> bool:
+    """Append `metadata` records, then the data end, summary and footer a cut-back segment lacks (built from the file
+    itself, which must end on a whole record). Appending only: nothing already in the file changes, and if the disk
+    cannot take it all, the file is cut back to where it was. True if sealed."""
+    size = path.stat().st_size
+    fd = os.open(path, os.O_WRONLY | os.O_APPEND)
+    try:
+        if metadata:
+            head = RecordBuilder()
+            for name, values in metadata.items():
+                MetadataRecord(name=name, metadata=values).write(head)
+            _write_all(fd, head.end())
+        s = scan(path)
+        if s.data_end is not None or s.lost:
+            raise ValueError("not a whole, unfinished segment")
+        _write_all(fd, _summary(s))
+        os.fsync(fd)
+        return True
+    except (OSError, ValueError):
+        try:
+            os.ftruncate(fd, size)
+        except OSError:
+            pass
+        return False
+    finally:
+        os.close(fd)
+
+
+def _write_all(fd: int, data: bytes) -> None:
+    view = memoryview(data)
+    while view:
+        view = view[os.write(fd, view):]
+
+
+def _summary(s) -> bytes:
+    """Data end, summary (schemas, channels, statistics, chunk and metadata indexes, offsets), footer, magic."""
+    end = RecordBuilder()
+    DataEnd(data_section_crc=0).write(end)  # 0: no data-section CRC (every chunk carries its own)
+    data_end = end.end()
+    summary_start = s.size + len(data_end)
+    b = RecordBuilder()
+    groups: list[SummaryOffset] = []
+
+    def group(opcode: Opcode, records: list) -> None:
+        start = b.count
+        for rec in records:
+            rec.write(b)
+        if records:
+            groups.append(SummaryOffset(group_opcode=opcode, group_start=summary_start + start,
+                                        group_length=b.count - start))
+
+    counts: Counter = Counter()
+    for c in s.chunks:
+        counts.update(c.counts)
+    group(Opcode.SCHEMA, [Schema(id=sid, data=data, encoding=enc, name=name)
+                          for sid, (name, enc, data) in sorted(s.schemas.items())])
+    group(Opcode.CHANNEL, [Channel(id=cid, topic=topic, message_encoding=enc, metadata=meta, schema_id=sid)
+                           for cid, (topic, enc, sid, meta) in sorted(s.channels.items())])
+    group(Opcode.STATISTICS, [Statistics(
+        attachment_count=0, channel_count=len(s.channels), channel_message_counts=dict(counts),
+        chunk_count=len(s.chunks), message_count=sum(counts.values()),
+        message_end_time=max((c.end_ns for c in s.chunks), default=0),
+        message_start_time=min((c.start_ns for c in s.chunks), default=0),
+        metadata_count=len(s.metadata), schema_count=len(s.schemas))])
+    group(Opcode.CHUNK_INDEX, [ChunkIndex(
+        chunk_length=c.length, chunk_start_offset=c.offset, compression=c.compression,
+        compressed_size=c.compressed_size, message_end_time=c.end_ns, message_index_length=c.message_index_length,
+        message_index_offsets=dict(c.message_index), message_start_time=c.start_ns,
+        uncompressed_size=c.uncompressed_size) for c in s.chunks])
+    group(Opcode.METADATA_INDEX, [MetadataIndex(offset=offset, length=length, name=name)
+                                  for (offset, length), (name, _v) in zip(s.metadata_at, s.metadata)])
+    offsets_start = summary_start + b.count
+    for g in groups:
+        g.write(b)
+    Footer(summary_start=summary_start, summary_offset_start=offsets_start, summary_crc=0).write(b)
+    return data_end + b.end() + MAGIC
 
 
 def _undecodable_schema() -> dict[str, Any]:

@@ -197,7 +197,9 @@ def test_full_disk_stops_cleanly_and_resumes_in_a_new_segment(tmpfs):
     got = Counter({t: n for t, n in sf.counts.items()})
     assert got == rec.written_by_topic()  # every message the recorder kept is readable
     assert got + rec.dropped == offered  # and every other one was counted, per topic
-    assert sf.segments[0].cut_short and not sf.segments[-1].cut_short
+    assert not any(seg.cut_short for seg in sf.segments)  # the cut-back segment got its summary once space returned
+    assert "disk full" in sf.segments[0].metadata["recorder"]["disk_fault"]
+    assert any("stopped by a disk fault: disk full" in p for p in sf.integrity()["problems"])
     assert sum(sf.counts.values()) > 1000
 
 
