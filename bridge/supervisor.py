@@ -4,7 +4,9 @@ Separate processes because a node that crashes, hangs on a device or is killed m
 because the GIL would otherwise make the truth simulator's deadline hostage to the camera encoder. Each child is a
 `hil` subcommand with this testbed's bus options appended; its output goes to `<log_dir>/<name>.log`. A child that
 exits while the testbed runs is restarted after a back-off that doubles per crash (0.5 s up to 10 s) and resets
-once it has stayed up for 30 s; each death and restart is a SessionEvent, so it is in the recording.
+once it has stayed up for 30 s; each death and restart is a SessionEvent, so it is in the recording. A child writes
+its output into a pipe, copied into its log by the supervisor (`_LogSink`): a log on a full disk never fails the
+node, and its lines then go to the supervisor's stderr, which a `log_fault` event says.
 """
 
 from __future__ import annotations
@@ -31,6 +33,64 @@ class NodeSpec:
     restart: bool = True
     stop_timeout_s: float = 10.0
     env: dict[str, str] = field(default_factory=dict)
+
+
+class _LogSink:
+    """A child's output copied line by line from its pipe into `<log_dir>/<name>.log`; while the file cannot be
+    written (the recordings disk full), the lines go to the supervisor's stderr, said by `on_fault` once per fault."""
+
+    RETRY_S = 10.0
+
+    def __init__(self, path: Path, name: str, pipe, on_fault) -> None:
+        self.path, self.name, self._pipe, self._on_fault = path, name, pipe, on_fault
+        self._file = None
+        self._failed_at = 0.0
+        self._said = False
+        self._open()
+        self._thread = threading.Thread(target=self._copy, name=f"log-{name}", daemon=True)
+        self._thread.start()
+
+    def _open(self) -> None:
+        try:
+            self._file = open(self.path, "ab", buffering=0)
+        except OSError as exc:
+            self._fault(exc)
+
+    def _fault(self, exc: OSError) -> None:
+        if not self._said:
+            self._said = True
+            self._on_fault(self.name, self.path, exc)
+        self._failed_at = time.monotonic()
+        if self._file is not None:
+            try:
+                self._file.close()
+            except OSError:
+                pass
+            self._file = None
+
+    def _copy(self) -> None:
+        for line in iter(self._pipe.readline, b""):
+            if self._file is None and time.monotonic() - self._failed_at > self.RETRY_S:
+                self._open()
+            if self._file is not None:
+                try:
+                    self._file.write(line)
+                    self._said = False
+                    continue
+                except OSError as exc:
+                    self._fault(exc)
+            try:
+                sys.stderr.buffer.write(f"[{self.name}] ".encode() + line)
+                sys.stderr.buffer.flush()
+            except (OSError, ValueError):
+                pass
+        self._pipe.close()
+        if self._file is not None:
+            self._file.close()
+
+    def close(self) -> None:
+        """Wait (briefly: a grandchild may hold the pipe) for the copy to reach the end of the child's output."""
+        self._thread.join(2)
 
 
 @dataclass
@@ -72,12 +132,18 @@ class Supervisor:
         self._watch.start()
 
     def _spawn(self, child: _Child) -> None:
-        child.log = open(self.log_dir / f"{child.spec.name}.log", "ab", buffering=0)
         env = {**os.environ, "PYTHONUNBUFFERED": "1", **child.spec.env}
-        child.proc = subprocess.Popen(self.argv(child.spec), stdout=child.log, stderr=subprocess.STDOUT,
+        child.proc = subprocess.Popen(self.argv(child.spec), stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                                       stdin=subprocess.DEVNULL, env=env, start_new_session=True)
+        child.log = _LogSink(self.log_dir / f"{child.spec.name}.log", child.spec.name, child.proc.stdout,
+                             self._log_fault)
         child.started = time.monotonic()
         self.node.count("nodes_started")
+
+    def _log_fault(self, name: str, path: Path, exc: OSError) -> None:
+        self.node.event("error", "log_fault", f"node log {path} cannot be written ({exc.strerror or exc}): "
+                        f"{name}'s log lines go to the supervisor's stderr until it can", node_name=name,
+                        path=str(path))
 
     def pid(self, name: str) -> int | None:
         child = self._children.get(name)
@@ -101,7 +167,6 @@ class Supervisor:
                     child.backoff_s = 0.5
                 return
             child.proc = None
-            child.log.close()
             how = f"signal {signal.Signals(-code).name}" if code < 0 else f"exit code {code}"
             if not child.spec.restart:
                 self.node.event("info" if code == 0 else "error", "node_exited",

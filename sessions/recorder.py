@@ -149,6 +149,13 @@ class Recorder:
             out.update(st.by_topic)
         return out
 
+    def account(self) -> dict[str, str]:
+        """The `recorder` metadata record: this run's totals so far, over every segment it wrote."""
+        values = {"written": self.written, "undecodable": self.undecodable, "refused": self.refused,
+                  "dropped": self.dropped_total, "dropped_by_topic": dict(self.dropped),
+                  "written_by_topic": dict(self.written_by_topic()), "disk_faults": self.faults}
+        return {k: json.dumps(v) for k, v in values.items()}
+
     def _run(self) -> None:
         while True:
             stopping = self._stop.is_set()
@@ -181,8 +188,7 @@ class Recorder:
         self.finished.append(w.stats)
         reason = disk_fault(exc)
         self.faults.append(reason)
-        self._unsealed.append((w.path, {"recorder": {"written": str(w.stats.written), "dropped": str(sum(
-            lost.values())), "dropped_by_topic": json.dumps(dict(lost)), "disk_fault": reason}}))
+        self._unsealed.append((w.path, {"recorder": {**self.account(), "disk_fault": reason}}))
         self._seal_pending()
         self._next_try = time.monotonic() + 1.0
         log.error("recorder: %s: %s", w.path, reason)
@@ -274,9 +280,7 @@ class Recorder:
             return self.finished[-1]
         w = self.writer
         meta = dict(final_metadata or {})
-        meta["recorder"] = {"written": self.written, "undecodable": self.undecodable, "refused": self.refused,
-                            "dropped": self.dropped_total, "dropped_by_topic": dict(self.dropped),
-                            "written_by_topic": dict(self.written_by_topic()), "disk_faults": self.faults}
+        meta["recorder"] = self.account()
         try:
             return w.close(meta)
         except Exception as exc:

@@ -184,6 +184,17 @@ class Segment:
                     self._records(f, chunk)
 
 
+def _dropped_per_run(segments: list[Segment]) -> dict[str, int]:
+    """Messages each recorder run dropped: its last `recorder` record holds the run's totals (one run per
+    `session.started_unix`; a restarted recorder is a new run)."""
+    last: dict[str, int] = {}
+    for seg in segments:
+        rec = seg.metadata.get("recorder")
+        if rec is not None:
+            last[seg.metadata.get("session", {}).get("started_unix", "")] = int(rec.get("dropped") or 0)
+    return {run: n for run, n in last.items() if n}
+
+
 @dataclass
 class SessionFile:
     """A session: one or more segment files read as one."""
@@ -270,9 +281,9 @@ class SessionFile:
             fault = seg.metadata.get("recorder", {}).get("disk_fault")
             if fault:
                 problems.append(f"{seg.path.name} was stopped by a disk fault: {fault}")
-            dropped = int(seg.metadata.get("recorder", {}).get("dropped", "0") or 0)
-            if dropped:
-                problems.append(f"{seg.path.name}: the recorder dropped {dropped} message(s)")
+        for run, dropped in _dropped_per_run(self.segments).items():
+            problems.append(f"the recorder (run started {run}) dropped {dropped} message(s), counted by topic in "
+                            f"its `recorder` record")
         if damaged:
             problems.append(f"{len(damaged)} damaged chunk(s), {sum(d['bytes'][1] - d['bytes'][0] for d in damaged)}"
                             f" bytes, {missing_s:.1f} s of messages unreadable")

@@ -4,7 +4,7 @@ counts by topic before and after, across segments), and the reason on record.
 Faults: a SessionEvent at t = 2e10 s (beyond MCAP's uint64 nanoseconds); the recorder SIGKILLed mid-session and
 restarted on the same --out; start_session onto an existing file; a full disk (a 4 MB tmpfs); a file-size limit
 (RLIMIT_FSIZE); a read-only recordings folder; 4 KB flipped inside a chunk; random, empty and 100-byte input to
-`hil sessions recover`.
+`hil sessions recover`; `hil demo` on a recordings disk that fills up and frees again; node logs on a full disk.
 """
 
 from __future__ import annotations
@@ -13,6 +13,7 @@ import hashlib
 import json
 import os
 import resource
+import shutil
 import signal
 import subprocess
 import threading
@@ -24,9 +25,10 @@ import pytest
 
 from bridge import messages as m
 from bridge.clock import WallClock
-from conftest import run_hil, spawn_hil, wait_for
+from bridge.supervisor import _LogSink
+from conftest import ROOT, hil_argv, run_hil, spawn_hil, wait_for
 from sessions.manager import SessionManager
-from sessions.recorder import Recorder
+from sessions.recorder import RESUME_FREE_BYTES, Recorder
 from sessions.session_file import SessionFile, segment_path
 from sessions.writer import SessionWriter
 
@@ -299,3 +301,50 @@ def test_recover_refuses_what_is_no_recording(tmp_path, content):
     r = run_hil("sessions", "recover", str(path))
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and "Traceback" not in r.stderr
     assert path.read_bytes() == content and sorted(p.name for p in tmp_path.iterdir()) == ["junk.mcap"]
+
+
+def test_demo_on_a_full_disk_keeps_running_and_resumes(tmpfs, endpoint):
+    disk = tmpfs("demo", "size=48m")
+    filler = disk / "filler"
+    filler.write_bytes(os.urandom(24 << 20))
+    demo = subprocess.Popen(hil_argv("demo", "--rendezvous", endpoint, "--recordings", str(disk), "--no-dashboard",
+                                     "--duration", "120"), cwd=ROOT, stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True, env={**os.environ, "PYTHONUNBUFFERED": "1"})
+    try:
+        wait_for(lambda: shutil.disk_usage(disk).free < RESUME_FREE_BYTES, timeout=90, every=0.2)  # full
+        time.sleep(2.0)
+        filler.unlink()  # space returns
+        wait_for(lambda: list(disk.glob("session-*.seg2.mcap")), timeout=30, every=0.2)
+    finally:
+        demo.send_signal(signal.SIGINT)
+        out, _ = demo.communicate(timeout=90)
+    assert demo.returncode == 0, out
+    assert "WARNING: recordings folder" in out and "Traceback" not in out
+    session = Path(next(x for x in out.splitlines() if x.startswith("session recorded: ")).split(": ", 1)[1])
+    sf = SessionFile.open(session)
+    assert len(sf.segments) >= 2 and not any(seg.damaged for seg in sf.segments)
+    integrity = sf.integrity()
+    assert integrity["status"] == "incomplete" and any("disk full" in p for p in integrity["problems"])
+    events = [e for _t, e in sf.messages({sf.key("session/event")})]
+    kinds = Counter(e.kind for e in events)
+    assert kinds["recorder_disk_fault"] >= 1 and kinds["recorder_resumed"] >= 1 and kinds["node_died"] == 0, kinds
+    assert "disk full" in next(e.text for e in events if e.kind == "recorder_disk_fault")
+    final = sf.segments[-1].metadata["recorder"]  # the recorder's own account, over every segment of its run
+    assert Counter(sf.counts) == Counter(json.loads(final["written_by_topic"]))
+    assert int(final["dropped"]) > 0 and (disk / "logs" / "record.log").stat().st_size > 0
+
+
+def test_node_logs_on_a_full_disk_go_to_the_supervisor(tmpfs, capfd):
+    disk = tmpfs("logs", "size=1m")
+    (disk / "filler").write_bytes(b"\0" * ((1 << 20) - 4096))
+    (disk / "more").write_bytes(b"\0" * 4096) if shutil.disk_usage(disk).free >= 4096 else None
+    faults: list[str] = []
+    r, w = os.pipe()
+    sink = _LogSink(disk / "node.log", "rig", os.fdopen(r, "rb"), lambda name, path, exc: faults.append(name))
+    with os.fdopen(w, "wb") as pipe:
+        for i in range(2000):  # far more than the full disk takes
+            pipe.write(f"line {i} of the rig's log\n".encode())
+    sink.close()
+    assert faults == ["rig"]  # said once
+    err = capfd.readouterr().err
+    assert "[rig] line 1999 of the rig's log" in err
