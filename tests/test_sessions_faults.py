@@ -22,8 +22,10 @@ from collections import Counter
 from pathlib import Path
 
 import pytest
+import zenoh
 
 from bridge import messages as m
+from bridge.cli import main
 from bridge.clock import WallClock
 from bridge.supervisor import _LogSink
 from conftest import ROOT, hil_argv, run_hil, spawn_hil, wait_for
@@ -31,6 +33,14 @@ from sessions.manager import SessionManager
 from sessions.recorder import RESUME_FREE_BYTES, Recorder
 from sessions.session_file import SessionFile, segment_path
 from sessions.writer import SessionWriter
+
+
+def hil(capsys, *args: str) -> tuple[int, str, str]:
+    """`hil ARGS` in this process (the same code as the command; no interpreter start-up on a loaded machine)."""
+    capsys.readouterr()
+    code = main(list(args))
+    out = capsys.readouterr()
+    return code, out.out, out.err
 
 
 def digest(path: Path) -> str:
@@ -49,11 +59,23 @@ def health_of(node, name: str) -> dict[str, float]:
     return beats
 
 
+def wait_recording(health: dict[str, float]) -> None:
+    """Until the recorder reports from its recording loop (its subscription is declared), and that has had time to
+    reach the publishers."""
+    wait_for(lambda: "segment" in health, timeout=40)
+    time.sleep(0.5)
+
+
 def gyros(node, n: int, sent: Counter, t0: float = 0.0) -> None:
     for i in range(n):
         face = 2 + i % 3
         node.publish(node.keys.gyro(face), m.Gyro(t=t0 + i * 0.01, face=face, rate_rad_s=0.001))
         sent[node.keys.gyro(face)] += 1
+
+
+def put(node, key: str, payload: bytes) -> None:
+    """Raw bytes on the bus, as any client can put them (reliable, as the testbed's publishers are)."""
+    node.session.put(key, payload, congestion_control=zenoh.CongestionControl.BLOCK)
 
 
 def raw_event(t: float) -> bytes:
@@ -81,16 +103,16 @@ def tmpfs(tmp_path):
         subprocess.run(["umount", "-l", str(point)], check=False)
 
 
-def test_one_message_and_a_sigkill_lose_nothing(tmp_path, make_node, deployment):
+def test_one_message_and_a_sigkill_lose_nothing(tmp_path, make_node, deployment, capsys):
     out = tmp_path / "s.mcap"
     node = make_node("traffic")
     health = health_of(node, "recorder")
     proc = spawn_hil("record", "--out", str(out), *deployment.to_args())
     try:
-        wait_for(lambda: health, timeout=30)
+        wait_recording(health)
         sent: Counter = Counter()
         gyros(node, 300, sent)
-        node.session.put(node.keys.session("event"), raw_event(2e10))  # int(t * 1e9) overflows uint64
+        put(node, node.keys.session("event"), raw_event(2e10))  # int(t * 1e9) overflows uint64
         gyros(node, 300, sent, t0=3.0)
         wait_for(lambda: health.get("recorded", 0) >= 601 and health.get("refused", 0) >= 1, timeout=20)
         time.sleep(1.5)  # three flush periods: everything heard so far is in closed chunks on disk
@@ -104,7 +126,7 @@ def test_one_message_and_a_sigkill_lose_nothing(tmp_path, make_node, deployment)
     health.clear()
     proc = spawn_hil("record", "--out", str(out), *deployment.to_args())  # as the supervisor restarts it
     try:
-        wait_for(lambda: health, timeout=30)
+        wait_recording(health)
         gyros(node, 300, sent, t0=6.0)
         wait_for(lambda: health.get("recorded", 0) >= 300, timeout=20)
     finally:
@@ -121,9 +143,9 @@ def test_one_message_and_a_sigkill_lose_nothing(tmp_path, make_node, deployment)
     kept = [json.loads(bytes(d)) for t, _n, d in sf.raw({sf.key("session/event")}) if b"data_b64" in bytes(d)]
     assert len(kept) == 1 and "outside MCAP" in kept[0]["reason"]  # the refused payload itself is kept, wrapped
 
-    r = run_hil("analyze", "--json", str(out))
-    summary = json.loads(r.stdout)
-    assert r.returncode == 1 and summary["integrity"]["status"] == "incomplete"
+    code, text, _err = hil(capsys, "analyze", "--json", str(out))
+    summary = json.loads(text)
+    assert code == 1 and summary["integrity"]["status"] == "incomplete"
     assert any("s.mcap ended without its summary" in p for p in summary["integrity"]["problems"])
     assert summary["integrity"]["gaps"][0]["seconds"] > 0 and summary["verdict_note"].startswith("over an")
 
@@ -218,11 +240,11 @@ def test_file_size_limit_rolls_over_to_new_segments(tmp_path, make_node, deploym
                      preexec_fn=limit_file_size)
     sent: Counter = Counter()
     try:
-        wait_for(lambda: health, timeout=30)
+        wait_recording(health)
         for burst in range(12):  # about 700 kB of incompressible payload, at a pace the queue absorbs
             for i in range(200):
                 key, payload = _padded(burst * 200 + i, os.urandom(300))
-                node.session.put(key, payload)
+                put(node, key, payload)
                 sent[key] += 1
             time.sleep(0.2)
         wait_for(lambda: health.get("recorded", 0) + health.get("dropped", 0) >= sum(sent.values()), timeout=30)
@@ -264,7 +286,7 @@ def _chunked_session(path: Path, chunks: int = 12, per_chunk: int = 400) -> Coun
     return sent
 
 
-def test_a_flipped_block_is_found_skipped_and_never_hides(tmp_path):
+def test_a_flipped_block_is_found_skipped_and_never_hides(tmp_path, capsys):
     path = tmp_path / "flipped.mcap"
     sent = _chunked_session(path)
     sf = SessionFile.open(path)
@@ -275,31 +297,33 @@ def test_a_flipped_block_is_found_skipped_and_never_hides(tmp_path):
     path.write_bytes(bytes(data))
     before = digest(path)
 
-    r = run_hil("analyze", "--json", str(path))
-    integrity = json.loads(r.stdout)["integrity"]
-    assert r.returncode == 1 and integrity["status"] == "damaged"
+    code, out, _err = hil(capsys, "analyze", "--json", str(path))
+    integrity = json.loads(out)["integrity"]
+    assert code == 1 and integrity["status"] == "damaged"
     [bad] = integrity["damaged_chunks"]
     assert bad["bytes"][0] == victim.offset and bad["seconds"] == pytest.approx(0.399, abs=0.01)
-    text = run_hil("analyze", str(path)).stdout
+    _code, text, _err = hil(capsys, "analyze", str(path))
     assert "DAMAGED SESSION" in text and f"bytes {victim.offset}-" in text
 
-    r = run_hil("sessions", "recover", str(path))
-    assert r.returncode == 1 and "DATA LOST" in r.stderr and f"lost bytes {victim.offset}-" in r.stdout
+    code, out, err = hil(capsys, "sessions", "recover", str(path))
+    assert code == 1 and "DATA LOST" in err and f"lost bytes {victim.offset}-" in out
     assert digest(path) == before  # the original stays as it was
     rec = SessionFile.open(tmp_path / "flipped.recovered.mcap")
     assert sum(rec.counts.values()) == sum(sent.values()) - 400  # everything but the one damaged chunk
     assert rec.integrity()["status"] == "complete"
     lost = json.loads(rec.metadata["recovery"]["lost"])
     assert lost[0]["bytes"][0] == victim.offset
+    code, _out, err = hil(capsys, "sessions", "recover", str(path))  # again: the copy is never replaced either
+    assert code == 2 and "exists" in err
 
 
 @pytest.mark.parametrize("content", [b"", os.urandom(100), os.urandom(50_000), b"\x89MCAP0\r\n" + os.urandom(92)],
                          ids=["empty", "100-random", "50k-random", "magic-then-noise"])
-def test_recover_refuses_what_is_no_recording(tmp_path, content):
+def test_recover_refuses_what_is_no_recording(tmp_path, capsys, content):
     path = tmp_path / "junk.mcap"
     path.write_bytes(content)
-    r = run_hil("sessions", "recover", str(path))
-    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and "Traceback" not in r.stderr
+    code, _out, err = hil(capsys, "sessions", "recover", str(path))
+    assert code == 2 and len(err.strip().splitlines()) == 1 and str(path) in err
     assert path.read_bytes() == content and sorted(p.name for p in tmp_path.iterdir()) == ["junk.mcap"]
 
 
