@@ -262,14 +262,15 @@ def test_file_size_limit_rolls_over_to_new_segments(tmp_path, make_node, deploym
     assert got + Counter({t: n for t, n in said["dropped_by_topic"].items() if t.startswith(sensors)}) == sent
 
 
-def test_read_only_recordings_folder_is_one_line(tmpfs, deployment):
+def test_read_only_recordings_folder_is_one_line(tmpfs, deployment, capsys):
     ro = tmpfs("ro", "size=1m,ro")
-    for args in (["record", "--out", str(ro / "x.mcap"), *deployment.to_args()],
-                 ["demo", "--recordings", str(ro), "--no-dashboard", "--duration", "5", *deployment.to_args()]):
-        r = run_hil(*args, timeout=60)
-        assert r.returncode == 2, (args[0], r.stderr)
-        lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
-        assert "Traceback" not in r.stderr and str(ro) in lines[-1] and "read-only" in lines[-1], r.stderr
+    code, _out, err = hil(capsys, "record", "--out", str(ro / "x.mcap"), *deployment.to_args())
+    assert code == 2 and "read-only" in err.strip().splitlines()[-1] and str(ro) in err
+    r = run_hil("demo", "--recordings", str(ro), "--no-dashboard", "--duration", "5", *deployment.to_args(),
+                timeout=60)  # the start path as a user meets it: before any node starts
+    lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
+    assert r.returncode == 2 and "Traceback" not in r.stderr and len(lines) == 1, r.stderr
+    assert str(ro) in lines[0] and "read-only" in lines[0] and "--recordings" in lines[0]
     assert list(ro.iterdir()) == []
 
 
@@ -328,9 +329,9 @@ def test_recover_refuses_what_is_no_recording(tmp_path, capsys, content):
 
 
 def test_demo_on_a_full_disk_keeps_running_and_resumes(tmpfs, endpoint):
-    disk = tmpfs("demo", "size=48m")
+    disk = tmpfs("demo", "size=40m")
     filler = disk / "filler"
-    filler.write_bytes(os.urandom(24 << 20))
+    filler.write_bytes(os.urandom(28 << 20))  # 12 MB to fill (about 6 s of the demo), 28 MB once it is freed
     demo = subprocess.Popen(hil_argv("demo", "--rendezvous", endpoint, "--recordings", str(disk), "--no-dashboard",
                                      "--duration", "120"), cwd=ROOT, stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, text=True, env={**os.environ, "PYTHONUNBUFFERED": "1"})
