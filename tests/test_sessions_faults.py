@@ -31,6 +31,7 @@ from bridge.supervisor import _LogSink
 from conftest import ROOT, hil_argv, run_hil, spawn_hil, wait_for
 from sessions.manager import SessionManager
 from sessions.recorder import RESUME_FREE_BYTES, Recorder
+from sessions.replay import replayable
 from sessions.session_file import SessionFile, segment_path
 from sessions.writer import SessionWriter
 
@@ -138,6 +139,8 @@ def test_one_message_and_a_sigkill_lose_nothing(tmp_path, make_node, deployment,
     sf = SessionFile.open(out)
     assert [s.path.name for s in sf.segments] == ["s.mcap", "s.seg2.mcap"]
     assert sf.segments[0].session_id == sf.segments[1].session_id != ""
+    replayed = Counter(t for t, _ns, _d in sf.raw(replayable(sf)) if t.startswith("tsat/rig1/sensor/"))
+    assert replayed == sent  # what `hil replay` republishes: both segments, in order
     refused = [e for _t, e in sf.messages({sf.key("session/event")}) if e.kind == "recorder_refused"]
     assert refused and "20000000000" in refused[0].text
     kept = [json.loads(bytes(d)) for t, _n, d in sf.raw({sf.key("session/event")}) if b"data_b64" in bytes(d)]
