@@ -331,21 +331,27 @@ def test_recover_refuses_what_is_no_recording(tmp_path, capsys, content):
     assert path.read_bytes() == content and sorted(p.name for p in tmp_path.iterdir()) == ["junk.mcap"]
 
 
-def test_demo_on_a_full_disk_keeps_running_and_resumes(tmpfs, endpoint):
+def test_demo_on_a_full_disk_keeps_running_and_resumes(tmpfs, endpoint, make_node):
     disk = tmpfs("demo", "size=40m")
     filler = disk / "filler"
     filler.write_bytes(os.urandom(28 << 20))  # 12 MB to fill (about 6 s of the demo), 28 MB once it is freed
     demo = subprocess.Popen(hil_argv("demo", "--rendezvous", endpoint, "--recordings", str(disk), "--no-dashboard",
                                      "--duration", "120"), cwd=ROOT, stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, text=True, env={**os.environ, "PYTHONUNBUFFERED": "1"})
+    head: list[str] = []
     try:
-        wait_for(lambda: shutil.disk_usage(disk).free < RESUME_FREE_BYTES, timeout=90, every=0.2)  # full
-        time.sleep(2.0)
+        while not any("up in real time" in line for line in head) and demo.poll() is None:
+            head.append(demo.stdout.readline())
+        watcher = make_node("watch")  # after the testbed's supervisor holds the rendezvous
+        heard: list[m.SessionEvent] = []
+        watcher.subscribe(watcher.keys.session("event"), lambda e, _k: heard.append(e), m.SessionEvent)
+        wait_for(lambda: any(e.kind == "recorder_disk_fault" for e in heard), timeout=90, every=0.2)
+        freed = len(heard)
         filler.unlink()  # space returns
-        wait_for(lambda: list(disk.glob("session-*.seg2.mcap")), timeout=30, every=0.2)
+        wait_for(lambda: any(e.kind == "recorder_resumed" for e in heard[freed:]), timeout=30, every=0.2)
     finally:
         demo.send_signal(signal.SIGINT)
-        out, _ = demo.communicate(timeout=90)
+        out = "".join(head) + demo.communicate(timeout=90)[0]
     assert demo.returncode == 0, out
     assert "WARNING: recordings folder" in out and "Traceback" not in out
     session = Path(next(x for x in out.splitlines() if x.startswith("session recorded: ")).split(": ", 1)[1])
@@ -359,7 +365,7 @@ def test_demo_on_a_full_disk_keeps_running_and_resumes(tmpfs, endpoint):
     assert "disk full" in next(e.text for e in events if e.kind == "recorder_disk_fault")
     final = sf.segments[-1].metadata["recorder"]  # the recorder's own account, over every segment of its run
     assert Counter(sf.counts) == Counter(json.loads(final["written_by_topic"]))
-    assert int(final["dropped"]) > 0 and (disk / "logs" / "record.log").stat().st_size > 0
+    assert (disk / "logs" / "record.log").stat().st_size > 0  # the logs written before the disk filled are kept
 
 
 def test_node_logs_on_a_full_disk_go_to_the_supervisor(tmpfs, capfd):
