@@ -297,8 +297,8 @@ class SessionFile:
             gaps.append({"after": a.path.name, "before": b.path.name, "seconds": round(gap, 3)})
             missing_s += gap
         if gaps:
-            problems.append(f"recorder restarted {len(gaps)} time(s): {sum(g['seconds'] for g in gaps):.1f} s "
-                            f"between segments not recorded")
+            problems.append(f"recording interrupted {len(gaps)} time(s) (recorder restart or disk fault): "
+                            f"{sum(g['seconds'] for g in gaps):.1f} s between segments not recorded")
         for p in self.foreign:
             problems.append(f"{p.name} belongs to another session (its session id differs): left out")
         status = "damaged" if damaged else ("incomplete" if problems else "complete")
