@@ -127,9 +127,13 @@ class Recorder:
     def depth(self) -> int:
         return len(self._q)
 
+    def _stats(self) -> list[WriteStats]:
+        """Every segment's counts of this run (the writer thread may swap the writer meanwhile: read it once)."""
+        w = self.writer
+        return list(self.finished) + ([w.stats] if w is not None else [])
+
     def _totals(self, attr: str) -> int:
-        live = getattr(self.writer.stats, attr) if self.writer is not None else 0
-        return live + sum(getattr(st, attr) for st in self.finished)
+        return sum(getattr(st, attr) for st in self._stats())
 
     @property
     def written(self) -> int:
@@ -144,8 +148,8 @@ class Recorder:
         return self._totals("undecodable")
 
     def written_by_topic(self) -> Counter:
-        out = Counter(self.writer.stats.by_topic) if self.writer is not None else Counter()
-        for st in self.finished:
+        out: Counter = Counter()
+        for st in self._stats():
             out.update(st.by_topic)
         return out
 
@@ -232,16 +236,16 @@ class Recorder:
             new = self.dropped_total - self._reported_drops
             self._reported_drops = self.dropped_total
             snapshot = Counter(self.dropped)
-        log.error("RECORDER FALLING BEHIND: %d message(s) dropped in the last second (%d in total); queue %d/%d",
-                  new, self.dropped_total, len(self._q), self.queue_max)
+        why = self.faults[-1] if self.writer is None and self.faults else "falling behind the bus"
+        log.error("RECORDER DROPPING (%s): %d message(s) in the last second (%d in total); queue %d/%d",
+                  why, new, self.dropped_total, len(self._q), self.queue_max)
         if self._on_drop is not None:
             self._on_drop(new, snapshot)
 
     def _report_refusals(self) -> None:
         total = self.refused
         new, self._reported_refusals = total - self._reported_refusals, total
-        last = next((st.last_refusal for st in ([self.writer.stats] if self.writer else []) + self.finished[::-1]
-                     if st.last_refusal), "")
+        last = next((st.last_refusal for st in self._stats()[::-1] if st.last_refusal), "")
         self._events("warning", "recorder_refused",
                      f"{new} message(s) the recording cannot hold as testbed messages, kept wrapped on "
                      f"tsat.Undecodable: {last}", {"refused_total": total})
@@ -249,7 +253,8 @@ class Recorder:
     def _watch_space(self) -> None:
         """Warn early: less than WARN_HORIZON_S of recording at the measured rate left, or WARN_FREE_BYTES."""
         now = time.monotonic()
-        written = (self.writer.bytes_written if self.writer else 0) + self._bytes_done
+        w = self.writer
+        written = (w.bytes_written if w is not None else 0) + self._bytes_done
         self._rate.append((now, written))
         free = free_bytes(self.folder)
         t0, b0 = self._rate[0]
