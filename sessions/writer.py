@@ -155,13 +155,22 @@ class SessionWriter:
     def write(self, key: str, payload: bytes, log_ns: int) -> None:
         """Record one payload that arrived on `key` at wall time `log_ns` (ns since the epoch). Raises only OSError
         (the disk); anything the file cannot hold as a testbed message is kept wrapped and counted."""
+        try:
+            self._write(key, payload, log_ns)
+        except OSError:
+            raise
+        except Exception as exc:  # a case the checks below do not foresee: this message only, counted
+            self.stats.refused += 1
+            self.stats.last_refusal = f"{key}: {type(exc).__name__}: {exc}"
+
+    def _write(self, key: str, payload: bytes, log_ns: int) -> None:
         head = self._tag(payload)
         if head is None:
             self.stats.undecodable += 1
             self._keep_wrapped(key, payload, log_ns, "")
             return
         msg_type, t = head
-        if not (math.isfinite(t) and t * 1e9 < _NS_MAX):
+        if not (math.isfinite(t) and abs(t) * 1e9 < _NS_MAX):
             self.stats.refused += 1
             self.stats.last_refusal = f"{key}: t = {t!r} s is outside MCAP's 64-bit nanosecond times"
             self._keep_wrapped(key, payload, log_ns, self.stats.last_refusal)

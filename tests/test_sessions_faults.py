@@ -153,6 +153,23 @@ def test_one_message_and_a_sigkill_lose_nothing(tmp_path, make_node, deployment,
     assert summary["integrity"]["gaps"][0]["seconds"] > 0 and summary["verdict_note"].startswith("over an")
 
 
+def test_no_payload_stops_the_writer(tmp_path):
+    """Whatever reaches the recorder (bounds are the decoder's job; the writer must not depend on them)."""
+    tag = m.tag_of(m.SessionEvent).encode()
+    hostile = [raw_event(2e10), raw_event(-1e300),
+               b'{"type":"' + tag + b'","t":1.0,"data":' + b"[" * 20000 + b"]" * 20000 + b"}",
+               b'{"type":"' + tag + b'","t":1e400}', b'{"type":"' + tag + b'","t":NaN}', b"\xff" * 10, b""]
+    w = SessionWriter(tmp_path / "hostile.mcap", fsync=False)
+    for i, payload in enumerate(hostile):
+        w.write("tsat/rig1/session/event", payload, 10**18 + i)
+        w.write("tsat/rig1/sensor/gyro/3", m.encode(m.Gyro(t=float(i), face=3, rate_rad_s=0.0)), 10**18 + i)
+    w.close()
+    sf = SessionFile.open(tmp_path / "hostile.mcap")
+    assert sf.counts == {"tsat/rig1/session/event": len(hostile), "tsat/rig1/sensor/gyro/3": len(hostile)}
+    assert w.stats.refused >= 1 and w.stats.refused + w.stats.undecodable >= len(hostile) - 1
+    assert sf.integrity()["status"] == "complete"
+
+
 def test_start_session_onto_an_existing_file_is_refused(tmp_path, make_node, deployment):
     existing = tmp_path / "taken.mcap"
     existing.write_bytes(b"an earlier session")
