@@ -1,4 +1,5 @@
-"""The dashboard's configuration: server, plots, scene geometry and the procedures it offers, from TOML.
+"""The dashboard's configuration: server, plots, scene geometry, the first glance's tolerances and the procedures
+it offers, from TOML.
 
 Defaults live in `dashboard.toml` beside this file; a user file overrides any of its keys. Every value is checked
 on load, and a bad one raises ConfigError naming the key and the file. What the EM is (its thrusters, its faces) is
@@ -39,6 +40,8 @@ class DashboardConfig:
     sun_arrow_m: float
     plume_m: float
     procedures: dict[str, dict[str, Any]]
+    att_tol_deg: float
+    rate_tol_deg_s: float
     em: EMConfig = field(default_factory=EMConfig)  # the EM drawn: its thrusters
     source: str = str(DEFAULT_FILE)
 
@@ -128,6 +131,8 @@ def load_config(path: str | Path | None = None, em: EMConfig | None = None) -> D
         sun_arrow_m=r.number("scene.sun_arrow_m", positive=True),
         plume_m=r.number("scene.plume_m", positive=True),
         procedures={k: dict(v) for k, v in procedures.items()},
+        att_tol_deg=r.number("glance.att_tol_deg", positive=True),
+        rate_tol_deg_s=r.number("glance.rate_tol_deg_s", positive=True),
         em=em or EMConfig(),
         source=source,
     )
