@@ -65,8 +65,8 @@ def run_testbed(cfg: TestbedConfig, out: Path | None, procedure: str | None, par
               f"this one its own bus with --rendezvous tcp/127.0.0.1:PORT", file=sys.stderr)
         return 2
     session_file = (out or cfg.session_file()) if cfg.record else None
-    if session_file:
-        session_file.parent.mkdir(parents=True, exist_ok=True)
+    if not preflight(session_file.parent if session_file else cfg.recordings, duration):
+        return 2
     stop = stop_on_signals()
     # One testbed per bus: this run's instance id goes to every node it starts; their messages carry it, and
     # whatever carries another (a second testbed, nodes left over from a dead one) is refused and counted.
@@ -165,6 +165,19 @@ def _report_strangers(node: Node, said: list[float]) -> None:
               flush=True)
 
 
+def preflight(folder: Path, duration: float | None) -> bool:
+    """The recordings folder (and the node logs in it) checked before anything starts (bridge.preflight)."""
+    from bridge.preflight import PreflightError, check_recordings
+
+    try:
+        for warning in check_recordings(folder, duration):
+            print(f"hil: WARNING: {warning}", file=sys.stderr)
+    except PreflightError as exc:
+        print(f"hil: {exc}", file=sys.stderr)
+        return False
+    return True
+
+
 def _wait_alive(node: Node, name: str, timeout: float) -> bool:
     end = time.monotonic() + timeout
     while time.monotonic() < end:
@@ -192,6 +205,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
                         foxglove_port=args.foxglove_port, recordings=Path(args.recordings))
     params = _params(args.param)
     if args.procedure:
+        if not preflight(cfg.recordings, args.duration):  # the set-up is written there
+            return 2
         # Start the simulated rig in the procedure's initial condition, as `hil run` does (the procedures live
         # above the base: their set-up is the `procedure_setup` hook, sessions.embedded).
         try:
