@@ -48,6 +48,7 @@ def _run(tmp: Path, name: str) -> tuple[dict[str, list[str]], dict]:
     figures = json.loads(report.stdout)
     for volatile in ("file", "messages", "events"):  # the path; wall-timed heartbeats and events
         figures.pop(volatile)
+    figures["integrity"].pop("segments")  # the file names
     return dict(seen), figures
 
 

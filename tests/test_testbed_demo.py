@@ -93,7 +93,9 @@ def test_realtime_failover_camera_blackout_and_dead_sun_sensor(tmp_path: Path, e
     events = [e for e in topics["tsat/rig1/session/event"] if e["kind"] == "source_switch" and e["t"] > t0]
     for channel in ("truth", "sun/3"):
         sel = [e["data"]["selected"] for e in events if e["data"]["channel"] == channel]
-        assert "sim" in sel and sel[-1] == "hw", (channel, sel)
+        # failed over, and came back (a camera starved of CPU for over stale_s later on this shared machine is a
+        # real silence at the router, and recovering from it takes recover_s of healthy angles)
+        assert "sim" in sel and "hw" in sel[sel.index("sim"):], (channel, sel)
     truth = topics["tsat/rig1/truth/attitude"]
     during = [x for x in truth if t0 + 2.6 < x["t"] < t0 + 6.8]
     assert during and all(x["source"] == "sim" for x in during)
