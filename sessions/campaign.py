@@ -254,7 +254,8 @@ def run_campaign(spec: Spec, workers: int | None = None, scheduler: str | None =
         import os
 
         cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1, processes=True,
-                               host="127.0.0.1", dashboard_address=None, silence_logs=40)
+                               host="127.0.0.1", dashboard_address=None,
+                               silence_logs=logging.CRITICAL)   # a worker's shutdown race is no user's business
     try:
         with Client(scheduler or cluster) as client:
             futures = client.map(run_row, [spec] * spec.runs, range(spec.runs), pure=False)
