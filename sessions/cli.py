@@ -106,13 +106,19 @@ def cmd_analyze(args: argparse.Namespace) -> int:
     from sessions.analysis import analyze
     from sessions.session_file import SessionFileError
 
+    from sessions.progress import progress_bar
+
     runs, code = [], 0
+    bar = progress_bar("analyze", len(args.sessions), "session") if len(args.sessions) > 1 else None
     for path in args.sessions:
         try:
             series, summary = analyze(path)
         except SessionFileError as exc:
             print(f"hil analyze: {exc}", file=sys.stderr)
             return 2
+        finally:
+            if bar is not None:
+                bar.update(1)
         runs.append((_label(Path(path), args.sessions), series, summary))
         if summary["integrity"]["status"] != "complete":
             code = 1

@@ -8,12 +8,7 @@ import json
 import sys
 from pathlib import Path
 
-from tqdm import tqdm
-
-
-def _progress(desc: str, total: int | None = None) -> tqdm:
-    """A progress bar on stderr (shown on a terminal only, so logs and pipes stay clean)."""
-    return tqdm(total=total, desc=desc, unit="step", file=sys.stderr, disable=None, leave=False)
+from sessions.progress import progress_bar as _progress
 
 
 def cmd_identify(args: argparse.Namespace) -> int:
