@@ -126,6 +126,8 @@ def cmd_analyze(args: argparse.Namespace) -> int:
             print(json.dumps(summary), flush=True)
         else:
             _print_summary(summary)
+    if bar is not None:
+        bar.close()
     if args.report:
         from sessions.report import write_report
 
