@@ -34,6 +34,19 @@ def session_log_path(session: str | Path) -> Path:
     return session.with_name(session.stem + SESSION_SUFFIX)
 
 
+def unused_path(path: Path) -> Path:
+    """`path`, or the first `<stem>.segN<suffixes>` beside it that does not exist yet (N from 2): a restarted link
+    continues its log in a new file, as the recorder continues a session in a new segment; none is truncated."""
+    if not path.exists():
+        return path
+    name = path.name
+    stem, dot, suffixes = name.partition(".")
+    n = 2
+    while (candidate := path.with_name(f"{stem}.seg{n}{dot}{suffixes}")).exists():
+        n += 1
+    return candidate
+
+
 def copy_frame(frame: can.Message, check: bool = False, **changes) -> can.Message:
     """A copy of `frame` with `changes`; `check` makes python-can validate it (ValueError if inconsistent)."""
     fields = dict(timestamp=frame.timestamp, arbitration_id=frame.arbitration_id, is_extended_id=frame.is_extended_id,
@@ -51,7 +64,7 @@ class CanLog:
     """
 
     def __init__(self, path: str | Path, channel: str = DEFAULT_CHANNEL):
-        self.path = Path(path)
+        self.path = unused_path(Path(path))
         self.channel = channel
         self.frames = 0
         try:

@@ -9,6 +9,7 @@ import signal
 import threading
 import time
 
+import can
 import msgspec
 import pytest
 
@@ -156,3 +157,17 @@ def test_a_session_can_log_replayed_through_hil_link_records_the_same_telemetry(
         t0, c0 = recorded[key][0].t, recorded[key][0].t_capture
         assert [msg.t - t0 for msg in recorded[key]] == pytest.approx([msg.t_capture - c0 for msg in recorded[key]],
                                                                       abs=1e-6)
+
+
+def test_a_restarted_log_never_truncates_the_last(tmp_path: Path) -> None:
+    """A link node restarted into the same session continues in a new file; the first keeps every line."""
+    from fsw_link.can_log import CanLog, session_log_path
+
+    first = CanLog(session_log_path(tmp_path / "s.mcap"))
+    first.write(can.Message(arbitration_id=0x100, data=bytes(8), is_extended_id=False), received=True)
+    first.close()
+    before = first.path.read_bytes()
+    second = CanLog(session_log_path(tmp_path / "s.mcap"))
+    second.close()
+    assert first.path.name == "s.can.log" and second.path.name == "s.seg2.can.log"
+    assert first.path.read_bytes() == before and before.count(b"\n") == 1
