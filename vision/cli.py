@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import argparse
 import logging
+from pathlib import Path
+
+import cv2
 
 from vision.calibration import Calibration
 from vision.offline import calibrate, track_to_csv
@@ -18,12 +21,19 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("vision", help="the camera angle encoder (colour-dot tracking)")
     vsub = p.add_subparsers(dest="vision_command", required=True, metavar="COMMAND")
 
-    c = vsub.add_parser("calibrate", help="learn pattern, rotation centre and dot look from a still or a slow spin")
+    c = vsub.add_parser("calibrate", help="learn a plate (its dots' colours, places, sizes), the rotation centre and "
+                                          "the SBF sign from a clip of it turning (or a still)")
     c.add_argument("source", help=SOURCE_HELP)
     c.add_argument("-o", "--out", default="vision_calibration.toml", help="calibration file to write")
+    c.add_argument("--picture", help="picture of the fitted pattern to write (default: the calibration file's "
+                                     "name with .png)")
     c.add_argument("--frames", type=int, default=900, help="use at most this many frames (default 900)")
-    c.add_argument("--sbf-sign", type=int, choices=(-1, 1), default=-1,
-                   help="SBF-Z angle = sign * camera angle + zero (default -1: the camera looks up)")
+    turn = c.add_mutually_exclusive_group()
+    turn.add_argument("--turn", choices=("+z", "-z"),
+                      help="how the EM turned about SBF-Z during the clip: sets the SBF sign from the turn seen")
+    turn.add_argument("--rig-config", help="rig config TOML whose [initial] rate_deg_s gives the direction of turn")
+    turn.add_argument("--sbf-sign", type=int, choices=(-1, 1), default=-1,
+                      help="SBF-Z angle = sign * camera angle + zero, given directly (default -1: camera below)")
     c.add_argument("--sbf-zero-deg", type=float, default=0.0, help="SBF-Z angle at camera angle 0")
     c.add_argument("--fps", type=float, default=30.0, help="frame rate of an image folder")
     c.set_defaults(func=_calibrate)
@@ -48,17 +58,37 @@ def _load_calibration(path: str | None) -> Calibration | None:
     return Calibration.load(path) if path else None
 
 
-def _calibrate(args: argparse.Namespace) -> int:
+def _turn_from_rig_config(path: str) -> str:
+    from rig.config import ConfigError, RigConfig
+
     try:
+        rate = RigConfig.load(path).initial.rate_deg_s
+    except ConfigError as exc:
+        raise ValueError(str(exc)) from None
+    if rate == 0:
+        raise ValueError(f"{path}: [initial] rate_deg_s is 0, so it gives no direction of turn; use --turn")
+    return "+z" if rate > 0 else "-z"
+
+
+def _calibrate(args: argparse.Namespace) -> int:
+    picture = args.picture or str(Path(args.out).with_suffix(".png"))
+    try:
+        turn = _turn_from_rig_config(args.rig_config) if args.rig_config else args.turn
         with open_source(args.source, fps=args.fps) as source:
-            cal, summary = calibrate(source, args.frames, args.sbf_sign, args.sbf_zero_deg)
+            result = calibrate(source, args.frames, args.sbf_sign, args.sbf_zero_deg, turn)
     except (SourceError, ValueError) as exc:
         print(f"hil vision calibrate: {exc}")
         return 2
+    cal = result.calibration
     cal.save(args.out)
-    centre = f"({cal.centre_px[0]:.2f}, {cal.centre_px[1]:.2f}) px" if cal.centre_px else "not found (no rotation)"
-    print(f"{summary}\nwrote {args.out}: {len(cal.dots)} dots, dot area {cal.dot_area_px:.1f} px, "
-          f"rotation centre {centre}")
+    if not cv2.imwrite(picture, result.picture):
+        print(f"hil vision calibrate: cannot write the picture {picture}")
+        return 2
+    centre = f"({cal.centre_px[0]:.2f}, {cal.centre_px[1]:.2f}) px" if cal.centre_px else "not found (turned < 20 deg)"
+    dots = ", ".join(f"{n} {cal.hues[n]:.0f} deg {cal.areas.get(n, 0):.0f} px" for n in cal.dots)
+    print(f"{result.summary}\nwrote {args.out}: {len(cal.dots)} dots ({dots}); rotation centre {centre}; "
+          f"SBF-Z = {cal.sbf_sign:+d} x camera angle + {cal.sbf_zero_deg:g} deg ({cal.notes['sbf_sign_from']})\n"
+          f"wrote {picture}: the frame with the fitted pattern; check every dot is ringed and named")
     return 0
 
 

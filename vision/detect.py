@@ -1,156 +1,156 @@
-"""Colour-dot detection with sub-pixel centroids.
+"""Colour-dot detection with sub-pixel centroids, on any plate: light or dark, ink, stickers or LEDs.
 
-Why saturation is the weight: on a light plate an edge pixel is a mix of ink and plate, and
-HSV saturation S = (max - min) / max of that mix is linear in the ink's coverage and
-*independent of the light level*, so the S-weighted centroid is unbiased by vignetting,
-dimming and white-balance gradients across a dot (a brightness- or chroma-weighted centroid
-is not).  A specular glare washes a dot out (S falls) instead of moving it, and a dark cable
-removes pixels (V below the floor) instead of adding false ones; both then show up as a dot
-of the wrong area or shape, which `Blob.trustworthy` rejects.
+Everything is measured against the plate *around the dot* (the per-channel median of the search window, which a
+dot covers only a fifth of), not against an assumed white:
 
-Hue gives identity: each pixel counts only for the dot colour whose hue it is near.
-
-Both assume a neutral plate, which a lamp of another colour temperature breaks (a warm lamp
-makes a white plate orange, i.e. saturated).  So every frame is first white-balanced on the
-plate itself (`plate_white_balance`): the bright half of a sparse probe is mostly plate.
+* Identity and membership: the contrast hue and chroma of ``e = (pixel - plate) / plate`` (`vision.plate`).  A
+  pixel belongs to the dot if it is coloured against the plate (relative chroma and absolute chroma above their
+  floors) with a hue near the dot's.  Neutral things (screws, a label's print, a dark cable, bare metal, a shiny
+  edge) have no chroma against a neutral plate, so they never join a dot.  An LED's clipped white core has no
+  chroma either: it is a hole inside the coloured halo and is filled.
+* Weight: the L1 contrast ``|pixel - plate|`` ramped 0 -> 1 between 30 % and 70 % of the dot's own core contrast.
+  For a mix of dot and plate (an edge pixel, defocus, motion blur) the contrast is linear in the dot's coverage and
+  scales with the light, so the ramp is the same at any lamp level or colour and on any plate; the interior has
+  weight 1, so a gradient across it does not move the centroid.  The luminance part of the contrast is what MJPG
+  keeps at full resolution (its chroma is halved), so the centroid stays sharp through the codec.
+* Trust (`Blob.trustworthy`): unclipped, round, of the expected area, alone in its window (a second dot of the
+  same colour next to it is not guessed between), and no highlight on the plate in a ring around it (a specular
+  spot there changes the plate's level on one side of the dot and so its edge weights).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
+from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
 
-from vision.plate import HUE_RANGE, DotColour, hue_distance
+from vision.plate import DotColour, hue_distance
+
+SQRT3_2 = math.sqrt(3.0) / 2.0
+SUM3 = np.ones((1, 3), np.float32)
+OPPONENT = np.array([[-0.5, -0.5, 1.0], [-SQRT3_2, SQRT3_2, 0.0]], np.float32)  # BGR -> (x, y)
 
 
 @dataclass(frozen=True)
 class DetectorParams:
-    s_floor: float = 40.0  # saturation below this is plate, not ink (0..255)
-    v_floor: float = 25.0  # darker pixels carry no reliable hue (cable, black frame)
-    edge_band: tuple[float, float] = (0.3, 0.7)  # of the dot's core saturation: the weight ramps 0 -> 1
-    chroma_floor: float = 15.0  # max - min DN: dark JPEG blocks have high S but little chroma
-    hue_tolerance: float = 14.0  # OpenCV hue units either side of the dot's hue
-    min_area_px: float = 12.0  # smallest dot considered, full-resolution pixels
+    rel_chroma_floor: float = 0.12  # relative chroma |e| below this is plate
+    abs_chroma_floor: float = 12.0  # DN of (pixel - plate) chroma: MJPEG's coloured blocks in dark areas stay out
+    edge_band: tuple[float, float] = (0.3, 0.7)  # of the dot's core contrast: the weight ramps 0 -> 1
+    hue_tolerance_deg: float = 25.0  # either side of the dot's hue
+    min_area_px: float = 20.0  # smallest dot considered (full-resolution px; an 8 px dot is 50)
     max_area_px: float = 20000.0
     area_tolerance: float = 0.15  # trusted dot area within this fraction of the expected
     min_roundness: float = 0.8  # minor/major second-moment ratio of a trusted dot
-    max_highlight: float = 0.15  # plate near a trusted dot no brighter than this over its level (clean: < 0.1)
+    max_highlight: float = 0.01  # fraction of clipped-white plate in a ring around a trusted dot
+    twin_fraction: float = 0.5  # another component of the dot's colour this large (of the dot) is a twin
+    acquire_rel_floor: float = 0.2  # full-frame search: relative chroma of a candidate pixel
+    acquire_abs_floor: float = 15.0
 
 
 @dataclass(frozen=True)
 class Blob:
-    name: str
+    name: str  # the dot colour it was measured as ("" for an unnamed candidate while learning)
     u: float  # sub-pixel centroid, image pixels (x right, y down)
     v: float
     area: float  # coverage-weighted area, px
     roundness: float  # sqrt(minor/major) of the weighted second moments; 1 for a disc
     clipped: bool  # touches the search window or the image border: its centroid is suspect
-    hue: float
-    glare: float = 0.0  # brightest plate pixels near the dot over their median, minus 1: a highlight
+    hue_deg: float  # contrast hue of its core
+    chroma: float = 0.0  # relative chroma of its core
+    glare: float = 0.0  # fraction of clipped-white plate around the dot: a highlight
+    twins: int = 0  # other components of its colour, comparably large, in the window
+    plate_bgr: tuple[float, float, float] = (0.0, 0.0, 0.0)  # the plate around it (what the contrast is against)
+    contrast: float = 0.0  # core L1 contrast, DN
+    extra: dict = field(default_factory=dict, compare=False)
 
     def trustworthy(self, expected_area: float | None, p: DetectorParams) -> bool:
-        if self.clipped or self.roundness < p.min_roundness or self.glare > p.max_highlight:
+        if self.clipped or self.twins or self.roundness < p.min_roundness or self.glare > p.max_highlight:
             return False
         return expected_area is None or abs(self.area / expected_area - 1.0) <= p.area_tolerance
 
 
-WhiteBalance = tuple[float, float, float]
+def _median_bgr(win: np.ndarray) -> np.ndarray:
+    """Per-channel median of a window (on a 1/4 probe): the plate, where a dot covers a fifth of it."""
+    probe = win[::2, ::2].reshape(-1, 3)
+    k = len(probe) // 2
+    return np.maximum(np.partition(probe, k, axis=0)[k].astype(np.float32), np.float32(6.0))
 
 
-def plate_white_balance(image: np.ndarray) -> WhiteBalance:
-    """Per-channel gains (B, G, R) that make the plate neutral.
-
-    The plate is the large bright surface (about 30 % of a frame); dots cover a few percent
-    of it, so the per-channel median over the brightest fifth of a sparse probe is the
-    plate's colour.  A 1/16 probe (1200 pixels at 640x480) is plenty and costs ~50 us."""
-    probe = image[::16, ::16].reshape(-1, 3)
-    level = probe.max(axis=1)
-    k = int(0.8 * (len(level) - 1))
-    bright = probe[level >= np.partition(level, k)[k]]
-    if len(bright) < 8:
-        return (1.0, 1.0, 1.0)
-    med = np.median(bright, axis=0).astype(float)
-    if med.min() < 8:  # too dark to tell (black frame, cable over everything)
-        return (1.0, 1.0, 1.0)
-    g = med.mean() / med
-    return (float(g[0]), float(g[1]), float(g[2]))
-
-
-def _balance(image: np.ndarray, gains: WhiteBalance) -> np.ndarray:
-    if gains == (1.0, 1.0, 1.0):
-        return image
-    return cv2.transform(image, np.diag(np.asarray(gains, np.float32)))  # saturating, 10x cv2.multiply
-
-
-def _highlight(val: np.ndarray, plate: np.ndarray) -> float:
-    """How far the brightest plate pixels in a window stand above the plate's level there.
-
-    A specular highlight near a dot desaturates its near side and drags the centroid away;
-    the plate around it shows the highlight plainly.  Dark pixels (background, cable) are left
-    out, so only the lit plate sets the level.  Quantiles from a histogram: 10x np.partition."""
-    hist = _histogram(val, plate)
-    if hist.sum() < 16:
+def _quantile(values: np.ndarray, q: float) -> float:
+    if values.size == 0:
         return 0.0
-    top = _quantile(hist, 0.98)
-    lit = hist.copy()
-    lit[: int(0.5 * top)] = 0
-    level = _quantile(lit, 0.5)
-    return top / level - 1.0 if level > 0 else 0.0
+    k = int(q * (values.size - 1))
+    return float(np.partition(values, k)[k])
 
 
-def _histogram(channel: np.ndarray, mask: np.ndarray) -> np.ndarray:
-    return cv2.calcHist([channel], [0], mask.view(np.uint8), [256], [0, 256]).ravel()
-
-
-def _quantile(hist: np.ndarray, q: float) -> float:
-    """The q-quantile (0..1) of 8-bit values from their histogram."""
-    cum = np.cumsum(hist)
-    return float(np.searchsorted(cum, q * cum[-1]))
-
-
-def _hue_mask(h: np.ndarray, centre: float, tol: float) -> np.ndarray:
-    d = np.abs(h.astype(np.int16) - int(round(centre))) % int(HUE_RANGE)
-    return np.minimum(d, int(HUE_RANGE) - d) <= tol
+def _fill_holes(comp: np.ndarray) -> np.ndarray:
+    """The component with its holes filled (an LED's clipped core inside its coloured halo)."""
+    contours, _ = cv2.findContours(comp.view(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    filled = np.zeros(comp.shape, np.uint8)
+    cv2.drawContours(filled, contours, -1, 1, -1)
+    return filled.view(bool)
 
 
 class DotDetector:
-    def __init__(self, colours: tuple[DotColour, ...], params: DetectorParams | None = None) -> None:
+    def __init__(self, colours: tuple[DotColour, ...] = (), params: DetectorParams | None = None) -> None:
         self.colours = colours
         self.p = params or DetectorParams()
 
-    def _ink(self, sat: np.ndarray, val: np.ndarray) -> np.ndarray:
-        """Pixels that can be ink: saturated, bright enough to have a hue, and truly coloured."""
-        chroma = sat.astype(np.uint16) * val  # = (max - min) * 255
-        return (sat >= self.p.s_floor) & (val >= self.p.v_floor) & (chroma >= int(self.p.chroma_floor * 255))
-
-    def measure(self, image: np.ndarray, colour: DotColour, u: float, v: float, half: int,
-                gains: WhiteBalance = (1.0, 1.0, 1.0)) -> Blob | None:
-        """The dot of this colour nearest (u, v) within a square window of +-half px."""
+    def measure(self, image: np.ndarray, hue_deg: float, u: float, v: float, half: int, name: str = "",
+                tolerance: float | None = None) -> Blob | None:
+        """The dot of this hue in a square window of +-half px around (u, v): the largest such component."""
+        p = self.p
         h, w = image.shape[:2]
         u0, v0 = max(0, int(u) - half), max(0, int(v) - half)
         u1, v1 = min(w, int(u) + half + 1), min(h, int(v) + half + 1)
-        if u1 - u0 < 3 or v1 - v0 < 3:
+        if u1 - u0 < 5 or v1 - v0 < 5:
             return None
-        hsv = cv2.cvtColor(_balance(image[v0:v1, u0:u1], gains), cv2.COLOR_BGR2HSV)
-        hue, sat, val = hsv[..., 0], hsv[..., 1], hsv[..., 2]
-        mask = self._ink(sat, val) & _hue_mask(hue, colour.hue, self.p.hue_tolerance)
+        win = image[v0:v1, u0:u1]
+        plate = _median_bgr(win)
+        d = cv2.subtract(win, (*plate.tolist(), 0.0), dtype=cv2.CV_32F)
+        ux, uy = math.cos(math.radians(hue_deg)), math.sin(math.radians(hue_deg))
+        ib, ig, ir = (1.0 / plate).tolist()
+        # (x, y) opponent coordinates of e = d / plate, and e's component along the dot's hue, in one pass.
+        m = OPPONENT * np.array([ib, ig, ir], np.float32)
+        m = np.vstack([m, ux * m[0] + uy * m[1]])
+        x, y, along = cv2.split(cv2.transform(d, m))
+        chroma = cv2.magnitude(x, y)
+        db, dg, dr = cv2.split(d)
+        contrast = cv2.max(cv2.max(db, dg), dr) - cv2.min(cv2.min(db, dg), dr)  # chroma of d, DN
+        tol = math.radians(p.hue_tolerance_deg if tolerance is None else tolerance)
+        mask = ((along >= np.float32(math.cos(tol)) * chroma) & (chroma >= p.rel_chroma_floor)
+                & (contrast >= p.abs_chroma_floor))
         n, labels, stats, _ = cv2.connectedComponentsWithStats(mask.view(np.uint8), connectivity=8)
         if n < 2:
             return None
         areas = stats[1:, cv2.CC_STAT_AREA]
         k = 1 + int(np.argmax(areas))
-        if areas[k - 1] < self.p.min_area_px:
+        if areas[k - 1] < p.min_area_px * 0.5:
             return None
-        x, y, bw, bh = (int(stats[k, i]) for i in range(4))
-        comp = labels[y : y + bh, x : x + bw] == k
-        sat_box = sat[y : y + bh, x : x + bw]
-        core = _quantile(_histogram(np.ascontiguousarray(sat_box), comp), 0.9)  # the ink's own saturation
-        s = sat_box.astype(np.float32)
-        lo, hi = self.p.edge_band[0] * core, self.p.edge_band[1] * core
-        wgt = np.clip((s - np.float32(lo)) * np.float32(1.0 / max(hi - lo, 1.0)), 0, 1)
-        wgt[~comp] = 0
+        twins = int(np.sum(areas >= p.twin_fraction * areas[k - 1])) - 1
+        bx, by, bw, bh = (int(stats[k, i]) for i in range(4))
+        comp_box = labels[by:by + bh, bx:bx + bw] == k
+        region = _fill_holes(comp_box)
+        level = cv2.absdiff(win, (*plate.tolist(), 0.0)).astype(np.float32)
+        level = cv2.transform(level, SUM3)  # L1 contrast against the plate, DN
+        core = _quantile(level[by:by + bh, bx:bx + bw][region], 0.9)
+        if core <= 0:
+            return None
+        lo, hi = p.edge_band[0] * core, p.edge_band[1] * core
+        # The dot is the blob of contrast above the ramp's foot that holds its coloured core (an LED's halo and
+        # clipped core included, a neighbour of another colour or none not).
+        m2, lab2, st2, _ = cv2.connectedComponentsWithStats((level >= lo).view(np.uint8), connectivity=8)
+        overlap = np.bincount(lab2[by:by + bh, bx:bx + bw][region], minlength=m2)
+        overlap[0] = 0
+        j = int(np.argmax(overlap))
+        if overlap[j] == 0:
+            return None
+        x0, y0, sw, sh = (int(st2[j, i]) for i in range(4))
+        x1, y1 = x0 + sw, y0 + sh
+        wgt = np.clip((level[y0:y1, x0:x1] - np.float32(lo)) * np.float32(1.0 / (hi - lo)), 0, 1)
+        wgt[lab2[y0:y1, x0:x1] != j] = 0
         mom = cv2.moments(wgt)
         total = mom["m00"]
         if total <= 0:
@@ -160,34 +160,86 @@ class DotDetector:
         tr, det = mxx + myy, mxx * myy - mxy * mxy
         disc = max(tr * tr / 4 - det, 0.0) ** 0.5
         major, minor = tr / 2 + disc, max(tr / 2 - disc, 0.0)
-        clipped = (x == 0 or y == 0 or x + bw == u1 - u0 or y + bh == v1 - v0)
-        d = (hue[y : y + bh, x : x + bw][comp].astype(np.int16) - int(round(colour.hue)) + 90) % 180 - 90
-        mean_hue = (colour.hue + float(d.mean())) % HUE_RANGE
-        return Blob(colour.name, u0 + x + cx, v0 + y + cy, total, (minor / major) ** 0.5 if major > 0 else 0.0,
-                    clipped, mean_hue, _highlight(val, sat < self.p.s_floor))
+        clipped = x0 == 0 or y0 == 0 or x1 == u1 - u0 or y1 == v1 - v0
+        comp = labels[y0:y1, x0:x1] == k
+        inner = comp & (wgt >= 0.5)
+        ex, ey = x[y0:y1, x0:x1][inner], y[y0:y1, x0:x1][inner]
+        if ex.size == 0:
+            ex, ey = x[by:by + bh, bx:bx + bw][comp_box], y[by:by + bh, bx:bx + bw][comp_box]
+        mx, my = float(ex.mean()), float(ey.mean())
+        uc, vc = x0 + cx, y0 + cy
+        radius = math.sqrt(total / math.pi)
+        glare = self._highlight(win, (labels > 0) | (lab2 == j), uc, vc, radius)
+        return Blob(name, u0 + uc, v0 + vc, total, (minor / major) ** 0.5 if major > 0 else 0.0, clipped,
+                    math.degrees(math.atan2(my, mx)) % 360.0, math.hypot(mx, my), glare, twins,
+                    (float(plate[0]), float(plate[1]), float(plate[2])), core)
 
-    def acquire(self, image: np.ndarray, gains: WhiteBalance = (1.0, 1.0, 1.0)) -> dict[str, list[Blob]]:
-        """Search the whole frame (at half resolution) for dot candidates, refined at full."""
-        small = cv2.resize(image, (image.shape[1] // 2, image.shape[0] // 2), interpolation=cv2.INTER_AREA)
-        hsv = cv2.cvtColor(_balance(small, gains), cv2.COLOR_BGR2HSV)
-        ink = self._ink(hsv[..., 1], hsv[..., 2]).view(np.uint8)
-        n, labels, stats, centroids = cv2.connectedComponentsWithStats(ink, connectivity=8)
-        found: dict[str, list[Blob]] = {c.name: [] for c in self.colours}
-        for k in range(1, n):
-            area = stats[k, cv2.CC_STAT_AREA] * 4
-            bw, bh = stats[k, cv2.CC_STAT_WIDTH], stats[k, cv2.CC_STAT_HEIGHT]
-            if not (self.p.min_area_px <= area <= self.p.max_area_px) or max(bw, bh) > 3 * min(bw, bh):
+    def _highlight(self, win: np.ndarray, coloured: np.ndarray, uc: float, vc: float, radius: float) -> float:
+        """The fraction of the plate in a ring around the dot (1.0 to 1.8 radii) that is clipped white.
+
+        The chroma weight does not see light added evenly to all channels (a highlight, a reflection), until it
+        clips: then the dot's side under it loses its colour and the centroid moves away.  A clipping highlight
+        on the dot shows in the ring around it; a label, screw or bright edge further out does not count."""
+        if cv2.minMaxLoc(win.reshape(-1))[1] < 250:
+            return 0.0
+        hh, ww = coloured.shape
+        yy, xx = np.ogrid[0:hh, 0:ww]
+        r2 = (xx - uc) ** 2 + (yy - vc) ** 2
+        ring = (r2 >= radius ** 2) & (r2 <= (1.8 * radius) ** 2) & ~coloured
+        n = int(ring.sum())
+        if n < 16:
+            return 0.0
+        return float(np.count_nonzero(win.max(axis=2)[ring] >= 250)) / n
+
+    def acquire(self, image: np.ndarray, dot_px: float | None = None) -> list[Blob]:
+        """All dot-like coloured blobs in the frame: found at half resolution against a local background (a
+        median over a few dot diameters), then measured at full resolution.  Each is named after the nearest
+        known colour within tolerance, or left unnamed ("") when there are no colours yet (learning)."""
+        p = self.p
+        h, w = image.shape[:2]
+        dot_px = dot_px or 0.05 * w
+        quarter = cv2.resize(image, (w // 4, h // 4), interpolation=cv2.INTER_AREA)
+        k = max(5, int(dot_px / 4 * 2) | 1)
+        background = cv2.resize(cv2.medianBlur(quarter, k), (w // 2, h // 2), interpolation=cv2.INTER_LINEAR)
+        small = cv2.resize(image, (w // 2, h // 2), interpolation=cv2.INTER_AREA)
+        plate = cv2.max(background, 6).astype(np.float32)
+        d = cv2.subtract(small, background, dtype=cv2.CV_32F)
+        x, y = cv2.split(cv2.transform(cv2.divide(d, plate), OPPONENT))
+        db, dg, dr = cv2.split(d)
+        contrast = cv2.max(cv2.max(db, dg), dr) - cv2.min(cv2.min(db, dg), dr)
+        chroma = cv2.magnitude(x, y)
+        mask = (chroma >= p.acquire_rel_floor) & (contrast >= p.acquire_abs_floor)
+        n, labels, stats, _ = cv2.connectedComponentsWithStats(mask.view(np.uint8), connectivity=8)
+        found: list[Blob] = []
+        for i in range(1, n):
+            area = stats[i, cv2.CC_STAT_AREA] * 4
+            bw, bh = stats[i, cv2.CC_STAT_WIDTH], stats[i, cv2.CC_STAT_HEIGHT]
+            if not (p.min_area_px <= area <= p.max_area_px) or max(bw, bh) > 3 * min(bw, bh):
                 continue
-            x, y = stats[k, cv2.CC_STAT_LEFT], stats[k, cv2.CC_STAT_TOP]
-            comp = labels[y : y + bh, x : x + bw] == k
-            hues = hsv[y : y + bh, x : x + bw, 0][comp].astype(np.float32) * (2 * np.pi / HUE_RANGE)
-            hue = float(np.angle(np.exp(1j * hues).mean()) * HUE_RANGE / (2 * np.pi)) % HUE_RANGE
-            colour = min(self.colours, key=lambda c: hue_distance(hue, c.hue))
-            if hue_distance(hue, colour.hue) > self.p.hue_tolerance:
-                continue
-            cu, cv = centroids[k] * 2 + 0.5
-            blob = self.measure(image, colour, cu, cv, int(max(bw, bh) * 1.5) + 4, gains)
-            if blob is not None:
-                found[colour.name].append(blob)
+            bx, by = stats[i, cv2.CC_STAT_LEFT], stats[i, cv2.CC_STAT_TOP]
+            # One seed per hue the component carries: near a plate's corner the local median may be part dot and
+            # part background, and the component then carries a fringe of another hue beside the dot.
+            comp = labels[by:by + bh, bx:bx + bw] == i
+            px, py = x[by:by + bh, bx:bx + bw][comp], y[by:by + bh, bx:bx + bw][comp]
+            hues = np.degrees(np.arctan2(py, px)) % 360.0
+            ys, xs = np.nonzero(comp)
+            for sector in range(0, 360, 60):
+                near = np.abs((hues - sector + 180.0) % 360.0 - 180.0) <= 40.0
+                if near.sum() < max(0.25 * len(hues), p.min_area_px / 8):
+                    continue
+                hue = math.degrees(math.atan2(float(py[near].mean()), float(px[near].mean()))) % 360.0
+                name, tol = "", None
+                if self.colours:
+                    colour = min(self.colours, key=lambda c: hue_distance(hue, c.hue_deg))
+                    if hue_distance(hue, colour.hue_deg) > p.hue_tolerance_deg:
+                        continue
+                    name, hue = colour.name, colour.hue_deg
+                else:
+                    tol = 20.0
+                cu, cv = (bx + xs[near].mean()) * 2 + 0.5, (by + ys[near].mean()) * 2 + 0.5
+                diameter = 4.0 * math.sqrt(near.sum() / math.pi)  # full-resolution px
+                blob = self.measure(image, hue, cu, cv, int(1.1 * diameter) + 6, name, tol)
+                if (blob is not None and blob.area >= p.min_area_px
+                        and not any(abs(b.u - blob.u) + abs(b.v - blob.v) < 3 for b in found)):
+                    found.append(blob)
         return found
-

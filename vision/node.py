@@ -23,11 +23,11 @@ import numpy as np
 from bridge import messages as m
 from bridge.node import Node
 from vision.calibration import Calibration
+from vision.draw import annotate
 from vision.sources import Frame, FrameSource, QueueSource
 from vision.tracker import Measurement, Tracker
 
 log = logging.getLogger(__name__)
-COLOURS_BGR = {"red": (0, 0, 255), "green": (0, 200, 0), "yellow": (0, 220, 255), "blue": (255, 80, 0)}
 
 
 def frame_from_message(msg: m.CameraFrame) -> Frame:
@@ -52,25 +52,6 @@ def bus_source(node: Node, fast: bool) -> QueueSource:
                          on_drop=lambda: node.count("frames_dropped"))
     node.subscribe(node.keys.camera_frame, lambda msg, _k: source.put(frame_from_message(msg)), m.CameraFrame)
     return source
-
-
-def annotate(image: np.ndarray, meas: Measurement, centre: tuple[float, float] | None,
-             sbf_angle_deg: float | None = None) -> np.ndarray:
-    """The frame with the fit drawn: trusted dots ringed in their colour, rejected ones crossed in grey."""
-    out = image.copy()
-    for name, (u, v) in meas.positions.items():
-        cv2.circle(out, (round(u), round(v)), 18, COLOURS_BGR.get(name, (255, 255, 255)), 2, cv2.LINE_AA)
-    for u, v in meas.rejected.values():
-        p = (round(u), round(v))
-        cv2.drawMarker(out, p, (128, 128, 128), cv2.MARKER_TILTED_CROSS, 24, 2, cv2.LINE_AA)
-    if centre is not None:
-        cv2.drawMarker(out, (round(centre[0]), round(centre[1])), (255, 255, 255), cv2.MARKER_CROSS, 16, 1)
-    sbf = "" if sbf_angle_deg is None else f"SBF-Z {sbf_angle_deg:.3f} deg, "
-    text = (f"#{meas.frame_index} LOST: {meas.reason}" if meas.lost else
-            f"#{meas.frame_index} {sbf}camera {meas.angle_deg:.3f} deg  q={meas.quality:.2f}  dots={len(meas.dots)}")
-    cv2.putText(out, text, (8, 22), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (0, 0, 0), 3, cv2.LINE_AA)
-    cv2.putText(out, text, (8, 22), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (255, 255, 255), 1, cv2.LINE_AA)
-    return out
 
 
 class FastModePacer:
@@ -113,6 +94,9 @@ class EncoderNode:
         self._jpeg_quality = jpeg_quality
         self._last_jpeg_t = float("-inf")
         self._lost_reason: str | None = "starting"
+        if calibration is None:
+            node.event("info", "vision_learning", "no calibration file: learning the plate from the first frames "
+                       "(hil vision calibrate writes one)")
 
     def process(self, frame: Frame) -> m.VisionAngle:
         """Track one frame and publish its angle (and a JPEG when one is due)."""
@@ -127,6 +111,8 @@ class EncoderNode:
         )
         self.node.publish(self.node.keys.vision_angle, msg)
         self.node.count("frames")
+        if meas.note:
+            self.node.event("info", "vision_note", f"camera encoder: {meas.note}", frame_index=meas.frame_index)
         self._report_transition(meas)
         if frame.image is not None and frame.t - self._last_jpeg_t >= self._jpeg_period:
             self._publish_jpeg(frame, meas, msg.angle_deg)
@@ -145,7 +131,8 @@ class EncoderNode:
             self._lost_reason = None
 
     def _publish_jpeg(self, frame: Frame, meas: Measurement, sbf_angle_deg: float | None) -> None:
-        ok, buf = cv2.imencode(".jpg", annotate(frame.image, meas, self.tracker.centre_px, sbf_angle_deg),
+        hues = {c.name: c.hue_deg for c in self.tracker.detector.colours}
+        ok, buf = cv2.imencode(".jpg", annotate(frame.image, meas, self.tracker.centre_px, sbf_angle_deg, hues),
                                [cv2.IMWRITE_JPEG_QUALITY, self._jpeg_quality])
         if not ok:
             self.node.count("jpeg_errors")
