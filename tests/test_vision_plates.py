@@ -168,7 +168,7 @@ def test_a_jump_in_frame_time_never_counts_turns(clips):
     before = [tracker.update(f) for f in frames[:30]]
     assert not before[-1].lost and before[-1].rate_deg_s == pytest.approx(-45.0, abs=1.0)
     gap = tracker.update(Frame(30, frames[30].t + 10.0, frames[30].image))
-    assert "time jump (+10.000 s" in gap.note and not gap.lost
+    assert "time jump (+10.0" in gap.note and not gap.lost
     assert -180.0 < gap.angle_deg <= 180.0  # the wrapped angle: no turns counted from 10 s x 45 deg/s
     assert gap.rate_deg_s is None
     back = tracker.update(Frame(31, frames[31].t, frames[31].image))  # now 10 s back

@@ -131,7 +131,7 @@ def test_calibration_round_trip_and_bad_files(tmp_path):
     clip = tmp_path / "spin.avi"
     write_clip(clip, "spin45", duration=1.5, codec="huffyuv", width=320, height=240)
     with open_video_file(clip) as source:
-        cal, _ = calibrate(source, sbf_zero_deg=12.5)
+        cal = calibrate(source, sbf_zero_deg=12.5).calibration
     cal.save(tmp_path / "cal.toml")
     loaded = Calibration.load(tmp_path / "cal.toml")
     assert loaded.centre_px == pytest.approx(cal.centre_px, abs=1e-4)
@@ -142,7 +142,7 @@ def test_calibration_round_trip_and_bad_files(tmp_path):
         err = [m.angle_deg - a for m, a in zip((tracker.update(f) for f in source), truth["camera_angle_deg"])]
     assert np.sqrt(np.mean(np.square(err))) < 0.05
     bad = tmp_path / "bad.toml"
-    bad.write_text("[calibration]\nsbf_sign = 2\n[dots.red]\nx = 1\ny = 2\nhue = 0\n[dots.blue]\nx = 1\ny = 'a'\n")
+    bad.write_text("[calibration]\nsbf_sign = 2\n[dots.red]\nx = 1\ny = 2\nhue_deg = 0\n[dots.blue]\nx = 1\ny = 'a'\n")
     with pytest.raises(ValueError, match=r"bad.toml: dots.blue.y must be a finite number"):
         Calibration.load(bad)
     with pytest.raises(ValueError, match="calibration file not found"):

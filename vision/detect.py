@@ -133,24 +133,32 @@ class DotDetector:
         bx, by, bw, bh = (int(stats[k, i]) for i in range(4))
         comp_box = labels[by:by + bh, bx:bx + bw] == k
         region = _fill_holes(comp_box)
-        level = cv2.absdiff(win, (*plate.tolist(), 0.0)).astype(np.float32)
+        # The L1 contrast is needed only around the coloured core: a margin of half its size.
+        margin = max(bw, bh) // 2 + 3
+        ox, oy = max(0, bx - margin), max(0, by - margin)
+        ox1, oy1 = min(u1 - u0, bx + bw + margin), min(v1 - v0, by + bh + margin)
+        level = cv2.absdiff(win[oy:oy1, ox:ox1], (*plate.tolist(), 0.0)).astype(np.float32)
         level = cv2.transform(level, SUM3)  # L1 contrast against the plate, DN
-        core = _quantile(level[by:by + bh, bx:bx + bw][region], 0.9)
+        core = _quantile(level[by - oy:by - oy + bh, bx - ox:bx - ox + bw][region], 0.9)
         if core <= 0:
             return None
         lo, hi = p.edge_band[0] * core, p.edge_band[1] * core
         # The dot is the blob of contrast above the ramp's foot that holds its coloured core (an LED's halo and
         # clipped core included, a neighbour of another colour or none not).
         m2, lab2, st2, _ = cv2.connectedComponentsWithStats((level >= lo).view(np.uint8), connectivity=8)
-        overlap = np.bincount(lab2[by:by + bh, bx:bx + bw][region], minlength=m2)
+        overlap = np.bincount(lab2[by - oy:by - oy + bh, bx - ox:bx - ox + bw][region], minlength=m2)
         overlap[0] = 0
         j = int(np.argmax(overlap))
         if overlap[j] == 0:
             return None
-        x0, y0, sw, sh = (int(st2[j, i]) for i in range(4))
+        sx, sy, sw, sh = (int(st2[j, i]) for i in range(4))
+        clipped = sx == 0 or sy == 0 or sx + sw == ox1 - ox or sy + sh == oy1 - oy
+        wgt = np.clip((level[sy:sy + sh, sx:sx + sw] - np.float32(lo)) * np.float32(1.0 / (hi - lo)), 0, 1)
+        wgt[lab2[sy:sy + sh, sx:sx + sw] != j] = 0
+        x0, y0 = ox + sx, oy + sy  # window coordinates from here on
         x1, y1 = x0 + sw, y0 + sh
-        wgt = np.clip((level[y0:y1, x0:x1] - np.float32(lo)) * np.float32(1.0 / (hi - lo)), 0, 1)
-        wgt[lab2[y0:y1, x0:x1] != j] = 0
+        coloured = labels > 0
+        coloured[oy:oy1, ox:ox1] |= lab2 == j
         mom = cv2.moments(wgt)
         total = mom["m00"]
         if total <= 0:
@@ -160,7 +168,6 @@ class DotDetector:
         tr, det = mxx + myy, mxx * myy - mxy * mxy
         disc = max(tr * tr / 4 - det, 0.0) ** 0.5
         major, minor = tr / 2 + disc, max(tr / 2 - disc, 0.0)
-        clipped = x0 == 0 or y0 == 0 or x1 == u1 - u0 or y1 == v1 - v0
         comp = labels[y0:y1, x0:x1] == k
         inner = comp & (wgt >= 0.5)
         ex, ey = x[y0:y1, x0:x1][inner], y[y0:y1, x0:x1][inner]
@@ -169,7 +176,7 @@ class DotDetector:
         mx, my = float(ex.mean()), float(ey.mean())
         uc, vc = x0 + cx, y0 + cy
         radius = math.sqrt(total / math.pi)
-        glare = self._highlight(win, (labels > 0) | (lab2 == j), uc, vc, radius)
+        glare = self._highlight(win, coloured, uc, vc, radius)
         return Blob(name, u0 + uc, v0 + vc, total, (minor / major) ** 0.5 if major > 0 else 0.0, clipped,
                     math.degrees(math.atan2(my, mx)) % 360.0, math.hypot(mx, my), glare, twins,
                     (float(plate[0]), float(plate[1]), float(plate[2])), core)

@@ -126,8 +126,7 @@ def calibrate(source: FrameSource, max_frames: int = 900, sbf_sign: int = -1, sb
         if not m.lost:
             first = first or m
             last = m
-            if best is None or len(m.dots) > len(best[1].dots) or (
-                    len(m.dots) == len(best[1].dots) and m.quality >= best[1].quality):
+            if best is None or len(m.dots) >= len(best[1].dots):  # the latest full view: the centre is known
                 best = (frame, m, tracker.pattern_pixels())
         if summary.frames >= max_frames:
             break

@@ -19,8 +19,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-HUE_NAMES = ("red", "orange", "yellow", "lime", "green", "teal", "cyan", "azure", "blue", "violet", "magenta",
-             "pink")  # 30 deg bins centred on 0, 30, 60, ...
+# Names for contrast hues, by the nearest of these (what ink, stickers and LEDs of that name measure as).
+HUE_NAMES = ((0.0, "red"), (30.0, "orange"), (55.0, "yellow"), (90.0, "lime"), (130.0, "green"), (185.0, "cyan"),
+             (222.0, "blue"), (265.0, "violet"), (305.0, "magenta"), (340.0, "pink"))
 
 
 @dataclass(frozen=True)
@@ -46,7 +47,7 @@ def hue_distance(a: float, b: float) -> float:
 
 
 def hue_name(hue_deg: float) -> str:
-    return HUE_NAMES[int(((hue_deg + 15.0) % 360.0) // 30.0)]
+    return min(HUE_NAMES, key=lambda c: hue_distance(hue_deg, c[0]))[1]
 
 
 def unique_names(hues: list[float]) -> list[str]:

@@ -286,6 +286,8 @@ class Tracker:
         best: tuple[int, float, dict[str, Blob]] = (0, math.inf, {})
         rivals: list[dict[str, Blob]] = []
         names = [n for n in self.names if pools[n]]
+        if len(names) < 2:  # nothing to match: say how few dots there are
+            return {n: pools[n][0] for n in names}, None
         for i, na in enumerate(names):
             for nb in names[i + 1:]:
                 dt = tpl[nb] - tpl[na]
