@@ -34,6 +34,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from bridge.attitude import wrap  # noqa: E402
 from rig.camera import CameraConfig  # noqa: E402
 from rig.camera_clip import scenario_camera, write_video  # noqa: E402
 from vision import Frame, Tracker  # noqa: E402
@@ -109,7 +110,7 @@ def aruco_angles(frames: list[np.ndarray], dictionary: str, marker_id: int, size
         ok, rvec, _ = cv2.solvePnP(obj, hit[0].reshape(4, 2), k, dist, flags=cv2.SOLVEPNP_IPPE_SQUARE)
         r, _ = cv2.Rodrigues(rvec)
         angle = math.degrees(math.atan2(-r[1, 0], r[0, 0]))  # marker x axis, counter-clockwise on the display
-        unwrap = angle if unwrap is None else unwrap + ((angle - unwrap + 180) % 360 - 180)
+        unwrap = angle if unwrap is None else unwrap + wrap(angle - unwrap, 360.0)
         out.append(unwrap if ok else None)
     return out, time.process_time() - start
 

@@ -6,6 +6,14 @@ from __future__ import annotations
 import logging
 import signal
 import threading
+import time
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from bridge.node import Node
+
+JOIN_TIMEOUT_S = 5.0
+LINK_SETTLE_S = 0.5  # after another node is seen: for its subscriptions to reach this session too
 
 
 def stop_on_signals() -> threading.Event:
@@ -19,6 +27,20 @@ def stop_on_signals() -> threading.Event:
     signal.signal(signal.SIGINT, handler)
     signal.signal(signal.SIGTERM, handler)
     return stop
+
+
+def wait_for_bus(node: Node, timeout_s: float = JOIN_TIMEOUT_S) -> bool:
+    """Until another node's liveliness token is visible, then a short settle: a just-started replay publishing flat
+    out would otherwise send its first messages before it knows who subscribes. False if nobody turned up."""
+    own = node.keys.alive(node.name)
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        replies = node.session.liveliness().get(node.keys.alive(), timeout=1.0)
+        if any(r.ok is not None and str(r.ok.key_expr) != own for r in replies):
+            time.sleep(LINK_SETTLE_S)
+            return True
+        time.sleep(0.1)
+    return False
 
 
 def setup_logging(verbose: bool = False) -> None:

@@ -27,6 +27,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from bridge.attitude import wrap
 from vision.calibration import Calibration
 from vision.detect import Blob, DetectorParams, DotDetector
 from vision.fit import RigidFit, rigid_fit, rotation, rotation_centre
@@ -367,7 +368,7 @@ class Tracker:
     def _accept(self, frame: Frame, fit: RigidFit, used: dict[str, Blob], rejected: dict[str, Blob],
                 note: str | None) -> Measurement:
         if self._last is None:
-            unwrapped = _wrap(fit.angle)
+            unwrapped = wrap(fit.angle)
         else:
             t_last, angle_last, _, _ = self._last
             rate = self._rate()
@@ -376,7 +377,7 @@ class Tracker:
                 # Past a quarter turn unseen, an unexpected acceleration could put us on the wrong turn.
                 self._count("turn count uncertain after dropout")
             predicted = angle_last + travel
-            unwrapped = predicted + _wrap(fit.angle - predicted)
+            unwrapped = predicted + wrap(fit.angle - predicted)
         self._last = (frame.t, unwrapped, fit, frame.index)
         self._history.append((frame.t, unwrapped))
         while self._history and self._history[0][0] < frame.t - self.p.rate_window_s:
@@ -496,7 +497,7 @@ class Tracker:
 
     def _find_centre(self, fit: RigidFit) -> None:
         """Once the plate has turned enough, solve for the axis and move the pattern's origin onto it."""
-        angle = fit.angle if not self._poses else self._poses[-1][0] + _wrap(fit.angle - self._poses[-1][0])
+        angle = fit.angle if not self._poses else self._poses[-1][0] + wrap(fit.angle - self._poses[-1][0])
         if self._poses and abs(angle - self._poses[-1][0]) < math.radians(0.5):
             return  # keep poses spread in angle: a resting plate adds nothing, memory stays bounded
         self._poses.append((angle, fit.translation.copy()))
@@ -509,11 +510,6 @@ class Tracker:
         self._shapes = [s + o for s in self._shapes]
         self._learn_centre = False
         self._poses.clear()
-
-
-def _wrap(a: float) -> float:
-    return (a + math.pi) % (2 * math.pi) - math.pi
-
 
 def _product(pools: list[list[Blob]]):
     if not pools:
