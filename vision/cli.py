@@ -60,12 +60,16 @@ def _load_calibration(path: str | None) -> Calibration | None:
 
 
 def _turn_from_rig_config(path: str) -> str:
-    from rig.config import ConfigError, RigConfig
+    """The sign of the rig config's `[initial] rate_deg_s`, read from the file itself: vision sits below rig in the
+    layers (pyproject's import contract), so it reads the one key rather than importing the rig's config."""
+    from bridge.tables import ConfigError, read_toml
 
     try:
-        rate = RigConfig.load(path).initial.rate_deg_s
+        rate = read_toml(path).get("initial", {}).get("rate_deg_s", 0.0)
     except ConfigError as exc:
         raise ValueError(str(exc)) from None
+    if isinstance(rate, bool) or not isinstance(rate, (int, float)) or rate != rate:
+        raise ValueError(f"{path}: [initial] rate_deg_s must be a number, got {rate!r}")
     if rate == 0:
         raise ValueError(f"{path}: [initial] rate_deg_s is 0, so it gives no direction of turn; use --turn")
     return "+z" if rate > 0 else "-z"
