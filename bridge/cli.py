@@ -17,6 +17,7 @@ from bridge.deployment import Deployment
 from bridge.keys import Keys
 from bridge.lifecycle import setup_logging, stop_on_signals
 from bridge.node import Node
+from bridge.peers import live_peers
 
 BUILTIN = ("router", "echo", "list")
 
@@ -84,9 +85,7 @@ def live_nodes(node: Node, wait_s: float) -> dict[str, m.NodeHealth | None]:
     beats: dict[str, m.NodeHealth] = {}
     node.subscribe(node.keys.health("*"), lambda h, _k: beats.__setitem__(h.node, h), m.NodeHealth)
     time.sleep(wait_s)
-    alive = sorted({str(r.ok.key_expr).rsplit("/", 1)[-1]
-                    for r in node.session.liveliness().get(node.keys.alive("*"), timeout=2.0) if r.ok})
-    return {n: beats.get(n) for n in alive if n != node.name}
+    return {n: beats.get(n) for n in sorted(live_peers(node, timeout_s=2.0))}
 
 
 def cmd_list(args: argparse.Namespace) -> int:

@@ -22,6 +22,7 @@ import zenoh
 from bridge import messages as m
 from bridge.deployment import Deployment
 from bridge.keys import Keys
+from bridge.throttle import EventThrottle
 
 log = logging.getLogger(__name__)
 
@@ -48,7 +49,7 @@ class Node:
         self._subscribers: list[Any] = []
         self._typed_exprs: list[zenoh.KeyExpr] = []
         self._pub_lock = threading.Lock()
-        self._err_report: dict[str, tuple[float, int]] = {}
+        self._decode_events = EventThrottle(self)  # one event per key per second, with the count held back
         self._started = time.monotonic()
         self._closed = threading.Event()
         self.now: Callable[[], float] = time.time
@@ -59,8 +60,9 @@ class Node:
 
     # --- publish / subscribe ------------------------------------------------------------------------------------
 
-    def publish(self, key: str, msg: m.Msg) -> None:
-        """Publish `msg` on `key` (reliable; blocks rather than drops when a link is congested)."""
+    def publisher(self, key: str) -> zenoh.Publisher:
+        """This node's publisher on `key`, declared on first use (reliable; blocks rather than drops when a link is
+        congested)."""
         pub = self._publishers.get(key)
         if pub is None:
             with self._pub_lock:
@@ -70,7 +72,11 @@ class Node:
                         key, congestion_control=zenoh.CongestionControl.BLOCK,
                         encoding=zenoh.Encoding.APPLICATION_JSON)
                     self._publishers[key] = pub
-        pub.put(m.encode(msg))
+        return pub
+
+    def publish(self, key: str, msg: m.Msg) -> None:
+        """Publish `msg` on `key`."""
+        self.publisher(key).put(m.encode(msg))
         self.counters["msgs_out"] += 1
         self.published[key] += 1
 
@@ -126,15 +132,7 @@ class Node:
 
     def _decode_error(self, key: str, exc: Exception) -> None:
         self.counters["decode_errors"] += 1
-        last, pending = self._err_report.get(key, (0.0, 0))
-        now = time.monotonic()
-        if now - last < 1.0:
-            self._err_report[key] = (last, pending + 1)
-            return
-        self._err_report[key] = (now, 0)
-        log.warning("%s: undecodable payload on %s: %s", self.name, key, exc)
-        self.event("warning", "decode_error", f"undecodable payload on {key}: {exc}",
-                   key=key, suppressed_since_last=pending)
+        self._decode_events.event("warning", "decode_error", f"undecodable payload on {key}: {exc}", per=key, key=key)
 
     # --- health ---------------------------------------------------------------------------------------------------
 

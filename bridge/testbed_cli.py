@@ -18,6 +18,7 @@ from bridge.deployment import Deployment
 from bridge.em_model import EMConfig
 from bridge.lifecycle import stop_on_signals
 from bridge.node import Node
+from bridge.peers import wait_for_peer
 from bridge.routing import CHANNELS, Router, RoutingConfig
 from bridge.supervisor import Supervisor
 from bridge.testbed import NODE_NAMES, TestbedConfig, TestbedConfigError
@@ -88,7 +89,7 @@ def run_testbed(cfg: TestbedConfig, out: Path | None, procedure: str | None, par
         if name in specs:
             sup.add(specs[name])
             if name == "record":
-                _wait_alive(node, "record", 20)
+                wait_for_peer(node, "record", 20)
     sup.start()
     if "dashboard" in specs:
         print(f"dashboard: http://{cfg.dashboard_host}:{cfg.dashboard_port}", flush=True)
@@ -99,7 +100,7 @@ def run_testbed(cfg: TestbedConfig, out: Path | None, procedure: str | None, par
     code = 0
     try:
         if procedure:
-            if not _wait_alive(node, "session", 60):
+            if not wait_for_peer(node, "session", 60):
                 print("hil: the session manager did not come up", file=sys.stderr)
                 return 1
             # The manager's token is up before its subscription is: ask until the procedure reports (a repeat
@@ -132,15 +133,6 @@ def run_testbed(cfg: TestbedConfig, out: Path | None, procedure: str | None, par
         if session_file:
             print(f"session recorded: {session_file}", flush=True)
     return code
-
-
-def _wait_alive(node: Node, name: str, timeout: float) -> bool:
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if any(r.ok for r in node.session.liveliness().get(node.keys.alive(name), timeout=1.0)):
-            return True
-        time.sleep(0.2)
-    return False
 
 
 def _params(items: list[str] | None) -> dict[str, str]:

@@ -16,6 +16,7 @@ import can
 
 from bridge import messages as m
 from bridge.node import Node
+from bridge.throttle import EventThrottle
 from fsw_link.bridge_map import BridgeMap, MapError
 from fsw_link.dictionary import DictionaryError
 from fsw_link.link import Link
@@ -45,7 +46,7 @@ class LinkNode:
         self._reopen = reopen
         self._send_lock = threading.Lock()
         self._reported = dict.fromkeys(ERROR_COUNTERS, 0)
-        self._last_event: dict[str, float] = {}
+        self._events = EventThrottle(node, REPORT_S)  # a 100 Hz injection failing must not flood the log
         node.subscribe(node.keys.em_cmd, self._on_command, m.GroundCommand)
         node.subscribe(node.keys.em_inject, self._on_injection, m.SensorInjection)
 
@@ -64,9 +65,9 @@ class LinkNode:
                 self.link.send(name, values)
         except (MapError, DictionaryError) as exc:
             self.node.count("link_commands_rejected")
-            self._event("warning", "link_command_rejected", f"{what} not sent: {exc}")
+            self._events.event("warning", "link_command_rejected", f"{what} not sent: {exc}")
         except can.CanError as exc:
-            self._event("error", "link_send_failed", f"{what} not sent: {exc}")
+            self._events.event("error", "link_send_failed", f"{what} not sent: {exc}")
 
     # --- EM -> testbed ---------------------------------------------------------------------------------------------
 
@@ -89,7 +90,7 @@ class LinkNode:
 
     def _transport_failed(self, exc: can.CanError, stop: threading.Event) -> None:
         self.node.count("link_transport_errors")
-        self._event("error", "link_transport_failed", f"link transport failed: {exc}")
+        self._events.event("error", "link_transport_failed", f"link transport failed: {exc}")
         if stop.wait(RETRY_S) or self._reopen is None:
             return
         try:
@@ -112,13 +113,6 @@ class LinkNode:
             self._reported.update({k: health[k] for k in new})
             text = ", ".join(f"+{v:g} {k}" for k, v in new.items())
             self.node.event("warning", "link_errors", f"link: {text}", **new)
-
-    def _event(self, severity: m.Severity, kind: str, text: str) -> None:
-        """An event, at most one per kind per REPORT_S (a 100 Hz injection failing must not flood the log)."""
-        now = time.monotonic()
-        if now - self._last_event.get(kind, -math.inf) >= REPORT_S:
-            self._last_event[kind] = now
-            self.node.event(severity, kind, text)
 
     def close(self) -> None:
         self.link.close()

@@ -114,7 +114,7 @@ def _print_summary(s: dict) -> None:
 
 
 def cmd_replay(args: argparse.Namespace) -> int:
-    from sessions.replay import JOIN_TIMEOUT_S, replay, wait_for_bus
+    from sessions.replay import JOIN_TIMEOUT_S, replay
     from sessions.session_file import SessionFileError
 
     if args.speed < 0:
@@ -125,15 +125,16 @@ def cmd_replay(args: argparse.Namespace) -> int:
     stop = stop_on_signals()
     with Node(args.name, Deployment.from_args(args), rig=args.rig) as node:
         clock = make_clock(node, args.fast, participant=False)  # the replay's own events carry testbed time
-        if not wait_for_bus(node):
-            print(f"hil replay: no other node on the bus after {JOIN_TIMEOUT_S:g} s; replaying anyway", file=sys.stderr)
         try:
-            r = replay(args.session, node, args.speed, stop)
+            r = replay(args.session, node, args.speed, stop, wait_s=JOIN_TIMEOUT_S)
         except SessionFileError as exc:
             print(f"hil replay: {exc}", file=sys.stderr)
             return 2
         finally:
             clock.stop()
+    if not r.heard:
+        print(f"hil replay: nobody subscribed to the session's topics within {JOIN_TIMEOUT_S:g} s; replayed anyway",
+              file=sys.stderr)
     print(f"replayed {r.messages} messages spanning {r.span_s:.1f} s as recorded in {r.wall_s:.1f} s")
     return 0
 

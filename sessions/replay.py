@@ -19,12 +19,12 @@ import msgspec
 
 from bridge import messages as m
 from bridge.node import Node
+from bridge.peers import wait_for_subscribers
 from sessions.session_file import SessionFile
 from sessions.writer import UNDECODABLE
 
 SKIPPED = ("clock", "clock/request")
-JOIN_TIMEOUT_S = 5.0
-LINK_SETTLE_S = 0.5  # after another node is seen: for its subscriptions to reach this session too
+JOIN_TIMEOUT_S = 5.0  # `hil replay` waits this long for a subscriber before it replays anyway
 
 
 @dataclass
@@ -32,6 +32,7 @@ class Replayed:
     messages: int
     span_s: float  # of recording (arrival) time
     wall_s: float
+    heard: bool = True  # someone subscribed to the session's topics before the first message went out
 
 
 def replayable(sf: SessionFile) -> set[str]:
@@ -41,27 +42,18 @@ def replayable(sf: SessionFile) -> set[str]:
             and t[len(prefix):] not in SKIPPED and not t[len(prefix):].startswith("foxglove/")}
 
 
-def wait_for_bus(node: Node, timeout_s: float = JOIN_TIMEOUT_S) -> bool:
-    """Until another node's liveliness token is visible, then a short settle: a just-started replay publishing flat
-    out would otherwise send its first messages before it knows who subscribes. False if nobody turned up."""
-    own = node.keys.alive(node.name)
-    end = time.monotonic() + timeout_s
-    while time.monotonic() < end:
-        replies = node.session.liveliness().get(node.keys.alive(), timeout=1.0)
-        if any(r.ok is not None and str(r.ok.key_expr) != own for r in replies):
-            time.sleep(LINK_SETTLE_S)
-            return True
-        time.sleep(0.1)
-    return False
-
-
-def replay(path: str | Path, node: Node, speed: float = 1.0, stop: threading.Event | None = None) -> Replayed:
-    """Republish the session at `speed` times its original pace (0: as fast as possible)."""
+def replay(path: str | Path, node: Node, speed: float = 1.0, stop: threading.Event | None = None,
+           wait_s: float = 0.0) -> Replayed:
+    """Republish the session at `speed` times its original pace (0: as fast as possible), first waiting up to
+    `wait_s` for a subscriber to one of its topics: flat out, a just-started replay would otherwise send its first
+    messages before anyone hears them."""
     sf = SessionFile.open(path)
     src, dst = f"tsat/{sf.rig}/", f"tsat/{node.keys.rig}/"
+    topics = replayable(sf)
+    heard = wait_for_subscribers(node, [dst + t[len(src):] for t in sorted(topics)], wait_s) if wait_s else True
     stop = stop or threading.Event()
     n, first_ns, last_ns, wall0 = 0, None, 0, time.monotonic()
-    for topic, log_ns, data in sf.raw(replayable(sf)):
+    for topic, log_ns, data in sf.raw(topics):
         try:
             msg = m.decode(data)
         except m.DecodeError:
@@ -76,4 +68,4 @@ def replay(path: str | Path, node: Node, speed: float = 1.0, stop: threading.Eve
             break
         node.publish(dst + topic[len(src):], msgspec.structs.replace(msg, source="replay"))
         n += 1
-    return Replayed(n, (last_ns - first_ns) * 1e-9 if first_ns is not None else 0.0, time.monotonic() - wall0)
+    return Replayed(n, (last_ns - first_ns) * 1e-9 if first_ns is not None else 0.0, time.monotonic() - wall0, heard)

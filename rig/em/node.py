@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import logging
 import threading
-import time
 from collections.abc import Mapping
 
 import can
@@ -21,6 +20,7 @@ from bridge import messages as m
 from bridge.clock import Clock, SimClock
 from bridge.keys import Origin
 from bridge.node import Node
+from bridge.throttle import EventThrottle
 from fsw_link import DictionaryError, Link
 
 from .computer import EmComputer
@@ -61,7 +61,7 @@ class EmProcess:
         # instant means every one sampled before it (all the FSW reads, computer.SensorLatch) has arrived.
         self._cond = threading.Condition()
         self._settle = isinstance(clock, SimClock)
-        self._last_event: dict[str, float] = {}
+        self._events = EventThrottle(node, EVENT_EVERY_S)
         self._reported: dict[str, int] = {}
         sensor_keys = node.keys.mag(sensors).rsplit("/", 1)[0] + "/**"  # .../sensor/** of the Keys scheme
         node.subscribe(sensor_keys, self._on_sensor)
@@ -89,10 +89,7 @@ class EmProcess:
     def _bad_input(self, kind: str, text: str, n: int = 1) -> None:
         """Count it; publish an event unless one of this kind went out in the last EVENT_EVERY_S."""
         self.node.count(kind, n)
-        now = time.monotonic()
-        if now - self._last_event.get(kind, -EVENT_EVERY_S) >= EVENT_EVERY_S:
-            self._last_event[kind] = now
-            self.node.event("warning", kind, text)
+        self._events.event("warning", kind, text)
 
     def _drain_link(self) -> None:
         try:

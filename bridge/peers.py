@@ -1,0 +1,44 @@
+"""Who else is on the bus: the nodes whose liveliness token is up, a wait for one of them, and a wait for a
+subscriber to a key before publishing on it (a message put before anyone subscribes is gone)."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Iterable
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from bridge.node import Node
+
+POLL_S = 0.05
+
+
+def live_peers(node: Node, name: str = "*", timeout_s: float = 1.0) -> set[str]:
+    """Names of the other nodes of this rig whose liveliness token matches `name` now."""
+    replies = node.session.liveliness().get(node.keys.alive(name), timeout=timeout_s)
+    names = {str(r.ok.key_expr).rsplit("/", 1)[-1] for r in replies if r.ok is not None}
+    return names - {node.name}
+
+
+def wait_for_peer(node: Node, name: str = "*", timeout_s: float = 10.0) -> bool:
+    """Until another node matching `name` is alive (True), or `timeout_s` has passed (False)."""
+    end = time.monotonic() + timeout_s
+    while True:
+        if live_peers(node, name, timeout_s=min(1.0, max(0.1, end - time.monotonic()))):
+            return True
+        if time.monotonic() >= end:
+            return False
+        time.sleep(POLL_S)
+
+
+def wait_for_subscribers(node: Node, keys: Iterable[str], timeout_s: float = 10.0) -> bool:
+    """Declare the publishers of `keys`, then wait until one of them has a matching subscriber (True), or
+    `timeout_s` has passed (False). Zenoh reports the match once the subscriber's declaration has reached this
+    session, which a peer's liveliness token alone does not promise."""
+    publishers = [node.publisher(k) for k in keys]
+    end = time.monotonic() + timeout_s
+    while not any(p.matching_status.matching for p in publishers):
+        if time.monotonic() >= end:
+            return False
+        time.sleep(POLL_S)
+    return True
