@@ -17,8 +17,8 @@ from typing import Any
 from bridge.deployment import Deployment
 from bridge.em_model import EMConfig
 from bridge.routing import CHANNELS, RoutingConfig
-from bridge.tables import ConfigError
 from bridge.supervisor import NodeSpec
+from bridge.tables import ConfigError
 
 NODE_NAMES = ("rig", "em", "link", "vision", "route", "record", "session", "dashboard")
 
