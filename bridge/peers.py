@@ -11,6 +11,7 @@ if TYPE_CHECKING:
     from bridge.node import Node
 
 POLL_S = 0.05
+JOIN_TIMEOUT_S = 5.0  # how long a replay waits for a listener before it replays anyway
 
 
 def live_peers(node: Node, name: str = "*", timeout_s: float = 1.0) -> set[str]:

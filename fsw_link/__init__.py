@@ -14,17 +14,18 @@ from bridge.lazy import lazy_exports
 
 __getattr__, __dir__ = lazy_exports(__name__, {
     "fsw_link.bridge_map": ("BridgeMap", "MapError"),
+    "fsw_link.can_log": ("CanLog",),
     "fsw_link.clock_sync": ("ClockSync",),
     "fsw_link.dictionary": ("DEFAULT_DBC", "Dictionary", "DictionaryError", "Record", "RecordAssembler"),
     "fsw_link.framing": ("Deframer", "encode_frame"),
     "fsw_link.link": ("Link",),
     "fsw_link.node": ("LinkNode",),
     "fsw_link.stats": ("LinkStats",),
-    "fsw_link.transport": ("SerialBus", "TransportError", "open_pty", "open_transport"),
+    "fsw_link.transport": ("ReplayBus", "SerialBus", "TransportError", "open_pty", "open_transport"),
 })
 
 __all__ = [
-    "DEFAULT_DBC", "BridgeMap", "ClockSync", "Deframer", "Dictionary", "DictionaryError", "Link", "LinkNode",
-    "LinkStats", "MapError", "Record", "RecordAssembler", "SerialBus", "TransportError", "encode_frame", "open_pty",
-    "open_transport",
+    "DEFAULT_DBC", "BridgeMap", "CanLog", "ClockSync", "Deframer", "Dictionary", "DictionaryError", "Link",
+    "LinkNode", "LinkStats", "MapError", "Record", "RecordAssembler", "ReplayBus", "SerialBus", "TransportError",
+    "encode_frame", "open_pty", "open_transport",
 ]

@@ -24,7 +24,6 @@ from sessions.session_file import SessionFile
 from sessions.writer import UNDECODABLE
 
 SKIPPED = ("clock", "clock/request")
-JOIN_TIMEOUT_S = 5.0  # `hil replay` waits this long for a subscriber before it replays anyway
 
 
 @dataclass
