@@ -5,8 +5,9 @@ the status board to the pages at `update_hz`. What every page shares (status, ca
 server; what a page chooses for itself (the plot window, its 3D view and its rate, the controls it is typing into) is
 built per client.
 
-Testbed time: the dashboard has no clock of its own; it takes the latest `t` seen on the bus as "now" (plots end
-there, and commands are stamped with it), so it follows a fast-mode run exactly as a real-time one.
+Testbed time: the plots end at the latest `t` seen on the bus, so they follow a fast-mode run exactly as a
+real-time one; operator commands are stamped from the node's clock like every node's (`--fast`: the published sim
+clock; real time: Unix time).
 """
 
 from __future__ import annotations
