@@ -21,10 +21,10 @@ from bridge.node import Node
 from bridge.peers import wait_for_peer
 from bridge.routing import CHANNELS, Router, RoutingConfig
 from bridge.supervisor import Supervisor
-from bridge.testbed import NODE_NAMES, TestbedConfig, TestbedConfigError
+from bridge.testbed import ALL_NODES, NODE_NAMES, TestbedConfig, TestbedConfigError
 
-STOP_ORDER = ["session", "dashboard", "route", "vision", "em", "link", "rig", "record"]
-START_ORDER = ["record", "route", "dashboard", "session", "vision", "em", "link", "rig"]
+STOP_ORDER = ["session", "dashboard", "foxglove", "route", "vision", "em", "link", "rig", "record"]
+START_ORDER = ["record", "route", "dashboard", "foxglove", "session", "vision", "em", "link", "rig"]
 FINAL_STATES = ("passed", "failed", "aborted", "error")
 
 
@@ -65,8 +65,8 @@ def run_testbed(cfg: TestbedConfig, out: Path | None, procedure: str | None, par
               f"this one its own bus with --rendezvous tcp/127.0.0.1:PORT", file=sys.stderr)
         return 2
     session_file = (out or cfg.session_file()) if cfg.record else None
-    if session_file:
-        session_file.parent.mkdir(parents=True, exist_ok=True)
+    if not preflight(session_file.parent if session_file else cfg.recordings, duration):
+        return 2
     stop = stop_on_signals()
     node = Node("supervisor", dep, rig=cfg.rig)
     clock = SimClock(node, participant=False) if cfg.fast else None
@@ -93,6 +93,8 @@ def run_testbed(cfg: TestbedConfig, out: Path | None, procedure: str | None, par
     sup.start()
     if "dashboard" in specs:
         print(f"dashboard: http://{cfg.dashboard_host}:{cfg.dashboard_port}", flush=True)
+    if "foxglove" in specs:
+        print(f"foxglove: ws://127.0.0.1:{cfg.foxglove_port}", flush=True)
     if session_file:
         print(f"session: {session_file}", flush=True)
     mode = "fast (lockstep sim clock)" if cfg.fast else "real time"
@@ -135,6 +137,19 @@ def run_testbed(cfg: TestbedConfig, out: Path | None, procedure: str | None, par
     return code
 
 
+def preflight(folder: Path, duration: float | None) -> bool:
+    """The recordings folder (and the node logs in it) checked before anything starts (bridge.preflight)."""
+    from bridge.preflight import PreflightError, check_recordings
+
+    try:
+        for warning in check_recordings(folder, duration):
+            print(f"hil: WARNING: {warning}", file=sys.stderr)
+    except PreflightError as exc:
+        print(f"hil: {exc}", file=sys.stderr)
+        return False
+    return True
+
+
 def _params(items: list[str] | None) -> dict[str, str]:
     out = {}
     for item in items or []:
@@ -149,9 +164,12 @@ def cmd_demo(args: argparse.Namespace) -> int:
     """The whole embedded, all-simulated testbed on this machine."""
     nodes = tuple(n for n in NODE_NAMES if n != "link" and not (args.no_dashboard and n == "dashboard"))
     cfg = TestbedConfig(rig=args.rig, deployment=Deployment.from_args(args), fast=args.fast, seed=args.seed,
-                        dashboard_port=args.port, nodes=nodes, recordings=Path(args.recordings))
+                        dashboard_port=args.port, nodes=nodes + (("foxglove",) if args.foxglove else ()),
+                        foxglove_port=args.foxglove_port, recordings=Path(args.recordings))
     params = _params(args.param)
     if args.procedure:
+        if not preflight(cfg.recordings, args.duration):  # the set-up is written there
+            return 2
         # Start the simulated rig in the procedure's initial condition, as `hil run` does (the procedures live
         # above the base: their set-up is the `procedure_setup` hook, sessions.embedded).
         try:
@@ -214,6 +232,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=1, help="random seed of the simulation (default 1)")
     p.add_argument("--no-dashboard", action="store_true", help="run without the web dashboard")
     p.add_argument("--port", type=int, default=8080, help="dashboard port (default 8080)")
+    p.add_argument("--foxglove", action="store_true", help="also serve the live bus to Foxglove (`hil foxglove`)")
+    p.add_argument("--foxglove-port", type=int, default=8765, help="its port (default 8765)")
     p.add_argument("--recordings", default="recordings", help="folder for session recordings and node logs")
     p.set_defaults(func=cmd_demo)
 
@@ -225,7 +245,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
     p = sub.add_parser("node", help="run one node of a testbed on this machine (multi-machine set-ups)")
     bus_options(p)
-    p.add_argument("name", choices=NODE_NAMES)
+    p.add_argument("name", choices=ALL_NODES)
     p.add_argument("--config", help="testbed config (default: the embedded defaults)")
     p.add_argument("--out", help="recording file, for the record node")
     p.set_defaults(func=cmd_node)

@@ -1,4 +1,5 @@
-"""`hil dashboard`: the web dashboard as a node (started by `hil demo`, or alone to watch a running testbed)."""
+"""`hil dashboard` and `hil foxglove`: the web dashboard and the Foxglove live server as nodes (started by
+`hil demo`, or alone to watch a running testbed)."""
 
 from __future__ import annotations
 
@@ -36,6 +37,28 @@ def cmd_dashboard(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_foxglove(args: argparse.Namespace) -> int:
+    from bridge.clock import make_clock
+    from bridge.node import Node
+    from dashboard.foxglove_live import FoxgloveLive  # the Foxglove SDK only for this command
+
+    stop = stop_on_signals()
+    with Node(args.name, Deployment.from_args(args), rig=args.rig) as node:
+        make_clock(node, args.fast, participant=False)  # its own events and heartbeats carry testbed time
+        try:
+            live = FoxgloveLive(node, host=args.host, port=args.port)
+        except RuntimeError as exc:  # the SDK's bind error (port taken, address not ours)
+            print(f"hil foxglove: cannot serve on {args.host}:{args.port}: {exc}; choose another --port",
+                  file=sys.stderr)
+            return 2
+        print(f"foxglove: ws://{args.host}:{live.port}", flush=True)
+        print(f"foxglove: open it in the app with Open connection > Foxglove WebSocket, or {live.server.app_url()}",
+              flush=True)
+        stop.wait()
+        live.close()
+    return 0
+
+
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("dashboard", help="the web dashboard (viser): live 3D view, plots, status and controls",
                        description="Serves the dashboard and prints its URL. Listens on 127.0.0.1 unless --host "
@@ -47,3 +70,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--rig-config", help="rig config whose [em] table is the EM model drawn (its thrusters)")
     node_options(p, "dashboard", fast_help="fast mode: stamp operator commands with the published sim clock")
     p.set_defaults(func=cmd_dashboard)
+
+    p = sub.add_parser("foxglove", help="serve the live bus to Foxglove / Lichtblick (Foxglove WebSocket protocol)",
+                       description="Every testbed topic with its JSON Schema, plus Foxglove views (frame transforms "
+                                   "of truth and estimate, camera images, the event log, the estimate errors). "
+                                   "Watch only: apps cannot publish. Layout: dashboard/foxglove-layout.json.")
+    p.add_argument("--host", default="127.0.0.1", help="address to listen on (default 127.0.0.1)")
+    p.add_argument("--port", type=int, default=8765, help="port (default 8765, Foxglove's)")
+    node_options(p, "foxglove")
+    p.set_defaults(func=cmd_foxglove)
