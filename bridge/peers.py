@@ -32,14 +32,20 @@ def wait_for_peer(node: Node, name: str = "*", timeout_s: float = 10.0) -> bool:
         time.sleep(POLL_S)
 
 
-def wait_for_subscribers(node: Node, keys: Iterable[str], timeout_s: float = 10.0) -> bool:
-    """Declare the publishers of `keys`, then wait until one of them has a matching subscriber (True), or
-    `timeout_s` has passed (False). Zenoh reports the match once the subscriber's declaration has reached this
-    session, which a peer's liveliness token alone does not promise."""
+def wait_for_subscribers(node: Node, keys: Iterable[str], timeout_s: float = 10.0, settle_s: float = 0.3) -> bool:
+    """Declare the publishers of `keys`, then wait until one of them has a matching subscriber and no further one
+    has matched for `settle_s` (True), or `timeout_s` has passed (False if none matched). Zenoh reports a match once
+    the subscriber's declaration has reached this session, which a peer's liveliness token alone does not promise;
+    a peer's declarations arrive one by one, so the first match alone does not say that all of them are in."""
     publishers = [node.publisher(k) for k in keys]
     end = time.monotonic() + timeout_s
-    while not any(p.matching_status.matching for p in publishers):
-        if time.monotonic() >= end:
-            return False
+    matched, since = 0, time.monotonic()
+    while True:
+        n, now = sum(p.matching_status.matching for p in publishers), time.monotonic()
+        if n != matched:
+            matched, since = n, now
+        if matched and now - since >= settle_s:
+            return True
+        if now >= end:
+            return matched > 0
         time.sleep(POLL_S)
-    return True
