@@ -36,6 +36,7 @@ import zenoh
 from bridge import messages as m
 from bridge.deployment import Deployment
 from bridge.keys import Keys
+from bridge.throttle import EventThrottle
 
 if TYPE_CHECKING:
     from bridge.clock import Clock
@@ -87,7 +88,7 @@ class Node:
         self._typed_exprs: list[zenoh.KeyExpr | None] = []  # by subscription id; None once unsubscribed
         self._sid_of: dict[int, int] = {}  # id(subscriber) -> subscription id
         self._pub_lock = threading.RLock()  # reentrant: a local subscriber may publish from inside a put
-        self._err_report: dict[str, tuple[float, int]] = {}
+        self._refusals = EventThrottle(self)  # one event per counter and key a second, the rest counted
         self._started = time.monotonic()
         self._closed = threading.Event()
         self._attach_lock = threading.Lock()
@@ -115,8 +116,9 @@ class Node:
 
     # --- publish / subscribe ------------------------------------------------------------------------------------
 
-    def publish(self, key: str, msg: m.Msg) -> None:
-        """Publish `msg` on `key` (reliable; blocks rather than drops when a link is congested)."""
+    def publisher(self, key: str) -> zenoh.Publisher:
+        """This node's publisher on `key`, declared on first use (reliable; blocks rather than drops when a link is
+        congested)."""
         pub = self._publishers.get(key)
         if pub is None:
             with self._pub_lock:
@@ -126,6 +128,11 @@ class Node:
                         key, congestion_control=zenoh.CongestionControl.BLOCK,
                         encoding=zenoh.Encoding.APPLICATION_JSON)
                     self._publishers[key] = pub
+        return pub
+
+    def publish(self, key: str, msg: m.Msg) -> None:
+        """Publish `msg` on `key`, with this node's instance, name and per-key sequence number attached."""
+        pub = self.publisher(key)
         with self._pub_lock:  # the sequence number and the put in one order, whichever thread publishes
             seq = self.published[key] + 1
             pub.put(m.encode(msg), attachment=f"{self.instance}|{self.name}|{seq}".encode())
@@ -238,13 +245,7 @@ class Node:
         """Count a refused message; report it as an event (`kind`, default the counter's name) at most once a
         second per counter and key."""
         self.counters[counter] += 1
-        last, pending = self._err_report.get(counter + key, (0.0, 0))
-        now = time.monotonic()
-        if now - last < 1.0:
-            self._err_report[counter + key] = (last, pending + 1)
-            return
-        self._err_report[counter + key] = (now, 0)
-        self.event("warning", kind or counter, text, key=key, suppressed_since_last=pending, **data)
+        self._refusals.event("warning", kind or counter, text, per=counter + key, key=key, **data)
 
     # --- health ---------------------------------------------------------------------------------------------------
 

@@ -43,7 +43,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 def cmd_link(args: argparse.Namespace) -> int:
     from bridge.clock import make_clock
     from bridge.deployment import Deployment
-    from bridge.lifecycle import JOIN_TIMEOUT_S, stop_on_signals, wait_for_bus
+    from bridge.lifecycle import stop_on_signals
+    from bridge.peers import JOIN_TIMEOUT_S, wait_for_subscribers
     from bridge.node import Node
     from fsw_link.bridge_map import BridgeMap, MapError
     from fsw_link.can_log import CanLog, CanLogError, session_log_path
@@ -75,8 +76,9 @@ def cmd_link(args: argparse.Namespace) -> int:
         if isinstance(transport, ReplayBus):
             clock = None
             node.attach_clock(transport)  # testbed time follows the replay clock
-            if not wait_for_bus(node):  # flat out, the first records would go before anyone subscribed
-                print(f"hil link: no other node on the bus after {JOIN_TIMEOUT_S:g} s; replaying anyway",
+            telemetry = [node.keys.em_telemetry(tm.name) for tm in bridge_map.telemetry]
+            if not wait_for_subscribers(node, telemetry, JOIN_TIMEOUT_S):  # flat out, the first would go unheard
+                print(f"hil link: nobody subscribed to the EM telemetry within {JOIN_TIMEOUT_S:g} s; replaying anyway",
                       file=sys.stderr)
         else:
             clock = make_clock(node, args.fast, participant=False)  # the node's clock, which the link stamps with

@@ -16,6 +16,7 @@ import can
 
 from bridge import messages as m
 from bridge.node import Node
+from bridge.throttle import EventThrottle
 from fsw_link.bridge_map import BridgeMap, MapError
 from fsw_link.can_log import CanLog, CanLogError, session_log_path
 from fsw_link.dictionary import DictionaryError
@@ -54,10 +55,10 @@ class LinkNode:
         self._reopen = reopen
         self._send_lock = threading.Lock()
         self._reported = dict.fromkeys(ERROR_COUNTERS, 0)
-        self._last_event: dict[str, float] = {}
         self._ledger_peer = ledger_peer
         if ledger_peer:
             node.handled_extra(node.keys.em_link_records, ledger_peer, 0)
+        self._events = EventThrottle(node, REPORT_S)  # a 100 Hz injection failing must not flood the log
         self.can_log = can_log
         self.session_log: CanLog | None = None
         node.subscribe(node.keys.em_cmd, self._on_command, m.GroundCommand)
@@ -78,7 +79,7 @@ class LinkNode:
             try:
                 self.session_log = CanLog(session_log_path(msg.data["path"]))
             except CanLogError as exc:
-                self._event("error", "link_can_log_failed", f"session CAN log not written: {exc}")
+                self._events.event("error", "link_can_log_failed", f"session CAN log not written: {exc}")
                 return
             self.node.event("info", "link_can_log", f"raw link to {self.session_log.path}",
                             path=str(self.session_log.path))
@@ -105,9 +106,9 @@ class LinkNode:
                 self.link.send(name, values)
         except (MapError, DictionaryError) as exc:
             self.node.count("link_commands_rejected")
-            self._event("warning", "link_command_rejected", f"{what} not sent: {exc}")
+            self._events.event("warning", "link_command_rejected", f"{what} not sent: {exc}")
         except can.CanError as exc:
-            self._event("error", "link_send_failed", f"{what} not sent: {exc}")
+            self._events.event("error", "link_send_failed", f"{what} not sent: {exc}")
 
     # --- EM -> testbed ---------------------------------------------------------------------------------------------
 
@@ -132,7 +133,7 @@ class LinkNode:
 
     def _transport_failed(self, exc: can.CanError, stop: threading.Event) -> None:
         self.node.count("link_transport_errors")
-        self._event("error", "link_transport_failed", f"link transport failed: {exc}")
+        self._events.event("error", "link_transport_failed", f"link transport failed: {exc}")
         if stop.wait(RETRY_S) or self._reopen is None:
             return
         try:
@@ -158,13 +159,6 @@ class LinkNode:
             self._reported.update({k: health[k] for k in new})
             text = ", ".join(f"+{v:g} {k}" for k, v in new.items())
             self.node.event("warning", "link_errors", f"link: {text}", **new)
-
-    def _event(self, severity: m.Severity, kind: str, text: str) -> None:
-        """An event, at most one per kind per REPORT_S (a 100 Hz injection failing must not flood the log)."""
-        now = time.monotonic()
-        if now - self._last_event.get(kind, -math.inf) >= REPORT_S:
-            self._last_event[kind] = now
-            self.node.event(severity, kind, text)
 
     def close(self) -> None:
         self.link.close()
