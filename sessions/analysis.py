@@ -53,8 +53,9 @@ class Series:
     t_last: float = math.nan
 
 
-def load(sf: SessionFile) -> Series:
-    """Decode only what the analysis needs (truth, EM telemetry, thruster commands, link health, events)."""
+def load(sf: SessionFile, run_only: bool = True) -> Series:
+    """Decode only what the analysis needs (truth, EM telemetry, thruster commands, link health, events); with
+    `run_only`, of a procedure's run only (see `_keep_run`)."""
     k = sf.key
     truth_key = k("truth/attitude") if sf.counts.get(k("truth/attitude")) else k("sim/truth/attitude")
     topics = {truth_key, k("em/telemetry/attitude"), k("em/telemetry/control"), k("em/telemetry/sensors"),
@@ -117,7 +118,7 @@ def load(sf: SessionFile) -> Series:
         width = max(len(levels) for _, levels in thr)
         s.thr_t = np.array([t for t, _ in thr])
         s.thr_levels = np.array([list(lv) + [0.0] * (width - len(lv)) for _, lv in thr], float)
-    if len(statuses) > 1:  # a procedure ran: its figures are of its run, not of the start-up or the shutdown after
+    if run_only and len(statuses) > 1:  # a procedure ran: its figures are of its run, not of start-up or shutdown
         _keep_run(s, statuses[0].t, statuses[-1].t)
     return s
 

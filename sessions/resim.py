@@ -57,6 +57,7 @@ class Cycles:
     live_w: np.ndarray       # (n, 3)
     truth_q: np.ndarray = field(default_factory=lambda: np.zeros((0, 4)))
     truth_w: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    judged: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))   # the cycles of the procedure's run
 
 
 def load_cycles(sf: SessionFile) -> Cycles:
@@ -78,7 +79,7 @@ def load_cycles(sf: SessionFile) -> Cycles:
     if len(times) < 2:
         raise ResimError(f"{sf.path}: {len(times)} FSW cycle(s) with both sensor and estimate telemetry: a session "
                          f"with the EM (or the virtual EM) and its link is needed")
-    series = load(sf)                        # the analysis's mapping of FSW time onto testbed time
+    series = load(sf, run_only=False)        # the analysis's mapping of FSW time onto testbed time, every cycle
     on_testbed = dict(zip(att_order, series.est_t))
     t = np.array([on_testbed[x] for x in times])
     width = max((len(c.thruster_cmd) for c in control.values()), default=0)
@@ -97,6 +98,9 @@ def load_cycles(sf: SessionFile) -> Cycles:
                  live_q=np.array([attitude[x].q_est for x in times], float),
                  live_w=np.array([attitude[x].w_est for x in times], float))
     cyc.truth_q, _, cyc.truth_w = truth_at(series, cyc.t)
+    run = series.statuses            # judged as `hil analyze` judges: over the procedure's run, if one ran
+    cyc.judged = ((cyc.t >= run[0].t - 1e-9) & (cyc.t <= run[-1].t + 1e-9)) if len(run) > 1 else \
+        np.ones(len(cyc.t), bool)
     return cyc
 
 
@@ -160,21 +164,24 @@ def run_gyro_driven(name: str, cyc: Cycles, param: FswParam, em: EMConfig, tick:
 
 
 def figures(cyc: Cycles, q: np.ndarray, w: np.ndarray, p: dict[str, Any]) -> dict[str, Any]:
-    """Errors against the truth, and the ad procedures' verdict with the session's tolerances."""
-    att = np.abs(np.degrees(attitude_error(q, cyc.truth_q)))
-    rate = np.degrees(np.linalg.norm(w - cyc.truth_w, axis=1))
+    """Errors against the truth over the procedure's run, and the ad procedures' verdict with the session's
+    tolerances."""
+    k = cyc.judged
+    att = np.abs(np.degrees(attitude_error(q[k], cyc.truth_q[k])))
+    rate = np.degrees(np.linalg.norm(w[k] - cyc.truth_w[k], axis=1))
+    t = cyc.t[k]
     att_tol = float(p.get("att_tol_deg", ATT_CONVERGED_DEG))
     rate_tol = float(p.get("rate_tol_deg_s", RATE_CONVERGED_DEG_S))
     by = float(p.get("converge_by_s", math.inf))
-    t0 = float(cyc.t[0])
-    att_c, rate_c = converged_s(cyc.t, att < att_tol, t0), converged_s(cyc.t, rate < rate_tol, t0)
+    t0 = float(t[0])
+    att_c, rate_c = converged_s(t, att < att_tol, t0), converged_s(t, rate < rate_tol, t0)
     ok = att_c is not None and rate_c is not None and att_c <= by and rate_c <= by
     return {"attitude_error_deg_rms": float(np.sqrt(np.mean(att ** 2))), "attitude_error_deg_final": float(att[-1]),
             "rate_error_deg_s_rms": float(np.sqrt(np.mean(rate ** 2))), "rate_error_deg_s_final": float(rate[-1]),
             "attitude_converged_s": att_c, "rate_converged_s": rate_c,
             "verdict": "pass" if ok else "fail", "criteria": {"att_tol_deg": att_tol, "rate_tol_deg_s": rate_tol,
                                                               "converge_by_s": by},
-            "series": {"t": cyc.t - t0, "att_err_deg": att, "rate_err_deg_s": rate}}
+            "series": {"t": t - t0, "att_err_deg": att, "rate_err_deg_s": rate}}
 
 
 def resim(path: str | Path, estimators: list[str], fswparam: str | Path | None = None,
