@@ -5,7 +5,7 @@ from filterpy.kalman import MerweScaledSigmaPoints
 
 from rig.em import gnc_attitude_kf, load_fswparam, modified_chol, propagate, quat_z, sigma_points, ukf_weights
 from rig.em.attitude_kf import d, ukf_lambda
-from rig.em.quat import angle_between
+from rig.em.quat import properize, angle_between
 
 N = 7
 
@@ -111,22 +111,33 @@ def test_update_pulls_toward_measurement_and_shrinks_covariance():
     assert np.trace(res.Q_kf) < 0.1 * np.trace(p.Q0_kf)
 
 
-def test_measurement_across_the_double_cover_near_180_deg():
-    # truth at 179 deg, measurement properized to the other hemisphere: the C's sign handling would mix them
-    p = load_fswparam()
+def _near_180(p):
+    # truth at 179 deg, measurements properized onto the other hemisphere (q4 >= 0 from TRIAD)
     q = quat_z(np.radians(179.0))
     x = np.concatenate((q, [0, 0, 0]))
     Q = np.diag([1e-4] * 4 + [1e-6] * 3)
+    worst = 0.0
     for meas_deg in (181.0, 179.5, -179.0):
-        res = gnc_attitude_kf(x, Q, quat_z(np.radians(meas_deg)), np.zeros(3), np.zeros(3), p)
-        assert angle_between(res.x_hat[:4], q) < np.radians(2.5)
+        res = gnc_attitude_kf(x, Q, properize(quat_z(np.radians(meas_deg))), np.zeros(3), np.zeros(3), p)
+        worst = max(worst, np.degrees(angle_between(res.x_hat[:4], q)))
         x, Q = res.x_hat, res.Q_kf
         assert res.x_hat[3] >= 0
+    return worst
 
 
-def test_repairs_a_broken_covariance():
+def test_measurement_across_the_double_cover_near_180_deg():
+    """The listing's sign handling mixes the hemispheres near 180 deg; the three hemisphere departures fix it."""
+    p = load_fswparam()
+    assert _near_180(p) > 3.0
+    fixed = p.with_fixes("sigma_align_to_mean", "meas_align_to_estimate", "flip_cross_covariance")
+    assert _near_180(fixed) < 1.0
+
+
+def test_broken_covariance_is_nan_as_the_listing_or_repaired():
     p = load_fswparam()
     x = np.concatenate((quat_z(0.0), [0, 0, 0]))
     Q = -np.eye(7)
     res = gnc_attitude_kf(x, Q, None, np.zeros(3), np.zeros(3), p)
+    assert not res.repaired and np.all(np.isnan(res.x_hat))  # sqrt of a negative pivot, as on the EM
+    res = gnc_attitude_kf(x, Q, None, np.zeros(3), np.zeros(3), p.with_fixes("repair_covariance"))
     assert res.repaired and np.all(np.isfinite(res.x_hat)) and np.all(np.linalg.eigvalsh(res.Q_kf) > 0)

@@ -112,12 +112,16 @@ def test_commands_execute_once_when_due():
     p = load_fswparam()
     fsw = FswState.initial(p)
     table = CommandTable([GroundCommand(1.0, BODY_RATES, 0, (0, 0, 0.02, 0)),
-                          GroundCommand(1.0 + 1e-12, ATT_QUAT, 0, (0, 0, 2.0, 0))])  # eps slack, normalised
+                          GroundCommand(1.0 + 1e-12, ATT_QUAT, 0, (0, 0, 2.0, 0))])  # eps slack
     fsw.time = 0.5
     assert fsw_gnd_cmd(fsw, table, p) == []
     fsw.time = 1.0
     assert len(fsw_gnd_cmd(fsw, table, p)) == 2
-    assert np.allclose(fsw.body_rates_cmd, [0, 0, 0.02]) and np.allclose(fsw.att_quat_cmd, [0, 0, 1, 0])
+    assert np.allclose(fsw.body_rates_cmd, [0, 0, 0.02]) and np.allclose(fsw.att_quat_cmd, [0, 0, 2, 0])  # raw
+    fixed = FswState.initial(p)
+    fixed.time = 1.0
+    fsw_gnd_cmd(fixed, CommandTable(table.commands), p.with_fixes("normalise_att_quat_cmd"))
+    assert np.allclose(fixed.att_quat_cmd, [0, 0, 1, 0])
     fsw.body_rates_cmd = np.zeros(3)
     fsw.time = 5.0
     assert fsw_gnd_cmd(fsw, table, p) == [] and np.all(fsw.body_rates_cmd == 0)

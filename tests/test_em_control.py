@@ -40,9 +40,18 @@ def test_integral_term_runs_and_clamps(param):
         out = gnc_torque_cmd(q, np.zeros(3), quat_z(0.0), np.zeros(3), integ, p)
         integ = out.integ_term
     assert np.isclose(integ[2], 3 * 2 * np.sin(np.radians(-5)) * p.cyc_period)  # integ += 2 q_err dt
+    start = integ
     for _ in range(100):
         integ = gnc_torque_cmd(q, np.zeros(3), quat_z(0.0), np.zeros(3), integ, p).integ_term
-    assert np.isclose(integ[2], -0.5)  # clamped both ways (C: above only)
+    assert integ[2] < -5.0  # the listing clamps from above only: a negative error winds up without bound
+    integ = start
+    for _ in range(100):
+        integ = gnc_torque_cmd(q, np.zeros(3), quat_z(0.0), np.zeros(3), integ,
+                               p.with_fixes("integ_clamp_both_ways")).integ_term
+    assert np.isclose(integ[2], -0.5)  # departure integ_clamp_both_ways
+    integ = gnc_torque_cmd(quat_z(np.radians(10.0)), np.zeros(3), quat_z(0.0), np.zeros(3), np.full(3, 0.49),
+                           p).integ_term
+    assert np.isclose(integ[2], 0.5)  # from above: the listing's clamp
 
 
 def test_gyroscopic_coupling_term(param):

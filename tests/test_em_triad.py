@@ -27,21 +27,26 @@ def test_recovers_random_attitude(seed):
 
 
 @pytest.mark.parametrize("angle_deg", [0.0, 37.0, -120.0, 179.9, 180.0])
-def test_rig_geometry_about_z(angle_deg):
-    # field fed along +Z (5.2.1), lamp on lab -X; C's 1/(4 q4) would fail at 180 deg
+@pytest.mark.parametrize("shepperd", [False, True])
+def test_rig_geometry_about_z(angle_deg, shepperd):
+    # field fed along +Z (5.2.1), lamp on lab -X; the listing's 1/(4 q4) fails at 180 deg, Shepperd does not
     th = np.radians(angle_deg)
     q = quat_z(th)
     a = quat_to_dcm(q)
     s_ref = np.array([-1.0, 0.0, 0.0])
-    q_meas = gnc_TRIAD(np.array([0.0, 0.0, 1.0]), a @ s_ref, np.array([0.0, 0.0, 1.0]), s_ref)
-    assert angle_between(q_meas, q) < 1e-9
+    q_meas = gnc_TRIAD(np.array([0.0, 0.0, 1.0]), a @ s_ref, np.array([0.0, 0.0, 1.0]), s_ref, shepperd=shepperd)
+    if angle_deg == 180.0 and not shepperd:
+        assert not np.all(np.isfinite(q_meas))
+        return
+    assert angle_between(q_meas, q) < (1e-9 if shepperd or angle_deg < 179 else 1e-6)
     assert np.all(np.isfinite(q_meas))
 
 
-def test_sun_parallel_to_field_is_no_measurement():
+def test_sun_parallel_to_field_is_nan_or_no_measurement():
     z = np.array([0.0, 0.0, 1.0])
-    assert gnc_TRIAD(z, z, z, np.array([1.0, 0.0, 0.0])) is None
-    assert gnc_TRIAD(np.zeros(3), np.array([1.0, 0, 0]), z, np.array([1.0, 0, 0])) is None
+    assert np.all(np.isnan(gnc_TRIAD(z, z, z, np.array([1.0, 0.0, 0.0]))))  # the listing's 0/0
+    assert gnc_TRIAD(z, z, z, np.array([1.0, 0.0, 0.0]), degenerate_no_meas=True) is None
+    assert gnc_TRIAD(np.zeros(3), np.array([1.0, 0, 0]), z, np.array([1.0, 0, 0]), degenerate_no_meas=True) is None
 
 
 def test_dcm_quat_round_trip_matches_wertz_when_q4_dominates():

@@ -6,17 +6,22 @@ moment of the previous cycle, weighted mean and covariance plus W, and -- only w
 vector -- a linear update with the full measurement ``y = [q_meas, gyro rates]``. That last point is the thesis's
 known weakness (5.2.3, 6.1.4): with sparse sun data the gyros are ignored and the filter drifts.
 
-Choices where the listing is silent, typo'd or fragile:
+Choices where the listing is silent or typo'd:
 - ``d()`` reads ``if (i = 4)`` in the extracted text: taken as ``==`` (otherwise every rate derivative is w_dot[0]).
 - Kinematics ``q_dot = 0.5 Omega q`` as the code (the pseudocode A.50 omits the 0.5).
-- Testbed mode (A.53, pseudocode only): the x/y components of w_dot are zeroed.
-- Hemisphere: the C "properizes" (q4 >= 0) every sigma point, the propagated points and the measurement. Near a
-  180 deg rotation (q4 ~ 0) that flips signs between points and wrecks the mean and covariance; the rig makes such
-  attitudes routine. Here sigma points and the measurement are sign-aligned with the current mean instead, which
-  is identical to the C whenever q4 is not near 0. The output estimate is properized as in the C, and when that
-  flips the quaternion the quaternion/rate cross-covariance is flipped with it so the filter stays consistent.
-- A covariance that lost positive-definiteness (not handled by the C: its sqrt would give NaN) is symmetrised and
-  re-inflated with W; the caller counts it.
+- ``inv_7x7`` (custom_math, not listed) is a plain inverse; ``L = Q_pre (Q_pre + R)^-1`` as the listing.
+
+As the listing by default; each repair is a named departure (fswparam [departures], rig/em/README.md):
+- ``testbed_mask_wdot`` (A.53, pseudocode only): the x/y components of w_dot are zeroed.
+- Hemisphere: the listing "properizes" (q4 >= 0) every sigma point, the propagated points and, through TRIAD, the
+  measurement. Near a 180 deg rotation (q4 ~ 0) that flips signs between points and wrecks the mean and
+  covariance; the rig makes such attitudes routine. ``sigma_align_to_mean`` sign-aligns the points with the
+  current mean instead (identical whenever q4 is not near 0), ``meas_align_to_estimate`` the measurement with the
+  prediction, and ``flip_cross_covariance`` flips the quaternion/rate cross-covariance when the output quaternion
+  is properized.
+- ``symmetrise_covariance``: the Joseph-form result is symmetrised (the listing stores it as computed).
+- ``repair_covariance``: a covariance that lost positive-definiteness (the listing's sqrt gives NaN, and NaN stays)
+  is symmetrised and re-inflated with W; the caller counts it.
 """
 from __future__ import annotations
 
@@ -55,11 +60,33 @@ def ukf_weights(n: int, alpha: float, beta: float, k: float) -> tuple[np.ndarray
 def modified_chol(Q: np.ndarray, alpha: float, k: float) -> np.ndarray:
     """Lower Cholesky factor of Q scaled by sqrt(n + lambda) (A.45-A.49): ``x_til x_til^T = (n + lambda) Q``.
 
-    The C's column-by-column loops compute exactly the lower Cholesky factor; numpy's LAPACK call is used for it.
-    Raises ``np.linalg.LinAlgError`` when Q is not positive definite.
+    The listing's column-by-column loops compute exactly the lower Cholesky factor; numpy's LAPACK call is used
+    for it. Raises ``np.linalg.LinAlgError`` when Q is not positive definite.
     """
     n = Q.shape[0]
     return np.sqrt(n + ukf_lambda(n, alpha, k)) * np.linalg.cholesky(Q)
+
+
+def modified_chol_listing(Q: np.ndarray, alpha: float, k: float) -> np.ndarray:
+    """The listing's loops (A.3.8 l.376-424) literally: on a matrix that is not positive definite they take the
+    square root of a negative pivot and the factor is NaN from that column on, as on the EM."""
+    n = Q.shape[0]
+    x = np.zeros((n, n))
+    with np.errstate(all="ignore"):
+        x[0, 0] = np.sqrt(Q[0, 0])
+        for row in range(1, n):
+            x[row, 0] = (1 / x[0, 0]) * Q[row, 0]
+        for col in range(1, n):
+            sum1 = 0.0
+            for kk in range(col):
+                sum1 = sum1 + x[col, kk] * x[col, kk]
+            x[col, col] = np.sqrt(Q[col, col] - sum1)
+            for row in range(col + 1, n):
+                sum2 = 0.0
+                for kk in range(col):
+                    sum2 = sum2 + x[row, kk] * x[col, kk]
+                x[row, col] = (1 / x[col, col]) * (Q[row, col] - sum2)
+        return np.sqrt(n + ukf_lambda(n, alpha, k)) * x
 
 
 def sigma_points(x_hat: np.ndarray, x_til: np.ndarray) -> np.ndarray:
@@ -67,10 +94,12 @@ def sigma_points(x_hat: np.ndarray, x_til: np.ndarray) -> np.ndarray:
     return np.column_stack((x_hat[:, None] + x_til, x_hat[:, None] - x_til, x_hat))
 
 
-def _normalise_aligned(X: np.ndarray, ref_q: np.ndarray) -> np.ndarray:
-    """Unit quaternion rows 0..3 of each column, sign chosen on ref_q's hemisphere (see module docstring)."""
-    q = X[:4] / np.linalg.norm(X[:4], axis=0)
-    q *= np.where(ref_q @ q < 0.0, -1.0, 1.0)
+def _normalise(X: np.ndarray, ref_q: np.ndarray | None) -> np.ndarray:
+    """Unit quaternion rows 0..3 of each column; sign on ref_q's hemisphere, or properized (q4 >= 0, the listing)
+    when ref_q is None (see module docstring)."""
+    with np.errstate(all="ignore"):
+        q = X[:4] / np.sqrt(X[0] ** 2 + X[1] ** 2 + X[2] ** 2 + X[3] ** 2)
+    q *= np.where((q[3] if ref_q is None else ref_q @ q) < 0.0, -1.0, 1.0)
     return np.vstack((q, X[4:]))
 
 
@@ -85,7 +114,7 @@ def d(X: np.ndarray, M_tot: np.ndarray, inertia: np.ndarray, inertia_inv: np.nda
                            -q1 * wx - q2 * wy - q3 * wz])
     H = inertia @ w
     wdot = inertia_inv @ (M_tot[:, None] - np.cross(w.T, H.T).T)
-    if testbed_mode:
+    if testbed_mode:  # departure testbed_mask_wdot (A.53)
         wdot[:2] = 0.0
     return np.vstack((qdot, wdot))
 
@@ -93,13 +122,13 @@ def d(X: np.ndarray, M_tot: np.ndarray, inertia: np.ndarray, inertia_inv: np.nda
 def propagate(X: np.ndarray, dt: float, M_tot: np.ndarray, param: FswParam) -> np.ndarray:
     """One fourth-order Runge-Kutta step of every column (A.54-A.62), quaternions renormalised."""
     inertia_inv = np.linalg.inv(param.inertia)
-    args = (M_tot, param.inertia, inertia_inv, param.testbed_mode)
+    args = (M_tot, param.inertia, inertia_inv, param.fix("testbed_mask_wdot"))
     k1 = dt * d(X, *args)
     k2 = dt * d(X + 0.5 * k1, *args)
     k3 = dt * d(X + 0.5 * k2, *args)
     k4 = dt * d(X + k3, *args)
     X4 = X + (k1 + 2.0 * k2 + 2.0 * k3 + k4) / 6.0
-    return _normalise_aligned(X4, X4[:4, -1])
+    return _normalise(X4, X4[:4, -1] if param.fix("sigma_align_to_mean") else None)
 
 
 def gnc_attitude_kf(x_hat: np.ndarray, Q_kf: np.ndarray, att_quat_meas: np.ndarray | None,
@@ -107,34 +136,45 @@ def gnc_attitude_kf(x_hat: np.ndarray, Q_kf: np.ndarray, att_quat_meas: np.ndarr
     """One filter cycle; ``att_quat_meas`` is None when the cycle has no valid Sun vector (no update, A.71)."""
     n = N_STATE
     repaired = False
+    align = param.fix("sigma_align_to_mean")
     try:
         x_til = modified_chol(Q_kf, param.alpha_kf, param.k_kf)
     except np.linalg.LinAlgError:
-        repaired = True
-        Q_kf = 0.5 * (Q_kf + Q_kf.T) + param.W_kf
-        w, v = np.linalg.eigh(Q_kf)
-        Q_kf = (v * np.maximum(w, np.min(np.diag(param.W_kf)))) @ v.T
-        x_til = modified_chol(Q_kf, param.alpha_kf, param.k_kf)
-    X = _normalise_aligned(sigma_points(x_hat, x_til), x_hat[:4])
+        if param.fix("repair_covariance"):
+            repaired = True
+            Q_kf = 0.5 * (Q_kf + Q_kf.T) + param.W_kf
+            w, v = np.linalg.eigh(Q_kf)
+            Q_kf = (v * np.maximum(w, np.min(np.diag(param.W_kf)))) @ v.T
+            x_til = modified_chol(Q_kf, param.alpha_kf, param.k_kf)
+        else:
+            x_til = modified_chol_listing(Q_kf, param.alpha_kf, param.k_kf)
+    X = _normalise(sigma_points(x_hat, x_til), x_hat[:4] if align else None)
     X = propagate(X, param.cyc_period, np.asarray(M_tot, float), param)
+    X = _normalise(X, X[:4, -1] if align else None)  # the listing normalises and properizes again (l.102-115)
     ws, wc = ukf_weights(n, param.alpha_kf, param.beta_kf, param.k_kf)
     x_pre = X @ ws
     dX = X - x_pre[:, None]
     Q_pre = (dX * wc) @ dX.T + param.W_kf
     if att_quat_meas is not None:
         q_meas = np.asarray(att_quat_meas, float)
-        y = np.concatenate((q_meas if q_meas @ x_pre[:4] >= 0.0 else -q_meas, body_rates_meas))
-        S = Q_pre + param.R_kf
-        L = np.linalg.solve(S, Q_pre).T  # Q (Q + R)^-1 with S, Q symmetric (A.70)
-        x_post = x_pre + L @ (y - x_pre)
-        I_L = np.eye(n) - L
-        Q_post = I_L @ Q_pre @ I_L.T + L @ param.R_kf @ L.T  # Joseph form (A.69)
+        if param.fix("meas_align_to_estimate") and q_meas @ x_pre[:4] < 0.0:
+            q_meas = -q_meas
+        y = np.concatenate((q_meas, body_rates_meas))
+        with np.errstate(all="ignore"):
+            L = Q_pre @ np.linalg.inv(Q_pre + param.R_kf)  # A.70, l.170-182
+            x_post = x_pre + L @ (y - x_pre)
+            I_L = np.eye(n) - L
+            Q_post = I_L @ Q_pre @ I_L.T + L @ param.R_kf @ L.T  # Joseph form (A.69)
     else:
         x_post, Q_post = x_pre, Q_pre
     x_post = x_post.copy()
-    x_post[:4] /= np.linalg.norm(x_post[:4])
+    with np.errstate(all="ignore"):
+        x_post[:4] /= np.sqrt(x_post[0] ** 2 + x_post[1] ** 2 + x_post[2] ** 2 + x_post[3] ** 2)
     if x_post[3] < 0.0:
         x_post[:4] *= -1.0
-        flip = np.array([-1.0, -1.0, -1.0, -1.0, 1.0, 1.0, 1.0])
-        Q_post = Q_post * np.outer(flip, flip)
-    return KfResult(x_post, 0.5 * (Q_post + Q_post.T), att_quat_meas is not None, repaired)
+        if param.fix("flip_cross_covariance"):
+            flip = np.array([-1.0, -1.0, -1.0, -1.0, 1.0, 1.0, 1.0])
+            Q_post = Q_post * np.outer(flip, flip)
+    if param.fix("symmetrise_covariance"):
+        Q_post = 0.5 * (Q_post + Q_post.T)
+    return KfResult(x_post, Q_post, att_quat_meas is not None, repaired)

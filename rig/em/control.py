@@ -22,14 +22,17 @@ def gnc_torque_cmd(att_quat: np.ndarray, body_rates: np.ndarray, att_quat_cmd: n
 
     As the C, not the pseudocode: ``q_err = conj(q_cmd) (x) q`` (A.77's ``conj(q) (x) q_cmd`` would be positive
     feedback with the minus sign), and the integral term is the running ``integ_term += 2 q_err dt`` instead of
-    A.78's memoryless ``2 q_err dt``. The C clamps integ_term above only (at 100); clamped symmetrically to
-    +-integ_limit here, the one-sided clamp being an evident slip that lets a negative error wind up unbounded.
+    A.78's memoryless ``2 q_err dt``. As the listing, integ_term is clamped from above only (at integ_limit, the
+    listing's 100); the ``integ_clamp_both_ways`` departure clamps it to +-integ_limit, the one-sided clamp being
+    an evident slip that lets a negative error wind up unbounded.
     """
     w = np.asarray(body_rates, float)
     w_err = w - body_rates_cmd
     q_err = properize(mult_quat(quat_conj(att_quat_cmd), att_quat))
     gycouple = np.cross(w, param.inertia @ w)
-    integ = np.clip(integ_term + 2.0 * q_err[:3] * param.cyc_period, -param.integ_limit, param.integ_limit)
+    integ = np.minimum(integ_term + 2.0 * q_err[:3] * param.cyc_period, param.integ_limit)
+    if param.fix("integ_clamp_both_ways"):
+        integ = np.maximum(integ, -param.integ_limit)
     torque = gycouple - param.K_p * 2.0 * q_err[:3] - param.K_i * integ - param.K_d * w_err
     return TorqueCmd(torque, integ, q_err)
 

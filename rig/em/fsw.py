@@ -21,11 +21,12 @@ def gnc_sensor_processing(fsw: FswState, param: FswParam) -> None:
 
 
 def gnc_attitude_determination(fsw: FswState, param: FswParam) -> None:
-    """TRIAD when the Sun is seen, then the UKF (A.3.2). A degenerate TRIAD (field parallel to the Sun) counts as
-    no measurement rather than a NaN quaternion."""
+    """TRIAD when the Sun is seen, then the UKF (A.3.2). A degenerate TRIAD (field parallel to the Sun) is NaN as
+    in the listing, or no measurement with the ``triad_degenerate_no_meas`` departure."""
     q_meas = None
     if fsw.valid_sunvec_meas:
-        q_meas = gnc_TRIAD(fsw.B_magnetometer, fsw.sunvec_meas, param.B_actual, param.sunvec_actual)
+        q_meas = gnc_TRIAD(fsw.B_magnetometer, fsw.sunvec_meas, param.B_actual, param.sunvec_actual,
+                           param.fix("triad_shepperd"), param.fix("triad_degenerate_no_meas"))
         if q_meas is None:
             fsw.count("triad_degenerate")
     fsw.att_quat_meas = _IDENTITY.copy() if q_meas is None else q_meas
@@ -41,10 +42,10 @@ def gnc_attitude_determination(fsw: FswState, param: FswParam) -> None:
 
 def gnc_attitude_cl(fsw: FswState, param: FswParam) -> None:
     """Control law wrapper (A.5.2: the C runs gnc_torque_cmd every cycle; the pseudocode's "only with a valid Sun
-    vector" is commented out there, C kept). In testbed mode only the Z torque is kept (see fswparam.toml)."""
+    vector" is commented out there, C kept). With the ``testbed_mask_torque`` departure only the Z torque is kept."""
     res = gnc_torque_cmd(fsw.att_quat, fsw.body_rates, fsw.att_quat_cmd, fsw.body_rates_cmd, fsw.integ_term, param)
     fsw.integ_term = res.integ_term
-    fsw.torque_cmd = res.torque_cmd * _Z_ONLY if param.testbed_mode else res.torque_cmd
+    fsw.torque_cmd = res.torque_cmd * _Z_ONLY if param.fix("testbed_mask_torque") else res.torque_cmd
 
 
 def gnc_cmd_prep(fsw: FswState, param: FswParam) -> None:

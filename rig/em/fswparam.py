@@ -23,7 +23,6 @@ class FswConfigError(ValueError):
 class FswParam:
     cyc_period: float
     eps: float
-    testbed_mode: bool
     use_attitude_kf: bool
     control_enabled: bool
     ss_full_scale_mV: float
@@ -54,6 +53,7 @@ class FswParam:
     thr_alloc_tol: float
     thr_alloc_maxiter: int
     thr_deadband: float
+    fixes: frozenset[str] = frozenset()  # departures from the listing in force (DEPARTURES; none = the listing)
 
     @property
     def num_thr(self) -> int:
@@ -61,14 +61,39 @@ class FswParam:
 
     def with_(self, **changes: Any) -> "FswParam":
         """A copy with some parameters changed (tests, Monte Carlo), arrays coerced like the loader does."""
+        if "fixes" in changes:
+            changes["fixes"] = _fixes(changes["fixes"], "with_(fixes=...)")
         return replace(self, **{k: _coerce_like(getattr(self, k), v) for k, v in changes.items()})
+
+    def with_fixes(self, *names: str) -> "FswParam":
+        """A copy with these departures from the listing in force besides the current ones (none given: all)."""
+        return self.with_(fixes=self.fixes | set(names or DEPARTURES))
+
+    def fix(self, name: str) -> bool:
+        """Whether departure ``name`` (one of DEPARTURES) is in force; an unknown name is a programming error."""
+        assert name in DEPARTURES, name
+        return name in self.fixes
+
+
+# The port's repairs of the Appendix A listing, the keys of fswparam.toml's [departures] (documented there and in
+# rig/em/README.md). None in force = the listing.
+DEPARTURES = ("integ_clamp_both_ways", "sigma_align_to_mean", "meas_align_to_estimate", "flip_cross_covariance",
+              "symmetrise_covariance", "repair_covariance", "triad_shepperd", "triad_degenerate_no_meas",
+              "testbed_mask_wdot", "testbed_mask_torque", "normalise_att_quat_cmd")
+
+
+def _fixes(names: Any, where: str) -> frozenset[str]:
+    out = frozenset(names)
+    unknown = sorted(out - set(DEPARTURES))
+    if unknown:
+        raise FswConfigError(f"{where}: unknown departure {unknown[0]!r} (known: {', '.join(DEPARTURES)})")
+    return out
 
 
 # (field, section, key, kind, shape): kind is "float", "int", "bool", "ints" or "array"
 _SCHEMA: tuple[tuple[str, str, str, str, tuple[int, ...] | None], ...] = (
     ("cyc_period", "cycle", "cyc_period", "float", None),
     ("eps", "cycle", "eps", "float", None),
-    ("testbed_mode", "cycle", "testbed_mode", "bool", None),
     ("use_attitude_kf", "cycle", "use_attitude_kf", "bool", None),
     ("control_enabled", "cycle", "control_enabled", "bool", None),
     ("ss_full_scale_mV", "sun_sensors", "full_scale_mV", "float", None),
@@ -193,7 +218,7 @@ def load_fswparam(path: str | Path | None = None, base: str | Path | None = DEFA
         except tomllib.TOMLDecodeError as exc:
             raise FswConfigError(f"{p}: not valid TOML: {exc}") from None
     name = " over ".join(reversed(names)) or "<no file>"
-    known = {(s, k) for _, s, k, _, _ in _SCHEMA}
+    known = {(s, k) for _, s, k, _, _ in _SCHEMA} | {("departures", k) for k in DEPARTURES}
     for section, table in raw.items():
         if not isinstance(table, dict):
             raise FswConfigError(f"{name}: {section}: expected a [table]")
@@ -207,6 +232,14 @@ def load_fswparam(path: str | Path | None = None, base: str | Path | None = DEFA
             raise FswConfigError(f"{where}: missing")
         v = _value(raw[section][key], kind, shape, where)
         values[field_name] = np.diag(v) if field_name in _DIAGONAL else v
+    fixes = set()
+    for key in DEPARTURES:
+        where = f"{name}: departures.{key}"
+        if key not in raw.get("departures", {}):
+            raise FswConfigError(f"{where}: missing")
+        if _value(raw["departures"][key], "bool", None, where):
+            fixes.add(key)
+    values["fixes"] = frozenset(fixes)
     assert {f.name for f in fields(FswParam)} == set(values)
     param = FswParam(**values)
     _check(param, name)

@@ -153,8 +153,8 @@ def fsw_gnd_cmd(fsw: FswState, table: CommandTable, param: FswParam) -> list[Gro
         if cmd.num == THRUSTLEVEL:
             fsw.thr_cmd[cmd.intarg] = cmd.dubargs[0]
         elif cmd.num == ATT_QUAT:
-            q = np.array(cmd.dubargs)
-            fsw.att_quat_cmd = q / np.linalg.norm(q)  # choice: normalised (the C copies it raw)
+            q = np.array(cmd.dubargs)  # the listing copies it raw; departure normalise_att_quat_cmd normalises it
+            fsw.att_quat_cmd = q / np.linalg.norm(q) if param.fix("normalise_att_quat_cmd") else q
         elif cmd.num == BODY_RATES:
             fsw.body_rates_cmd = np.array(cmd.dubargs[:3])
         elif cmd.num == CONTROL:

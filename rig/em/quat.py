@@ -44,10 +44,10 @@ def quat_to_dcm(q: np.ndarray) -> np.ndarray:
 
 
 def dcm_to_quat(a: np.ndarray) -> np.ndarray:
-    """Quaternion of an attitude matrix (Wertz p.415, as gnc_TRIAD), properized.
+    """Quaternion of an attitude matrix by Shepperd's method, properized (departure ``triad_shepperd``).
 
-    The C listing divides by ``4 q4`` which blows up near a 180 deg rotation (q4 -> 0); on the rig that is a real
-    attitude (e.g. face 3 toward a lamp on lab +X). Choice: Shepperd's method, which uses the thesis formula when
+    The thesis formula (``dcm_to_quat_wertz``) divides by ``4 q4``, which blows up near a 180 deg rotation (q4 -> 0);
+    on the rig that is a real attitude (e.g. face 3 toward a lamp on lab +X). Shepperd uses the thesis formula when
     q4 is the largest component and the equivalent formula of the largest component otherwise.
     """
     tr = np.trace(a)
@@ -65,6 +65,18 @@ def dcm_to_quat(a: np.ndarray) -> np.ndarray:
         q[m] = (a[i, m] + a[m, i]) / (4 * qi)
         q[3] = (a[j, m] - a[m, j]) / (4 * qi)
     return properize(q)
+
+
+def dcm_to_quat_wertz(a: np.ndarray) -> np.ndarray:
+    """Quaternion of an attitude matrix as gnc_TRIAD's listing (A.3.5 l.277-296, Wertz p.415): q4 from the trace,
+    the rest divided by 4 q4, then normalised and properized. NaN/inf near 180 deg, as the listing."""
+    with np.errstate(all="ignore"):
+        q4 = 0.5 * float(1.0 + a[0, 0] + a[1, 1] + a[2, 2]) ** 0.5 if 1.0 + a[0, 0] + a[1, 1] + a[2, 2] >= 0 \
+            else float("nan")
+        f = 1.0 / (4.0 * q4) if q4 != 0.0 else float("inf")
+        q = np.array([f * (a[1, 2] - a[2, 1]), f * (a[2, 0] - a[0, 2]), f * (a[0, 1] - a[1, 0]), q4])
+        q = q / np.sqrt(q[0] ** 2 + q[1] ** 2 + q[2] ** 2 + q[3] ** 2)
+    return -q if q[3] < 0.0 else q
 
 
 def angle_between(q1: np.ndarray, q2: np.ndarray) -> float:

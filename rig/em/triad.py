@@ -7,33 +7,40 @@ from __future__ import annotations
 
 import numpy as np
 
-from .quat import dcm_to_quat
+from .quat import dcm_to_quat, dcm_to_quat_wertz
 
-_PARALLEL = 1e-6  # |B x s| below this: the two measured directions cannot fix an attitude
+_PARALLEL = 1e-6  # |B x s| below this: the two measured directions cannot fix an attitude (departure only)
+_NAN_QUAT = np.full(4, np.nan)
 
 
-def _triad_frame(v1: np.ndarray, v2: np.ndarray) -> np.ndarray | None:
-    """Columns r1 = v1, r2 = v1 x v2 / |v1 x v2|, r3 = r1 x r2 (A.31-A.36)."""
-    r1 = v1 / np.linalg.norm(v1)
-    r2 = np.cross(r1, v2)
-    n2 = np.linalg.norm(r2)
-    if n2 < _PARALLEL:
-        return None
-    r2 = r2 / n2
+def _unit(v: np.ndarray) -> np.ndarray:
+    return v / np.sqrt(v[0] ** 2 + v[1] ** 2 + v[2] ** 2)
+
+
+def _triad_frame(r1: np.ndarray, v2: np.ndarray) -> np.ndarray:
+    """Columns r1, r2 = r1 x v2 / |r1 x v2|, r3 = r1 x r2 (A.31-A.36, listing l.217-253)."""
+    r2 = _unit(np.cross(r1, v2))
     return np.column_stack((r1, r2, np.cross(r1, r2)))
 
 
-def gnc_TRIAD(B_magnetometer: np.ndarray, sunvec_meas: np.ndarray,
-              B_actual: np.ndarray, sunvec_actual: np.ndarray) -> np.ndarray | None:
+def gnc_TRIAD(B_magnetometer: np.ndarray, sunvec_meas: np.ndarray, B_actual: np.ndarray,
+              sunvec_actual: np.ndarray, shepperd: bool = False, degenerate_no_meas: bool = False) -> np.ndarray | None:
     """Measured lab-to-SBF quaternion from the measured field and Sun vector (SBF) and their lab references.
 
-    ``A = [s1 s2 s3][r1 r2 r3]^T`` (A.37), converted as in Wertz p.415 (via ``dcm_to_quat``). Returns ``None``
-    when either pair is parallel or the field is zero: the C would divide by zero and emit NaNs.
+    ``A = [s1 s2 s3][r1 r2 r3]^T`` (A.37), converted as in Wertz p.415 (``dcm_to_quat_wertz``) or, with the
+    ``triad_shepperd`` departure, by Shepperd's method. As the listing, the measured field is normalised, the
+    references are taken as unit vectors, and parallel vectors or a zero field give NaN; with the
+    ``triad_degenerate_no_meas`` departure they give ``None`` (no measurement) instead.
     """
-    if np.linalg.norm(B_magnetometer) == 0.0:
-        return None
-    s = _triad_frame(np.asarray(B_magnetometer, float), np.asarray(sunvec_meas, float))
-    r = _triad_frame(np.asarray(B_actual, float), np.asarray(sunvec_actual, float))
-    if s is None or r is None:
-        return None
-    return dcm_to_quat(s @ r.T)
+    B = np.asarray(B_magnetometer, float)
+    if degenerate_no_meas:
+        if np.linalg.norm(B) == 0.0 or min(np.linalg.norm(np.cross(B / np.linalg.norm(B), sunvec_meas)),
+                                           np.linalg.norm(np.cross(B_actual, sunvec_actual))) < _PARALLEL:
+            return None
+    with np.errstate(all="ignore"):
+        s = _triad_frame(_unit(B), np.asarray(sunvec_meas, float))
+        r = _triad_frame(np.asarray(B_actual, float), np.asarray(sunvec_actual, float))
+        a = s @ r.T
+    if not np.all(np.isfinite(a)):
+        return _NAN_QUAT.copy()
+    return dcm_to_quat(a) if shepperd else dcm_to_quat_wertz(a)
