@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from collections.abc import Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -20,6 +20,8 @@ from .fsw import tsat_gnc
 from .fswparam import FswParam
 from .guidance import CommandTable, GroundCommand, check_command
 from .state import FswState
+
+FlightCode = Callable[[FswState, FswParam, CommandTable], list[GroundCommand]]  # tsat_gnc or CFlight.tsat_gnc
 
 TLM_RECORDS = ("TLM_STATUS", "TLM_SENSORS", "TLM_MEASUREMENT", "TLM_ESTIMATE", "TLM_GUIDANCE", "TLM_CONTROL")
 N_THR_TLM = 8  # thr_cmd[8] of fswstate (A.8)
@@ -111,11 +113,15 @@ class SensorLatch:
 
 
 class EmComputer:
-    """FSW state, command table, sensor latch and clock of one EM; ``cycle()`` is one tsat_gnc at its due time."""
+    """FSW state, command table, sensor latch and clock of one EM; ``cycle()`` is one tsat_gnc at its due time.
+
+    ``flight`` is the flight code run each cycle: the Python port's ``tsat_gnc`` or a compiled one
+    (``rig.em.flight_c.CFlight(param).tsat_gnc``); everything around it is the same."""
 
     def __init__(self, param: FswParam, em: EMConfig | None = None, commands: Iterable[GroundCommand] = (),
-                 clock: EmClock = EmClock(), t_boot: float = 0.0):
+                 clock: EmClock = EmClock(), t_boot: float = 0.0, flight: FlightCode = tsat_gnc):
         self.param = param
+        self.flight = flight
         self.clock = clock
         self.fsw = FswState.initial(param)
         self.table = CommandTable(list(commands))
@@ -142,7 +148,7 @@ class EmComputer:
         # zeroes sensors that are missing or see only ambient light; the testbed injects precisely to fill them).
         fsw.ss_channels = frozenset(self.param.ss_channels_used) | self.latch.injected_sun
         self.cycle_fsw_time = fsw.time  # tsat_gnc advances fsw.time at its end; telemetry stamps the cycle start
-        done = tsat_gnc(fsw, self.param, self.table)
+        done = self.flight(fsw, self.param, self.table)
         if done:
             self._n_executed += len(done)
             self._last_cmd_num = done[-1].num
