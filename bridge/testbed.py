@@ -143,6 +143,9 @@ class TestbedConfig:
                     "config": str(self.source or "embedded defaults"), "em_link": self.em_link,
                     "camera": self.camera, "rig_config": self.rig_config or "defaults"}
             meta.update({f"sources.{ch}": mode for ch, mode in self.routing.modes.items()})
+            if self.em_link == "virtual":  # the flight code and its departures from the listing (rig/em/README.md)
+                from rig.em.cli import fsw_metadata
+                meta.update(fsw_metadata(self.em_args))
             meta_args = [a for k, v in meta.items() for a in ("--meta", f"{k}={v}")]
             out["record"] = NodeSpec("record", ["record", "--name", "record", "--out", str(session_file), *meta_args],
                                      stop_timeout_s=20)

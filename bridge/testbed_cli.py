@@ -165,7 +165,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
             print(f"hil demo: no procedure {args.procedure!r}; `hil procedures` lists: {', '.join(PROCEDURES)}",
                   file=sys.stderr)
             return 2
-        rig_config, cfg.em_args = write_setup(PROCEDURES[args.procedure], params, cfg.recordings / "setup")
+        rig_config, cfg.em_args = write_setup(PROCEDURES[args.procedure], params, cfg.recordings / "setup",
+                                                 args.seed)
         cfg.rig_config = str(rig_config)
     return run_testbed(cfg, Path(args.out) if args.out else None, args.procedure, params, args.duration)
 

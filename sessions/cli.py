@@ -213,11 +213,22 @@ def _run_embedded(args: argparse.Namespace, proc, params: dict[str, str]) -> int
     out = Path(args.out) if args.out else None
     nodes = tuple(n for n in NODE_NAMES if n != "link" and (args.dashboard or n != "dashboard"))
     with tempfile.TemporaryDirectory(prefix=f"hil-{proc.name}-") as tmp:
-        rig_config, em_args = write_setup(proc, params, Path(tmp))
+        rig_config, em_args = write_setup(proc, params, Path(tmp), args.seed, args.fsw, _fixes(args.fixes))
         cfg = TestbedConfig(rig=args.rig, deployment=Deployment.from_args(args), fast=args.fast, seed=args.seed,
                             nodes=nodes, rig_config=str(rig_config), em_args=em_args,
                             recordings=Path(args.recordings))
         return run_testbed(cfg, out, proc.name, params, None)
+
+
+def _fixes(text: str | None) -> list[str]:
+    """`--fixes all` or `--fixes a,b`: the virtual EM's departures from the listing (rig/em/fswparam.toml)."""
+    from rig.em.fswparam import DEPARTURES
+
+    names = [] if not text else list(DEPARTURES) if text == "all" else text.split(",")
+    bad = sorted(set(names) - set(DEPARTURES))
+    if bad:
+        raise SystemExit(f"hil run: --fixes: unknown departure {bad[0]!r} (known: all, {', '.join(DEPARTURES)})")
+    return names
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -267,6 +278,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", metavar="FILE.mcap", help="session recording (default recordings/session-<time>.mcap)")
     p.add_argument("--recordings", default="recordings", help="folder for recordings and node logs")
     p.add_argument("--dashboard", action="store_true", help="also start the dashboard")
+    p.add_argument("--fsw", choices=("python", "c"), default="python",
+                   help="the virtual EM's flight code (hil em --fsw; embedded testbed only)")
+    p.add_argument("--fixes", metavar="all|NAME,...",
+                   help="departures from the Appendix A listing to put in force (rig/em/fswparam.toml; python only)")
     p.set_defaults(func=cmd_run)
 
     p = sub.add_parser("session-manager", help="the node that starts and aborts procedures and recordings "

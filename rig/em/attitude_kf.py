@@ -30,6 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .fswparam import FswParam
+from .quat import listing_norm
 
 N_STATE = 7
 
@@ -98,7 +99,7 @@ def _normalise(X: np.ndarray, ref_q: np.ndarray | None) -> np.ndarray:
     """Unit quaternion rows 0..3 of each column; sign on ref_q's hemisphere, or properized (q4 >= 0, the listing)
     when ref_q is None (see module docstring)."""
     with np.errstate(all="ignore"):
-        q = X[:4] / np.sqrt(X[0] ** 2 + X[1] ** 2 + X[2] ** 2 + X[3] ** 2)
+        q = X[:4] / listing_norm(X[:4])
     q *= np.where((q[3] if ref_q is None else ref_q @ q) < 0.0, -1.0, 1.0)
     return np.vstack((q, X[4:]))
 
@@ -169,7 +170,7 @@ def gnc_attitude_kf(x_hat: np.ndarray, Q_kf: np.ndarray, att_quat_meas: np.ndarr
         x_post, Q_post = x_pre, Q_pre
     x_post = x_post.copy()
     with np.errstate(all="ignore"):
-        x_post[:4] /= np.sqrt(x_post[0] ** 2 + x_post[1] ** 2 + x_post[2] ** 2 + x_post[3] ** 2)
+        x_post[:4] /= listing_norm(x_post[:4])
     if x_post[3] < 0.0:
         x_post[:4] *= -1.0
         if param.fix("flip_cross_covariance"):

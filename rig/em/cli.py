@@ -5,6 +5,7 @@ import argparse
 import logging
 import sys
 import threading
+from pathlib import Path
 
 import fsw_link
 from bridge.clock import make_clock
@@ -14,7 +15,9 @@ from bridge.node import Node
 from fsw_link.node import LinkNode
 from rig.config import ConfigError, RigConfig
 
+from .cbuild import FswBuildError
 from .computer import EmClock, EmComputer
+from .fsw import tsat_gnc
 from .fswparam import FswConfigError, load_fswparam
 from .guidance import load_command_script
 from .node import run_em
@@ -28,6 +31,11 @@ def cmd_em(args: argparse.Namespace) -> int:
         commands = load_command_script(args.commands, param) if args.commands else []
         em_cfg = RigConfig.load(args.rig_config).em
     except (FswConfigError, ConfigError) as exc:
+        print(f"hil em: {exc}", file=sys.stderr)
+        return 2
+    try:
+        flight = flight_code(args, param)
+    except FswBuildError as exc:
         print(f"hil em: {exc}", file=sys.stderr)
         return 2
     spec = f"can:{args.can}" if args.can else f"serial:{args.serial}"
@@ -44,7 +52,8 @@ def cmd_em(args: argparse.Namespace) -> int:
         print(f"hil em: {exc}", file=sys.stderr)
         return 2
     stop = stop_on_signals()
-    computer = EmComputer(param, em_cfg, commands, EmClock(args.clock_offset, args.clock_drift_ppm * 1e-6))
+    computer = EmComputer(param, em_cfg, commands, EmClock(args.clock_offset, args.clock_drift_ppm * 1e-6),
+                          flight=flight)
     dep = Deployment.from_args(args)
     with Node(args.name, dep, rig=args.rig) as node:
         clock = make_clock(node, args.fast)
@@ -60,6 +69,31 @@ def cmd_em(args: argparse.Namespace) -> int:
                 link_thread.join(5)
     log.info("virtual EM stopped after %d FSW cycles", n)
     return 0
+
+
+def flight_code(args: argparse.Namespace, param):
+    """The flight code ``--fsw`` / ``--fsw-src`` name: the Python port, or C compiled now unless cached."""
+    if args.fsw_src is None and args.fsw != "c":
+        return tsat_gnc
+    from .flight_c import LISTING_SRC, CFlight
+    cf = CFlight(param, args.fsw_src or LISTING_SRC)
+    log.info("flight code: C from %s", cf.src)
+    return cf.tsat_gnc
+
+
+def fsw_metadata(em_args: list[str]) -> dict[str, str]:
+    """The recording's ``fsw`` metadata record for a virtual EM started with ``em_args``: which flight code runs
+    and which departures from the listing are in force (``--meta fsw.KEY=VALUE`` of ``hil record``)."""
+    ap = argparse.ArgumentParser(exit_on_error=False)
+    register(ap.add_subparsers())
+    try:
+        args = ap.parse_args(["em", "--can", "virtual:meta", *em_args])
+        param = load_fswparam(args.fswparam)
+    except (argparse.ArgumentError, FswConfigError, SystemExit) as exc:
+        return {"fsw.error": f"EM arguments not understood: {exc}"}
+    code = f"c:{args.fsw_src}" if args.fsw_src else ("c:rig/em/c (thesis listings)" if args.fsw == "c" else "python")
+    return {"fsw.code": code, "fsw.fswparam": args.fswparam or "defaults",
+            "fsw.departures": ",".join(sorted(param.fixes)) or "none (the Appendix A listing)"}
 
 
 def _start_link_node(transport, dep: Deployment, args: argparse.Namespace, stop) -> threading.Thread:
@@ -96,6 +130,11 @@ def register(sub: argparse._SubParsersAction) -> None:
                       help="python-can bus, e.g. virtual:tsat (same process only) or socketcan:vcan0")
     wire.add_argument("--serial", metavar="PORT", help="serial line or pty, e.g. /dev/pts/5")
     p.add_argument("--fswparam", metavar="TOML", help="FSW parameters over the defaults of rig/em/fswparam.toml")
+    p.add_argument("--fsw", choices=("python", "c"), default="python",
+                   help="flight code: the Python port (default; has the fswparam departures) or the thesis listings "
+                        "in C (rig/em/c), compiled by the system C compiler on first use")
+    p.add_argument("--fsw-src", metavar="DIR", type=Path,
+                   help="run the lab's own flight C sources from DIR (with its fswstate.h); implies --fsw c")
     p.add_argument("--commands", metavar="FILE", help="ground-command script (.toml) or thesis fswcmd table")
     p.add_argument("--rig-config", metavar="TOML", help="rig config whose [em] names the fitted panels")
     p.add_argument("--fast", action="store_true", help="fast mode: follow the published sim clock in lockstep")

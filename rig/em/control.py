@@ -6,7 +6,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .fswparam import FswParam
-from .quat import mult_quat, properize, quat_conj
+from .quat import listing_norm, mult_quat, properize, quat_conj
 
 
 @dataclass(frozen=True)
@@ -59,15 +59,15 @@ def gnc_thrust_alloc(torque_cmd: np.ndarray, param: FswParam, deadband: float | 
     uvecs, mags = param.thr_torque_uvecs, param.thr_torque_mag
     band = param.thr_deadband if deadband is None else deadband
     zeros = np.zeros(len(mags))
-    if np.linalg.norm(torque_cmd) < band:
+    if _norm(torque_cmd) < band:
         return ThrustAlloc(zeros, np.zeros(3), None, 0, True)
     thr_trq = zeros.copy()
     actual = np.zeros(3)
     err = torque_cmd.copy()
     fault = None
     it = 0
-    while np.linalg.norm(err) > param.thr_alloc_tol and it < param.thr_alloc_maxiter:
-        proj = uvecs @ err
+    while _norm(err) > param.thr_alloc_tol and it < param.thr_alloc_maxiter:
+        proj = uvecs[:, 0] * err[0] + uvecs[:, 1] * err[1] + uvecs[:, 2] * err[2]  # dot() per thruster, as the C
         sel = int(np.argmax(proj))
         if proj[sel] <= 0.0:
             fault = "THRUSTER_99"
@@ -76,7 +76,7 @@ def gnc_thrust_alloc(torque_cmd: np.ndarray, param: FswParam, deadband: float | 
         actual = actual + proj[sel] * uvecs[sel]
         err = torque_cmd - actual
         it += 1
-    if np.linalg.norm(err) < param.thr_alloc_tol:
+    if _norm(err) < param.thr_alloc_tol:
         thr_cmd = thr_trq / mags
         maxcmd = max(1.0, float(thr_cmd.max()))
         if maxcmd > 1.0 + param.eps:
@@ -84,5 +84,17 @@ def gnc_thrust_alloc(torque_cmd: np.ndarray, param: FswParam, deadband: float | 
     else:
         thr_cmd = zeros
         fault = fault or "ALLOCATION"
-    torque_thr = (thr_cmd * mags) @ uvecs
-    return ThrustAlloc(thr_cmd, torque_thr, fault, it, False)
+    return ThrustAlloc(thr_cmd, thruster_torque(thr_cmd, param), fault, it, False)
+
+
+def thruster_torque(thr_cmd: np.ndarray, param: FswParam) -> np.ndarray:
+    """Predicted torque of the thruster commands, summed thruster by thruster as the listing (A.6.5 l.118-127).
+    Ties between thrusters make the allocation sensitive to the last bit, so its sums keep the listing's order."""
+    out = np.zeros(3)
+    for q in range(len(thr_cmd)):
+        out = out + thr_cmd[q] * param.thr_torque_mag[q] * param.thr_torque_uvecs[q]
+    return out
+
+
+def _norm(v: np.ndarray) -> float:
+    return float(listing_norm(v))

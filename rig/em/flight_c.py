@@ -66,6 +66,19 @@ def _unsupported(param: FswParam) -> list[str]:
     return out
 
 
+_LIBS: dict[Path, ctypes.CDLL] = {}  # one dlopen per built library and process
+
+
+def _load(src: Path) -> ctypes.CDLL:
+    so = build(src)
+    if so not in _LIBS:
+        try:
+            _LIBS[so] = ctypes.CDLL(str(so))
+        except OSError as exc:
+            raise FswBuildError(f"{src}: the compiled flight code does not load: {exc}") from None
+    return _LIBS[so]
+
+
 class CFlight:
     """One compiled flight code with its fswstate; ``tsat_gnc(fsw, param, table)`` is the port's call signature."""
 
@@ -74,7 +87,7 @@ class CFlight:
         if bad:
             raise FswBuildError(f"the C flight code is the listing; only --fsw python has {', '.join(bad)}")
         self.src = Path(src)
-        self.lib = ctypes.CDLL(str(build(self.src)))
+        self.lib = _load(self.src)
         self.lib.fswstate_size.restype = ctypes.c_size_t
         self.lib.fswstate_fields.restype = ctypes.POINTER(_Field)
         size = int(self.lib.fswstate_size())
@@ -95,6 +108,14 @@ class CFlight:
             self.v[name] = np.ndarray(shape, dtype, buffer=self._mem, offset=off)
         for fn in FUNCTIONS:
             getattr(self.lib, fn).argtypes = [ctypes.c_void_p]
+        self.reset(param)
+
+    def reset(self, param: FswParam) -> None:
+        """A fresh fswstate loaded with ``param`` (as at boot): nothing left of earlier cycles or commands."""
+        bad = _unsupported(param)
+        if bad:
+            raise FswBuildError(f"the C flight code is the listing; only --fsw python has {', '.join(bad)}")
+        self._mem[:] = 0.0
         self.param = param
         self._n_cmds = 0
         self._load_param(param)

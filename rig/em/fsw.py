@@ -4,7 +4,7 @@ from __future__ import annotations
 import numpy as np
 
 from .attitude_kf import gnc_attitude_kf
-from .control import gnc_thrust_alloc, gnc_torque_cmd
+from .control import gnc_thrust_alloc, gnc_torque_cmd, thruster_torque
 from .fswparam import FswParam
 from .guidance import CommandTable, GroundCommand, gnc_guidance
 from .sensor_processing import gnc_process_gyro, gnc_process_ss
@@ -57,7 +57,7 @@ def gnc_cmd_prep(fsw: FswState, param: FswParam) -> None:
         fsw.thr_cmd, fsw.thr_fault = alloc.thr_cmd, alloc.fault is not None
         if alloc.fault:
             fsw.count(f"thrust_alloc_{alloc.fault.lower()}")
-    fsw.torque_thr = (fsw.thr_cmd * param.thr_torque_mag) @ param.thr_torque_uvecs
+    fsw.torque_thr = thruster_torque(fsw.thr_cmd, param)
     fsw.M_tot = fsw.torque_thr.copy()
 
 

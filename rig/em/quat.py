@@ -12,6 +12,16 @@ from __future__ import annotations
 import numpy as np
 
 
+def listing_norm(v: np.ndarray) -> np.ndarray | float:
+    """Euclidean norm of ``v`` (or of each column of a 2-D ``v``) as the listings compute it,
+    ``sqrt(pow(v0,2) + pow(v1,2) + ...)`` in index order, so the port rounds as the C (which the compiler turns
+    into ``v0*v0 + ...``; numpy's ``norm`` sums in another order and ``** 2`` may call pow)."""
+    acc = v[0] * v[0]
+    for i in range(1, len(v)):
+        acc = acc + v[i] * v[i]
+    return np.sqrt(acc)
+
+
 def quat_conj(q: np.ndarray) -> np.ndarray:
     """Conjugate: the inverse rotation for a unit quaternion."""
     return np.array([-q[0], -q[1], -q[2], q[3]])
@@ -27,7 +37,7 @@ def mult_quat(p: np.ndarray, q: np.ndarray) -> np.ndarray:
 
 def properize(q: np.ndarray) -> np.ndarray:
     """Normalise and make the scalar part non-negative, as every thesis routine does after a quaternion update."""
-    q = q / np.linalg.norm(q)
+    q = q / listing_norm(q)
     return -q if q[3] < 0.0 else q
 
 
@@ -75,7 +85,7 @@ def dcm_to_quat_wertz(a: np.ndarray) -> np.ndarray:
             else float("nan")
         f = 1.0 / (4.0 * q4) if q4 != 0.0 else float("inf")
         q = np.array([f * (a[1, 2] - a[2, 1]), f * (a[2, 0] - a[0, 2]), f * (a[0, 1] - a[1, 0]), q4])
-        q = q / np.sqrt(q[0] ** 2 + q[1] ** 2 + q[2] ** 2 + q[3] ** 2)
+        q = q / listing_norm(q)
     return -q if q[3] < 0.0 else q
 
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 import numpy as np
 
 from .fswparam import FswParam
+from .quat import listing_norm
 
 
 def gnc_process_ss(sunsensor_raw: np.ndarray, param: FswParam,
@@ -28,7 +29,7 @@ def gnc_process_ss(sunsensor_raw: np.ndarray, param: FswParam,
         sunvec[axis] = -neg if neg > pos else pos
         if abs(sunvec[axis]) < param.ss_thresh:
             sunvec[axis] = 0.0
-    mag = float(np.linalg.norm(sunvec))
+    mag = float(listing_norm(sunvec))  # as the listing (l.82)
     if mag > param.ss_min_vector_norm:
         return True, sunvec / mag
     return False, np.zeros(3)

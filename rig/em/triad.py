@@ -7,14 +7,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from .quat import dcm_to_quat, dcm_to_quat_wertz
+from .quat import dcm_to_quat, dcm_to_quat_wertz, listing_norm
 
 _PARALLEL = 1e-6  # |B x s| below this: the two measured directions cannot fix an attitude (departure only)
 _NAN_QUAT = np.full(4, np.nan)
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
-    return v / np.sqrt(v[0] ** 2 + v[1] ** 2 + v[2] ** 2)
+    return v / listing_norm(v)
 
 
 def _triad_frame(r1: np.ndarray, v2: np.ndarray) -> np.ndarray:
@@ -40,7 +40,7 @@ def gnc_TRIAD(B_magnetometer: np.ndarray, sunvec_meas: np.ndarray, B_actual: np.
     with np.errstate(all="ignore"):
         s = _triad_frame(_unit(B), np.asarray(sunvec_meas, float))
         r = _triad_frame(np.asarray(B_actual, float), np.asarray(sunvec_actual, float))
-        a = s @ r.T
+        a = np.outer(s[:, 0], r[:, 0]) + np.outer(s[:, 1], r[:, 1]) + np.outer(s[:, 2], r[:, 2])  # mult_3x3
     if not np.all(np.isfinite(a)):
         return _NAN_QUAT.copy()
     return dcm_to_quat(a) if shepperd else dcm_to_quat_wertz(a)
