@@ -1,11 +1,14 @@
 """Benchmark of the virtual EM's flight software (rig/em): time per control cycle of the full FSW (tsat_gnc, all
-five tasks), and the UKF step against filterpy's UnscentedKalmanFilter on the same 7-state model, same run.
+five tasks) and per UKF step, for the Python port (listing mode, the default) and the thesis listings compiled
+from C (rig/em/c), against filterpy's UnscentedKalmanFilter on the same 7-state model, same run.
 
     .venv/bin/python bench/fsw.py [--cycles N]
 
 Inputs are a static rig (face 3 on the lamp) with noisy sun sensors and gyros, so every cycle does a measurement
 update. filterpy gets the same dynamics (rig.em.attitude_kf.propagate as fx, identity hx), Merwe points with the
-same alpha/beta/k, Q, W and R; its state is renormalised after each step as gnc_attitude_kf does.
+same alpha/beta/k, Q, W and R; its state is renormalised after each step as gnc_attitude_kf does. The C is timed
+bare (its state stays in the fswstate, only the sensor registers are written per call, through ctypes) and, for
+the cycle, as the EM process runs it (rig.em.flight_c.CFlight.tsat_gnc: the Python FswState copied in and out).
 """
 from __future__ import annotations
 
@@ -21,6 +24,7 @@ import numpy as np  # noqa: E402
 from filterpy.kalman import MerweScaledSigmaPoints, UnscentedKalmanFilter  # noqa: E402
 
 from rig.em import CommandTable, FswState, gnc_attitude_kf, load_fswparam, propagate, quat_z, tsat_gnc  # noqa: E402
+from rig.em.flight_c import CFlight  # noqa: E402
 from rig.em.quat import angle_between  # noqa: E402
 
 
@@ -54,6 +58,22 @@ def main() -> None:
         tsat_gnc(fsw, p, table)
 
     t_cycle = per_call_us(cycle, n)
+    cf = CFlight(p)
+    c_fsw, c_table = FswState.initial(p), CommandTable()
+
+    def c_cycle_em(i: int) -> None:
+        c_fsw.sunsensor_raw, c_fsw.gy_gyro_out = sun[i], gyro[i]
+        cf.tsat_gnc(c_fsw, p, c_table)
+
+    t_c_cycle_em = per_call_us(c_cycle_em, n)
+    cf.reset(p)
+    cf.put_state(FswState.initial(p))
+
+    def c_cycle(i: int) -> None:
+        cf["sunsensor_raw"], cf["gy_gyro_out"] = sun[i], gyro[i]
+        cf.call("tsat_gnc")
+
+    t_c_cycle = per_call_us(c_cycle, n)
 
     q_meas = quat_z(0.0)
     rates = gyro[:, [3, 4, 2]] * np.array([-1.0, -1.0, 1.0])
@@ -75,17 +95,35 @@ def main() -> None:
         ukf.update(np.concatenate((q_meas, rates[i])))
         ukf.x[:4] /= np.linalg.norm(ukf.x[:4])
 
+    cf.reset(p)
+    cf["att_quat"], cf["body_rates"], cf["Q_kf"] = p.att_quat0, p.body_rates0, p.Q0_kf
+    cf["valid_sunvec_meas"], cf["att_quat_meas"], cf["M_tot"] = 1, q_meas, np.zeros(3)
+
+    def c_ukf(i: int) -> None:
+        cf["body_rates_meas"] = rates[i]
+        cf.call("gnc_attitude_kf")
+
     t_ours = per_call_us(ours, n)
+    t_c = per_call_us(c_ukf, n)
     t_theirs = per_call_us(theirs, n)
     d_att = np.degrees(angle_between(state["x"][:4], ukf.x[:4]))
     d_rate = np.degrees(np.abs(state["x"][4:] - ukf.x[4:]).max())
+    dc_att = np.degrees(angle_between(state["x"][:4], cf["att_quat"]))
+    dc_rate = np.degrees(np.abs(state["x"][4:] - cf["body_rates"]).max())
 
-    print(f"full FSW cycle (tsat_gnc, 5 tasks):   {t_cycle:8.1f} us/cycle  "
-          f"= {t_cycle * 1e-6 / p.cyc_period:.3%} of the 2 Hz EM cycle, {t_cycle * 1e-5:.3%} of the 10 Hz design cycle")
-    print(f"UKF step, rig.em gnc_attitude_kf:     {t_ours:8.1f} us/step")
-    print(f"UKF step, filterpy UKF predict+update:{t_theirs:8.1f} us/step")
-    print(f"ratio filterpy / rig.em:              {t_theirs / t_ours:8.2f}x")
-    print(f"estimates after {n} steps differ by {d_att:.2e} deg, {d_rate:.2e} deg/s")
+    def share(us: float) -> str:
+        return f"= {us * 1e-6 / p.cyc_period:.3%} of the 2 Hz EM cycle, {us * 1e-5:.3%} of the 10 Hz design cycle"
+
+    print(f"full FSW cycle, Python port (tsat_gnc):   {t_cycle:8.1f} us/cycle {share(t_cycle)}")
+    print(f"full FSW cycle, C listings, bare:         {t_c_cycle:8.1f} us/cycle {share(t_c_cycle)}")
+    print(f"full FSW cycle, C listings, in the EM:    {t_c_cycle_em:8.1f} us/cycle (FswState copied in and out)")
+    print(f"UKF step, Python port gnc_attitude_kf:    {t_ours:8.1f} us/step")
+    print(f"UKF step, C listing gnc_attitude_kf:      {t_c:8.1f} us/step")
+    print(f"UKF step, filterpy UKF predict+update:    {t_theirs:8.1f} us/step")
+    print(f"ratios: Python / C {t_ours / t_c:.2f}x, filterpy / Python {t_theirs / t_ours:.2f}x, "
+          f"filterpy / C {t_theirs / t_c:.2f}x")
+    print(f"estimates after {n} steps: Python vs filterpy {d_att:.2e} deg, {d_rate:.2e} deg/s; "
+          f"Python vs C {dc_att:.2e} deg, {dc_rate:.2e} deg/s")
 
 
 if __name__ == "__main__":

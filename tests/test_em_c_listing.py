@@ -309,3 +309,59 @@ def test_whole_cycle(cf, fsw, cmds, k_i):
     agree(c_fsw.torque_cmd, py_fsw.torque_cmd, scale=max(2 * p.K_p, p.K_d * 0.25, k_i * 500))
     agree(c_fsw.thr_cmd, py_fsw.thr_cmd, scale=1.0)
     agree(c_fsw.M_tot, py_fsw.M_tot, scale=1e-6)
+
+
+# --- the lab's own flight code, the build ----------------------------------------------------------------------
+
+def _lab_copy(tmp_path, monkeypatch):
+    from rig.em.cbuild import LISTING_SRC
+
+    monkeypatch.setenv("TSAT_FSW_CACHE", str(tmp_path / "cache"))
+    src = tmp_path / "lab"
+    src.mkdir()
+    for f in list(LISTING_SRC.glob("*.c")) + list(LISTING_SRC.glob("*.h")):
+        if f.name != "fswstate_layout.c":
+            (src / f.name).write_text(f.read_text())
+    return src
+
+
+def test_lab_sources_run_behind_the_same_mechanism(tmp_path, monkeypatch):
+    """`hil em --fsw-src DIR`: the lab's C with the same fswstate names, here the listing with the integral
+    clamped both ways, behaves as the port with that departure."""
+    src = _lab_copy(tmp_path, monkeypatch)
+    cl = src / "gnc_attitude_cl.c"
+    cl.write_text(cl.read_text().replace(
+        "      fsw->integ_term[intind] = fsw->integ_limit;\n    }",
+        "      fsw->integ_term[intind] = fsw->integ_limit;\n    }\n"
+        "    if(fsw->integ_term[intind] < -fsw->integ_limit) fsw->integ_term[intind] = -fsw->integ_limit;"))
+    lab = CFlight(P, src)
+    q = np.array([0.0, 0.0, -0.5, np.sqrt(0.75)])
+    for flight, param in ((lab, P.with_fixes("integ_clamp_both_ways")), (CFlight(P), P)):
+        flight["att_quat"], flight["att_quat_cmd"], flight["integ_term"] = q, [0, 0, 0, 1.0], [0, 0, -99.9]
+        flight.call("gnc_torque_cmd")
+        out = gnc_torque_cmd(q, np.zeros(3), np.array([0, 0, 0, 1.0]), np.zeros(3), np.array([0, 0, -99.9]), param)
+        assert np.array_equal(flight["integ_term"], out.integ_term)
+    assert lab["integ_term"][2] == -P.integ_limit
+
+
+def test_build_errors_name_the_cause(tmp_path, monkeypatch):
+    src = _lab_copy(tmp_path, monkeypatch)
+    h = src / "fswstate.h"
+    h.write_text(h.read_text().replace("  int n_alloc_fault;", ""))
+    with pytest.raises(FswBuildError, match="n_alloc_fault"):
+        CFlight(P, src)
+    monkeypatch.setenv("CC", "no-such-cc")
+    with pytest.raises(FswBuildError, match="no C compiler"):
+        CFlight(P, src)
+    with pytest.raises(FswBuildError, match="only --fsw python has integ_clamp_both_ways"):
+        CFlight(P.with_fixes("integ_clamp_both_ways"))
+
+
+def test_hil_em_refuses_departures_with_the_c_flight_code(tmp_path, capsys):
+    from bridge.cli import main
+
+    f = tmp_path / "fix.toml"
+    f.write_text("[departures]\ntestbed_mask_torque = true\n")
+    assert main(["em", "--can", "virtual:refuse", "--fsw", "c", "--fswparam", str(f)]) == 2
+    err = capsys.readouterr().err
+    assert "hil em:" in err and "testbed_mask_torque" in err and "Traceback" not in err

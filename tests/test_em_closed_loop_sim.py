@@ -31,12 +31,25 @@ def test_static_attitude_determination_converges(seed):
     assert t_conv is not None and t_conv < 200.0
 
 
+def test_rate_nulling_with_the_listing_never_fires():
+    """The finding the chamber would produce: the listing asks for x/y torque (x/y estimate noise), the two Z
+    thrusters cannot give it, and every allocation faults with all thrusters at 0 (A.6.5). The spin stays."""
+    cfg = rig(0, initial={"rate_deg_s": 2.0})
+    em = EmComputer(load_fswparam(), cfg.em)
+    log = fly(TruthSim(cfg), em, 60.0, inject_missing=True)
+    faults = sum(em.fsw.events.values())
+    print(f"\nrate nulling, listing: {faults} allocation faults in {len(log.t)} cycles, rate {log.rate_deg_s[-1]:.3f} "
+          f"deg/s after 60 s, max thruster command {log.thr_cmd.max():.2f}")
+    assert faults >= len(log.t) - 2 and log.thr_cmd.max() == 0.0 and abs(log.rate_deg_s[-1]) > 1.9
+
+
 @pytest.mark.parametrize("seed", [0, 1])
 def test_rate_nulling_from_2_deg_s(seed):
     # 5.3.1 in the chamber: 2 deg/s about Z, command zero rate and the lamp-facing attitude; the testbed injects
-    # the sensors the EM lacks and the FSW reads them too; thrusters are the rig's (1e-6 N m, 0.15 s rise)
+    # the sensors the EM lacks and the FSW reads them too; thrusters are the rig's (1e-6 N m, 0.15 s rise).
+    # The listing plus the port's fixes (the x/y torque mask is the one that matters here).
     cfg = rig(seed, initial={"rate_deg_s": 2.0})
-    p = load_fswparam()
+    p = load_fswparam().with_fixes()
     log = fly(TruthSim(cfg), EmComputer(p, cfg.em), 600.0, inject_missing=True)
     last = log.t > log.t[-1] - 120.0
     held = log.settled_after((np.abs(log.rate_deg_s) < 0.05) & (np.abs(log.angle_deg - log.angle_deg[-1]) < 1.0))
@@ -71,7 +84,7 @@ def test_angle_slew_with_a_time_tagged_command():
     from rig.em.guidance import ATT_QUAT
 
     cfg = rig(0)
-    p = load_fswparam()
+    p = load_fswparam().with_fixes()  # the listing never fires on the rig (test above)
     cmd = GroundCommand(10.0, ATT_QUAT, 0, tuple(quat_z(np.radians(90.0))))
     log = fly(TruthSim(cfg), EmComputer(p, cfg.em, [cmd]), 600.0, inject_missing=True)
     late = log.t > 480.0

@@ -54,13 +54,13 @@ def wire():
     ground.close()
 
 
-def fly_over_bus(make_node, wire, cfg, param, duration_s, before=None, inject=False):
+def fly_over_bus(make_node, wire, cfg, param, duration_s, before=None, inject=False, flight=None):
     em_link, ground = wire
     testbed = RigBench(make_node, cfg, ground, inject)
     em_node = make_node("em")
     clock = SimClock(em_node)
     em_node.now = clock.now
-    computer = EmComputer(param, cfg.em, clock=EmClock(3.0, 20e-6))
+    computer = EmComputer(param, cfg.em, clock=EmClock(3.0, 20e-6), **({"flight": flight} if flight else {}))
     process = EmProcess(computer, em_node, em_link, clock, sensors="sim")
     time.sleep(0.5)  # let the sessions learn each other's subscribers, or early messages are dropped
     out = {}
@@ -109,7 +109,9 @@ def test_rate_nulling_brakes_the_rig_through_bus_and_link(make_node, wire):
     # thruster commands go to the rig over the bus; missing sensors come in as link injections (start of 5.3.1)
     em_link, ground = wire
     cfg = RigConfig.from_dict({"sim": {"seed": 0}, "initial": {"rate_deg_s": 2.0}})
-    p = load_fswparam()  # the injected faces are read on top of the EM's own 3 and 4
+    # with the port's fixes: the listing faults every allocation on the rig (test_em_closed_loop_sim); the injected
+    # faces are read on top of the EM's own 3 and 4
+    p = load_fswparam().with_fixes()
     computer, testbed, _, n = fly_over_bus(make_node, wire, cfg, p, 120.0, inject=True)
     t = np.array([x.t for x in testbed.truth])
     rates = np.array([x.rate_deg_s for x in testbed.truth])
@@ -126,13 +128,10 @@ def test_rate_nulling_brakes_the_rig_through_bus_and_link(make_node, wire):
     assert len(ctl) == n and max(r.values["thr_cmd_1"] for r in ctl) > 0.99
 
 
-def test_fast_mode_fsw_is_deterministic():
-    """Same seed, same FSW run: it sees sensors by testbed time, not by delivery order (rig/em/computer.py; Zenoh
-    runs each subscription on its own thread). Control off, so the rig's own command timing plays no part."""
-    cfg = RigConfig.from_dict({"sim": {"seed": 3}, "initial": {"rate_deg_s": 1.0}})
-    p = load_fswparam().with_(control_enabled=False)
+def _two_runs(cfg, p, flights, duration_s):
+    """The same fast-mode run over bus and link once per flight code: (final state, covariance, telemetry)."""
     runs = []
-    for k in range(2):
+    for k, flight in enumerate(flights):
         dep = Deployment(rendezvous=f"tcp/127.0.0.1:{free_loopback_port()}")
         nodes: list[Node] = []
         chan = f"em-det-{k}-{id(runs):x}"
@@ -140,17 +139,51 @@ def test_fast_mode_fsw_is_deterministic():
                 fsw_link.Link(fsw_link.open_transport(f"can:virtual:{chan}")))
         try:
             computer, _, em_node, _ = fly_over_bus(lambda name: nodes.append(Node(name, dep)) or nodes[-1], wire,
-                                                   cfg, p, 20.0)
-            sensors = [tuple(r.values.values()) for r in wire[1].records(timeout=0.2) if r.name == "TLM_SENSORS"]
-            runs.append((computer.fsw.att_quat.copy(), computer.fsw.Q_kf.copy(), sensors))
+                                                   cfg, p, duration_s, flight=flight)
+            tlm = [(r.name, dict(r.values)) for r in wire[1].records(timeout=0.2)]
+            runs.append((computer.fsw.att_quat.copy(), computer.fsw.Q_kf.copy(), tlm))
             assert em_node.counters["sensor_wait_timeouts"] == 0
         finally:
             for n in nodes:
                 n.close()
             for w in wire:
                 w.close()
-    assert len(runs[0][2]) >= 39 and runs[0][2] == runs[1][2]
+    return runs
+
+
+def test_fast_mode_fsw_is_deterministic():
+    """Same seed, same FSW run: it sees sensors by testbed time, not by delivery order (rig/em/computer.py; Zenoh
+    runs each subscription on its own thread). Control off, so the rig's own command timing plays no part."""
+    cfg = RigConfig.from_dict({"sim": {"seed": 3}, "initial": {"rate_deg_s": 1.0}})
+    p = load_fswparam().with_(control_enabled=False)
+    runs = _two_runs(cfg, p, (None, None), 20.0)
+    sensors = [[tuple(v.values()) for name, v in r[2] if name == "TLM_SENSORS"] for r in runs]
+    assert len(sensors[0]) >= 39 and sensors[0] == sensors[1]
     assert np.array_equal(runs[0][0], runs[1][0]) and np.array_equal(runs[0][1], runs[1][1])
+
+
+@pytest.mark.parametrize("procedure", ["ad-static", "rate-nulling"])
+def test_c_and_python_flight_code_give_the_same_telemetry(procedure):
+    """`hil em --fsw c` and `--fsw python` in listing mode: the same fast-mode run over bus and link, the same
+    telemetry, record for record (the flight codes agree to ~1e-15, below the dictionary's resolution). ad-static:
+    at rest facing the lamp, control off, the filter started 120 deg and 0.5 deg/s off; rate nulling: 2 deg/s,
+    control on, the EM's own sensors (injections arrive asynchronously over the link, which would make even two
+    runs of one flight code differ), an allocation tolerance above the x/y torque so that it fires."""
+    from rig.em.flight_c import CFlight
+
+    if procedure == "ad-static":
+        cfg = RigConfig.from_dict({"sim": {"seed": 4}, "disturbances": {"vacuum": False}})
+        p = load_fswparam().with_(control_enabled=False, att_quat0=quat_z(np.radians(120.0)),
+                                  body_rates0=[0.0, 0.0, np.radians(0.5)])
+    else:
+        cfg = RigConfig.from_dict({"sim": {"seed": 4}, "initial": {"rate_deg_s": 2.0}})
+        p = load_fswparam().with_(thr_alloc_tol=2e-7)  # tolerates the x/y torque: it brakes at full thrust
+    runs = _two_runs(cfg, p, (None, CFlight(p).tsat_gnc), 15.0)
+    py, c = runs[0][2], runs[1][2]
+    assert len(py) >= 6 * 29 and py == c
+    if procedure == "rate-nulling":
+        assert max(v.get("thr_cmd_1", 0.0) for name, v in py if name == "TLM_CONTROL") > 0.99  # braking at full
+    assert np.allclose(runs[0][0], runs[1][0], rtol=0, atol=1e-12)
 
 
 def test_commands_and_injections_over_the_link_and_garbage_survived(make_node, wire):

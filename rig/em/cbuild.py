@@ -70,8 +70,9 @@ def build(src: Path = LISTING_SRC, cc: str | None = None) -> Path:
         res = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
         if res.returncode != 0:
             msg = (res.stderr or res.stdout).strip().splitlines()
-            raise FswBuildError(f"{src}: the flight code does not compile: {msg[0] if msg else 'no output'}"
-                                f"{f' (+{len(msg) - 1} more lines)' if len(msg) > 1 else ''}")
+            first = next((line for line in msg if " error: " in line), msg[0] if msg else "no output")
+            raise FswBuildError(f"{src}: the flight code does not compile: {first.strip()}"
+                                f"{f' (+{len(msg) - 1} more lines: {cc} {src}/*.c)' if len(msg) > 1 else ''}")
         os.replace(tmp, out)  # atomic: concurrent builds of the same sources end with one good file
     finally:
         if os.path.exists(tmp):
