@@ -241,9 +241,11 @@ def test_hil_em_process_over_a_pty_in_real_time(deployment):
     assert ground.stats.crc_failures == 0 and ground.stats.out_of_sequence == 0
 
 
-def test_hil_em_with_link_publishes_telemetry_and_takes_commands_from_the_bus(make_node, deployment):
+@pytest.mark.parametrize("fsw", ["python", "c"])
+def test_hil_em_with_link_publishes_telemetry_and_takes_commands_from_the_bus(make_node, deployment, fsw):
     """`hil em --can virtual:X --with-link` (what the embedded testbed starts): the EM and the link node in one
-    process; telemetry reaches the bus as EmStatus/EmAttitude, a GroundCommand on em/cmd reaches the FSW."""
+    process; telemetry reaches the bus as EmStatus/EmAttitude, a GroundCommand on em/cmd reaches the FSW, with
+    the Python port or the compiled listings (`--fsw c`) as the flight code."""
     from conftest import spawn_hil, wait_for
 
     probe = make_node("probe")
@@ -251,7 +253,7 @@ def test_hil_em_with_link_publishes_telemetry_and_takes_commands_from_the_bus(ma
     attitude: list[m.EmAttitude] = []
     probe.subscribe(probe.keys.em_telemetry("status"), lambda msg, _k: status.append(msg), m.EmStatus)
     probe.subscribe(probe.keys.em_telemetry("attitude"), lambda msg, _k: attitude.append(msg), m.EmAttitude)
-    proc = spawn_hil("em", "--can", f"virtual:em-{id(probe):x}", "--with-link", "--duration", "6",
+    proc = spawn_hil("em", "--can", f"virtual:em-{id(probe):x}", "--with-link", "--duration", "6", "--fsw", fsw,
                      "--rendezvous", deployment.rendezvous)
     try:
         wait_for(lambda: len(status) >= 2, timeout=20)

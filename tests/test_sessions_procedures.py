@@ -39,9 +39,10 @@ FINAL = ("passed", "failed", "aborted")
 
 
 @contextmanager
-def sim_testbed(tmp_path: Path, deployment, procedure: str, params: dict, seed: int = 1):
-    """The simulated testbed in `procedure`'s initial condition; yields (operator node, statuses, session file)."""
-    rig_toml, em_args = write_setup(PROCEDURES[procedure], params, tmp_path)
+def sim_testbed(tmp_path: Path, deployment, procedure: str, params: dict, seed: int = 1, fixes: tuple = ()):
+    """The simulated testbed in `procedure`'s initial condition; yields (operator node, statuses, session file).
+    `fixes`: the virtual EM's departures from the listing (rig/em/README.md)."""
+    rig_toml, em_args = write_setup(PROCEDURES[procedure], params, tmp_path, seed, fixes=fixes)
     out = tmp_path / f"{procedure}.mcap"
     bus = deployment.to_args()
 
@@ -149,7 +150,9 @@ def test_procedure_runs_to_a_verdict_in_fast_mode(tmp_path, deployment, name):
 
 def test_operator_abort_stops_the_thrusters_within_one_cycle(tmp_path, deployment):
     params = {"initial_rate_deg_s": 1.0, "null_timeout_s": 120}
-    with sim_testbed(tmp_path, deployment, "rate-nulling", params) as (operator, statuses, out):
+    # the listing's allocation faults on the x/y torque and never fires on the rig: the fix lets it brake
+    with sim_testbed(tmp_path, deployment, "rate-nulling", params, fixes=("testbed_mask_torque",)) as (
+            operator, statuses, out):
         commands: list[m.ThrusterCommand] = []
         operator.subscribe(operator.keys.thruster_cmd, lambda c, _k: commands.append(c), m.ThrusterCommand)
         start(operator, statuses, "rate-nulling", params)
