@@ -14,7 +14,7 @@ from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
-from sessions.procedures import Procedure
+from sessions.procedures import PROCEDURES, Procedure
 
 
 def write_setup(procedure: Procedure, params: dict[str, Any], folder: Path, seed: int = 1, fsw: str = "python",
@@ -45,3 +45,11 @@ def write_setup(procedure: Procedure, params: dict[str, Any], folder: Path, seed
     fswparam = folder / f"{procedure.name}.fswparam.toml"
     fswparam.write_text(text)
     return rig, ["--fswparam", str(fswparam), *(["--fsw", fsw] if fsw != "python" else [])]
+
+
+def procedure_setup(name: str, params: dict[str, Any], folder: Path, seed: int = 1) -> tuple[Path, list[str]]:
+    """`write_setup` by procedure name: the hook `hil demo --procedure` reaches through the `tsat_hil.testbed`
+    entry point (the launcher lives in bridge/, which imports nothing above it). LookupError names the choices."""
+    if name not in PROCEDURES:
+        raise LookupError(f"no procedure {name!r}; `hil procedures` lists: {', '.join(PROCEDURES)}")
+    return write_setup(PROCEDURES[name], params, folder, seed)

@@ -9,6 +9,7 @@ carry on. The node's heartbeat carries `recorded`, `dropped`, `queue_depth` and 
 from __future__ import annotations
 
 import logging
+import shlex
 import socket
 import subprocess
 import sys
@@ -19,6 +20,7 @@ from pathlib import Path
 from typing import Any, Callable
 
 from bridge.node import Node
+from rig.em.cli import fsw_metadata
 from sessions.writer import SessionWriter, WriteStats
 
 log = logging.getLogger(__name__)
@@ -135,6 +137,8 @@ def record(node: Node, out: Path, meta: dict[str, dict[str, str]], stop: threadi
                **meta.pop("session", {})}
     writer.metadata("session", session)
     writer.metadata("software", git_revision())
+    if "em_args" in meta.get("fsw", {}):  # the virtual EM's flight code and departures (rig/em/README.md)
+        meta["fsw"] = {**meta["fsw"], **fsw_metadata(shlex.split(meta["fsw"]["em_args"]))}
     for name, values in meta.items():
         writer.metadata(name, values)
 

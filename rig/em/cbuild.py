@@ -44,9 +44,14 @@ def sources(src: Path) -> list[Path]:
     return files
 
 
+def compiler(cc: str | None = None) -> str:
+    """The C compiler: ``cc`` given, else ``$CC``, else ``cc``, else ``gcc`` (what .ci/setup installs)."""
+    return cc or os.environ.get("CC") or ("cc" if shutil.which("cc") else "gcc")
+
+
 def library_path(src: Path = LISTING_SRC, cc: str | None = None) -> Path:
     """Path of the cached library for these sources (built or not)."""
-    cc = cc or os.environ.get("CC", "cc")
+    cc = compiler(cc)
     h = hashlib.sha256(" ".join((cc, *CFLAGS)).encode())
     for f in (*sources(src), LAYOUT, *sorted(src.glob("*.h"))):
         h.update(f.name.encode() + b"\0" + f.read_bytes() + b"\0")
@@ -59,7 +64,7 @@ def build(src: Path = LISTING_SRC, cc: str | None = None) -> Path:
     out = library_path(src, cc)
     if out.is_file():
         return out
-    cc = cc or os.environ.get("CC", "cc")
+    cc = compiler(cc)
     if shutil.which(cc) is None:
         raise FswBuildError(f"no C compiler ({cc!r} not found): install gcc (.ci/setup does) or run --fsw python")
     out.parent.mkdir(parents=True, exist_ok=True)

@@ -1,4 +1,5 @@
-"""`hil em`: the virtual engineering model as a process, on a CAN bus or a serial line."""
+"""`hil em`: the virtual engineering model as a process, on a CAN bus or a serial line. Only argparse at import
+time: the FSW, the link and python-can come with the command."""
 from __future__ import annotations
 
 import argparse
@@ -6,36 +7,36 @@ import logging
 import sys
 import threading
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-import fsw_link
-from bridge.clock import make_clock
-from bridge.deployment import Deployment
-from bridge.lifecycle import stop_on_signals
-from bridge.node import Node
-from fsw_link.node import LinkNode
-from rig.config import ConfigError, RigConfig
+from bridge.commands import node_options
 
-from .cbuild import FswBuildError
-from .computer import EmClock, EmComputer
-from .fsw import tsat_gnc
-from .fswparam import FswConfigError, load_fswparam
-from .guidance import load_command_script
-from .node import run_em
+if TYPE_CHECKING:
+    from bridge.deployment import Deployment
 
 log = logging.getLogger(__name__)
 
 
 def cmd_em(args: argparse.Namespace) -> int:
+    import fsw_link
+    from bridge.clock import make_clock
+    from bridge.deployment import Deployment
+    from bridge.lifecycle import stop_on_signals
+    from bridge.node import Node
+    from rig.config import ConfigError, RigConfig
+
+    from .cbuild import FswBuildError
+    from .computer import EmClock, EmComputer
+    from .fswparam import FswConfigError, load_fswparam
+    from .guidance import load_command_script
+    from .node import run_em
+
     try:
         param = load_fswparam(args.fswparam)
         commands = load_command_script(args.commands, param) if args.commands else []
         em_cfg = RigConfig.load(args.rig_config).em
-    except (FswConfigError, ConfigError) as exc:
-        print(f"hil em: {exc}", file=sys.stderr)
-        return 2
-    try:
         flight = flight_code(args, param)
-    except FswBuildError as exc:
+    except (FswConfigError, ConfigError, FswBuildError) as exc:
         print(f"hil em: {exc}", file=sys.stderr)
         return 2
     spec = f"can:{args.can}" if args.can else f"serial:{args.serial}"
@@ -74,8 +75,11 @@ def cmd_em(args: argparse.Namespace) -> int:
 def flight_code(args: argparse.Namespace, param):
     """The flight code ``--fsw`` / ``--fsw-src`` name: the Python port, or C compiled now unless cached."""
     if args.fsw_src is None and args.fsw != "c":
+        from .fsw import tsat_gnc
+
         return tsat_gnc
     from .flight_c import LISTING_SRC, CFlight
+
     cf = CFlight(param, args.fsw_src or LISTING_SRC)
     log.info("flight code: C from %s", cf.src)
     return cf.tsat_gnc
@@ -83,22 +87,28 @@ def flight_code(args: argparse.Namespace, param):
 
 def fsw_metadata(em_args: list[str]) -> dict[str, str]:
     """The recording's ``fsw`` metadata record for a virtual EM started with ``em_args``: which flight code runs
-    and which departures from the listing are in force (``--meta fsw.KEY=VALUE`` of ``hil record``)."""
+    and which departures from the listing are in force (sessions/recorder.py writes it)."""
+    from .fswparam import FswConfigError, load_fswparam
+
     ap = argparse.ArgumentParser(exit_on_error=False)
     register(ap.add_subparsers())
     try:
         args = ap.parse_args(["em", "--can", "virtual:meta", *em_args])
         param = load_fswparam(args.fswparam)
     except (argparse.ArgumentError, FswConfigError, SystemExit) as exc:
-        return {"fsw.error": f"EM arguments not understood: {exc}"}
+        return {"error": f"EM arguments not understood: {exc}"}
     code = f"c:{args.fsw_src}" if args.fsw_src else ("c:rig/em/c (thesis listings)" if args.fsw == "c" else "python")
-    return {"fsw.code": code, "fsw.fswparam": args.fswparam or "defaults",
-            "fsw.departures": ",".join(sorted(param.fixes)) or "none (the Appendix A listing)"}
+    return {"code": code, "fswparam": args.fswparam or "defaults",
+            "departures": ",".join(sorted(param.fixes)) or "none (the Appendix A listing)"}
 
 
 def _start_link_node(transport, dep: Deployment, args: argparse.Namespace, stop) -> threading.Thread:
     """The testbed's end of the link (fsw_link.LinkNode, telemetry tagged ``sim``) in this process, on the same
     python-can bus: the embedded testbed's way of reaching a virtual bus, which spans one process only."""
+    from bridge.clock import make_clock
+    from bridge.node import Node
+    from fsw_link.node import LinkNode
+
     ready = threading.Event()
 
     def run() -> None:
@@ -137,7 +147,6 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="run the lab's own flight C sources from DIR (with its fswstate.h); implies --fsw c")
     p.add_argument("--commands", metavar="FILE", help="ground-command script (.toml) or thesis fswcmd table")
     p.add_argument("--rig-config", metavar="TOML", help="rig config whose [em] names the fitted panels")
-    p.add_argument("--fast", action="store_true", help="fast mode: follow the published sim clock in lockstep")
     p.add_argument("--clock-offset", type=float, default=0.0, metavar="S", help="EM clock offset from testbed time")
     p.add_argument("--clock-drift-ppm", type=float, default=0.0, metavar="PPM", help="EM clock rate error")
     p.add_argument("--sensors", choices=("selected", "sim"), default="selected",
@@ -145,6 +154,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--duration", type=float, metavar="S", help="stop after S seconds of testbed time")
     p.add_argument("--with-link", action="store_true",
                    help="also run the link node (fsw_link) in this process, on the other end of the --can bus")
-    p.add_argument("--name", default="em", help="node name on the bus (default em)")
+    node_options(p, "em", fast_help="fast mode: follow the published sim clock in lockstep")
     p.add_argument("--link-name", default="link", help="node name of the --with-link link node (default link)")
     p.set_defaults(func=cmd_em)

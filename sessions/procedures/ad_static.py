@@ -17,8 +17,8 @@ from typing import Any
 
 import numpy as np
 
+from bridge.attitude import converged_s
 from rig.em.quat import mult_quat, properize, quat_z
-from sessions.metrics import converged_s
 from sessions.procedures.base import Initial, Param, Procedure
 
 ESTIMATE_ERROR_DRAW_DEG = (90.0, 180.0)  # attitude error of a drawn initial estimate: far from the truth
@@ -87,7 +87,7 @@ def observe_attitude_determination(ctx, p: dict[str, Any]) -> None:
         ctx.note(f"first estimate (after one update) {att[0]:.1f} deg and {rate[0]:.3f} deg/s off")
     for what, err, tol, unit in (("attitude", att, p["att_tol_deg"], "deg"),
                                  ("rate", rate, p["rate_tol_deg_s"], "deg/s")):
-        conv = converged_s(t, err, tol, t0)
+        conv = converged_s(t, np.abs(err) < tol, t0)
         final = f"final error {abs(err[-1]):.3g} {unit}" if err.size else "no estimates"
         ctx.check(f"{what} converged", conv is not None and conv <= p["converge_by_s"],
                   f"below {tol:g} {unit} from {conv:.1f} s, {final} (thesis Fig. 5-6: ~100 s)"

@@ -12,13 +12,10 @@ from dataclasses import dataclass
 from abc import ABC, abstractmethod
 from typing import TYPE_CHECKING, Any, ClassVar
 
-from sessions.metrics import wrap180
+from bridge.attitude import wrap
 
 if TYPE_CHECKING:
     from sessions.runner import ProcedureContext
-
-
-TESTBED_THRUSTERS = 2  # the testbed configuration: two thrusters about Z (Fig. 3-2)
 
 
 class ParamError(ValueError):
@@ -66,11 +63,9 @@ class Procedure(ABC):
     thesis: ClassVar[str]  # where the thesis describes it
     params: ClassVar[tuple[Param, ...]]
     COMMON: ClassVar[tuple[Param, ...]] = (
-        Param("gyro_range_deg_s", 20.0, "deg/s", "abort if the body turns faster (ADIS16251 range, 2.1.3)"),
         Param("telemetry_timeout_s", 3.0, "s", "abort if no EM telemetry for this long (6 cycles at 2 Hz)"),
         Param("truth_timeout_s", 1.0, "s", "abort if the truth angle is missing for this long"),
         Param("start_timeout_s", 30.0, "s", "fail if telemetry and truth have not both arrived by then"),
-        Param("thrusters", TESTBED_THRUSTERS, "", "thrusters to command off on abort"),
         Param("initial_timeout_s", 60.0, "s", "fail if the EM is not in the initial condition by then"),
     )
 
@@ -105,7 +100,7 @@ class Procedure(ABC):
 
         def there() -> bool:  # a spinning start drifts in angle while the testbed comes up: check its rate only
             return abs(ctx.rate_deg_s - ini.rate_deg_s) < INITIAL_RATE_TOL_DEG_S and (
-                ini.rate_deg_s != 0.0 or abs(float(wrap180(ctx.angle_deg - ini.angle_deg))) < INITIAL_ANGLE_TOL_DEG)
+                ini.rate_deg_s != 0.0 or abs(wrap(ctx.angle_deg - ini.angle_deg, 360.0)) < INITIAL_ANGLE_TOL_DEG)
 
         ok = ctx.wait_for(there, p["initial_timeout_s"], "the initial condition (operator: set the EM up)")
         ctx.check("initial condition", ok, f"at {ctx.angle_deg:.1f} deg, {ctx.rate_deg_s:.3f} deg/s")
