@@ -112,7 +112,11 @@ def session_fswparam(sf: SessionFile, override: str | Path | None) -> FswParam:
 
         if name in PROCEDURES:
             with tempfile.TemporaryDirectory() as tmp:
-                _rig, em_args = write_setup(PROCEDURES[name], sf.procedure_params(), Path(tmp))
+                # the seed drew the filter's initial estimate; the departures from the listing in force
+                seed = int(sf.metadata.get("session", {}).get("seed", 1))
+                fixes = sf.metadata.get("fsw", {}).get("departures", "")
+                _rig, em_args = write_setup(PROCEDURES[name], sf.procedure_params(), Path(tmp), seed,
+                                            fixes=[] if not fixes or fixes.startswith("none") else fixes.split(","))
                 return load_fswparam(em_args[em_args.index("--fswparam") + 1])
     return load_fswparam()
 

@@ -34,7 +34,7 @@ def test_ukf_rerun_reproduces_the_recorded_estimate_and_others_are_judged(rotati
                        capture_output=True, text=True, cwd=ROOT, timeout=300)
     assert r.returncode == 0, r.stderr
     out = json.loads(r.stdout)
-    assert out["procedure"] == "ad-rotating" and out["cycles"] >= 70
+    assert out["procedure"] == "ad-rotating" and out["cycles"] >= 60  # duration_s counts from the filter's start
     # The telemetry carries the estimate at 3e-5 per quaternion element (0.004 deg) and rates at 1.5e-5 rad/s.
     assert out["ukf"]["vs_live"]["attitude_deg_max"] < 0.01
     assert out["ukf"]["vs_live"]["rate_deg_s_max"] < 0.002

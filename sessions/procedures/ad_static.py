@@ -40,12 +40,12 @@ class AdStatic(Procedure):
         Param("att_tol_deg", 1.0, "deg", "attitude error that counts as converged"),
         Param("rate_tol_deg_s", 0.05, "deg/s", "rate error that counts as converged"),
         Param("converge_by_s", 200.0, "s", "both errors must stay converged from this time on (thesis: ~100 s)"),
-        Param("estimate_error_deg", math.nan, "deg",
+        Param("estimate_error_deg", -1.0, "deg",
               "attitude error of the filter's initial estimate, about an axis drawn from the seed "
-              f"(nan: drawn from the seed, {ESTIMATE_ERROR_DRAW_DEG[0]:g}-{ESTIMATE_ERROR_DRAW_DEG[1]:g} deg)"),
-        Param("estimate_rate_error_deg_s", math.nan, "deg/s",
+              f"(negative: drawn from the seed, {ESTIMATE_ERROR_DRAW_DEG[0]:g}-{ESTIMATE_ERROR_DRAW_DEG[1]:g} deg)"),
+        Param("estimate_rate_error_deg_s", -1.0, "deg/s",
               "body-rate error of the initial estimate, along a direction drawn from the seed "
-              f"(nan: drawn, {RATE_ERROR_DRAW_DEG_S[0]:g}-{RATE_ERROR_DRAW_DEG_S[1]:g} deg/s)"),
+              f"(negative: drawn, {RATE_ERROR_DRAW_DEG_S[0]:g}-{RATE_ERROR_DRAW_DEG_S[1]:g} deg/s)"),
     )
 
     def initial(self, p: dict[str, Any]) -> Initial:
@@ -58,9 +58,9 @@ class AdStatic(Procedure):
         ini = self.initial(p)
         axis, rate_dir = _unit(rng), _unit(rng)
         err_deg, rate_err = rng.uniform(*ESTIMATE_ERROR_DRAW_DEG), rng.uniform(*RATE_ERROR_DRAW_DEG_S)
-        if not math.isnan(p["estimate_error_deg"]):
+        if p["estimate_error_deg"] >= 0:
             err_deg = p["estimate_error_deg"]
-        if not math.isnan(p["estimate_rate_error_deg_s"]):
+        if p["estimate_rate_error_deg_s"] >= 0:
             rate_err = p["estimate_rate_error_deg_s"]
         half = math.radians(err_deg) / 2.0
         q0 = properize(mult_quat(np.array([*(math.sin(half) * axis), math.cos(half)]), quat_z(math.radians(ini.angle_deg))))
