@@ -237,24 +237,31 @@ def _run_embedded(args: argparse.Namespace, proc, params: dict[str, str]) -> int
     from bridge.testbed_cli import run_testbed
     from sessions.embedded import write_setup
 
+    try:
+        fixes = _fixes(args.fixes, args.fsw)
+    except ValueError as exc:
+        print(f"hil run: {exc}", file=sys.stderr)
+        return 2
     out = Path(args.out) if args.out else None
     nodes = tuple(n for n in NODE_NAMES if n != "link" and (args.dashboard or n != "dashboard"))
     with tempfile.TemporaryDirectory(prefix=f"hil-{proc.name}-") as tmp:
-        rig_config, em_args = write_setup(proc, params, Path(tmp), args.seed, args.fsw, _fixes(args.fixes))
+        rig_config, em_args = write_setup(proc, params, Path(tmp), args.seed, args.fsw, fixes)
         cfg = TestbedConfig(rig=args.rig, deployment=Deployment.from_args(args), fast=args.fast, seed=args.seed,
                             nodes=nodes, rig_config=str(rig_config), em_args=em_args,
                             recordings=Path(args.recordings))
         return run_testbed(cfg, out, proc.name, params, None)
 
 
-def _fixes(text: str | None) -> list[str]:
+def _fixes(text: str | None, fsw: str) -> list[str]:
     """`--fixes all` or `--fixes a,b`: the virtual EM's departures from the listing (rig/em/fswparam.toml)."""
     from rig.em.fswparam import DEPARTURES
 
     names = [] if not text else list(DEPARTURES) if text == "all" else text.split(",")
     bad = sorted(set(names) - set(DEPARTURES))
     if bad:
-        raise SystemExit(f"hil run: --fixes: unknown departure {bad[0]!r} (known: all, {', '.join(DEPARTURES)})")
+        raise ValueError(f"--fixes: unknown departure {bad[0]!r} (known: all, {', '.join(DEPARTURES)})")
+    if names and fsw != "python":
+        raise ValueError("--fixes needs --fsw python: the C flight code is the listing")
     return names
 
 

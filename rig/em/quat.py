@@ -86,7 +86,6 @@ def dcm_to_quat_wertz(a: np.ndarray) -> np.ndarray:
             else float("nan")
         f = 1.0 / (4.0 * q4) if q4 != 0.0 else float("inf")
         q = np.array([f * (a[1, 2] - a[2, 1]), f * (a[2, 0] - a[0, 2]), f * (a[0, 1] - a[1, 0]), q4])
-        with np.errstate(invalid="ignore", divide="ignore"):  # a NaN or zero quaternion stays NaN, as in the listing
         q = q / listing_norm(q)
     return -q if q[3] < 0.0 else q
 
