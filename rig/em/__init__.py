@@ -1,4 +1,5 @@
-"""The virtual engineering model: a Python port of the TSat ADCS flight software (thesis ch.3, Appendix A).
+"""The virtual engineering model: a Python port of the TSat ADCS flight software (thesis ch.3, Appendix A), the
+listing by default (fswparam [departures] for its repairs), and the listings in C behind it (rig.em.flight_c).
 
 Pure algorithms named after the thesis's (gnc_process_ss ... gnc_thrust_alloc), the tsat_gnc cycle over an FswState,
 and the FSW config (fswparam TOML, ground-command scripts).
