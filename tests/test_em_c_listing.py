@@ -26,8 +26,9 @@ from rig.em.quat import properize, quat_to_dcm
 
 REL = 1e-12
 P = load_fswparam()
-FAST = settings(max_examples=1500, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-SLOW = settings(max_examples=1000, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+# no example database: a test leaves no files behind (a failure prints its example to reproduce it)
+FAST = settings(max_examples=1500, deadline=None, database=None, suppress_health_check=[HealthCheck.too_slow])
+SLOW = settings(max_examples=1000, deadline=None, database=None, suppress_health_check=[HealthCheck.too_slow])
 
 
 @pytest.fixture(scope="module")
