@@ -43,6 +43,30 @@ def test_rate_nulling_with_the_listing_never_fires():
     assert faults >= len(log.t) - 2 and log.thr_cmd.max() == 0.0 and abs(log.rate_deg_s[-1]) > 1.9
 
 
+def test_c_and_python_brake_the_same_closed_loop():
+    """The compiled listings and the port in listing mode flying the same rate nulling (2 deg/s, missing sensors
+    injected; an allocation tolerance of 2e-7 N m, above the x/y torque, so that the listing brakes at full thrust):
+    the same telemetry every cycle, to rounding, and the same truth."""
+    from rig.em.flight_c import CFlight
+
+    cfg = rig(0, initial={"rate_deg_s": 2.0})
+    p = load_fswparam().with_(thr_alloc_tol=2e-7)
+    runs = []
+    for flight in (None, CFlight(p).tsat_gnc):
+        em = EmComputer(p, cfg.em, **({"flight": flight} if flight else {}))
+        tlm = []
+        log = fly(TruthSim(cfg), em, 90.0, inject_missing=True, on_cycle=lambda: tlm.append(em.telemetry()))
+        runs.append((log, tlm))
+    (log_py, tlm_py), (log_c, tlm_c) = runs
+    assert log_py.thr_cmd[:, 1].max() > 0.99 and abs(log_py.rate_deg_s[-1]) < 1.5  # it brakes
+    assert np.array_equal(log_py.thr_cmd, log_c.thr_cmd) and np.allclose(log_py.angle_deg, log_c.angle_deg, atol=1e-9)
+    for cyc_py, cyc_c in zip(tlm_py, tlm_c, strict=True):
+        for (name, vals_py), (name_c, vals_c) in zip(cyc_py, cyc_c, strict=True):
+            assert name == name_c and vals_py.keys() == vals_c.keys()
+            assert np.allclose(list(vals_py.values()), list(vals_c.values()), rtol=1e-9, atol=1e-12,
+                               equal_nan=True), name  # the listing's TRIAD is NaN at 180 deg (README)
+
+
 @pytest.mark.parametrize("seed", [0, 1])
 def test_rate_nulling_from_2_deg_s(seed):
     # 5.3.1 in the chamber: 2 deg/s about Z, command zero rate and the lamp-facing attitude; the testbed injects

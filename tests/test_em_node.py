@@ -167,8 +167,10 @@ def test_c_and_python_flight_code_give_the_same_telemetry(procedure):
     """`hil em --fsw c` and `--fsw python` in listing mode: the same fast-mode run over bus and link, the same
     telemetry, record for record (the flight codes agree to ~1e-15, below the dictionary's resolution). ad-static:
     at rest facing the lamp, control off, the filter started 120 deg and 0.5 deg/s off; rate nulling: 2 deg/s,
-    control on, the EM's own sensors (injections arrive asynchronously over the link, which would make even two
-    runs of one flight code differ), an allocation tolerance above the x/y torque so that it fires."""
+    control on, the listing's allocation faulting on the x/y torque every cycle, as on the EM. The EM's own sensors
+    only: link injections arrive asynchronously, and a thruster command can land a 10 ms step late on the rig
+    (rig/em/README.md), either of which makes even two runs of one flight code differ; the braking closed loop is
+    compared in-process (test_em_closed_loop_sim.py)."""
     from rig.em.flight_c import CFlight
 
     if procedure == "ad-static":
@@ -177,13 +179,14 @@ def test_c_and_python_flight_code_give_the_same_telemetry(procedure):
                                   body_rates0=[0.0, 0.0, np.radians(0.5)])
     else:
         cfg = RigConfig.from_dict({"sim": {"seed": 4}, "initial": {"rate_deg_s": 2.0}})
-        p = load_fswparam().with_(thr_alloc_tol=2e-7)  # tolerates the x/y torque: it brakes at full thrust
+        p = load_fswparam()
     runs = _two_runs(cfg, p, (None, CFlight(p).tsat_gnc), 15.0)
     py, c = runs[0][2], runs[1][2]
     assert len(py) >= 6 * 29 and py == c
-    if procedure == "rate-nulling":
-        assert max(v.get("thr_cmd_1", 0.0) for name, v in py if name == "TLM_CONTROL") > 0.99  # braking at full
     assert np.allclose(runs[0][0], runs[1][0], rtol=0, atol=1e-12)
+    if procedure == "rate-nulling":
+        assert all(v["thr_cmd_0"] == v["thr_cmd_1"] == 0 for name, v in py if name == "TLM_CONTROL")  # never fires
+        assert sum(v["fault"] for name, v in py if name == "TLM_STATUS") > 20
 
 
 def test_commands_and_injections_over_the_link_and_garbage_survived(make_node, wire):

@@ -92,4 +92,5 @@ def dcm_to_quat_wertz(a: np.ndarray) -> np.ndarray:
 
 def angle_between(q1: np.ndarray, q2: np.ndarray) -> float:
     """Smallest rotation angle (rad) between two attitudes: the thesis's attitude-determination error (Fig. 5-6)."""
-    return float(2.0 * np.arccos(min(1.0, abs(float(q1 @ q2)) / (np.linalg.norm(q1) * np.linalg.norm(q2)))))
+    c = abs(float(q1 @ q2)) / (np.linalg.norm(q1) * np.linalg.norm(q2))
+    return float(2.0 * np.arccos(np.minimum(1.0, c)))  # NaN stays NaN (min(1.0, nan) would say 0 deg)

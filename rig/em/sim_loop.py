@@ -7,6 +7,7 @@ sensor-injection commands").
 """
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -38,8 +39,10 @@ class FlightLog:
         return self.settled_after((self.att_err_deg < att_deg) & (self.rate_err_deg_s < rate_deg_s))
 
 
-def fly(truth: TruthSim, em: EmComputer, duration_s: float, inject_missing: bool = False) -> FlightLog:
-    """Step the truth at its rate, run an FSW cycle whenever the EM's clock says so, command the thrusters."""
+def fly(truth: TruthSim, em: EmComputer, duration_s: float, inject_missing: bool = False,
+        on_cycle: Callable[[], None] | None = None) -> FlightLog:
+    """Step the truth at its rate, run an FSW cycle whenever the EM's clock says so, command the thrusters;
+    ``on_cycle`` runs after each FSW cycle (e.g. to take its telemetry)."""
     rows = []
     t_end = truth.t + duration_s
     last = None
@@ -56,6 +59,8 @@ def fly(truth: TruthSim, em: EmComputer, duration_s: float, inject_missing: bool
         if tick.t + 1e-9 < due or last is None:
             continue
         em.cycle()
+        if on_cycle is not None:
+            on_cycle()
         truth.command_thrusters(em.thr_cmd)
         f = em.fsw
         rows.append((tick.t, np.degrees(angle_between(f.att_quat, np.array(last.q))),

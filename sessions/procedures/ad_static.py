@@ -85,6 +85,12 @@ def observe_attitude_determination(ctx, p: dict[str, Any]) -> None:
     ctx.step("judge", f"{t.size} estimates")
     if t.size:  # the telemetry of the first cycle is already after one measurement update
         ctx.note(f"first estimate (after one update) {att[0]:.1f} deg and {rate[0]:.3f} deg/s off")
+    # A filter gone NaN (the listing's TRIAD at 180 deg) sends no estimate: judging what came before would pass it.
+    last = float(t[-1]) if t.size else t0
+    ctx.check("estimates to the end", last >= t0 + p["duration_s"] - p["telemetry_timeout_s"],
+              f"{t.size} estimates, the last at {last - t0:.1f} s of {p['duration_s']:g} s"
+              + ("" if last >= t0 + p["duration_s"] - p["telemetry_timeout_s"] else
+                 ": the estimate stopped (a NaN filter state is not sent, EM event tlm_send_error)"))
     for what, err, tol, unit in (("attitude", att, p["att_tol_deg"], "deg"),
                                  ("rate", rate, p["rate_tol_deg_s"], "deg/s")):
         conv = converged_s(t, np.abs(err) < tol, t0)
