@@ -1,19 +1,23 @@
 """Process lifetime for node commands: one stop event set by SIGINT/SIGTERM, so every node shuts down the same
-clean way (close the recording, undeclare the liveliness token) whether stopped by Ctrl-C or by the supervisor."""
+clean way (close the recording, undeclare the liveliness token) whether stopped by Ctrl-C or by the supervisor;
+and children that die with the process that started them, however it dies."""
 
 from __future__ import annotations
 
+import ctypes
 import logging
+import os
 import signal
 import threading
 import time
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Callable
 
 if TYPE_CHECKING:
     from bridge.node import Node
 
 JOIN_TIMEOUT_S = 5.0
 LINK_SETTLE_S = 0.5  # after another node is seen: for its subscriptions to reach this session too
+PR_SET_PDEATHSIG = 1  # linux/prctl.h
 
 
 def stop_on_signals() -> threading.Event:
@@ -46,3 +50,18 @@ def wait_for_bus(node: Node, timeout_s: float = JOIN_TIMEOUT_S) -> bool:
 def setup_logging(verbose: bool = False) -> None:
     logging.basicConfig(level=logging.DEBUG if verbose else logging.INFO,
                         format="%(asctime)s %(levelname)s %(name)s: %(message)s")
+
+
+def die_with_parent() -> Callable[[], None]:
+    """A `preexec_fn` for subprocess.Popen: the child gets SIGKILL when its parent dies, SIGKILL of the parent
+    included (Linux PR_SET_PDEATHSIG), so no orphan keeps a port, a recording or a thruster command alive. Call it
+    in the parent: it notes the parent's pid, and a child whose parent died before the prctl took hold exits."""
+    parent = os.getpid()
+
+    def preexec() -> None:
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
+        if os.getppid() != parent:
+            os._exit(1)
+
+    return preexec

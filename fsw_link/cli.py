@@ -74,16 +74,16 @@ def cmd_link(args: argparse.Namespace) -> int:
     with Node(args.name, Deployment.from_args(args), rig=args.rig) as node:
         if isinstance(transport, ReplayBus):
             clock = None
-            node.now = transport.now  # testbed time follows the replay clock
+            node.attach_clock(transport)  # testbed time follows the replay clock
             if not wait_for_bus(node):  # flat out, the first records would go before anyone subscribed
                 print(f"hil link: no other node on the bus after {JOIN_TIMEOUT_S:g} s; replaying anyway",
                       file=sys.stderr)
         else:
-            clock = make_clock(node, args.fast, participant=False)  # sets node.now, which the link stamps with
+            clock = make_clock(node, args.fast, participant=False)  # the node's clock, which the link stamps with
         link_node = LinkNode(node, transport, bridge_map, source, can_log=can_log,
                              session_logs=not args.no_session_logs,
                              reopen=None if args.replay else lambda stats: open_transport(spec, stats))
-        print(f"hil link: {spec} <-> {node.keys.em_telemetry('*')}, {node.keys.em_cmd}, {node.keys.em_inject}",
+        print(f"hil link: {spec} <-> {node.keys.em_telemetry('*')}, {node.keys.em_cmd}, {node.keys.em_injections}",
               flush=True)
         try:
             link_node.run(stop)

@@ -67,8 +67,10 @@ def load(sf: SessionFile) -> Series:
     statuses: list[m.ProcedureStatus] = []
     closed_loop_t = None
     t_first, t_last = math.inf, -math.inf
+    fast = sf.metadata.get("session", {}).get("mode") == "fast"
     for topic, msg in sf.messages(topics):
-        t_first, t_last = min(t_first, msg.t), max(t_last, msg.t)
+        if not isinstance(msg, (m.NodeHealth, m.SessionEvent)):  # heartbeats and events come on wall-clock timers
+            t_first, t_last = min(t_first, msg.t), max(t_last, msg.t)
         if isinstance(msg, m.TruthAttitude):
             if topic == truth_key:
                 truth.append((msg.t, *msg.q, msg.angle_deg, *msg.w))
@@ -96,6 +98,8 @@ def load(sf: SessionFile) -> Series:
     tr = tr[order]
     s = Series(truth_t=tr[:, 0], truth_q=tr[:, 1:5], truth_angle=tr[:, 5], truth_w=tr[:, 6:9], events=s_events,
                statuses=statuses, closed_loop_t=closed_loop_t, t_first=t_first, t_last=t_last)
+    if fast:  # the link stamps each record at the EM's own instant: exact, no clock estimate needed
+        offsets = []
     if att:
         s.est_t = _on_testbed_time(att, offsets)
         s.est_q = np.array([a.q_est for a in att], float)
@@ -113,7 +117,24 @@ def load(sf: SessionFile) -> Series:
         width = max(len(levels) for _, levels in thr)
         s.thr_t = np.array([t for t, _ in thr])
         s.thr_levels = np.array([list(lv) + [0.0] * (width - len(lv)) for _, lv in thr], float)
+    if len(statuses) > 1:  # a procedure ran: its figures are of its run, not of the start-up or the shutdown after
+        _keep_run(s, statuses[0].t, statuses[-1].t)
     return s
+
+
+def _keep_run(s: Series, t0: float, t1: float) -> None:
+    """Only what falls between a procedure's first and final status (testbed time, estimates on the EM's clock)."""
+    def inside(t: np.ndarray) -> np.ndarray:
+        return (t >= t0 - 1e-9) & (t <= t1 + 1e-9)
+    k = inside(s.est_t)
+    s.est_t, s.est_q, s.est_w, s.cov_trace = s.est_t[k], s.est_q[k], s.est_w[k], s.cov_trace[k]
+    k = inside(s.ctl_t)
+    s.ctl_t, s.ctl_q, s.ctl_w = s.ctl_t[k], s.ctl_q[k], s.ctl_w[k]
+    k = inside(s.sun_t)
+    s.sun_t, s.sun_valid = s.sun_t[k], s.sun_valid[k]
+    k = inside(s.thr_t)
+    s.thr_t, s.thr_levels = s.thr_t[k], s.thr_levels[k]
+    s.t_first, s.t_last = max(s.t_first, t0), min(s.t_last, t1)
 
 
 def _on_testbed_time(records: list, offsets: list[tuple[float, float]]) -> np.ndarray:
@@ -170,6 +191,14 @@ def errors(s: Series) -> dict[str, np.ndarray]:
     return out
 
 
+def duration_s(s: Series) -> float:
+    """Testbed seconds the session covers: the procedure's run (first to final status) if one ran, else the span
+    of the recorded testbed messages (never a wall-clock figure: heartbeats and events do not count)."""
+    if len(s.statuses) > 1:
+        return float(s.statuses[-1].t - s.statuses[0].t)
+    return _finite(s.t_last - s.t_first) if math.isfinite(s.t_first) else 0.0
+
+
 def summarize(sf: SessionFile, s: Series, integrity: dict[str, Any]) -> dict[str, Any]:
     """The figures; a verdict over a damaged or incomplete session says so in `verdict_note` (the `integrity`
     object lists what is missing)."""
@@ -197,7 +226,7 @@ def summarize(sf: SessionFile, s: Series, integrity: dict[str, Any]) -> dict[str
         f"over {'an' if integrity['status'] == 'incomplete' else 'a'} {integrity['status']} session: "
         f"{'; '.join(integrity['problems'])}",
         "params": (final.params if final else sf.procedure_params()),
-        "duration_s": _finite(s.t_last - s.t_first) if math.isfinite(s.t_first) else 0.0,
+        "duration_s": duration_s(s),
         "attitude_determination": {
             "error_deg_rms": rms(att), "error_deg_final": _finite(att[-1]) if att.size else None,
             "error_deg_max": _finite(att.max()) if att.size else None,

@@ -1,7 +1,8 @@
 """The session recorder: every message on the rig's key space into MCAP segment files, without ever blocking the bus,
 never overwriting a file, and surviving the disk.
 
-The Zenoh callback only appends (key, payload, arrival time) to a bounded in-memory queue; one writer thread drains
+The Zenoh callback only appends (key, payload, arrival time) to a bounded in-memory queue (the arrival time is
+testbed time by the node's clock: MCAP `log_time`; the message's own `t` is its `publish_time`); one writer thread drains
 it into the SessionWriter. If the disk falls behind and the queue fills, new messages are dropped, counted per
 topic, logged as errors and published as a SessionEvent (at most once a second) -- the bus and every other node
 carry on. A recorder started on a session file that exists (restarted after a crash, a SIGKILL, a supervisor
@@ -80,8 +81,9 @@ class Recorder:
 
     def __init__(self, writer: SessionWriter, queue_max: int = 500_000,
                  on_drop: Callable[[int, Counter], None] | None = None, events: Events | None = None,
-                 reopen: Callable[[], SessionWriter] | None = None) -> None:
+                 reopen: Callable[[], SessionWriter] | None = None, clock: Callable[[], float] = time.time) -> None:
         self.writer: SessionWriter | None = writer
+        self._clock = clock
         self.queue_max = queue_max
         self._q: deque[tuple[str, bytes, int]] = deque()
         self._drop_lock = threading.Lock()
@@ -116,7 +118,7 @@ class Recorder:
         if self._stop.is_set():  # the session has ended: later arrivals are not part of it
             return
         if len(self._q) < self.queue_max:
-            self._q.append((key, payload, time.time_ns()))
+            self._q.append((key, payload, round(self._clock() * 1e9)))
             return
         self._drop(Counter({key: 1}))
 
@@ -353,7 +355,8 @@ def record(node: Node, out: Path, meta: dict[str, dict[str, str]], stop: threadi
     if writer.path != out:
         node.event("warning", "recorder_new_segment", f"{out.name} exists: the session continues in "
                    f"{writer.path.name} (a restarted recorder never reopens a file)", path=str(writer.path))
-    rec = Recorder(writer, queue_max=queue_max, on_drop=on_drop, events=events, reopen=open_segment).start()
+    rec = Recorder(writer, queue_max=queue_max, on_drop=on_drop, events=events, reopen=open_segment,
+                   clock=node.now).start()
     node.subscribe_raw(node.keys.all, rec.offer)
     log.info("recording %s to %s", node.keys.all, writer.path)
     end = None if duration_s is None else time.monotonic() + duration_s

@@ -12,6 +12,7 @@ from typing import TYPE_CHECKING
 from bridge.commands import node_options
 
 if TYPE_CHECKING:
+    from bridge.clock import SimClock
     from bridge.deployment import Deployment
 
 log = logging.getLogger(__name__)
@@ -19,7 +20,7 @@ log = logging.getLogger(__name__)
 
 def cmd_em(args: argparse.Namespace) -> int:
     import fsw_link
-    from bridge.clock import make_clock
+    from bridge.clock import SimClock, make_clock
     from bridge.deployment import Deployment
     from bridge.lifecycle import stop_on_signals
     from bridge.node import Node
@@ -59,7 +60,8 @@ def cmd_em(args: argparse.Namespace) -> int:
     with Node(args.name, dep, rig=args.rig) as node:
         clock = make_clock(node, args.fast)
         link = fsw_link.Link(transport, clock=clock.now)
-        link_thread = _start_link_node(ground, dep, args, stop) if ground is not None else None
+        em_clock = clock if isinstance(clock, SimClock) else None
+        link_thread = _start_link_node(ground, dep, args, stop, em_clock) if ground is not None else None
         try:
             n = run_em(computer, node, link, clock, stop, args.duration, "sim" if args.sensors == "sim" else None)
         finally:
@@ -102,19 +104,25 @@ def fsw_metadata(em_args: list[str]) -> dict[str, str]:
             "departures": ",".join(sorted(param.fixes)) or "none (the Appendix A listing)"}
 
 
-def _start_link_node(transport, dep: Deployment, args: argparse.Namespace, stop) -> threading.Thread:
+def _start_link_node(transport, dep: Deployment, args: argparse.Namespace, stop,
+                     em_clock: SimClock | None) -> threading.Thread:
     """The testbed's end of the link (fsw_link.LinkNode, telemetry tagged ``sim``) in this process, on the same
-    python-can bus: the embedded testbed's way of reaching a virtual bus, which spans one process only."""
-    from bridge.clock import make_clock
+    python-can bus: the embedded testbed's way of reaching a virtual bus, which spans one process only. In fast
+    mode it reads the EM's clock (it stamps each record at the instant the EM sent it) and accounts for the EM's
+    records in its delivery ledger, so the clock master waits for them too."""
+    from bridge.clock import SimClock, WallClock
     from bridge.node import Node
     from fsw_link.node import LinkNode
 
     ready = threading.Event()
 
     def run() -> None:
-        node = Node(args.link_name, dep, rig=args.rig)
-        clock = make_clock(node, args.fast, participant=False)
-        link_node = LinkNode(node, transport, source="sim")
+        def own_clock(n: Node):
+            return SimClock(n, participant=False, source=em_clock) if em_clock else WallClock(n)
+
+        node = Node(args.link_name, dep, rig=args.rig, clock=own_clock)
+        clock = node.clock
+        link_node = LinkNode(node, transport, source="sim", ledger_peer=args.name if em_clock else None)
         ready.set()
         try:
             link_node.run(stop)

@@ -65,9 +65,6 @@ class EmProcess:
         self._reported: dict[str, int] = {}
         sensor_keys = node.keys.mag(sensors).rsplit("/", 1)[0] + "/**"  # .../sensor/** of the Keys scheme
         node.subscribe(sensor_keys, self._on_sensor)
-        # Thrusters off at boot. This also declares the publisher now: the first put of a freshly declared publisher
-        # can arrive after later puts of older ones (the clock request), which would delay the first command a step.
-        self._command_thrusters(clock.now())
 
     def _command_thrusters(self, t: float) -> None:
         self.node.publish(self.node.keys.thruster_cmd, m.ThrusterCommand(t=t, source="sim", levels=self.em.thr_cmd))
@@ -133,6 +130,8 @@ class EmProcess:
                 self.link.send(name, vals)
             except (can.CanError, DictionaryError) as exc:
                 self._bad_input("tlm_send_error", f"{name}: telemetry not sent: {exc}")
+            else:
+                self.node.sent_extra(self.node.keys.em_link_records)  # fast mode's ledger (bridge/clock.py)
         self._report_fsw_events()
         self.node.counters["ignored_unfitted"] = self.em.latch.ignored_unfitted
 
@@ -140,6 +139,9 @@ class EmProcess:
         """Cycle until ``stop`` (or ``duration_s`` of testbed time); returns the number of cycles run."""
         if not self.clock.wait_until(0.0):  # fast mode: block until the clock master publishes testbed time
             return 0
+        # Thrusters off at boot, once the bus is up (in fast mode: once every node has joined the clock, so the
+        # rig and the recorder hear it, the same in every run).
+        self._command_thrusters(self.clock.now())
         if self.em.fsw.time_cntr == 0:
             self.em.boot(self.clock.now())
         t_end = None if duration_s is None else self.em.next_cycle_t() + duration_s
