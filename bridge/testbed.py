@@ -8,6 +8,7 @@ node of it on this machine (multi-machine set-ups run `hil router` on one machin
 
 from __future__ import annotations
 
+import shlex
 import time
 import tomllib
 from dataclasses import dataclass, field
@@ -164,6 +165,8 @@ class TestbedConfig:
                     "config": str(self.source or "embedded defaults"), "em_link": self.em_link,
                     "camera": self.camera, "rig_config": self.rig_config or "defaults"}
             meta.update({f"sources.{ch}": mode for ch, mode in self.routing.modes.items()})
+            if self.em_link == "virtual":  # the recorder names the flight code and its departures from them
+                meta["fsw.em_args"] = shlex.join(self.em_args)
             meta_args = [a for k, v in meta.items() for a in ("--meta", f"{k}={v}")]
             out["record"] = NodeSpec("record", ["record", "--name", "record", "--out", str(session_file), *fast,
                                                 *meta_args],

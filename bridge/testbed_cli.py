@@ -202,7 +202,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
         # Start the simulated rig in the procedure's initial condition, as `hil run` does (the procedures live
         # above the base: their set-up is the `procedure_setup` hook, sessions.embedded).
         try:
-            rig_config, cfg.em_args = testbed_hook("procedure_setup")(args.procedure, params, cfg.recordings / "setup")
+            rig_config, cfg.em_args = testbed_hook("procedure_setup")(args.procedure, params, cfg.recordings / "setup",
+                                                                      seed=args.seed)
         except (LookupError, PluginError) as exc:
             print(f"hil demo: {exc}", file=sys.stderr)
             return 2

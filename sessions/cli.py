@@ -312,17 +312,35 @@ def _run_embedded(args: argparse.Namespace, proc, params: dict[str, str]) -> int
     from bridge.testbed_cli import run_testbed
     from sessions.embedded import write_setup
 
+    try:
+        fixes = _fixes(args.fixes, args.fsw)
+    except ValueError as exc:
+        print(f"hil run: {exc}", file=sys.stderr)
+        return 2
     out = Path(args.out) if args.out else None
     nodes = tuple(n for n in NODE_NAMES if n != "link" and (args.dashboard or n != "dashboard")
                   and (args.camera or n != "vision"))
     with tempfile.TemporaryDirectory(prefix=f"hil-{proc.name}-") as tmp:
-        rig_config, em_args = write_setup(proc, params, Path(tmp))
+        rig_config, em_args = write_setup(proc, params, Path(tmp), args.seed, args.fsw, fixes)
         if args.rig_config:
             rig_config = merge_rig_config(rig_config, Path(args.rig_config))
         cfg = TestbedConfig(rig=args.rig, deployment=Deployment.from_args(args), fast=args.fast, seed=args.seed,
                             nodes=nodes, rig_config=str(rig_config), em_args=em_args,
                             recordings=Path(args.recordings), camera="synthetic" if args.camera else "none")
         return run_testbed(cfg, out, proc.name, params, None)
+
+
+def _fixes(text: str | None, fsw: str) -> list[str]:
+    """`--fixes all` or `--fixes a,b`: the virtual EM's departures from the listing (rig/em/fswparam.toml)."""
+    from rig.em.fswparam import DEPARTURES
+
+    names = [] if not text else list(DEPARTURES) if text == "all" else text.split(",")
+    bad = sorted(set(names) - set(DEPARTURES))
+    if bad:
+        raise ValueError(f"--fixes: unknown departure {bad[0]!r} (known: all, {', '.join(DEPARTURES)})")
+    if names and fsw != "python":
+        raise ValueError("--fixes needs --fsw python: the C flight code is the listing")
+    return names
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -377,6 +395,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="no synthetic camera and no vision encoder (the truth is the simulation's)")
     p.add_argument("--rig-config", help="with --connect: the live rig's config, whose [em] table is the EM model; "
                                         "embedded: tables laid over the procedure's set-up (a campaign row)")
+    p.add_argument("--fsw", choices=("python", "c"), default="python",
+                   help="the virtual EM's flight code (hil em --fsw; embedded testbed only)")
+    p.add_argument("--fixes", metavar="all|NAME,...",
+                   help="departures from the Appendix A listing to put in force (rig/em/fswparam.toml; python only)")
     bus_options(p)
     p.set_defaults(func=cmd_run)
 

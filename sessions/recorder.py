@@ -20,6 +20,7 @@ import errno
 import json
 import logging
 import os
+import shlex
 import shutil
 import socket
 import subprocess
@@ -32,6 +33,7 @@ from pathlib import Path
 from typing import Any, Callable
 
 from bridge.node import Node
+from rig.em.cli import fsw_metadata
 from sessions.scan import head_metadata
 from sessions.session_file import segment_indexes, segment_path
 from sessions.writer import SessionWriter, WriteStats, seal
@@ -314,6 +316,8 @@ def record(node: Node, out: Path, meta: dict[str, dict[str, str]], stop: threadi
     session_id = _session_id(out, indexes)
     session = {"rig": node.keys.rig, "host": socket.gethostname(), "started_unix": f"{time.time():.3f}",
                **meta.pop("session", {})}
+    if "em_args" in meta.get("fsw", {}):  # the virtual EM's flight code and departures (rig/em/README.md)
+        meta["fsw"] = {**meta["fsw"], **fsw_metadata(shlex.split(meta["fsw"]["em_args"]))}
     software = git_revision()
     next_index = [max(indexes, default=0) + 1]
 

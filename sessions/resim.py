@@ -116,7 +116,11 @@ def session_fswparam(sf: SessionFile, override: str | Path | None) -> FswParam:
 
         if name in PROCEDURES:
             with tempfile.TemporaryDirectory() as tmp:
-                _rig, em_args = write_setup(PROCEDURES[name], sf.procedure_params(), Path(tmp))
+                # the seed drew the filter's initial estimate; the departures from the listing in force
+                seed = int(sf.metadata.get("session", {}).get("seed", 1))
+                fixes = sf.metadata.get("fsw", {}).get("departures", "")
+                _rig, em_args = write_setup(PROCEDURES[name], sf.procedure_params(), Path(tmp), seed,
+                                            fixes=[] if not fixes or fixes.startswith("none") else fixes.split(","))
                 return load_fswparam(em_args[em_args.index("--fswparam") + 1])
     return load_fswparam()
 
@@ -153,7 +157,8 @@ def run_gyro_driven(name: str, cyc: Cycles, param: FswParam, em: EMConfig, tick:
     for i in range(len(cyc.t)):
         valid, sun = gnc_process_ss(cyc.sun_raw[i], param, _channels(cyc.sun_raw[i], param, em))
         rates = gnc_process_gyro(cyc.gyro_raw[i], param)
-        q_triad = gnc_TRIAD(cyc.mag[i], sun, param.B_actual, param.sunvec_actual) if valid else None
+        q_triad = gnc_TRIAD(cyc.mag[i], sun, param.B_actual, param.sunvec_actual, shepperd=True,  # not the listing's
+                            degenerate_no_meas=True) if valid else None  # 4 q4 division (rig/em/README.md)
         dt = 0.0 if last is None else float(cyc.fsw_time[i] - last)
         last = cyc.fsw_time[i]
         q, w = est.cycle(dt, rates, sun if valid else None, cyc.mag[i], q_triad)

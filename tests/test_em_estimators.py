@@ -69,7 +69,8 @@ def test_gyro_driven_filters_converge_on_a_rotating_em_with_biased_gyros(name: s
         sun_raw, gyro_raw, mag = em.latch.read(due)
         em.cycle()
         valid, sun = gnc_process_ss(sun_raw, param, em.fsw.ss_channels)
-        q_triad = gnc_TRIAD(mag, sun, param.B_actual, param.sunvec_actual) if valid else None
+        q_triad = gnc_TRIAD(mag, sun, param.B_actual, param.sunvec_actual, shepperd=True,
+                            degenerate_no_meas=True) if valid else None  # repaired TRIAD: no NaN at 180 deg
         q, w = est.cycle(0.0 if last is None else due - last, gnc_process_gyro(gyro_raw, param),
                          sun if valid else None, mag, q_triad)
         last = due

@@ -54,12 +54,12 @@ def wire():
     ground.close()
 
 
-def fly_over_bus(make_node, wire, cfg, param, duration_s, before=None, inject=False):
+def fly_over_bus(make_node, wire, cfg, param, duration_s, before=None, inject=False, flight=None):
     em_link, ground = wire
     testbed = RigBench(make_node, cfg, ground, inject)
     em_node = make_node("em")
     clock = SimClock(em_node)
-    computer = EmComputer(param, cfg.em, clock=EmClock(3.0, 20e-6))
+    computer = EmComputer(param, cfg.em, clock=EmClock(3.0, 20e-6), **({"flight": flight} if flight else {}))
     process = EmProcess(computer, em_node, em_link, clock, sensors="sim")
     time.sleep(0.5)  # let the sessions learn each other's subscribers, or early messages are dropped
     out = {}
@@ -108,7 +108,9 @@ def test_rate_nulling_brakes_the_rig_through_bus_and_link(make_node, wire):
     # thruster commands go to the rig over the bus; missing sensors come in as link injections (start of 5.3.1)
     em_link, ground = wire
     cfg = RigConfig.from_dict({"sim": {"seed": 0}, "initial": {"rate_deg_s": 2.0}})
-    p = load_fswparam()  # the injected faces are read on top of the EM's own 3 and 4
+    # with the port's fixes: the listing faults every allocation on the rig (test_em_closed_loop_sim); the injected
+    # faces are read on top of the EM's own 3 and 4
+    p = load_fswparam().with_fixes()
     computer, testbed, _, n = fly_over_bus(make_node, wire, cfg, p, 120.0, inject=True)
     t = np.array([x.t for x in testbed.truth])
     rates = np.array([x.rate_deg_s for x in testbed.truth])
@@ -125,13 +127,10 @@ def test_rate_nulling_brakes_the_rig_through_bus_and_link(make_node, wire):
     assert len(ctl) == n and max(r.values["thr_cmd_1"] for r in ctl) > 0.99
 
 
-def test_fast_mode_fsw_is_deterministic():
-    """Same seed, same FSW run: it sees sensors by testbed time, not by delivery order (rig/em/computer.py; Zenoh
-    runs each subscription on its own thread). Control off, so the rig's own command timing plays no part."""
-    cfg = RigConfig.from_dict({"sim": {"seed": 3}, "initial": {"rate_deg_s": 1.0}})
-    p = load_fswparam().with_(control_enabled=False)
+def _two_runs(cfg, p, flights, duration_s):
+    """The same fast-mode run over bus and link once per flight code: (final state, covariance, telemetry)."""
     runs = []
-    for k in range(2):
+    for k, flight in enumerate(flights):
         dep = Deployment(rendezvous=f"tcp/127.0.0.1:{free_loopback_port()}")
         nodes: list[Node] = []
         chan = f"em-det-{k}-{id(runs):x}"
@@ -139,17 +138,54 @@ def test_fast_mode_fsw_is_deterministic():
                 fsw_link.Link(fsw_link.open_transport(f"can:virtual:{chan}")))
         try:
             computer, _, em_node, _ = fly_over_bus(lambda name: nodes.append(Node(name, dep)) or nodes[-1], wire,
-                                                   cfg, p, 20.0)
-            sensors = [tuple(r.values.values()) for r in wire[1].records(timeout=0.2) if r.name == "TLM_SENSORS"]
-            runs.append((computer.fsw.att_quat.copy(), computer.fsw.Q_kf.copy(), sensors))
+                                                   cfg, p, duration_s, flight=flight)
+            tlm = [(r.name, dict(r.values)) for r in wire[1].records(timeout=0.2)]
+            runs.append((computer.fsw.att_quat.copy(), computer.fsw.Q_kf.copy(), tlm))
             assert em_node.counters["sensor_wait_timeouts"] == 0
         finally:
             for n in nodes:
                 n.close()
             for w in wire:
                 w.close()
-    assert len(runs[0][2]) >= 39 and runs[0][2] == runs[1][2]
+    return runs
+
+
+def test_fast_mode_fsw_is_deterministic():
+    """Same seed, same FSW run: it sees sensors by testbed time, not by delivery order (rig/em/computer.py; Zenoh
+    runs each subscription on its own thread). Control off, so the rig's own command timing plays no part."""
+    cfg = RigConfig.from_dict({"sim": {"seed": 3}, "initial": {"rate_deg_s": 1.0}})
+    p = load_fswparam().with_(control_enabled=False)
+    runs = _two_runs(cfg, p, (None, None), 20.0)
+    sensors = [[tuple(v.values()) for name, v in r[2] if name == "TLM_SENSORS"] for r in runs]
+    assert len(sensors[0]) >= 39 and sensors[0] == sensors[1]
     assert np.array_equal(runs[0][0], runs[1][0]) and np.array_equal(runs[0][1], runs[1][1])
+
+
+@pytest.mark.parametrize("procedure", ["ad-static", "rate-nulling"])
+def test_c_and_python_flight_code_give_the_same_telemetry(procedure):
+    """`hil em --fsw c` and `--fsw python` in listing mode: the same fast-mode run over bus and link, the same
+    telemetry, record for record (the flight codes agree to ~1e-15, below the dictionary's resolution). ad-static:
+    at rest facing the lamp, control off, the filter started 120 deg and 0.5 deg/s off; rate nulling: 2 deg/s,
+    control on, the listing's allocation faulting on the x/y torque every cycle, as on the EM. The EM's own sensors
+    only: link injections arrive asynchronously, and a thruster command can land a 10 ms step late on the rig
+    (rig/em/README.md), either of which makes even two runs of one flight code differ; the braking closed loop is
+    compared in-process (test_em_closed_loop_sim.py)."""
+    from rig.em.flight_c import CFlight
+
+    if procedure == "ad-static":
+        cfg = RigConfig.from_dict({"sim": {"seed": 4}, "disturbances": {"vacuum": False}})
+        p = load_fswparam().with_(control_enabled=False, att_quat0=quat_z(np.radians(120.0)),
+                                  body_rates0=[0.0, 0.0, np.radians(0.5)])
+    else:
+        cfg = RigConfig.from_dict({"sim": {"seed": 4}, "initial": {"rate_deg_s": 2.0}})
+        p = load_fswparam()
+    runs = _two_runs(cfg, p, (None, CFlight(p).tsat_gnc), 15.0)
+    py, c = runs[0][2], runs[1][2]
+    assert len(py) >= 6 * 29 and py == c
+    assert np.allclose(runs[0][0], runs[1][0], rtol=0, atol=1e-12)
+    if procedure == "rate-nulling":
+        assert all(v["thr_cmd_0"] == v["thr_cmd_1"] == 0 for name, v in py if name == "TLM_CONTROL")  # never fires
+        assert sum(v["fault"] for name, v in py if name == "TLM_STATUS") > 20
 
 
 def test_commands_and_injections_over_the_link_and_garbage_survived(make_node, wire):
@@ -207,9 +243,11 @@ def test_hil_em_process_over_a_pty_in_real_time(deployment):
     assert ground.stats.crc_failures == 0 and ground.stats.out_of_sequence == 0
 
 
-def test_hil_em_with_link_publishes_telemetry_and_takes_commands_from_the_bus(make_node, deployment):
+@pytest.mark.parametrize("fsw", ["python", "c"])
+def test_hil_em_with_link_publishes_telemetry_and_takes_commands_from_the_bus(make_node, deployment, fsw):
     """`hil em --can virtual:X --with-link` (what the embedded testbed starts): the EM and the link node in one
-    process; telemetry reaches the bus as EmStatus/EmAttitude, a GroundCommand on em/cmd reaches the FSW."""
+    process; telemetry reaches the bus as EmStatus/EmAttitude, a GroundCommand on em/cmd reaches the FSW, with
+    the Python port or the compiled listings (`--fsw c`) as the flight code."""
     from conftest import spawn_hil, wait_for
 
     probe = make_node("probe")
@@ -217,7 +255,7 @@ def test_hil_em_with_link_publishes_telemetry_and_takes_commands_from_the_bus(ma
     attitude: list[m.EmAttitude] = []
     probe.subscribe(probe.keys.em_telemetry("status"), lambda msg, _k: status.append(msg), m.EmStatus)
     probe.subscribe(probe.keys.em_telemetry("attitude"), lambda msg, _k: attitude.append(msg), m.EmAttitude)
-    proc = spawn_hil("em", "--can", f"virtual:em-{id(probe):x}", "--with-link", "--duration", "6",
+    proc = spawn_hil("em", "--can", f"virtual:em-{id(probe):x}", "--with-link", "--duration", "6", "--fsw", fsw,
                      "--rendezvous", deployment.rendezvous)
     try:
         wait_for(lambda: len(status) >= 2, timeout=20)

@@ -12,6 +12,16 @@ from __future__ import annotations
 import numpy as np
 
 
+def listing_norm(v: np.ndarray) -> np.ndarray | float:
+    """Euclidean norm of ``v`` (or of each column of a 2-D ``v``) as the listings compute it,
+    ``sqrt(pow(v0,2) + pow(v1,2) + ...)`` in index order, so the port rounds as the C (which the compiler turns
+    into ``v0*v0 + ...``; numpy's ``norm`` sums in another order and ``** 2`` may call pow)."""
+    acc = v[0] * v[0]
+    for i in range(1, len(v)):
+        acc = acc + v[i] * v[i]
+    return np.sqrt(acc)
+
+
 def quat_conj(q: np.ndarray) -> np.ndarray:
     """Conjugate: the inverse rotation for a unit quaternion."""
     return np.array([-q[0], -q[1], -q[2], q[3]])
@@ -27,7 +37,8 @@ def mult_quat(p: np.ndarray, q: np.ndarray) -> np.ndarray:
 
 def properize(q: np.ndarray) -> np.ndarray:
     """Normalise and make the scalar part non-negative, as every thesis routine does after a quaternion update."""
-    q = q / np.linalg.norm(q)
+    with np.errstate(invalid="ignore", divide="ignore"):  # a NaN or zero quaternion stays NaN, as in the listing
+        q = q / listing_norm(q)
     return -q if q[3] < 0.0 else q
 
 
@@ -44,10 +55,10 @@ def quat_to_dcm(q: np.ndarray) -> np.ndarray:
 
 
 def dcm_to_quat(a: np.ndarray) -> np.ndarray:
-    """Quaternion of an attitude matrix (Wertz p.415, as gnc_TRIAD), properized.
+    """Quaternion of an attitude matrix by Shepperd's method, properized (departure ``triad_shepperd``).
 
-    The C listing divides by ``4 q4`` which blows up near a 180 deg rotation (q4 -> 0); on the rig that is a real
-    attitude (e.g. face 3 toward a lamp on lab +X). Choice: Shepperd's method, which uses the thesis formula when
+    The thesis formula (``dcm_to_quat_wertz``) divides by ``4 q4``, which blows up near a 180 deg rotation (q4 -> 0);
+    on the rig that is a real attitude (e.g. face 3 toward a lamp on lab +X). Shepperd uses the thesis formula when
     q4 is the largest component and the equivalent formula of the largest component otherwise.
     """
     tr = np.trace(a)
@@ -67,6 +78,19 @@ def dcm_to_quat(a: np.ndarray) -> np.ndarray:
     return properize(q)
 
 
+def dcm_to_quat_wertz(a: np.ndarray) -> np.ndarray:
+    """Quaternion of an attitude matrix as gnc_TRIAD's listing (A.3.5 l.277-296, Wertz p.415): q4 from the trace,
+    the rest divided by 4 q4, then normalised and properized. NaN/inf near 180 deg, as the listing."""
+    with np.errstate(all="ignore"):
+        q4 = 0.5 * float(1.0 + a[0, 0] + a[1, 1] + a[2, 2]) ** 0.5 if 1.0 + a[0, 0] + a[1, 1] + a[2, 2] >= 0 \
+            else float("nan")
+        f = 1.0 / (4.0 * q4) if q4 != 0.0 else float("inf")
+        q = np.array([f * (a[1, 2] - a[2, 1]), f * (a[2, 0] - a[0, 2]), f * (a[0, 1] - a[1, 0]), q4])
+        q = q / listing_norm(q)
+    return -q if q[3] < 0.0 else q
+
+
 def angle_between(q1: np.ndarray, q2: np.ndarray) -> float:
     """Smallest rotation angle (rad) between two attitudes: the thesis's attitude-determination error (Fig. 5-6)."""
-    return float(2.0 * np.arccos(min(1.0, abs(float(q1 @ q2)) / (np.linalg.norm(q1) * np.linalg.norm(q2)))))
+    c = abs(float(q1 @ q2)) / (np.linalg.norm(q1) * np.linalg.norm(q2))
+    return float(2.0 * np.arccos(np.minimum(1.0, c)))  # NaN stays NaN (min(1.0, nan) would say 0 deg)
