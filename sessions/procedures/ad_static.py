@@ -75,9 +75,13 @@ class AdStatic(Procedure):
 
 
 def observe_attitude_determination(ctx, p: dict[str, Any]) -> None:
-    """Judge the filter's convergence from its first estimate over `duration_s` (ad-static, ad-rotating)."""
-    t, att, rate = ctx.error_series()
-    t0 = float(t[0]) if t.size else ctx.now()
+    """Judge the filter's convergence from its first estimate over `duration_s` (ad-static, ad-rotating). The first
+    estimate is the first one stamped at or after the estimator was switched on (just before this is called):
+    one the EM sent at boot, at the same instant as the first truth, may arrive before or after it, and must not
+    decide when the observation starts (fast mode is repeatable for a seed)."""
+    switched_on = ctx.now()
+    t, att, rate = ctx.error_series(since=switched_on)
+    t0 = float(t[0]) if t.size else switched_on
     ctx.step("observe", f"{p['duration_s']:g} s of estimates against the truth from the filter's start at "
                         f"{t0:.1f} s")
     ctx.wait(max(0.0, t0 + p["duration_s"] - ctx.now()))
