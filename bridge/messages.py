@@ -12,24 +12,70 @@ its `source`: `hw` (the EM or a real device), `sim` (the truth simulator), `visi
 
 Every struct is tagged (the JSON object carries `"type": "<tag>"`), so one decoder reads any message without
 knowing its key, and a payload whose type does not match what a subscriber expects is rejected, not misread.
+
+Everything that arrives is untrusted, so every number's physical range is declared here, once, as msgspec `Meta`
+constraints (they show in the JSON Schema as minimum/maximum): NaN, infinities, 1e308 or a `t` in the year 2603
+fail to decode like any malformed payload. Decoding is bounded (`MAX_DEPTH` levels of JSON nesting, `max_bytes`
+per type), and `encode` refuses (InvalidMessage) a message that would not decode, so no node ever publishes a
+`null` for a number (msgspec writes NaN and infinities as `null`) or a value beyond its range. The ranges are the
+rig's physical envelope with margin (a 10 rev/s spin, a 10 mT field), not the procedure limits, which are tighter.
 """
 
 from __future__ import annotations
 
-from typing import Any, Literal, Union
+import math
+import re
+from typing import Annotated, Any, ClassVar, Literal, Union
 
 import msgspec
+import msgspec.inspect
+from msgspec import Meta
 
 Source = Literal["hw", "sim", "vision", "replay"]
 Severity = Literal["debug", "info", "warning", "error", "critical"]
+
+# --- declared ranges ----------------------------------------------------------------------------------------------
+T_MAX_S = 4102444800.0  # 2100-01-01 UTC: any later Unix time is garbage (and MCAP's uint64 ns overflow at 1.8e10 s)
+RATE_MAX_DEG_S = 3600.0  # 10 rev/s: far beyond anything the levitated EM can do (its gyros saturate at 20 deg/s)
+MAX_THRUSTERS = 16
+MAX_DEPTH = 32  # JSON nesting: messages are at most 4 deep; the free-form dicts (event data, args) get the rest
+MAX_BYTES = 1 << 16  # a payload's size limit unless its type says otherwise (a camera frame does)
+
+
+def _range(lo: float, hi: float, what: str) -> Any:
+    return Annotated[float, Meta(ge=lo, le=hi, description=what)]
+
+
+Time = Annotated[float, Meta(ge=0.0, le=T_MAX_S, description="testbed time, s (Unix time, or sim time in fast mode)")]
+AngleDeg = _range(-1.0e7, 1.0e7, "angle, deg (continuous: multi-turn)")
+RateDegS = _range(-RATE_MAX_DEG_S, RATE_MAX_DEG_S, "rate, deg/s")
+RateRadS = _range(-math.radians(RATE_MAX_DEG_S), math.radians(RATE_MAX_DEG_S), "rate, rad/s")
+QuatPart = _range(-1.0001, 1.0001, "unit quaternion component (16-bit link quantisation allowed)")
+Tesla = _range(-1.0e-2, 1.0e-2, "magnetic field, T")
+SunMv = _range(-1.0e4, 1.0e4, "photodiode voltage, mV (ADC full scale 3300)")
+TorqueNm = _range(-1.0, 1.0, "torque, N m (the thrusters make about 1e-6)")
+Level = _range(0.0, 1.0, "fraction of full thrust")
+Unit = _range(0.0, 1.0, "fraction")
+Finite = _range(-1.0e6, 1.0e6, "a finite number")
+Count = Annotated[int, Meta(ge=0)]
+Face = Annotated[int, Meta(ge=0, le=5, description="face 0 +X, 1 +Y, 2 +Z, 3 -X, 4 -Y, 5 -Z")]
+Name = Annotated[str, Meta(max_length=128)]
+Text = Annotated[str, Meta(max_length=1 << 15)]
+FreeDict = Annotated[dict[str, Any], Meta(max_length=256)]
 Vec3 = tuple[float, float, float]
-Quat = tuple[float, float, float, float]
+Quat = tuple[QuatPart, QuatPart, QuatPart, QuatPart]
+Rates = tuple[RateRadS, RateRadS, RateRadS]
+Levels = Annotated[list[Level], Meta(max_length=MAX_THRUSTERS)]
+LAMP_DISTANCE_M = (0.2, 20.0)  # the lamp must stand outside the EM (half-diagonal 0.09 m) and inside the lab
+LAMP_INTENSITY_MAX = 10.0  # times the lab LED (the Sun reads about 10x the LED's C, thesis 2.1.2)
+LAMP_RATE_MAX_DEG_S = 90.0
 
 
 class Msg(msgspec.Struct, kw_only=True, tag_field="type", omit_defaults=False):
     """Base of every bus message: testbed time and where the value came from."""
 
-    t: float
+    max_bytes: ClassVar[int] = MAX_BYTES
+    t: Time
     source: Source = "sim"
 
 
@@ -44,9 +90,9 @@ class TruthAttitude(Msg, tag="truth.attitude"):
     """
 
     q: Quat
-    w: Vec3
-    angle_deg: float
-    rate_deg_s: float
+    w: Rates
+    angle_deg: AngleDeg
+    rate_deg_s: RateDegS
 
 
 # --- sensors ----------------------------------------------------------------------------------------------------
@@ -55,46 +101,47 @@ class TruthAttitude(Msg, tag="truth.attitude"):
 class SunSensor(Msg, tag="sensor.sun"):
     """One photodiode sun sensor on `face` (thesis 2.1.2: V = C cos beta, in mV)."""
 
-    face: int
-    voltage_mv: float
+    face: Face
+    voltage_mv: SunMv
 
 
 class Gyro(Msg, tag="sensor.gyro"):
     """One single-axis MEMS gyro on `face` (ADIS16251, 2.1.3): rate about that face's outward normal."""
 
-    face: int
-    rate_rad_s: float
+    face: Face
+    rate_rad_s: RateRadS
     saturated: bool = False
 
 
 class Magnetometer(Msg, tag="sensor.mag"):
     """The 3-axis magnetometer (HMC5843, 2.1.1) in SBF; on the rig the field is fed artificially (5.1.3)."""
 
-    b_tesla: Vec3
+    b_tesla: tuple[Tesla, Tesla, Tesla]
 
 
 class VisionAngle(Msg, tag="vision.angle"):
     """The camera angle encoder's measurement. When `lost`, `angle_deg` and `rate_deg_s` are None and
     `reason` says why: the encoder never publishes a stale angle."""
 
-    frame_index: int
-    angle_deg: float | None
-    rate_deg_s: float | None
-    quality: float
-    dots: int
-    residual_px: float | None = None
+    frame_index: Count
+    angle_deg: AngleDeg | None
+    rate_deg_s: RateDegS | None
+    quality: Unit
+    dots: Annotated[int, Meta(ge=0, le=1000)]
+    residual_px: _range(0.0, 1.0e5, "fit residual, px") | None = None
     lost: bool = False
-    reason: str = ""
-    camera_angle_deg: float | None = None  # before the calibration's map to SBF-Z: CCW as the camera looking up sees it
+    reason: Text = ""
+    camera_angle_deg: AngleDeg | None = None  # before the calibration's map to SBF-Z: CCW as the camera looking up sees it
 
 
 class CameraFrame(Msg, tag="camera.frame"):
     """One camera image (`encoding` jpeg, png or raw-bgr8), either raw from a source or annotated by the encoder."""
 
-    frame_index: int
-    width: int
-    height: int
-    encoding: str
+    max_bytes: ClassVar[int] = 64 << 20  # a raw 8-bit BGR 4K frame in base64
+    frame_index: Count
+    width: Annotated[int, Meta(ge=1, le=8192)]
+    height: Annotated[int, Meta(ge=1, le=8192)]
+    encoding: Literal["jpeg", "png", "raw-bgr8"]
     data: bytes
     annotated: bool = False
 
@@ -105,50 +152,50 @@ class CameraFrame(Msg, tag="camera.frame"):
 class EmStatus(Msg, tag="em.status"):
     """FSW housekeeping: its own clock and cycle counter, mode and estimator switches, link sequence."""
 
-    fsw_time: float
-    cycle: int
-    mode: int
-    estimator: int
-    flags: int
-    seq: int = 0
-    gnd_cmd_executed: int = 0  # ground commands executed so far (fsw_link's TLM_STATUS)
-    last_gnd_cmd: int = 0  # number of the last one executed
+    fsw_time: Time
+    cycle: Count
+    mode: Count
+    estimator: Count
+    flags: Count
+    seq: Count = 0
+    gnd_cmd_executed: Count = 0  # ground commands executed so far (fsw_link's TLM_STATUS)
+    last_gnd_cmd: Count = 0  # number of the last one executed
 
 
 class EmSensors(Msg, tag="em.sensors"):
     """Sensor raws as the FSW saw them and the processed sun vector (gnc_process_ss / gnc_process_gyro)."""
 
-    fsw_time: float
-    ss_raw_mv: tuple[float, float, float, float, float, float]
-    gyro_raw_rad_s: tuple[float, float, float, float, float, float]
-    sun_vec: Vec3
+    fsw_time: Time
+    ss_raw_mv: tuple[SunMv, SunMv, SunMv, SunMv, SunMv, SunMv]
+    gyro_raw_rad_s: tuple[RateRadS, RateRadS, RateRadS, RateRadS, RateRadS, RateRadS]
+    sun_vec: tuple[Finite, Finite, Finite]
     sun_valid: bool
-    mag_tesla: Vec3
-    seq: int = 0
+    mag_tesla: tuple[Tesla, Tesla, Tesla]
+    seq: Count = 0
 
 
 class EmAttitude(Msg, tag="em.attitude"):
     """The FSW's attitude: TRIAD measurement and the filter's estimate (quaternions lab -> SBF, scalar last)."""
 
-    fsw_time: float
+    fsw_time: Time
     q_meas: Quat
     q_meas_valid: bool
     q_est: Quat
-    w_est: Vec3
-    cov_trace: float
-    seq: int = 0
+    w_est: Rates
+    cov_trace: _range(-1.0e12, 1.0e12, "trace of the filter covariance (a diverged filter's shows, not refused)")
+    seq: Count = 0
 
 
 class EmControl(Msg, tag="em.control"):
     """The control law's output: commanded attitude and rate, torque command and per-thruster commands 0..1."""
 
-    fsw_time: float
+    fsw_time: Time
     q_cmd: Quat
-    w_cmd: Vec3
-    torque_cmd: Vec3
-    thruster_cmd: list[float]
+    w_cmd: Rates
+    torque_cmd: tuple[TorqueNm, TorqueNm, TorqueNm]
+    thruster_cmd: Levels
     alloc_fault: bool = False
-    seq: int = 0
+    seq: Count = 0
 
 
 # --- commands ---------------------------------------------------------------------------------------------------
@@ -158,10 +205,10 @@ class GroundCommand(Msg, tag="cmd.ground"):
     """A time-tagged ground command, the thesis's fswcmd row (A.7.2): execution time, command, one int arg
     and four double args. `command` names an entry of the link dictionary's command enumeration."""
 
-    t_exec: float
-    command: str
-    int_arg: int = 0
-    args: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
+    t_exec: Time
+    command: Annotated[str, Meta(max_length=32)]
+    int_arg: Annotated[int, Meta(ge=-(1 << 31), le=(1 << 31) - 1)] = 0
+    args: tuple[Finite, Finite, Finite, Finite] = (0.0, 0.0, 0.0, 0.0)
 
 
 class SensorInjection(Msg, tag="cmd.inject"):
@@ -170,45 +217,45 @@ class SensorInjection(Msg, tag="cmd.inject"):
     `channel` is `sun`, `gyro` or `mag`; `values` holds one voltage (mV), one rate (rad/s) or a field (T, 3).
     `active` False tells the EM to go back to its own sensor."""
 
-    channel: str
-    face: int
-    values: list[float]
+    channel: Literal["sun", "gyro", "mag"]
+    face: Face
+    values: Annotated[list[Finite], Meta(max_length=3)]
     active: bool = True
 
 
 class ThrusterCommand(Msg, tag="actuator.cmd"):
     """Thruster levels 0..1 of full thrust as commanded by the flight computer to its PPU."""
 
-    levels: list[float]
+    levels: Levels
 
 
 class ThrusterState(Msg, tag="actuator.state"):
     """What the thrusters actually do: commanded level, actual thrust fraction after the voltage rise and any
     fault, and the resulting body torque (N m, SBF)."""
 
-    commanded: list[float]
-    actual: list[float]
-    torque: Vec3
+    commanded: Levels
+    actual: Levels
+    torque: tuple[TorqueNm, TorqueNm, TorqueNm]
 
 
 class Lamp(Msg, tag="lamp.state"):
     """The lamp that stands in for the Sun: position in the lab frame (m), whether it is on, its intensity."""
 
-    position_m: Vec3
+    position_m: tuple[_range(-100.0, 100.0, "m"), _range(-100.0, 100.0, "m"), _range(-100.0, 100.0, "m")]
     on: bool
-    intensity: float
-    azimuth_deg: float
+    intensity: _range(0.0, LAMP_INTENSITY_MAX, "times the lab LED")
+    azimuth_deg: _range(-360.0, 360.0, "deg")
 
 
 class LampCommand(Msg, tag="lamp.cmd"):
     """Move or switch the lamp: `mode` fixed (at `azimuth_deg`) or circle (moving at `rate_deg_s`)."""
 
     mode: Literal["fixed", "circle"] = "fixed"
-    azimuth_deg: float = 0.0
-    rate_deg_s: float = 0.0
-    distance_m: float = 1.0
+    azimuth_deg: _range(-360.0, 360.0, "lab-frame azimuth, deg") = 0.0
+    rate_deg_s: _range(-LAMP_RATE_MAX_DEG_S, LAMP_RATE_MAX_DEG_S, "speed along the circle, deg/s") = 0.0
+    distance_m: _range(*LAMP_DISTANCE_M, "from the rotation axis, m") = 1.0
     on: bool = True
-    intensity: float = 1.0
+    intensity: _range(0.0, LAMP_INTENSITY_MAX, "times the lab LED") = 1.0
 
 
 class FaultInjection(Msg, tag="fault.inject"):
@@ -218,20 +265,20 @@ class FaultInjection(Msg, tag="fault.inject"):
     noise, delay (sensors), failed, weak (thrusters), blackout (camera); `value` its size (bias, sigma, delay s,
     efficiency)."""
 
-    target: str
-    kind: str
-    value: float = 0.0
-    t_start: float = 0.0
-    t_end: float | None = None
+    target: Annotated[str, Meta(max_length=32)]
+    kind: Annotated[str, Meta(max_length=32)]
+    value: Finite = 0.0
+    t_start: Time = 0.0
+    t_end: Time | None = None
 
 
 class OperatorCommand(Msg, tag="operator.cmd"):
     """A command from an operator (dashboard or CLI) to the session runner: start/stop a session, start or abort a
     procedure, replay. `operator` says who sent it; every one is logged."""
 
-    action: str
-    args: dict[str, Any] = {}
-    operator: str = ""
+    action: Literal["start_procedure", "abort", "start_session", "stop_session", "replay"]
+    args: FreeDict = {}
+    operator: Name = ""
 
 
 # --- session, health, routing, clock ----------------------------------------------------------------------------
@@ -240,48 +287,49 @@ class OperatorCommand(Msg, tag="operator.cmd"):
 class SessionEvent(Msg, tag="session.event"):
     """Something worth a line in the log: a fault, a source switch, a decode error, a procedure step, a verdict."""
 
+    max_bytes: ClassVar[int] = 1 << 20
     severity: Severity
-    node: str
-    kind: str
-    text: str
-    data: dict[str, Any] = {}
+    node: Name
+    kind: Name
+    text: Text
+    data: FreeDict = {}
 
 
 class ProcedureStatus(Msg, tag="session.procedure"):
     """Where a running procedure is: its step, state (running, passed, failed, aborted) and verdict."""
 
-    procedure: str
-    step: str
-    state: str
-    verdict: str | None = None
-    params: dict[str, Any] = {}
-    detail: str = ""
+    procedure: Name
+    step: Name
+    state: Name
+    verdict: Name | None = None
+    params: FreeDict = {}
+    detail: Text = ""
 
 
 class NodeHealth(Msg, tag="node.health"):
     """A node's heartbeat: who it is and its counters (messages in/out, decode errors, loop overruns, and its
     own such as link statistics)."""
 
-    node: str
-    pid: int
-    host: str
-    uptime_s: float
-    counters: dict[str, float]
+    node: Name
+    pid: Count
+    host: Name
+    uptime_s: _range(0.0, T_MAX_S, "s")
+    counters: Annotated[dict[Name, _range(-1.0e15, 1.0e15, "a counter")], Meta(max_length=512)]
 
 
 class SourceSelection(Msg, tag="routing.selection"):
     """The sensor-source map entry of one channel: the configured mode (hw, sim, auto) and the source in use."""
 
-    channel: str
+    channel: Annotated[str, Meta(max_length=16)]
     mode: Literal["hw", "sim", "auto"]
     selected: Literal["hw", "sim"]
-    reason: str = ""
+    reason: Text = ""
 
 
 class Clock(Msg, tag="clock"):
     """The published testbed time in fast mode (the master advances it; every participant follows)."""
 
-    step: int
+    step: Count
     mode: Literal["fast", "realtime"] = "fast"
 
 
@@ -291,9 +339,9 @@ class ClockRequest(Msg, tag="clock.request"):
     `published` counts what the participant has published on each key so far, so the master can wait until what
     it subscribes to has been delivered before it steps (Zenoh delivers each subscription on its own thread)."""
 
-    node: str
-    t_next: float
-    published: dict[str, int] = {}
+    node: Name
+    t_next: Time
+    published: Annotated[dict[str, Count], Meta(max_length=1024)] = {}
 
 
 MESSAGE_TYPES: tuple[type[Msg], ...] = (
@@ -308,23 +356,99 @@ _encoder = msgspec.json.Encoder()
 _any_decoder: msgspec.json.Decoder = msgspec.json.Decoder(AnyMsg)
 _decoders: dict[type, msgspec.json.Decoder] = {}
 DecodeError = msgspec.ValidationError, msgspec.DecodeError
+_ANY_MAX_BYTES = max(t.max_bytes for t in MESSAGE_TYPES)
+_STRING = re.compile(rb'"(?:[^"\\]|\\.)*"')
+_BRACKET = re.compile(rb"[\[\]{}]")
 
 
-def encode(msg: Msg) -> bytes:
-    """The wire form of a message: compact JSON carrying its `type` tag."""
-    return _encoder.encode(msg)
+class InvalidMessage(ValueError):
+    """A message that must not go on the bus (a value beyond its declared range, a NaN): `encode` refuses it."""
 
 
-def decode(data: bytes | memoryview, msg_type: type[Msg] | None = None) -> Msg:
-    """Decode and validate a payload; raises msgspec.ValidationError/DecodeError (see DecodeError) on mismatch.
-
-    With `msg_type` None any testbed message is accepted."""
+def _decoder(msg_type: type[Msg] | None) -> msgspec.json.Decoder:
     if msg_type is None:
-        return _any_decoder.decode(data)
+        return _any_decoder
     dec = _decoders.get(msg_type)
     if dec is None:
         dec = _decoders[msg_type] = msgspec.json.Decoder(msg_type)
-    return dec.decode(data)
+    return dec
+
+
+def _free_fields(msg_type: type[Msg]) -> tuple[str, ...]:
+    """The fields of free-form (Any) content, which msgspec's constraints cannot see into."""
+    return tuple(f.name for f in msgspec.inspect.type_info(msg_type).fields
+                 if isinstance(_bare(f.type), msgspec.inspect.AnyType)
+                 or isinstance(_bare(getattr(_bare(f.type), "value_type", None)), msgspec.inspect.AnyType))
+
+
+def _bare(t: Any) -> Any:
+    return t.type if isinstance(t, msgspec.inspect.Metadata) else t
+
+
+_FREE: dict[type, tuple[str, ...]] = {t: _free_fields(t) for t in MESSAGE_TYPES}
+
+
+def _check_tree(value: Any, where: str, depth: int = 1) -> None:
+    """Free-form content: only finite numbers, at most MAX_DEPTH deep."""
+    if depth > MAX_DEPTH:
+        raise InvalidMessage(f"{where}: nested deeper than {MAX_DEPTH}")
+    if isinstance(value, float):
+        if not math.isfinite(value):
+            raise InvalidMessage(f"{where}: {value} is not a finite number")
+    elif isinstance(value, dict):
+        for k, v in value.items():
+            _check_tree(v, f"{where}.{k}", depth + 1)
+    elif isinstance(value, (list, tuple)):
+        for i, v in enumerate(value):
+            _check_tree(v, f"{where}[{i}]", depth + 1)
+
+
+def encode(msg: Msg) -> bytes:
+    """The wire form of a message: compact JSON carrying its `type` tag.
+
+    Raises InvalidMessage for a message that would not decode (a number beyond its declared range, NaN or an
+    infinity, which msgspec would write as `null`), so what a node publishes always passes every receiver's check."""
+    for name in _FREE[type(msg)]:
+        _check_tree(getattr(msg, name), name)
+    data = _encoder.encode(msg)
+    try:
+        _decoder(type(msg)).decode(data)
+    except DecodeError as exc:
+        raise InvalidMessage(f"{type(msg).__name__}: {exc}") from None
+    return data
+
+
+def _check_bounds(data: bytes, limit: int) -> None:
+    if len(data) > limit:
+        raise msgspec.DecodeError(f"payload of {len(data)} bytes exceeds the {limit}-byte limit")
+    if data.count(b"[") + data.count(b"{") <= MAX_DEPTH:  # cheap: no payload this shallow can nest too deep
+        return
+    depth = 0
+    for bracket in _BRACKET.findall(_STRING.sub(b'""', data)):
+        depth += 1 if bracket in b"[{" else -1
+        if depth > MAX_DEPTH:
+            raise msgspec.DecodeError(f"JSON nested deeper than {MAX_DEPTH} levels")
+
+
+def decode(data: bytes | memoryview, msg_type: type[Msg] | None = None) -> Msg:
+    """Decode and validate a payload; raises msgspec.ValidationError/DecodeError (see DecodeError) on mismatch,
+    on a value beyond its declared range, on a payload nested deeper than MAX_DEPTH or larger than its type's
+    `max_bytes`. With `msg_type` None any testbed message is accepted."""
+    data = bytes(data)
+    _check_bounds(data, _ANY_MAX_BYTES if msg_type is None else msg_type.max_bytes)
+    msg = _decoder(msg_type).decode(data)
+    if msg_type is None and len(data) > msg.max_bytes:
+        raise msgspec.DecodeError(f"{type(msg).__name__} payload of {len(data)} bytes exceeds {msg.max_bytes}")
+    return msg
+
+
+def bounds(msg_type: type[Msg], field: str) -> tuple[float | None, float | None]:
+    """The declared (ge, le) range of a numeric field, for callers that must say it (a form, a refusal)."""
+    for f in msgspec.inspect.type_info(msg_type).fields:
+        if f.name == field:
+            t = _bare(f.type)
+            return getattr(t, "ge", None), getattr(t, "le", None)
+    raise KeyError(field)
 
 
 def type_name(msg_type: type[Msg]) -> str:

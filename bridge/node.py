@@ -3,13 +3,17 @@
 Every testbed process is one Node (or a few). It is the only place that touches Zenoh publishers and
 subscribers, so every node counts the same things the same way: messages in and out, decode errors, callback
 errors, loop overruns, plus whatever counters the node adds (link statistics, frames lost, ...). A payload that
-does not decode as the expected type is counted, logged and reported as a SessionEvent (at most one a second per
-key, with the count since the last), and the subscriber carries on with the next message.
+does not decode as the expected type (malformed, too large, too deep, or a value beyond the range its type declares)
+is counted in `decode_errors`, logged and reported as a SessionEvent (at most one a second per key, with the count
+since the last), and the subscriber carries on with the next message. A message this node would publish with a value
+beyond its declared range (a NaN from a model, say) is not published: it is counted in `publish_refused` and
+reported the same way, so nothing invalid ever leaves a node. The first heartbeat goes out at once.
 """
 
 from __future__ import annotations
 
 import logging
+import math
 import os
 import socket
 import threading
@@ -42,13 +46,14 @@ class Node:
         self.counters: dict[str, float] = defaultdict(float)
         self.published: dict[str, int] = defaultdict(int)  # per key: what this node has put
         self.delivered: dict[str, int] = defaultdict(int)  # per key: what its subscriptions have handled
-        for c in ("msgs_in", "msgs_out", "decode_errors", "callback_errors", "loop_overruns"):
+        for c in ("msgs_in", "msgs_out", "decode_errors", "publish_refused", "callback_errors", "loop_overruns"):
             self.counters[c] = 0.0
         self._publishers: dict[str, zenoh.Publisher] = {}
         self._subscribers: list[Any] = []
         self._typed_exprs: list[zenoh.KeyExpr] = []
         self._pub_lock = threading.Lock()
         self._err_report: dict[str, tuple[float, int]] = {}
+        self._report_lock = threading.Lock()
         self._started = time.monotonic()
         self._closed = threading.Event()
         self.now: Callable[[], float] = time.time
@@ -60,7 +65,14 @@ class Node:
     # --- publish / subscribe ------------------------------------------------------------------------------------
 
     def publish(self, key: str, msg: m.Msg) -> None:
-        """Publish `msg` on `key` (reliable; blocks rather than drops when a link is congested)."""
+        """Publish `msg` on `key` (reliable; blocks rather than drops when a link is congested). An invalid message
+        (see bridge.messages.encode) is not published but counted and reported: a node never sends what it would
+        refuse. A caller that must tell someone (an operator's form) checks with `m.encode` first."""
+        try:
+            payload = m.encode(msg)
+        except m.InvalidMessage as exc:
+            self._refused(key, msg, exc)
+            return
         pub = self._publishers.get(key)
         if pub is None:
             with self._pub_lock:
@@ -70,7 +82,7 @@ class Node:
                         key, congestion_control=zenoh.CongestionControl.BLOCK,
                         encoding=zenoh.Encoding.APPLICATION_JSON)
                     self._publishers[key] = pub
-        pub.put(m.encode(msg))
+        pub.put(payload)
         self.counters["msgs_out"] += 1
         self.published[key] += 1
 
@@ -126,15 +138,33 @@ class Node:
 
     def _decode_error(self, key: str, exc: Exception) -> None:
         self.counters["decode_errors"] += 1
-        last, pending = self._err_report.get(key, (0.0, 0))
-        now = time.monotonic()
-        if now - last < 1.0:
-            self._err_report[key] = (last, pending + 1)
+        pending = self._throttle(f"in {key}")
+        if pending is not None:
+            log.warning("%s: undecodable payload on %s: %s", self.name, key, exc)
+            self.event("warning", "decode_error", f"undecodable payload on {key}: {exc}",
+                       key=key, suppressed_since_last=pending)
+
+    def _refused(self, key: str, msg: m.Msg, exc: Exception) -> None:
+        self.counters["publish_refused"] += 1
+        pending = self._throttle(f"out {key}")
+        if pending is None:
             return
-        self._err_report[key] = (now, 0)
-        log.warning("%s: undecodable payload on %s: %s", self.name, key, exc)
-        self.event("warning", "decode_error", f"undecodable payload on {key}: {exc}",
-                   key=key, suppressed_since_last=pending)
+        log.warning("%s: not publishing an invalid %s on %s: %s", self.name, type(msg).__name__, key, exc)
+        if not isinstance(msg, m.SessionEvent):  # an invalid event is only logged: its report could fail the same way
+            self.event("error", "publish_refused", f"not published on {key}: {exc}"[:1000], key=key,
+                       suppressed_since_last=pending)
+
+    def _throttle(self, what: str) -> int | None:
+        """None if `what` was reported less than a second ago (then counted as suppressed), else the number
+        suppressed since the last report."""
+        with self._report_lock:
+            last, pending = self._err_report.get(what, (-math.inf, 0))
+            now = time.monotonic()
+            if now - last < 1.0:
+                self._err_report[what] = (last, pending + 1)
+                return None
+            self._err_report[what] = (now, 0)
+            return pending
 
     # --- health ---------------------------------------------------------------------------------------------------
 
@@ -156,12 +186,14 @@ class Node:
 
     def _heartbeat_loop(self) -> None:
         key = self.keys.health(self.name)
-        while not self._closed.wait(self._heartbeat_s):
+        while True:  # the first beat at once: a (re)started node is seen as soon as it is up
             try:
                 self.publish(key, self.health())
             except zenoh.ZError:
                 if not self._closed.is_set():
                     log.exception("%s: heartbeat failed", self.name)
+            if self._closed.wait(self._heartbeat_s):
+                return
 
     # --- lifetime -------------------------------------------------------------------------------------------------
 

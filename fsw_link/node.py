@@ -80,7 +80,13 @@ class LinkNode:
                 self._transport_failed(exc, stop)
                 continue
             if record is not None:
-                for name, msg in self._cycle.push(record):
+                try:
+                    done = self._cycle.push(record)
+                except m.DecodeError as exc:  # a value beyond what the message type declares: refused, counted
+                    self.node.count("link_telemetry_refused")
+                    self._event("error", "link_telemetry_refused", f"EM telemetry {record.name} refused: {exc}")
+                    continue
+                for name, msg in done:
                     self.node.publish(self.node.keys.em_telemetry(name), msg)
             if time.monotonic() >= next_report:
                 self.report()

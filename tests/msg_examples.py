@@ -13,13 +13,23 @@ from bridge import messages as m
 _n = itertools.count(1)
 
 
+def _in_range(x: float, t: mi.FloatType | mi.IntType) -> float:
+    """`x` folded into the type's declared range (the messages declare one for every number)."""
+    lo = t.ge if t.ge is not None else -1e6
+    hi = t.le if t.le is not None else 1e6
+    return lo + (x - lo) % (hi - lo) if not lo <= x <= hi else x
+
+
 def _value(t: mi.Type) -> Any:
+    if isinstance(t, mi.Metadata):
+        return _value(t.type)
     if isinstance(t, mi.FloatType):
-        return next(_n) * 0.25
+        return _in_range(next(_n) * 0.25, t) if (t.ge is None or t.le is None or t.le - t.ge > 1) \
+            else t.ge + (t.le - t.ge) * (next(_n) % 7) / 8
     if isinstance(t, mi.BoolType):
         return True
     if isinstance(t, mi.IntType):
-        return next(_n)
+        return int(_in_range(next(_n), t))
     if isinstance(t, mi.StrType):
         return f"s{next(_n)}"
     if isinstance(t, mi.BytesType):

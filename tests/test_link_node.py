@@ -123,8 +123,10 @@ def test_bad_commands_are_counted_and_reported_not_sent(running):
     pub.publish(pub.keys.em_cmd, m.GroundCommand(t=1.0, t_exec=0.0, command="SELF_DESTRUCT"))
     wait_for(lambda: link_node.node.counters["link_commands_rejected"] == 1)
     wait_for(lambda: any("SELF_DESTRUCT" in e.text for e in listener.events))
-    pub.publish(pub.keys.em_inject, m.SensorInjection(t=1.0, channel="sun", face=9, values=[10.0]))
-    wait_for(lambda: link_node.node.counters["link_commands_rejected"] == 2)
+    # A face beyond 0..5 is beyond what SensorInjection declares: no node publishes it, and the link refuses it raw.
+    pub.session.put(pub.keys.em_inject, b'{"type":"cmd.inject","t":1.0,"source":"sim","channel":"sun","face":9,'
+                                        b'"values":[10.0],"active":true}')
+    wait_for(lambda: link_node.node.counters["decode_errors"] == 1)
     assert list(em.records(timeout=0.2)) == []
 
 
