@@ -47,6 +47,7 @@ def _range(lo: float, hi: float, what: str) -> Any:
 
 
 Time = Annotated[float, Meta(ge=0.0, le=T_MAX_S, description="testbed time, s (Unix time, or sim time in fast mode)")]
+FswTime = _range(-T_MAX_S, T_MAX_S, "the flight software's own clock, s (its own epoch: may be behind testbed time)")
 AngleDeg = _range(-1.0e7, 1.0e7, "angle, deg (continuous: multi-turn)")
 RateDegS = _range(-RATE_MAX_DEG_S, RATE_MAX_DEG_S, "rate, deg/s")
 RateRadS = _range(-math.radians(RATE_MAX_DEG_S), math.radians(RATE_MAX_DEG_S), "rate, rad/s")
@@ -152,7 +153,7 @@ class CameraFrame(Msg, tag="camera.frame"):
 class EmStatus(Msg, tag="em.status"):
     """FSW housekeeping: its own clock and cycle counter, mode and estimator switches, link sequence."""
 
-    fsw_time: Time
+    fsw_time: FswTime
     cycle: Count
     mode: Count
     estimator: Count
@@ -165,7 +166,7 @@ class EmStatus(Msg, tag="em.status"):
 class EmSensors(Msg, tag="em.sensors"):
     """Sensor raws as the FSW saw them and the processed sun vector (gnc_process_ss / gnc_process_gyro)."""
 
-    fsw_time: Time
+    fsw_time: FswTime
     ss_raw_mv: tuple[SunMv, SunMv, SunMv, SunMv, SunMv, SunMv]
     gyro_raw_rad_s: tuple[RateRadS, RateRadS, RateRadS, RateRadS, RateRadS, RateRadS]
     sun_vec: tuple[Finite, Finite, Finite]
@@ -177,7 +178,7 @@ class EmSensors(Msg, tag="em.sensors"):
 class EmAttitude(Msg, tag="em.attitude"):
     """The FSW's attitude: TRIAD measurement and the filter's estimate (quaternions lab -> SBF, scalar last)."""
 
-    fsw_time: Time
+    fsw_time: FswTime
     q_meas: Quat
     q_meas_valid: bool
     q_est: Quat
@@ -189,7 +190,7 @@ class EmAttitude(Msg, tag="em.attitude"):
 class EmControl(Msg, tag="em.control"):
     """The control law's output: commanded attitude and rate, torque command and per-thruster commands 0..1."""
 
-    fsw_time: Time
+    fsw_time: FswTime
     q_cmd: Quat
     w_cmd: Rates
     torque_cmd: tuple[TorqueNm, TorqueNm, TorqueNm]
@@ -276,7 +277,7 @@ class OperatorCommand(Msg, tag="operator.cmd"):
     """A command from an operator (dashboard or CLI) to the session runner: start/stop a session, start or abort a
     procedure, replay. `operator` says who sent it; every one is logged."""
 
-    action: Literal["start_procedure", "abort", "start_session", "stop_session", "replay"]
+    action: Name
     args: FreeDict = {}
     operator: Name = ""
 

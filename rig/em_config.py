@@ -35,6 +35,7 @@ class EMConfig:
 
     panel_to_face: tuple[int, ...] = (3, 1, 2, 0, 4, 5)
     fitted_faces: tuple[int, ...] = (2, 3, 4)
+    thrusters: int = 2  # the testbed configuration: two thrusters about Z (Fig. 3-2); an abort turns off every one
 
     def problems(self) -> list[tuple[str, str]]:
         """(key, message) for every inconsistency; the config loader turns them into errors naming the file."""
@@ -44,6 +45,8 @@ class EMConfig:
         bad = [f for f in self.fitted_faces if not 0 <= f < N_FACES]
         if bad or len(set(self.fitted_faces)) != len(self.fitted_faces):
             out.append(("fitted_faces", f"must be distinct faces in 0..5, got {list(self.fitted_faces)}"))
+        if not 1 <= self.thrusters <= 16:
+            out.append(("thrusters", f"must be 1..16, got {self.thrusters}"))
         return out
 
     def face_of_panel(self, panel: int) -> int:

@@ -11,6 +11,13 @@ from dataclasses import dataclass
 from rig.config import LampConfig
 from rig.dynamics import Vec3
 
+# The model's own validity limits (finite, the lamp outside the EM): a bus command is held to LampCommand's tighter
+# declared ranges before it gets here.
+MIN_DISTANCE_M = 0.1
+MAX_DISTANCE_M = 1.0e3
+MAX_INTENSITY = 1.0e3
+MAX_RATE_DEG_S = 1.0e3
+
 
 @dataclass(frozen=True)
 class LampState:
@@ -32,8 +39,9 @@ class LampState:
 
 class Lamp:
     def __init__(self, cfg: LampConfig):
-        self._anchor = LampState(0.0, cfg.on, cfg.intensity, cfg.azimuth_deg, cfg.elevation_deg, cfg.distance_m,
-                                 cfg.path_rate_deg_s)
+        self._anchor = LampState(0.0, cfg.on, 0.0, 0.0, 0.0, 1.0, 0.0)
+        self.command(0.0, on=cfg.on, intensity=cfg.intensity, azimuth_deg=cfg.azimuth_deg,
+                     elevation_deg=cfg.elevation_deg, distance_m=cfg.distance_m, path_rate_deg_s=cfg.path_rate_deg_s)
 
     def state(self, t: float) -> LampState:
         a = self._anchor
@@ -46,16 +54,15 @@ class Lamp:
                 distance_m: float | None = None, path_rate_deg_s: float | None = None) -> LampState:
         """Change what is given, keep the rest; raises ValueError on an impossible value."""
         now = self.state(t)
-        if intensity is not None and not intensity >= 0.0:
-            raise ValueError(f"lamp intensity must be >= 0, got {intensity}")
-        if distance_m is not None and not distance_m > 0.0:
-            raise ValueError(f"lamp distance_m must be > 0, got {distance_m}")
-        if azimuth_deg is not None and not math.isfinite(azimuth_deg):
-            raise ValueError(f"lamp azimuth_deg must be finite, got {azimuth_deg}")
-        if path_rate_deg_s is not None and not math.isfinite(path_rate_deg_s):
-            raise ValueError(f"lamp path_rate_deg_s must be finite, got {path_rate_deg_s}")
-        if elevation_deg is not None and not -90.0 <= elevation_deg <= 90.0:
-            raise ValueError(f"lamp elevation_deg must be in -90..90, got {elevation_deg}")
+        # Finite and physical, whoever asks (a bus command is range-checked on decode already, a config is not):
+        # an infinite intensity or a lamp at the EM's centre would overflow or divide by zero in the sun sensors.
+        for name, value, ok in (("intensity", intensity, lambda v: 0.0 <= v <= MAX_INTENSITY),
+                                ("distance_m", distance_m, lambda v: MIN_DISTANCE_M <= v <= MAX_DISTANCE_M),
+                                ("azimuth_deg", azimuth_deg, math.isfinite),
+                                ("path_rate_deg_s", path_rate_deg_s, lambda v: abs(v) <= MAX_RATE_DEG_S),
+                                ("elevation_deg", elevation_deg, lambda v: -90.0 <= v <= 90.0)):
+            if value is not None and not ok(value):
+                raise ValueError(f"lamp {name} {value!r} is out of range")
         self._anchor = LampState(
             t, now.on if on is None else on, now.intensity if intensity is None else intensity,
             now.azimuth_deg if azimuth_deg is None else azimuth_deg,

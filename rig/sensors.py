@@ -67,6 +67,8 @@ class SunSensors:
         cfg = self.cfg
         p = to_body(q, lamp.position_m)
         pn = math.sqrt(p[0] * p[0] + p[1] * p[1] + p[2] * p[2])
+        if not self._half < pn < math.inf:  # a lamp inside the EM lights nothing (and must not divide by zero)
+            return [(0.0, 0.5 * math.pi)] * N_FACES
         u = (p[0] / pn, p[1] / pn, p[2] / pn)
         rate = math.sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2]) / (cfg.motion_blind_rate_deg_s * _DEG)
         gain = cfg.c_mV * lamp.intensity * math.exp(-rate * rate)
@@ -98,7 +100,9 @@ class SunSensors:
                 extra = cfg.offnormal_noise_mV * (beta - self._start) / self._span
                 sigma = math.sqrt(sigma * sigma + extra * extra)
             v = signal + cfg.ambient_bias_mV + sigma * float(noise[f])
-            out.append(min(self._top, quantize(max(0.0, v), self._lsb)))
+            # Clip before quantising: the ADC cannot read beyond full scale, and round() of an overflowed float raises.
+            v = 0.0 if math.isnan(v) else min(max(0.0, v), self._top)
+            out.append(min(self._top, quantize(v, self._lsb)))
         return out
 
 

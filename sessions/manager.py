@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import logging
 import queue
+import re
 import signal
 import subprocess
 import sys
@@ -24,10 +25,12 @@ from bridge import messages as m
 from bridge.clock import Clock
 from bridge.node import Node
 from sessions.procedures import PROCEDURES, ParamError, Procedure
-from sessions.procedures.base import TESTBED_THRUSTERS
-from sessions.runner import TICK_S, ProcedureContext, thrusters_off
+from sessions.runner import TICK_S, ProcedureContext
+from sessions.safing import Safing
 
 log = logging.getLogger(__name__)
+_META_KEY = re.compile(r"[A-Za-z0-9_.-]{1,64}")
+REPLAY_SPEED_MAX = 1000.0
 
 
 class SessionManager:
@@ -41,6 +44,7 @@ class SessionManager:
         self.recorder: subprocess.Popen | None = None
         self.replayer: subprocess.Popen | None = None
         self.verdicts: list[tuple[str, str]] = []
+        self.safing = Safing(node, clock)  # outlives each run: an abort is confirmed even after its run has ended
         node.subscribe(node.keys.session("operator"), self._on_operator, m.OperatorCommand)
 
     def _on_operator(self, cmd: m.OperatorCommand, _key: str) -> None:
@@ -51,9 +55,10 @@ class SessionManager:
             self._request(cmd)
         elif cmd.action == "abort":
             if self.running is None:  # the running procedure hears the abort itself; none running: safe anyway
-                thrusters_off(self.node, self.clock.now(), TESTBED_THRUSTERS)
+                self.safing.command_off(f"operator abort by {who}")
                 self.node.event("critical", "operator_abort",
-                                f"operator abort by {who} with no procedure running: all thrusters commanded off")
+                                f"operator abort by {who} with no procedure running: control law off, all "
+                                f"{self.safing.thrusters} thrusters commanded off until the EM reads them at 0")
         elif cmd.action == "start_session":
             self._start_recording(cmd.args)
         elif cmd.action == "stop_session":
@@ -73,7 +78,10 @@ class SessionManager:
             self.node.event("error", "procedure_unknown", f"no procedure {name!r} (known: {', '.join(PROCEDURES)})")
             return
         try:
-            params = proc.resolve(dict(cmd.args.get("params") or {}))
+            given = cmd.args.get("params") or {}
+            if not isinstance(given, dict):
+                raise ParamError(f"{name}: params must be an object of name: value, got {given!r:.80}")
+            params = proc.resolve(given)
         except ParamError as exc:
             self.node.event("error", "procedure_params", str(exc))
             self.node.publish(self.node.keys.session("procedure"), m.ProcedureStatus(
@@ -87,7 +95,8 @@ class SessionManager:
         self._starts.put((proc, params, cmd.operator))
 
     def _run(self, proc: Procedure, params: dict[str, Any], operator: str) -> None:
-        ctx = ProcedureContext(self.node, self.clock, proc, params, operator=operator, echo=self.echo)
+        ctx = ProcedureContext(self.node, self.clock, proc, params, operator=operator, echo=self.echo,
+                               safing=self.safing)
         self.running = ctx
         try:
             self.verdicts.append((proc.name, ctx.execute()))
@@ -107,18 +116,49 @@ class SessionManager:
             except queue.Empty:
                 if not self.clock.wait_until(self.clock.now() + TICK_S):
                     return
+                self.safing.tick()
                 continue
             self._run(*request)
 
     # --- recordings ---------------------------------------------------------------------------------------------
 
+    def _refuse(self, kind: str, text: str) -> None:
+        self.node.count("operator_commands_refused")
+        self.node.event("error", kind, text)
+
+    def _in_recordings(self, given: Any, what: str) -> Path | None:
+        """`given` as a path inside the recordings folder (relative to it, or absolute within it), or None (refused
+        with the reason): an operator command never reaches a file elsewhere on this machine."""
+        if not isinstance(given, str) or not given or "\0" in given:
+            self._refuse(f"{what}_refused", f"{what}: {given!r:.80} is not a file name")
+            return None
+        root = self.recordings.resolve()
+        path = (root / given).resolve()
+        if root not in path.parents:
+            self._refuse(f"{what}_refused", f"{what}: {given!r:.200} is outside the recordings folder {root}")
+            return None
+        return path
+
     def _start_recording(self, args: dict[str, Any]) -> None:
         if self.recorder is not None and self.recorder.poll() is None:
             self.node.event("warning", "session_busy", "a session is already being recorded")
             return
-        out = Path(args.get("out") or self.recordings / time.strftime("session-%Y%m%d-%H%M%S.mcap"))
-        meta = [f"--meta={k}={v}" for k, v in dict(args.get("meta") or {}).items()]
-        self.recorder = self._hil("record", "--out", str(out), "--name", "session-recorder", *meta)
+        out = self._in_recordings(args.get("out") or time.strftime("session-%Y%m%d-%H%M%S.mcap"), "session")
+        if out is None:
+            return
+        if out.suffix != ".mcap" or out.exists():
+            why = "exists (a recording is never overwritten)" if out.exists() else "must end in .mcap"
+            self._refuse("session_refused", f"session: {out} {why}")
+            return
+        meta = args.get("meta") or {}
+        if not (isinstance(meta, dict) and len(meta) <= 64 and all(
+                isinstance(k, str) and _META_KEY.fullmatch(k) and isinstance(v, (str, int, float, bool))
+                and len(str(v)) <= 1024 for k, v in meta.items())):
+            self._refuse("session_refused", "session: meta must be at most 64 name: value pairs (names of letters, "
+                         f"digits, _ . -; values plain, up to 1024 characters), got {meta!r:.120}")
+            return
+        self.recorder = self._hil("record", "--out", str(out), "--name", "session-recorder",
+                                  *(f"--meta={k}={v}" for k, v in meta.items()))
         self.node.event("info", "session_started", f"recording to {out}", path=str(out))
 
     def _hil(self, *args: str) -> subprocess.Popen:
@@ -126,17 +166,19 @@ class SessionManager:
                                  *self.recorder_args])
 
     def _replay(self, args: dict[str, Any]) -> None:
-        session = Path(str(args.get("session", "")))
+        session = self._in_recordings(args.get("session", ""), "replay")
+        if session is None:
+            return
         if not session.is_file():
-            self.node.event("error", "replay_refused", f"no recorded session {str(session)!r} to replay")
+            self._refuse("replay_refused", f"no recorded session {str(session)!r} to replay")
             return
         if self.replayer is not None and self.replayer.poll() is None:
             self.node.event("warning", "replay_busy", "a replay is already running")
             return
-        try:
-            speed = float(args.get("speed", 1.0))
-        except (TypeError, ValueError):
-            self.node.event("error", "replay_refused", f"replay speed {args.get('speed')!r} is not a number")
+        speed = args.get("speed", 1.0)
+        if isinstance(speed, bool) or not isinstance(speed, (int, float)) or not 0.0 <= speed <= REPLAY_SPEED_MAX:
+            self._refuse("replay_refused", f"replay speed {speed!r:.40} is not a number in 0..{REPLAY_SPEED_MAX:g} "
+                         "(0: as fast as possible)")
             return
         self.replayer = self._hil("replay", str(session), "--speed", str(speed))
         self.node.event("info", "replay_started", f"replaying {session} at {speed:g}x", path=str(session))

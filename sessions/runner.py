@@ -1,9 +1,12 @@
 """Running one procedure on the bus: the ProcedureContext a procedure's `run` talks to.
 
 The context follows the truth, the EM's telemetry, the gyros, the lamp and the operator's commands, and enforces
-the global aborts on every procedure alike. An abort commands every thruster off at once -- from the callback that
-saw it (operator abort, over-rate) or from the next tick (silence) -- as ground commands the FSW executes at its
-next cycle, so within one control cycle; then it records why (a critical SessionEvent, the final ProcedureStatus).
+the global aborts on every procedure alike. An abort commands the control law off and every thruster of the EM
+model to 0 at once -- from the callback that saw it (operator abort, over-rate) or from the next tick (silence) --
+as ground commands the FSW executes at its next cycle, so within one control cycle, and repeats them until the EM's
+telemetry reads every thruster at 0 (sessions/safing.py); then it records why (a critical SessionEvent, the final
+ProcedureStatus). No parameter takes part in an abort but the limits that trigger one, and those are range-checked
+(a NaN gyro range is refused at the start, and `not rate <= limit` aborts on a NaN all the same).
 
 Time is testbed time throughout: `wait` goes through the node's clock, so in fast mode the procedure is a lockstep
 participant of the sim clock and a 5-minute test takes as long as the machine needs, not 5 minutes.
@@ -24,10 +27,12 @@ from bridge.clock import Clock
 from bridge.node import Node
 from sessions.metrics import attitude_error_deg
 from sessions.procedures.base import Procedure
+from sessions.safing import Safing
 
 log = logging.getLogger(__name__)
 TICK_S = 0.1  # the procedure's own cycle: the FSW's 10 Hz design rate, five times the EM's 2 Hz
 FINAL = {"pass": "passed", "fail": "failed", "aborted": "aborted"}
+SAFE_WAIT_S = 5.0  # testbed s a run waits at its end for the EM to confirm every thruster off (ten 2 Hz cycles)
 
 
 def ground_command(node: Node, t: float, command: str, int_arg: int = 0, args: tuple[float, ...] = ()) -> None:
@@ -35,13 +40,6 @@ def ground_command(node: Node, t: float, command: str, int_arg: int = 0, args: t
     a = tuple(float(x) for x in args) + (0.0,) * (4 - len(args))
     node.publish(node.keys.em_cmd, m.GroundCommand(t=t, source="sim", t_exec=0.0, command=command, int_arg=int_arg,
                                                    args=a))
-
-
-def thrusters_off(node: Node, t: float, thrusters: int) -> None:
-    """Control law off, then every thruster to level 0: with control off the FSW holds the ground's levels."""
-    ground_command(node, t, "CONTROL", 0)
-    for i in range(thrusters):
-        ground_command(node, t, "THRUSTLEVEL", i, (0.0,))
 
 
 class Abort(Exception):
@@ -52,8 +50,10 @@ class ProcedureContext:
     """One run of one procedure: what it sees, what it may command, how it waits and how it is judged."""
 
     def __init__(self, node: Node, clock: Clock, procedure: Procedure, params: dict[str, Any],
-                 operator: str = "", echo: Callable[[str], None] | None = None) -> None:
+                 operator: str = "", echo: Callable[[str], None] | None = None, safing: Safing | None = None) -> None:
         self.node, self.clock, self.procedure, self.p = node, clock, procedure, params
+        self._own_safing = safing is None
+        self.safing = safing or Safing(node, clock)
         self.operator = operator
         self._echo = echo or (lambda line: None)
         self._lock = threading.Lock()
@@ -82,7 +82,7 @@ class ProcedureContext:
     def _on_truth(self, msg: m.TruthAttitude, _key: str) -> None:
         with self._lock:
             self.truth, self._truth_at = msg, self._arrival()
-        if abs(msg.rate_deg_s) > self.p["gyro_range_deg_s"]:
+        if not abs(msg.rate_deg_s) <= self.p["gyro_range_deg_s"]:
             self.abort(f"rate {msg.rate_deg_s:.2f} deg/s beyond the gyro range +-{self.p['gyro_range_deg_s']:g}")
 
     def _on_telemetry(self, msg: m.Msg, _key: str) -> None:
@@ -158,8 +158,9 @@ class ProcedureContext:
     def lamp(self, **fields: Any) -> None:
         self.node.publish(self.node.keys.lamp_cmd, m.LampCommand(t=self.now(), source="sim", **fields))
 
-    def thrusters_off(self) -> None:
-        thrusters_off(self.node, self.now(), int(self.p["thrusters"]))
+    def thrusters_off(self, why: str = "making the rig safe") -> None:
+        """Control law off, every thruster of the EM model to 0, repeated until the EM's telemetry confirms it."""
+        self.safing.command_off(f"{self.procedure.name}: {why}")
 
     def wait(self, seconds: float) -> None:
         """Let `seconds` of testbed time pass (aborts still apply)."""
@@ -201,7 +202,7 @@ class ProcedureContext:
             if self.abort_reason is not None:
                 return
             self.abort_reason, step = reason, self.step_name
-        self.thrusters_off()
+        self.thrusters_off(f"abort: {reason}")
         self._echo(f"[{self.now() - self.t_start:8.1f} s] ABORT in step {step}: {reason}")
         self.node.event("critical", "procedure_aborted", f"{self.procedure.name} aborted in step "
                         f"{step}: {reason}; all thrusters commanded off", reason=reason, step=step)
@@ -209,6 +210,7 @@ class ProcedureContext:
     def _tick(self, dt: float) -> None:
         if not self.clock.wait_until(self.now() + dt):
             self.abort("the testbed clock stopped")
+        self.safing.tick()
         now = self._arrival()
         with self._lock:
             truth_at, tlm_at = self._truth_at, self._tlm_at
@@ -254,7 +256,9 @@ class ProcedureContext:
             self.abort(f"procedure error: {exc!r}")
             verdict, detail = "aborted", self.abort_reason or repr(exc)
         self.step_name = "done"
-        self.thrusters_off()  # every run ends with the rig safe, whatever the procedure left commanded
+        self.thrusters_off(f"run ended ({verdict})")  # every run ends with the rig safe, whatever it left commanded
+        if not self._await_safe():
+            detail += "; thrusters NOT confirmed off (still being commanded off)"
         self.status(FINAL[verdict], verdict=verdict, detail=detail)
         self.node.event("info" if verdict == "pass" else "warning", "procedure_verdict",
                         f"{self.procedure.name}: {verdict} ({detail})", verdict=verdict,
@@ -262,6 +266,17 @@ class ProcedureContext:
         self._echo(f"verdict: {verdict} ({detail})")
         return verdict
 
+    def _await_safe(self) -> bool:
+        """Wait (at most SAFE_WAIT_S of testbed time) until the EM confirms every thruster off."""
+        end = self.now() + SAFE_WAIT_S
+        while not self.safing.confirmed.is_set() and self.now() < end:
+            if not self.clock.wait_until(self.now() + TICK_S):
+                break
+            self.safing.tick()
+        return self.safing.confirmed.is_set()
+
     def close(self) -> None:
         for sub in self._subs:
             self.node.unsubscribe(sub)
+        if self._own_safing:
+            self.safing.close()

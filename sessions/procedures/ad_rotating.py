@@ -18,7 +18,8 @@ class AdRotating(AdStatic):
     name = "ad-rotating"
     summary = "attitude determination at constant rotation: EM spinning, no thrusters, filter judged as ad-static"
     thesis = "5.2.3"
-    params = (Param("rate_deg_s", 5.0, "deg/s", "rotation rate about SBF-Z (below the 45 deg/s sun-sensor blindness)"),
+    params = (Param("rate_deg_s", 5.0, "deg/s", "rotation rate about SBF-Z (below the 45 deg/s sun-sensor blindness)",
+                    (-45.0, 45.0)),
               *AdStatic.params)
 
     def initial(self, p: dict[str, Any]) -> Initial:

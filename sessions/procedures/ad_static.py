@@ -9,7 +9,7 @@ from __future__ import annotations
 from typing import Any
 
 from sessions.metrics import converged_s
-from sessions.procedures.base import Initial, Param, Procedure
+from sessions.procedures.base import ANGLE, ATT_TOL, DAY_S, DURATION, Initial, Param, Procedure, RATE_TOL
 
 
 class AdStatic(Procedure):
@@ -17,15 +17,22 @@ class AdStatic(Procedure):
     summary = "static attitude determination: EM at rest, face 3 toward the lamp, filter must converge"
     thesis = "5.2.1, 5.2.2"
     params = (
-        Param("duration_s", 300.0, "s", "observation time (thesis: 5 min)"),
-        Param("angle_deg", 0.0, "deg", "EM angle about SBF-Z (0: face 3 toward a lamp at azimuth 180)"),
-        Param("att_tol_deg", 1.0, "deg", "attitude error that counts as converged"),
-        Param("rate_tol_deg_s", 0.05, "deg/s", "rate error that counts as converged"),
-        Param("converge_by_s", 200.0, "s", "both errors must stay converged from this time on (thesis: ~100 s)"),
+        Param("duration_s", 300.0, "s", "observation time (thesis: 5 min)", (1.0, DAY_S)),
+        Param("angle_deg", 0.0, "deg", "EM angle about SBF-Z (0: face 3 toward a lamp at azimuth 180)", ANGLE),
+        Param("att_tol_deg", 1.0, "deg", "attitude error that counts as converged", ATT_TOL),
+        Param("rate_tol_deg_s", 0.05, "deg/s", "rate error that counts as converged", RATE_TOL),
+        Param("converge_by_s", 200.0, "s", "both errors must stay converged from this time on (thesis: ~100 s)",
+              DURATION),
     )
 
     def initial(self, p: dict[str, Any]) -> Initial:
         return Initial(angle_deg=p["angle_deg"])
+
+    def problems(self, p: dict[str, Any]) -> str:
+        if p["converge_by_s"] > p["duration_s"]:
+            return (f"converge_by_s ({p['converge_by_s']:g} s) is after the observation ends "
+                    f"(duration_s {p['duration_s']:g} s)")
+        return ""
 
     def run(self, ctx, p: dict[str, Any]) -> None:
         self.prepare(ctx, p)

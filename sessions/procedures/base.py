@@ -18,11 +18,20 @@ if TYPE_CHECKING:
     from sessions.runner import ProcedureContext
 
 
-TESTBED_THRUSTERS = 2  # the testbed configuration: two thrusters about Z (Fig. 3-2)
-
-
 class ParamError(ValueError):
-    """A procedure parameter that is unknown or not of its type; the message names it."""
+    """A procedure parameter that is unknown, not of its type or outside its range; the message names it."""
+
+
+# Declared ranges shared by many parameters (each Param names its own). Wide enough for any real test, narrow
+# enough that a typo (a NaN, a negative duration, 1e308) is refused before the rig moves.
+DAY_S = 86400.0
+DURATION = (0.0, DAY_S)          # s: how long something is held or observed
+TIMEOUT = (1.0, DAY_S)           # s: how long to wait for something
+PERIOD = (0.1, 60.0)             # s: how often a command is re-sent
+ANGLE = (-360.0, 360.0)          # deg about SBF-Z
+SPIN = (-20.0, 20.0)             # deg/s: within the ADIS16251's +-20 deg/s (2.1.3)
+ATT_TOL = (0.01, 180.0)          # deg
+RATE_TOL = (0.001, 20.0)         # deg/s
 
 
 @dataclass(frozen=True)
@@ -31,21 +40,31 @@ class Param:
     default: float | int | bool | str
     unit: str = ""
     help: str = ""
+    limits: tuple[float, float] | None = None  # inclusive range of a number; every numeric parameter declares one
 
     def parse(self, value: Any) -> float | int | bool | str:
-        """`value` (a CLI or dashboard string, or already typed) as this parameter's type."""
+        """`value` (a CLI or dashboard string, or already typed) as this parameter's type, within its limits."""
         kind = type(self.default)
-        if isinstance(value, kind) and not (kind is float and isinstance(value, bool)):
-            return value
-        text = str(value).strip()
-        try:
-            if kind is bool:
-                if text.lower() not in ("1", "0", "true", "false", "yes", "no", "on", "off"):
-                    raise ValueError
-                return text.lower() in ("1", "true", "yes", "on")
-            return kind(text)
-        except ValueError:
-            raise ParamError(f"parameter {self.name}: {value!r} is not a {kind.__name__}") from None
+        if isinstance(value, bool) and kind is not bool:
+            raise ParamError(f"parameter {self.name}: {value!r} is not a {kind.__name__}")
+        if isinstance(value, kind) or (kind is float and isinstance(value, int)):
+            out = kind(value)
+        else:
+            text = str(value).strip()
+            try:
+                if kind is bool:
+                    if text.lower() not in ("1", "0", "true", "false", "yes", "no", "on", "off"):
+                        raise ValueError
+                    out = text.lower() in ("1", "true", "yes", "on")
+                else:
+                    out = kind(text)
+            except (ValueError, OverflowError):
+                raise ParamError(f"parameter {self.name}: {value!r} is not a {kind.__name__}") from None
+        if self.limits is not None and not self.limits[0] <= out <= self.limits[1]:  # NaN fails this too
+            lo, hi = self.limits
+            raise ParamError(f"parameter {self.name}: {value!r} is outside {lo:g}..{hi:g}"
+                             f"{' ' + self.unit if self.unit else ''}")
+        return out
 
 
 @dataclass(frozen=True)
@@ -66,24 +85,39 @@ class Procedure(ABC):
     thesis: ClassVar[str]  # where the thesis describes it
     params: ClassVar[tuple[Param, ...]]
     COMMON: ClassVar[tuple[Param, ...]] = (
-        Param("gyro_range_deg_s", 20.0, "deg/s", "abort if the body turns faster (ADIS16251 range, 2.1.3)"),
-        Param("telemetry_timeout_s", 3.0, "s", "abort if no EM telemetry for this long (6 cycles at 2 Hz)"),
-        Param("truth_timeout_s", 1.0, "s", "abort if the truth angle is missing for this long"),
-        Param("start_timeout_s", 30.0, "s", "fail if telemetry and truth have not both arrived by then"),
-        Param("thrusters", TESTBED_THRUSTERS, "", "thrusters to command off on abort"),
-        Param("initial_timeout_s", 60.0, "s", "fail if the EM is not in the initial condition by then"),
+        Param("gyro_range_deg_s", 20.0, "deg/s", "abort if the body turns faster (ADIS16251 range, 2.1.3)",
+              (0.1, 80.0)),
+        Param("telemetry_timeout_s", 3.0, "s", "abort if no EM telemetry for this long (6 cycles at 2 Hz)",
+              (0.5, 60.0)),
+        Param("truth_timeout_s", 1.0, "s", "abort if the truth angle is missing for this long", (0.1, 60.0)),
+        Param("start_timeout_s", 30.0, "s", "fail if telemetry and truth have not both arrived by then",
+              (1.0, 600.0)),
+        Param("initial_timeout_s", 60.0, "s", "fail if the EM is not in the initial condition by then",
+              (1.0, 3600.0)),
     )
 
     def all_params(self) -> tuple[Param, ...]:
         return self.params + self.COMMON
 
     def resolve(self, given: dict[str, Any]) -> dict[str, Any]:
-        """Defaults overridden by `given`, each parsed to its type; an unknown name is a ParamError."""
+        """Defaults overridden by `given`, each parsed to its type and checked against its limits; an unknown
+        name, a bad value or an inconsistent set (see `problems`) is a ParamError naming it."""
         known = {p.name: p for p in self.all_params()}
-        unknown = sorted(set(given) - set(known))
+        unknown = sorted(set(map(str, given)) - set(known))
         if unknown:
             raise ParamError(f"{self.name}: unknown parameter {unknown[0]!r} (known: {', '.join(known)})")
-        return {n: (p.parse(given[n]) if n in given else p.default) for n, p in known.items()}
+        try:
+            out = {n: (p.parse(given[n]) if n in given else p.default) for n, p in known.items()}
+        except ParamError as exc:
+            raise ParamError(f"{self.name}: {exc}") from None
+        problem = self.problems(out)
+        if problem:
+            raise ParamError(f"{self.name}: {problem}")
+        return out
+
+    def problems(self, p: dict[str, Any]) -> str:
+        """What makes this set of (individually valid) parameters inconsistent, or "" (overridden where needed)."""
+        return ""
 
     def initial(self, p: dict[str, Any]) -> Initial:
         return Initial()

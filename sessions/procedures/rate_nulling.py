@@ -6,7 +6,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from sessions.procedures.base import Initial, Param, Procedure
+from sessions.procedures.base import ANGLE, ATT_TOL, DURATION, Initial, Param, Procedure, RATE_TOL, SPIN, TIMEOUT
 from sessions.procedures.control import close_loop, settle_and_hold
 
 
@@ -15,13 +15,15 @@ class RateNulling(Procedure):
     summary = "null an initial spin and hold the commanded attitude"
     thesis = "5.3.1, Table 6.1"
     params = (
-        Param("initial_rate_deg_s", 2.0, "deg/s", "the spin the EM starts with"),
-        Param("target_deg", 0.0, "deg", "commanded attitude about SBF-Z"),
-        Param("null_timeout_s", 300.0, "s", "the rate must be nulled by then (1 uN m brakes 2 deg/s in ~80 s)"),
-        Param("settle_timeout_s", 600.0, "s", "then it must be at rest on the commanded attitude by this time"),
-        Param("hold_s", 60.0, "s", "and hold it this long"),
-        Param("rate_tol_deg_s", 0.05, "deg/s", "rate that counts as nulled"),
-        Param("att_tol_deg", 2.0, "deg", "angle error that counts as on target (camera truth is ~1 deg)"),
+        Param("initial_rate_deg_s", 2.0, "deg/s", "the spin the EM starts with", SPIN),
+        Param("target_deg", 0.0, "deg", "commanded attitude about SBF-Z", ANGLE),
+        Param("null_timeout_s", 300.0, "s", "the rate must be nulled by then (1 uN m brakes 2 deg/s in ~80 s)",
+              TIMEOUT),
+        Param("settle_timeout_s", 600.0, "s", "then it must be at rest on the commanded attitude by this time",
+              TIMEOUT),
+        Param("hold_s", 60.0, "s", "and hold it this long", DURATION),
+        Param("rate_tol_deg_s", 0.05, "deg/s", "rate that counts as nulled", RATE_TOL),
+        Param("att_tol_deg", 2.0, "deg", "angle error that counts as on target (camera truth is ~1 deg)", ATT_TOL),
     )
 
     def initial(self, p: dict[str, Any]) -> Initial:

@@ -7,7 +7,9 @@ from typing import Any
 
 import numpy as np
 
-from sessions.procedures.base import Initial, Param, Procedure
+from sessions.procedures.base import (
+    ANGLE, ATT_TOL, DURATION, Initial, PERIOD, Param, Procedure, RATE_TOL, SPIN, TIMEOUT,
+)
 from sessions.procedures.control import angle_error, close_loop, hold, track
 
 
@@ -16,13 +18,13 @@ class RateSlew(Procedure):
     summary = "slew at a commanded rate, the attitude command ramping with it"
     thesis = "5.3.3, Table 6.1"
     params = (
-        Param("start_deg", 0.0, "deg", "initial attitude about SBF-Z"),
-        Param("rate_deg_s", 0.5, "deg/s", "commanded rate about SBF-Z"),
-        Param("spinup_timeout_s", 120.0, "s", "the rate must be reached by then"),
-        Param("hold_s", 60.0, "s", "then kept this long"),
-        Param("cmd_period_s", 1.0, "s", "how often the ramped attitude command is sent"),
-        Param("rate_tol_deg_s", 0.05, "deg/s", "mean rate error allowed while slewing"),
-        Param("att_tol_deg", 5.0, "deg", "largest lag behind the ramped attitude allowed"),
+        Param("start_deg", 0.0, "deg", "initial attitude about SBF-Z", ANGLE),
+        Param("rate_deg_s", 0.5, "deg/s", "commanded rate about SBF-Z", SPIN),
+        Param("spinup_timeout_s", 120.0, "s", "the rate must be reached by then", TIMEOUT),
+        Param("hold_s", 60.0, "s", "then kept this long", DURATION),
+        Param("cmd_period_s", 1.0, "s", "how often the ramped attitude command is sent", PERIOD),
+        Param("rate_tol_deg_s", 0.05, "deg/s", "mean rate error allowed while slewing", RATE_TOL),
+        Param("att_tol_deg", 5.0, "deg", "largest lag behind the ramped attitude allowed", ATT_TOL),
     )
 
     def initial(self, p: dict[str, Any]) -> Initial:

@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from sessions.metrics import rms, wrap180
-from sessions.procedures.base import Initial, Param, Procedure
+from sessions.procedures.base import ANGLE, ATT_TOL, DAY_S, Initial, PERIOD, Param, Procedure, TIMEOUT
 from sessions.procedures.control import angle_error, close_loop, hold, track
 
 
@@ -26,12 +26,13 @@ class SunTracking(Procedure):
     summary = "keep face 3 toward a lamp moving on a circle"
     thesis = "5.3.4, Table 6.1"
     params = (
-        Param("lamp_rate_deg_s", 0.2, "deg/s", "lamp speed along its circle"),
-        Param("acquire_timeout_s", 120.0, "s", "the EM must face the lamp by then"),
-        Param("track_s", 300.0, "s", "tracking time judged"),
-        Param("cmd_period_s", 1.0, "s", "how often the pointing command is sent"),
-        Param("att_tol_deg", 5.0, "deg", "RMS pointing error allowed"),
-        Param("fsw_sun_azimuth_deg", 180.0, "deg", "lamp azimuth the FSW's sun reference stands for (the start)"),
+        Param("lamp_rate_deg_s", 0.2, "deg/s", "lamp speed along its circle", (-10.0, 10.0)),
+        Param("acquire_timeout_s", 120.0, "s", "the EM must face the lamp by then", TIMEOUT),
+        Param("track_s", 300.0, "s", "tracking time judged", (1.0, DAY_S)),
+        Param("cmd_period_s", 1.0, "s", "how often the pointing command is sent", PERIOD),
+        Param("att_tol_deg", 5.0, "deg", "RMS pointing error allowed", ATT_TOL),
+        Param("fsw_sun_azimuth_deg", 180.0, "deg", "lamp azimuth the FSW's sun reference stands for (the start)",
+              ANGLE),
     )
 
     def initial(self, p: dict[str, Any]) -> Initial:

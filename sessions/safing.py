@@ -1,0 +1,99 @@
+"""Making the EM safe, unconditionally: control law off, every thruster of the EM model to 0, and again until the
+EM's own telemetry reads every thruster at 0.
+
+Why repeat: a ground command can be lost on the link or arrive while the FSW is mid-cycle, and with the control law
+off the FSW holds the last levels it was given, so one lost THRUSTLEVEL leaves a thruster firing. Why "every
+thruster of the model": no procedure parameter decides how many there are. The count is the EM model's
+(rig.em_config.EMConfig.thrusters) or, if the telemetry reports more (a bigger rig), that many.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+
+from bridge import messages as m
+from bridge.clock import Clock
+from bridge.node import Node
+from rig.em_config import EMConfig
+
+RESEND_S = 1.0  # testbed s: two cycles of the EM's 2 Hz FSW, so a reading this old after a send means it was missed
+NAG_S = 10.0  # how often an unconfirmed safing says so (critical) while it keeps trying
+
+
+def command_off(node: Node, t: float, thrusters: int) -> None:
+    """Control law off, then every thruster to level 0 (ground commands executed at the FSW's next cycle)."""
+    for command, int_arg in (("CONTROL", 0), *(("THRUSTLEVEL", i) for i in range(thrusters))):
+        node.publish(node.keys.em_cmd, m.GroundCommand(t=t, source="sim", t_exec=0.0, command=command,
+                                                       int_arg=int_arg))
+
+
+class Safing:
+    """Commands the EM safe and keeps at it until its telemetry (em/telemetry/control) reads every thruster at 0."""
+
+    def __init__(self, node: Node, clock: Clock, model: EMConfig | None = None) -> None:
+        self.node, self.clock = node, clock
+        self.model_thrusters = (model or EMConfig()).thrusters
+        self.reported_thrusters = 0
+        self.confirmed = threading.Event()
+        self.confirmed.set()
+        self._lock = threading.Lock()
+        self._reason = ""
+        self._sent_at = self._nagged_at = -math.inf
+        self._sends = 0
+        self._subs = [node.subscribe(node.keys.em_telemetry("control"), self._on_control, m.EmControl),
+                      node.subscribe(node.keys.thrusters, self._on_state, m.ThrusterState)]
+
+    @property
+    def thrusters(self) -> int:
+        return max(self.model_thrusters, self.reported_thrusters)
+
+    def command_off(self, reason: str) -> None:
+        """Control law off and every thruster to 0 now, then until confirmed (see module doc)."""
+        with self._lock:
+            self._reason, self._sends = reason, 0
+            self.confirmed.clear()
+            self._send()
+
+    def _send(self) -> None:  # with the lock held
+        self._sent_at = self.clock.now()
+        self._sends += 1
+        self.node.count("safing_commands")
+        command_off(self.node, self._sent_at, self.thrusters)
+
+    def _on_state(self, msg: m.ThrusterState, _key: str) -> None:
+        self.reported_thrusters = max(self.reported_thrusters, len(msg.commanded))
+
+    def _on_control(self, msg: m.EmControl, _key: str) -> None:
+        self.reported_thrusters = max(self.reported_thrusters, len(msg.thruster_cmd))
+        with self._lock:
+            if self.confirmed.is_set() or msg.t < self._sent_at:
+                return
+            if not any(msg.thruster_cmd):
+                self.confirmed.set()
+                self.node.event("info", "thrusters_safe", f"EM telemetry reads all {len(msg.thruster_cmd)} "
+                                f"thrusters at 0 ({self._reason}; {self._sends} command set(s) sent)",
+                                reason=self._reason, sends=self._sends)
+            elif msg.t - self._sent_at >= RESEND_S:
+                self.node.count("safing_repeats")
+                self._send()
+
+    def tick(self) -> None:
+        """Called every procedure tick: re-send while the EM is silent, and say so now and then."""
+        with self._lock:
+            if self.confirmed.is_set():
+                return
+            now = self.clock.now()
+            if now - self._sent_at >= RESEND_S:
+                self.node.count("safing_repeats")
+                self._send()
+            if now - self._nagged_at >= NAG_S:
+                self._nagged_at = now
+                if self._sends > 2:
+                    self.node.event("critical", "thrusters_unconfirmed",
+                                    f"thrusters not yet confirmed off ({self._reason}): {self._sends} command sets "
+                                    f"sent, EM telemetry still reads a thruster on or is silent", reason=self._reason)
+
+    def close(self) -> None:
+        for sub in self._subs:
+            self.node.unsubscribe(sub)
