@@ -6,13 +6,17 @@ from __future__ import annotations
 import argparse
 import importlib
 import json
+import logging
 import sys
 import threading
 import time
 from typing import Sequence
 
+import zenoh
+
 from bridge import messages as m
 from bridge.deployment import Deployment, add_arguments
+from bridge.errors import InputError, explain, zenoh_text
 from bridge.keys import Keys
 from bridge.lifecycle import setup_logging, stop_on_signals
 from bridge.node import Node
@@ -48,6 +52,11 @@ def _onlooker(args: argparse.Namespace) -> Deployment:
 def cmd_echo(args: argparse.Namespace) -> int:
     """Print decoded messages on a key expression, like `ros2 topic echo`."""
     key = _absolute(args.key, args.rig)
+    try:
+        zenoh.KeyExpr(key)
+    except zenoh.ZError as exc:
+        raise InputError(f"key expression {args.key!r}", zenoh_text(exc),
+                         "give one like truth/attitude, sensor/** or tsat/rig1/*/sensor/sun/3") from None
     done = threading.Event()
     lock = threading.Lock()
     seen = 0
@@ -151,10 +160,24 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    """Run one `hil` command. Every error ends as one line on stderr naming the input and the fix (bridge.errors):
+    exit 2 for bad input, 1 for anything unexpected (traceback only with -v), 130 on Ctrl-C."""
+    args = build_parser().parse_args(argv)  # a malformed command line: argparse's usage line, exit 2
     setup_logging(args.verbose)
-    Keys(args.rig)  # validate the rig id early, with a clear message
-    return int(args.func(args) or 0)
+    prog = f"hil {args.command}"
+    try:
+        try:
+            Keys(args.rig)  # the rig id early, with a clear message
+        except ValueError as exc:
+            raise InputError(f"--rig {args.rig}", str(exc), "give a plain name such as rig1") from None
+        return int(args.func(args) or 0)
+    except KeyboardInterrupt:
+        return 130
+    except Exception as exc:
+        logging.getLogger("hil").debug("%s failed", prog, exc_info=True)
+        line, status = explain(exc, args)
+        print(f"{prog}: {line}", file=sys.stderr, flush=True)
+        return status
 
 
 if __name__ == "__main__":

@@ -8,7 +8,11 @@
 
 Multicast scouting is always off: the testbed never talks to an address it was not given. A Zenoh JSON5 file
 (`--zenoh-config`) is loaded first, so TLS, access control and anything else Zenoh supports pass straight through;
-the explicit options above then override it.
+the explicit options above then override it. A file never widens listening beyond what it says: one that names no
+`listen.endpoints` of its own (Zenoh's default would bind every interface) listens on loopback only. To listen on
+every interface, say so in the file (`listen: { endpoints: ["tcp/[::]:7447"] }`) or with `--listen`.
+
+Every option Zenoh rejects (an endpoint, a config file) is an InputError naming that option.
 """
 
 from __future__ import annotations
@@ -23,10 +27,13 @@ from typing import Literal
 
 import zenoh
 
+from bridge.errors import InputError, zenoh_text
+
 log = logging.getLogger(__name__)
 
 Mode = Literal["peer", "client", "router"]
 EMBEDDED_ENDPOINT = "tcp/127.0.0.1:7447"
+_DEFAULT_LISTEN = zenoh.Config().get_json("listen/endpoints")
 
 
 @dataclass
@@ -44,32 +51,65 @@ class Deployment:
     def embedded(self) -> bool:
         return self.mode == "peer" and not self.connect and not self.listen and self.config_file is None
 
+    def _file_config(self) -> zenoh.Config:
+        if self.config_file is None:
+            return zenoh.Config()
+        if not self.config_file.is_file():
+            raise InputError(f"--zenoh-config {self.config_file}", "no such file",
+                             "give a Zenoh JSON5 config (see bridge/zenoh.example.json5)")
+        try:
+            return zenoh.Config.from_file(str(self.config_file))
+        except zenoh.ZError as exc:
+            raise InputError(f"--zenoh-config {self.config_file}", f"not a valid Zenoh config: {zenoh_text(exc)}",
+                             "fix the file (JSON5, Zenoh's config keys)") from None
+
     def zenoh_config(self, listen: list[str] | None = None, connect: list[str] | None = None) -> zenoh.Config:
         """The zenoh.Config of this deployment (optionally with explicit endpoints, used by the embedded fallback)."""
-        conf = zenoh.Config.from_file(str(self.config_file)) if self.config_file else zenoh.Config()
+        conf = self._file_config()
         conf.insert_json5("mode", json.dumps(self.mode))
         conf.insert_json5("scouting/multicast/enabled", "false")
         listen = self.listen if listen is None else listen
         connect = self.connect if connect is None else connect
-        if listen or (self.mode != "client" and not self.config_file):
-            # A peer or router with no listen endpoint would bind every interface; keep it on loopback (a config
-            # file says for itself where to listen).
-            conf.insert_json5("listen/endpoints", json.dumps(listen or ["tcp/127.0.0.1:0"]))
+        # A peer or router with no listen endpoint of its own would bind every interface (Zenoh's default, which is
+        # what a file that says nothing about listening reads back as): keep it on loopback.
+        says_nothing = conf.get_json("listen/endpoints") == _DEFAULT_LISTEN
+        if listen or (self.mode != "client" and says_nothing):
+            self._insert(conf, "listen/endpoints", listen or ["tcp/127.0.0.1:0"], "--listen")
         if connect:
-            conf.insert_json5("connect/endpoints", json.dumps(connect))
+            self._insert(conf, "connect/endpoints", connect, "--connect")
         return conf
+
+    @staticmethod
+    def _insert(conf: zenoh.Config, key: str, endpoints: list[str], option: str) -> None:
+        try:
+            conf.insert_json5(key, json.dumps(endpoints))
+        except zenoh.ZError as exc:
+            raise InputError(f"{option} {' '.join(endpoints)}", zenoh_text(exc),
+                             "give an endpoint like tcp/127.0.0.1:7447") from None
 
     def open(self) -> zenoh.Session:
         """Open a Zenoh session for this deployment."""
         if not self.embedded:
-            return zenoh.open(self.zenoh_config())
-        if self.may_host:
-            try:
-                return zenoh.open(self.zenoh_config(listen=[self.rendezvous]))
-            except zenoh.ZError as exc:
-                if "in use" not in str(exc):
-                    raise
-        return zenoh.open(self.zenoh_config(listen=["tcp/127.0.0.1:0"], connect=[self.rendezvous]))
+            return self._open(self.zenoh_config(), "the bus options (--connect, --listen, --zenoh-config)")
+        what, fix = f"--rendezvous {self.rendezvous}", "give a loopback endpoint like tcp/127.0.0.1:7447"
+        try:
+            if self.may_host:
+                try:
+                    return zenoh.open(self.zenoh_config(listen=[self.rendezvous]))
+                except zenoh.ZError as exc:
+                    if "in use" not in str(exc):
+                        raise InputError(what, zenoh_text(exc), fix) from None
+            return self._open(self.zenoh_config(listen=["tcp/127.0.0.1:0"], connect=[self.rendezvous]), what)
+        except InputError as exc:
+            raise InputError(what, exc.problem, fix) from None
+
+    @staticmethod
+    def _open(conf: zenoh.Config, what: str) -> zenoh.Session:
+        try:
+            return zenoh.open(conf)
+        except zenoh.ZError as exc:
+            raise InputError(what, f"Zenoh cannot open a session: {zenoh_text(exc)}",
+                             "check the endpoints, and the files a TLS config names") from None
 
     @classmethod
     def from_args(cls, args: argparse.Namespace) -> "Deployment":
