@@ -19,6 +19,7 @@ from bridge.routing import CHANNELS, RoutingConfig
 from bridge.supervisor import NodeSpec
 
 NODE_NAMES = ("rig", "em", "link", "vision", "route", "record", "session", "dashboard")
+DASHBOARD_TOKEN_ENV = "HIL_DASHBOARD_TOKEN"  # read by dashboard.access (bridge imports nothing above it)
 EM_FITTED_FACES = (2, 3, 4)  # thesis 5.1.2: the EM carries sun sensors and gyros on +Z, -X, -Y only
 
 
@@ -148,8 +149,8 @@ class TestbedConfig:
                                      stop_timeout_s=20)
         out["session"] = NodeSpec("session", ["session-manager", *fast])
         dash = ["dashboard", "--host", self.dashboard_host, "--port", str(self.dashboard_port)]
-        if self.dashboard_token:
-            dash += ["--token", self.dashboard_token]
-        out["dashboard"] = NodeSpec("dashboard", dash)
+        # The token goes through the child's environment, never its command line (which every local user can read).
+        out["dashboard"] = NodeSpec("dashboard", dash, env={DASHBOARD_TOKEN_ENV: self.dashboard_token}
+                                    if self.dashboard_token else {})
         wanted = set(self.nodes) | ({"link"} if "em" in self.nodes and self.em_link != "virtual" else set())
         return [spec for name, spec in out.items() if name in wanted]

@@ -11,6 +11,7 @@ from dashboard.config import ConfigError, load_config
 
 
 def cmd_dashboard(args: argparse.Namespace) -> int:
+    from dashboard.access import TOKEN_ENV, given_token, save_token
     from dashboard.app import Dashboard  # viser and OpenCV only for this command
 
     try:
@@ -18,17 +19,26 @@ def cmd_dashboard(args: argparse.Namespace) -> int:
     except ConfigError as exc:
         print(f"hil dashboard: {exc}", file=sys.stderr)
         return 2
+    token = given_token(args.token_file)
     stop = stop_on_signals()
     with Dashboard(cfg, Deployment.from_args(args), rig=args.rig, host=args.host, port=args.port,
-                   token=args.token, name=args.name) as dash:
+                   token=token, name=args.name) as dash:
         print(f"dashboard: {dash.url}", flush=True)
         wanted = cfg.port if args.port is None else args.port
         if wanted and dash.port != wanted:
             print(f"dashboard: port {wanted} was taken; serving on {dash.port} instead", flush=True)
+        made_up = save_token(dash.access.token) if dash.access.required and token is None else None
         if dash.access.required:
-            shown = "(as given with --token)" if args.token else dash.access.token
+            if made_up is not None:
+                shown = f"in {made_up} (readable by you only)"
+            else:
+                shown = f"from {args.token_file}" if args.token_file else f"from ${TOKEN_ENV}"
             print(f"dashboard: listening on {dash.host}: commands need the operator token {shown}", flush=True)
-        stop.wait()
+        try:
+            stop.wait()
+        finally:
+            if made_up is not None:  # the token dies with this dashboard
+                made_up.unlink(missing_ok=True)
     return 0
 
 
@@ -38,7 +48,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                                    "says otherwise; on any other address every command needs the operator token.")
     p.add_argument("--host", help="address to listen on (default from the config: 127.0.0.1)")
     p.add_argument("--port", type=int, help="port (default from the config: 8080; the next free one if taken)")
-    p.add_argument("--token", help="operator token (made up and printed if listening beyond loopback without one)")
+    p.add_argument("--token-file", metavar="FILE",
+                   help="file holding the operator token, readable by its owner only (default: $HIL_DASHBOARD_TOKEN; "
+                        "beyond loopback without one, a token is made up and written to a new 0600 file)")
     p.add_argument("--config", help="dashboard TOML overriding dashboard/dashboard.toml")
     p.add_argument("--name", default="dashboard", help="node name on the bus (default dashboard)")
     p.set_defaults(func=cmd_dashboard)

@@ -13,7 +13,7 @@ import viser
 
 from bridge import messages as m
 from bridge.routing import CHANNELS
-from dashboard.access import Commander
+from dashboard.access import Commander, Outcome
 from dashboard.config import DashboardConfig
 
 FAULT_KINDS = ("dead", "stuck", "bias", "noise", "delay", "failed", "weak", "blackout", "clear")
@@ -99,10 +99,9 @@ class Controls:
         self.token.value = ""
         self.role.content = self._role_text()
 
-    def _notify(self, sent: bool, what: str) -> None:
+    def _notify(self, sent: Outcome, what: str) -> None:
         if not sent:
-            self.client.add_notification("Refused", f"{what}: sign in with the operator token first.",
-                                         color="red", auto_close_seconds=5.0)
+            self.client.add_notification("Refused", f"{what}: {sent.reason}", color="red", auto_close_seconds=5.0)
 
     def _op(self, action: str, **args: object) -> None:
         self._notify(self.commander.operator_command(self._cid, self.name.value, action, args), action)

@@ -4,6 +4,7 @@ SIGINT, and refuses a bad config with a message naming the key and the file."""
 from __future__ import annotations
 
 import signal
+from pathlib import Path
 
 from bridge import free_loopback_port
 from tests.conftest import run_hil, spawn_hil
@@ -27,8 +28,11 @@ def test_prints_url_and_made_up_token_beyond_loopback_and_stops_on_sigint(endpoi
     try:
         lines = read_until(proc, "operator token")
         assert f"dashboard: http://127.0.0.1:{port}" in "".join(lines)
-        token = lines[-1].rsplit(" ", 1)[-1].strip()
-        assert len(token) >= 12
+        # Not printed (the output may go to a shared log): written to a file only its owner can read.
+        path = Path(lines[-1].split(" in ", 1)[1].split(" (", 1)[0])
+        token = path.read_text().strip()
+        assert len(token) >= 12 and token not in "".join(lines) and path.stat().st_mode & 0o777 == 0o600
+        path.unlink()
     finally:
         proc.send_signal(signal.SIGINT)
         assert proc.wait(timeout=20) == 0
