@@ -10,17 +10,15 @@ On the bus side, `LinkNode(node, transport).run(stop)` is the link node over an 
 (`hil link` is that with the transport opened from --can/--serial).
 """
 
-from fsw_link.bridge_map import BridgeMap, MapError
-from fsw_link.clock_sync import ClockSync
-from fsw_link.dictionary import DEFAULT_DBC, Dictionary, DictionaryError, Record, RecordAssembler
-from fsw_link.framing import Deframer, encode_frame
-from fsw_link.link import Link
-from fsw_link.node import LinkNode
-from fsw_link.stats import LinkStats
-from fsw_link.transport import SerialBus, TransportError, open_pty, open_transport
+from bridge.lazy import exports
 
-__all__ = [
-    "DEFAULT_DBC", "BridgeMap", "ClockSync", "Deframer", "Dictionary", "DictionaryError", "Link", "LinkNode",
-    "LinkStats", "MapError", "Record", "RecordAssembler", "SerialBus", "TransportError", "encode_frame", "open_pty",
-    "open_transport",
-]
+__getattr__, __all__ = exports(__name__, {
+    "fsw_link.bridge_map": ("BridgeMap", "MapError"),
+    "fsw_link.clock_sync": ("ClockSync",),
+    "fsw_link.dictionary": ("DEFAULT_DBC", "Dictionary", "DictionaryError", "Record", "RecordAssembler"),
+    "fsw_link.framing": ("Deframer", "encode_frame"),
+    "fsw_link.link": ("Link",),
+    "fsw_link.node": ("LinkNode",),
+    "fsw_link.stats": ("LinkStats",),
+    "fsw_link.transport": ("SerialBus", "TransportError", "open_pty", "open_transport"),
+})

@@ -1,17 +1,17 @@
 """Sessions: the MCAP recorder, crash recovery, post-test analysis and reports, replay, and the chamber procedures
 as code with their runner and session manager."""
 
-from sessions.analysis import analyze
-from sessions.manager import SessionManager
-from sessions.procedures import PROCEDURES, Initial, Param, ParamError, Procedure
-from sessions.recorder import Recorder, record
-from sessions.recover import recover
-from sessions.replay import replay
-from sessions.report import write_report
-from sessions.runner import Abort, ProcedureContext
-from sessions.session_file import SessionFile, SessionFileError
-from sessions.writer import SessionWriter
+from bridge.lazy import exports
 
-__all__ = ["analyze", "SessionManager", "PROCEDURES", "Initial", "Param", "ParamError", "Procedure", "Recorder",
-           "record", "recover", "replay", "write_report", "Abort", "ProcedureContext", "SessionFile",
-           "SessionFileError", "SessionWriter"]
+__getattr__, __all__ = exports(__name__, {
+    "sessions.analysis": ("analyze",),
+    "sessions.manager": ("SessionManager",),
+    "sessions.procedures": ("PROCEDURES", "Initial", "Param", "ParamError", "Procedure"),
+    "sessions.recorder": ("Recorder", "record"),
+    "sessions.recover": ("recover",),
+    "sessions.replay": ("replay",),
+    "sessions.report": ("write_report",),
+    "sessions.runner": ("Abort", "ProcedureContext"),
+    "sessions.session_file": ("SessionFile", "SessionFileError"),
+    "sessions.writer": ("SessionWriter",),
+})

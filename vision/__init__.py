@@ -1,12 +1,11 @@
 """Camera angle encoder: OpenCV colour-dot tracking of the EM's bottom plate (thesis 5.1.1)."""
 
-from vision.calibration import Calibration
-from vision.detect import Blob, DetectorParams, DotDetector
-from vision.plate import STANDARD_DOTS, DotColour
-from vision.sources import Frame, FrameSource, SourceError, open_source, open_video_file
-from vision.tracker import Measurement, Tracker, TrackerParams
+from bridge.lazy import exports
 
-__all__ = [
-    "Blob", "Calibration", "DetectorParams", "DotColour", "DotDetector", "Frame", "FrameSource", "Measurement",
-    "STANDARD_DOTS", "SourceError", "Tracker", "TrackerParams", "open_source", "open_video_file",
-]
+__getattr__, __all__ = exports(__name__, {
+    "vision.calibration": ("Calibration",),
+    "vision.detect": ("Blob", "DetectorParams", "DotDetector"),
+    "vision.plate": ("STANDARD_DOTS", "DotColour"),
+    "vision.sources": ("Frame", "FrameSource", "SourceError", "open_source", "open_video_file"),
+    "vision.tracker": ("Measurement", "Tracker", "TrackerParams"),
+})
