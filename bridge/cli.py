@@ -7,6 +7,7 @@ import argparse
 import importlib
 import json
 import logging
+import math
 import sys
 import threading
 import time
@@ -116,6 +117,27 @@ def cmd_list(args: argparse.Namespace) -> int:
     return 0
 
 
+def finite_float(text: str) -> float:
+    """argparse's float, without NaN and the infinities (no option of any command means them)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"{text!r} is not a finite number")
+    return value
+
+
+def _finite_floats(parser: argparse.ArgumentParser) -> None:
+    """Every float option of every subcommand refuses NaN and infinities."""
+    for action in parser._actions:
+        if action.type is float:
+            action.type = finite_float
+        if isinstance(action, argparse._SubParsersAction):
+            for child in action.choices.values():
+                _finite_floats(child)
+
+
 def _add_bus_options(parser: argparse.ArgumentParser) -> None:
     """Give every leaf subcommand the common bus options (nested subcommands included)."""
     subs = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
@@ -156,6 +178,7 @@ def build_parser() -> argparse.ArgumentParser:
             raise
         module.register(sub)
     _add_bus_options(parser)
+    _finite_floats(parser)
     return parser
 
 
