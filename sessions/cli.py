@@ -5,11 +5,13 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import threading
 from pathlib import Path
 
 from bridge.deployment import Deployment
+from bridge.errors import InputError
 from bridge.lifecycle import stop_on_signals
 from bridge.node import Node
 
@@ -108,10 +110,15 @@ def _print_summary(s: dict) -> None:
 
 def cmd_replay(args: argparse.Namespace) -> int:
     from sessions.replay import JOIN_TIMEOUT_S, replay, wait_for_bus
-    from sessions.session_file import SessionFileError
+    from sessions.session_file import SessionFile, SessionFileError
 
     if args.speed < 0:
         print("hil replay: --speed must be >= 0", file=sys.stderr)
+        return 2
+    try:
+        SessionFile.open(args.session)  # a file that cannot be replayed is refused before any wait for the bus
+    except SessionFileError as exc:
+        print(f"hil replay: {exc}", file=sys.stderr)
         return 2
     stop = stop_on_signals()
     with Node(args.name, Deployment.from_args(args), rig=args.rig) as node:
@@ -145,11 +152,15 @@ def cmd_session_manager(args: argparse.Namespace) -> int:
     from bridge.clock import make_clock
     from sessions.manager import SessionManager
 
+    recordings = Path(args.recordings)
+    recordings.mkdir(parents=True, exist_ok=True)  # an unusable folder is refused now (hil names --recordings)
+    if not os.access(recordings, os.W_OK | os.X_OK):
+        raise InputError(f"--recordings {recordings}", "not writable", "choose a folder you may write")
     stop = stop_on_signals()
     dep = Deployment.from_args(args)
     with Node(args.name, dep, rig=args.rig) as node:
         clock = make_clock(node, args.fast)
-        manager = SessionManager(node, clock, dep.to_args(), Path(args.recordings),
+        manager = SessionManager(node, clock, dep.to_args(), recordings,
                                  echo=lambda line: print(line, flush=True))
         print(f"hil session-manager: listening on {node.keys.session('operator')}", flush=True)
         watcher = threading.Thread(target=lambda: (stop.wait(), clock.stop()), daemon=True)

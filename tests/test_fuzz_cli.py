@@ -23,6 +23,7 @@ READS = {"config", "zenoh_config", "calibration", "fswparam", "commands", "rig_c
 WRITES = {"out", "csv", "report", "recordings"}
 HANG_S = 15  # a bad input must be refused long before this; a command still running then accepted it
 HUNG = -1
+PROGRESS = open(os.environ["HIL_FUZZ_PROGRESS"], "a") if os.environ.get("HIL_FUZZ_PROGRESS") else None
 
 
 class Hung(BaseException):
@@ -55,7 +56,7 @@ def files(tmp_path_factory) -> dict[str, Path]:
 def filler(action: argparse.Action, files: dict[str, Path]) -> list[str]:
     """A value that gets `action` past the parser (the case under test is another argument)."""
     if action.choices:
-        return [str(next(iter(action.choices)))]
+        return [FILLERS[action.dest] if FILLERS.get(action.dest) in action.choices else str(next(iter(action.choices)))]
     if action.dest in READS:
         return [str(files["garbage"])]
     if action.dest in WRITES:
@@ -63,15 +64,26 @@ def filler(action: argparse.Action, files: dict[str, Path]) -> list[str]:
     return {"key": ["truth/**"], "source": [str(files["missing"])], "name": ["ad-static"]}.get(action.dest, ["x"])
 
 
+EXECS = {("node",)}  # `hil node NAME` execs the node's command
+FILLERS = {"name": "record"}  # `hil node record`: the one node that reads --out
+BUS_OPTIONS = ("rig", "mode", "connect", "listen", "rendezvous", "zenoh_config")
+
+
 def cases(files: dict[str, Path]):
     """(subcommand path, argv) pairs, each with exactly one bad argument."""
+    for bad in ("missing", "folder", "garbage", "bad_toml"):
+        yield ("echo",), ["echo", "truth", "--timeout", "5", "--zenoh-config", str(files[bad])]
+    for bad in ("garbage", "tcp/", "tcp/127.0.0.1:99999", "udp/[::1"):
+        yield ("echo",), ["echo", "truth", "--timeout", "5", "--connect", bad]
+        yield ("echo",), ["echo", "truth", "--timeout", "5", "--listen", bad]
+    for bad in ("a/b", "*", "", "x#y"):
+        yield ("echo",), ["echo", "truth", "--timeout", "5", "--rig", bad]
     for path, parser in LEAVES.items():
         yield path, [*path, "--no-such-option"]
         required = [a for a in parser._actions if a.required and a.dest != "help"]
         for action in parser._actions:
-            if action.dest == "help" or action.nargs == 0 or action.dest in ("rig", "mode", "connect", "listen",
-                                                                              "rendezvous"):
-                continue
+            if action.dest == "help" or action.nargs == 0 or action.dest in BUS_OPTIONS:
+                continue  # the bus options are the same everywhere: fuzzed once, on `hil echo`, below
             if action.type is cli.finite_float:
                 bad = ["nan", "inf", "ten"]
             elif action.type is int:
@@ -124,14 +136,23 @@ def run_main(argv: list[str]) -> int:
             signal.signal(sig, handler)
 
 
-@pytest.mark.timeout(600)
+@pytest.mark.timeout(600, method="thread")  # SIGALRM stays out of it (see run_main)
 def test_every_subcommand_refuses_bad_arguments_and_files_without_a_traceback(files, endpoint, capsys, caplog):
     seen, failures = set(), []
     for path, argv in cases(files):
         seen.add(path)
         bus = ["--rendezvous", endpoint] if any("--rendezvous" in a.option_strings
                                                for a in LEAVES[path]._actions) else []
-        status = run_main(argv + bus)
+        if PROGRESS:
+            print("hil", *argv, file=PROGRESS, flush=True)
+        if path in EXECS:  # it replaces its process with the node's own command: run it as a user would
+            done = subprocess.run([sys.executable, "-m", "bridge.cli", *argv, *bus], capture_output=True, text=True,
+                                  timeout=60, cwd=ROOT)
+            print(done.stdout, end="")
+            print(done.stderr, end="", file=sys.stderr)
+            status = done.returncode
+        else:
+            status = run_main(argv + bus)
         out, err = capsys.readouterr()
         logged = caplog.text
         caplog.clear()
