@@ -33,6 +33,7 @@ import msgspec
 from bridge import messages as m
 from bridge.errors import InputError
 from bridge.node import Node
+from bridge.routing import CHANNELS
 
 TOKEN_ENV = "HIL_DASHBOARD_TOKEN"
 
@@ -162,6 +163,11 @@ class Commander:
             t_end=t + duration_s if duration_s > 0 else None))
 
     def source(self, client_id: int, name: str, channel: str, mode: str) -> Outcome:
+        if channel not in CHANNELS or mode not in ("hw", "sim", "auto"):
+            self.node.count("commands_refused")
+            self.node.event("warning", "command_refused", f"refused source {channel!r:.40} -> {mode!r:.10} from "
+                            f"client {client_id}: no such channel or mode", client=client_id)
+            return Outcome(False, f"no channel {channel!r:.40} with mode {mode!r:.10} (modes: auto, hw, sim)")
         selected = mode if mode in ("hw", "sim") else "sim"  # the router ignores `selected` for auto
         return self.send(client_id, name, f"source {channel} -> {mode}", self.node.keys.routing(f"set/{channel}"),
                          lambda t, who: m.SourceSelection(t=t, source="sim", channel=channel, mode=mode,

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 import dataclasses
 import logging
 
@@ -40,7 +41,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     try:
         cfg = RigConfig.load(args.config)
     except ConfigError as e:
-        print(f"hil rig run: {e}")
+        print(f"hil rig run: {e}", file=sys.stderr)
         return 2
     if args.camera or args.camera_fps:
         camera = dict(cfg.camera or {})
@@ -53,7 +54,7 @@ def cmd_run(args: argparse.Namespace) -> int:
             rig = RigNode(node, cfg, seed=args.seed, fast=args.fast, camera=not args.no_camera,
                           emulate_em=args.emulate_em)
         except ValueError as e:     # a bad [camera] table
-            print(f"hil rig run: {e}")
+            print(f"hil rig run: {e}", file=sys.stderr)
             return 2
         mode = "fast" if args.fast else "real-time"
         log.info("rig %s running in %s mode, seed %d, config %s", args.rig, mode, rig.sim.seed, cfg.source)

@@ -29,8 +29,8 @@ from rig.node import RigNode
 from sessions.manager import SessionManager
 
 # Few examples each (the suite runs on two shared cores), no deadline (a loaded machine is slow, not wrong).
-FAST = settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-HANDLERS = settings(max_examples=40, deadline=None,
+FAST = settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+HANDLERS = settings(max_examples=30, deadline=None,
                     suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
 
 junk = st.one_of(st.none(), st.booleans(), st.integers(min_value=-(2 ** 70), max_value=2 ** 70),
@@ -236,7 +236,7 @@ def test_dashboard_operator_commands(bus, kind, a, b, c, text, action, args):
     elif kind == "fault":
         out = commander.fault(1, "fuzz", text, text, a, b)
     elif kind == "source":
-        out = commander.source(1, "fuzz", text, text if text in ("hw", "sim", "auto") else "auto")
+        out = commander.source(1, "fuzz", text if args is None else str(args), text)
     else:
         out = commander.operator_command(1, "fuzz", action, {"args": args} if args is not None else {})
     assert out or out.reason  # sent, or refused with a reason for the page

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 import logging
 
 from vision.calibration import Calibration
@@ -53,7 +54,7 @@ def _calibrate(args: argparse.Namespace) -> int:
         with open_source(args.source, fps=args.fps) as source:
             cal, summary = calibrate(source, args.frames, args.sbf_sign, args.sbf_zero_deg)
     except (SourceError, ValueError) as exc:
-        print(f"hil vision calibrate: {exc}")
+        print(f"hil vision calibrate: {exc}", file=sys.stderr)
         return 2
     cal.save(args.out)
     centre = f"({cal.centre_px[0]:.2f}, {cal.centre_px[1]:.2f}) px" if cal.centre_px else "not found (no rotation)"
@@ -68,7 +69,7 @@ def _track(args: argparse.Namespace) -> int:
         with open_source(args.source, fps=args.fps) as source:
             summary = track_to_csv(source, args.csv, cal)
     except (SourceError, ValueError, OSError) as exc:
-        print(f"hil vision track: {exc}")
+        print(f"hil vision track: {exc}", file=sys.stderr)
         return 2
     print(f"{summary}\nwrote {args.csv}")
     return 0
@@ -84,7 +85,7 @@ def _run(args: argparse.Namespace) -> int:
     try:
         cal = _load_calibration(args.calibration)
     except ValueError as exc:
-        print(f"hil vision run: {exc}")
+        print(f"hil vision run: {exc}", file=sys.stderr)
         return 2
     stop = stop_on_signals()
     with Node("vision", Deployment.from_args(args), rig=args.rig) as node:
@@ -94,7 +95,7 @@ def _run(args: argparse.Namespace) -> int:
                 args.source, now=clock.now)
         except SourceError as exc:
             node.event("error", "vision_source", str(exc))
-            print(f"hil vision run: {exc}")
+            print(f"hil vision run: {exc}", file=sys.stderr)
             return 2
         encoder = EncoderNode(node, cal, jpeg_hz=args.jpeg_hz)
         # In fast mode, frames from the bus pace the clock; a device or file source has its own time.
