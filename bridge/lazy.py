@@ -1,24 +1,26 @@
-"""Package namespaces that import a module only when one of its names is first used (PEP 562).
-
-Every `hil` command builds one parser from every package's CLI, so a package `__init__` that imported its whole
-contents made every node pay for all of them: `hil route` loaded matplotlib, OpenCV and cantools before its first
-heartbeat. With `exports`, `from sessions import analyze` still works, and costs only sessions.analysis.
-"""
+"""A package's public names, imported on first use (PEP 562): a command that touches one module of a package
+(its `cli`, say) must not pay for OpenCV, matplotlib or cantools that the package's other modules bring."""
 
 from __future__ import annotations
 
-from importlib import import_module
-from typing import Any, Callable
+import importlib
+from collections.abc import Callable
+from typing import Any
 
 
-def exports(package: str, names: dict[str, tuple[str, ...]]) -> tuple[Callable[[str], Any], list[str]]:
-    """(`__getattr__`, `__all__`) for `package`, whose public names live in the given (possibly relative) modules."""
-    where = {name: module for module, members in names.items() for name in members}
+def lazy_exports(package: str, modules: dict[str, tuple[str, ...]]) -> tuple[Callable[[str], Any], Callable[[], list[str]]]:
+    """`__getattr__` and `__dir__` for `package`, exporting each name of `modules[module]` from that module."""
+    where = {name: module for module, names in modules.items() for name in names}
 
     def __getattr__(name: str) -> Any:
-        module = where.get(name)
-        if module is None:
+        if name not in where:
             raise AttributeError(f"module {package!r} has no attribute {name!r}")
-        return getattr(import_module(module, package), name)
+        value = getattr(importlib.import_module(where[name]), name)
+        globals_ = importlib.import_module(package).__dict__
+        globals_[name] = value  # later look-ups skip this function
+        return value
 
-    return __getattr__, sorted(where)
+    def __dir__() -> list[str]:
+        return sorted(where)
+
+    return __getattr__, __dir__

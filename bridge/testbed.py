@@ -15,12 +15,14 @@ from pathlib import Path
 from typing import Any
 
 from bridge.deployment import Deployment
+from bridge.em_model import EMConfig
 from bridge.routing import CHANNELS, RoutingConfig
+from bridge.tables import ConfigError
 from bridge.supervisor import NodeSpec
 
 NODE_NAMES = ("rig", "em", "link", "vision", "route", "record", "session", "dashboard")
+ALL_NODES = (*NODE_NAMES, "foxglove")  # the Foxglove live server only when asked (`hil demo --foxglove`, nodes.run)
 DASHBOARD_TOKEN_ENV = "HIL_DASHBOARD_TOKEN"  # read by dashboard.access (bridge imports nothing above it)
-EM_FITTED_FACES = (2, 3, 4)  # thesis 5.1.2: the EM carries sun sensors and gyros on +Z, -X, -Y only
 
 
 class TestbedConfigError(ValueError):
@@ -36,12 +38,13 @@ class TestbedConfig:
     em_args: list[str] = field(default_factory=list)
     camera: str = "synthetic"  # "synthetic": the rig renders; else a vision source spec (device, file, ...)
     calibration: str | None = None
-    routing: RoutingConfig = field(default_factory=lambda: RoutingConfig.for_em(EM_FITTED_FACES))
+    routing: RoutingConfig = field(default_factory=lambda: RoutingConfig.for_em(EMConfig()))
     recordings: Path = Path("recordings")
     record: bool = True
     dashboard_host: str = "127.0.0.1"
     dashboard_port: int = 8080
     dashboard_token: str | None = None
+    foxglove_port: int = 8765
     nodes: tuple[str, ...] = NODE_NAMES
     fast: bool = False
     seed: int = 1
@@ -71,7 +74,8 @@ class TestbedConfig:
                 raise TestbedConfigError(f"{path}: {name} must be {getattr(kind, '__name__', kind)}, got {value!r}")
             return value
 
-        known = {"rig", "seed", "fast", "zenoh", "em", "camera", "sources", "routing", "recorder", "dashboard", "nodes"}
+        known = {"rig", "seed", "fast", "zenoh", "em", "camera", "sources", "routing", "recorder", "dashboard",
+                 "foxglove", "nodes"}
         for key in doc:
             if key not in known:
                 raise TestbedConfigError(f"{path}: unknown key {key!r} (expected one of {', '.join(sorted(known))})")
@@ -82,17 +86,25 @@ class TestbedConfig:
         if dep.mode not in ("peer", "client", "router"):
             raise TestbedConfigError(f"{path}: zenoh.mode must be peer, client or router, not {dep.mode!r}")
         modes = get("", "sources", dict, {})
-        base = RoutingConfig.for_em(tuple(get("em", "fitted_faces", list, list(EM_FITTED_FACES))))
+        if "fitted_faces" in doc.get("em", {}):
+            raise TestbedConfigError(f"{path}: em.fitted_faces: the EM model lives in the rig config's [em] table "
+                                     "(em.rig_config = \"rig.toml\"; see rig/README.md)")
+        rig_config = get("em", "rig_config", str, None)
+        try:
+            em = EMConfig.load(rig_config)
+        except ConfigError as exc:
+            raise TestbedConfigError(str(exc)) from None
+        base = RoutingConfig.for_em(em)
         merged = {**base.modes, **modes}
         try:
             routing = RoutingConfig(modes=merged, stale_s=float(get("routing", "stale_s", (int, float), 0.3)),
-                                    recover_samples=int(get("routing", "recover_samples", int, 3)))
+                                    recover_samples=int(get("routing", "recover_samples", int, 3)), em=em)
         except ValueError as exc:
             raise TestbedConfigError(f"{path}: {exc}") from None
         nodes = tuple(get("nodes", "run", list, list(NODE_NAMES)))
         for n in nodes:
-            if n not in NODE_NAMES:
-                raise TestbedConfigError(f"{path}: nodes.run: unknown node {n!r} (known: {', '.join(NODE_NAMES)})")
+            if n not in ALL_NODES:
+                raise TestbedConfigError(f"{path}: nodes.run: unknown node {n!r} (known: {', '.join(ALL_NODES)})")
         cal = get("camera", "calibration", str, None)
         return cls(rig=get("", "rig", str, "rig1"), deployment=dep, em_link=get("em", "link", str, "virtual"),
                    em_args=list(get("em", "args", list, [])), camera=str(get("camera", "source", (str, int), "synthetic")),
@@ -101,15 +113,18 @@ class TestbedConfig:
                    record=get("recorder", "enabled", bool, True),
                    dashboard_host=get("dashboard", "host", str, "127.0.0.1"),
                    dashboard_port=get("dashboard", "port", int, 8080),
-                   dashboard_token=get("dashboard", "token", str, None), nodes=nodes,
+                   dashboard_token=get("dashboard", "token", str, None),
+                   foxglove_port=get("foxglove", "port", int, 8765), nodes=nodes,
                    fast=get("", "fast", bool, False), seed=get("", "seed", int, 1),
-                   rig_config=get("em", "rig_config", str, None), source=path)
+                   rig_config=rig_config, source=path)
 
     def session_file(self) -> Path:
         return self.recordings / time.strftime("session-%Y%m%d-%H%M%S.mcap")
 
     def routing_args(self) -> list[str]:
         args = ["--stale-s", str(self.routing.stale_s), "--recover-samples", str(self.routing.recover_samples)]
+        if self.rig_config:
+            args += ["--rig-config", self.rig_config]
         for ch in CHANNELS:
             args += ["--source", f"{ch}={self.routing.modes.get(ch, 'sim')}"]
         return args
@@ -133,10 +148,11 @@ class TestbedConfig:
                                         *(["--rig-config", self.rig_config] if self.rig_config else [])])
         else:
             kind, _, rest = self.em_link.partition(":")
-            out["link"] = NodeSpec("link", ["link", f"--{kind}", rest])
+            beside = ["--session", str(session_file)] if self.record and session_file is not None else []
+            out["link"] = NodeSpec("link", ["link", f"--{kind}", rest, *beside])  # the raw link beside the session
         vision_src = "bus" if self.camera == "synthetic" else self.camera
         out["vision"] = NodeSpec("vision", ["vision", "run", "--source", vision_src,
-                                            *(["--clock", "sim"] if self.fast else []),
+                                            *fast,
                                             *(["--calibration", self.calibration] if self.calibration else [])])
         out["route"] = NodeSpec("route", ["route", *self.routing_args(), *fast])
         if self.record and session_file is not None:
@@ -145,12 +161,15 @@ class TestbedConfig:
                     "camera": self.camera, "rig_config": self.rig_config or "defaults"}
             meta.update({f"sources.{ch}": mode for ch, mode in self.routing.modes.items()})
             meta_args = [a for k, v in meta.items() for a in ("--meta", f"{k}={v}")]
-            out["record"] = NodeSpec("record", ["record", "--name", "record", "--out", str(session_file), *meta_args],
+            out["record"] = NodeSpec("record", ["record", "--name", "record", "--out", str(session_file), *fast,
+                                                *meta_args],
                                      stop_timeout_s=20)
-        out["session"] = NodeSpec("session", ["session-manager", *fast])
-        dash = ["dashboard", "--host", self.dashboard_host, "--port", str(self.dashboard_port)]
+        em_model = ["--rig-config", self.rig_config] if self.rig_config else []  # the EM every node must agree on
+        out["session"] = NodeSpec("session", ["session-manager", *fast, *em_model])
+        dash = ["dashboard", "--host", self.dashboard_host, "--port", str(self.dashboard_port), *fast, *em_model]
         # The token goes through the child's environment, never its command line (which every local user can read).
         out["dashboard"] = NodeSpec("dashboard", dash, env={DASHBOARD_TOKEN_ENV: self.dashboard_token}
                                     if self.dashboard_token else {})
+        out["foxglove"] = NodeSpec("foxglove", ["foxglove", "--port", str(self.foxglove_port), *fast])
         wanted = set(self.nodes) | ({"link"} if "em" in self.nodes and self.em_link != "virtual" else set())
         return [spec for name, spec in out.items() if name in wanted]

@@ -23,6 +23,7 @@ from typing import Any, Callable
 
 from bridge import messages as m
 from bridge.clock import Clock
+from bridge.em_model import EMConfig
 from bridge.node import Node
 from sessions.procedures import PROCEDURES, ParamError, Procedure
 from sessions.runner import TICK_S, ProcedureContext
@@ -35,8 +36,9 @@ REPLAY_SPEED_MAX = 1000.0
 
 class SessionManager:
     def __init__(self, node: Node, clock: Clock, recorder_args: list[str], recordings: Path = Path("recordings"),
-                 echo: Callable[[str], None] = print) -> None:
+                 echo: Callable[[str], None] = print, em: EMConfig | None = None) -> None:
         self.node, self.clock, self.echo = node, clock, echo
+        self.em = em or EMConfig()  # the EM model whose thrusters an abort stops
         self.recorder_args = recorder_args  # bus options for a `hil record` child
         self.recordings = recordings
         self._starts: queue.Queue[tuple[Procedure, dict[str, Any], str]] = queue.Queue()
@@ -44,7 +46,7 @@ class SessionManager:
         self.recorder: subprocess.Popen | None = None
         self.replayer: subprocess.Popen | None = None
         self.verdicts: list[tuple[str, str]] = []
-        self.safing = Safing(node, clock)  # outlives each run: an abort is confirmed even after its run has ended
+        self.safing = Safing(node, clock, self.em)  # outlives each run: an abort is confirmed even after its run has ended
         node.subscribe(node.keys.session("operator"), self._on_operator, m.OperatorCommand)
 
     def _on_operator(self, cmd: m.OperatorCommand, _key: str) -> None:
@@ -95,7 +97,7 @@ class SessionManager:
         self._starts.put((proc, params, cmd.operator))
 
     def _run(self, proc: Procedure, params: dict[str, Any], operator: str) -> None:
-        ctx = ProcedureContext(self.node, self.clock, proc, params, operator=operator, echo=self.echo,
+        ctx = ProcedureContext(self.node, self.clock, proc, params, operator=operator, echo=self.echo, em=self.em,
                                safing=self.safing)
         self.running = ctx
         try:

@@ -5,8 +5,8 @@ the global aborts on every procedure alike. An abort commands the control law of
 model to 0 at once -- from the callback that saw it (operator abort, over-rate) or from the next tick (silence) --
 as ground commands the FSW executes at its next cycle, so within one control cycle, and repeats them until the EM's
 telemetry reads every thruster at 0 (sessions/safing.py); then it records why (a critical SessionEvent, the final
-ProcedureStatus). No parameter takes part in an abort but the limits that trigger one, and those are range-checked
-(a NaN gyro range is refused at the start, and `not rate <= limit` aborts on a NaN all the same).
+ProcedureStatus). No parameter takes part in an abort: the thrusters and the gyro range are the EM model's, and the
+over-rate test is written `not rate <= limit`, so even a NaN limit aborts.
 
 Time is testbed time throughout: `wait` goes through the node's clock, so in fast mode the procedure is a lockstep
 participant of the sim clock and a 5-minute test takes as long as the machine needs, not 5 minutes.
@@ -23,9 +23,10 @@ from typing import Any, Callable
 import numpy as np
 
 from bridge import messages as m
+from bridge.attitude import attitude_error, quat_z
 from bridge.clock import Clock
+from bridge.em_model import EMConfig
 from bridge.node import Node
-from sessions.metrics import attitude_error_deg
 from sessions.procedures.base import Procedure
 from sessions.safing import Safing
 
@@ -50,10 +51,12 @@ class ProcedureContext:
     """One run of one procedure: what it sees, what it may command, how it waits and how it is judged."""
 
     def __init__(self, node: Node, clock: Clock, procedure: Procedure, params: dict[str, Any],
-                 operator: str = "", echo: Callable[[str], None] | None = None, safing: Safing | None = None) -> None:
+                 operator: str = "", echo: Callable[[str], None] | None = None, em: EMConfig | None = None,
+                 safing: Safing | None = None) -> None:
         self.node, self.clock, self.procedure, self.p = node, clock, procedure, params
+        self.em = em or EMConfig()  # the EM model: its thrusters go off on an abort, its gyro range bounds a run
         self._own_safing = safing is None
-        self.safing = safing or Safing(node, clock)
+        self.safing = safing or Safing(node, clock, self.em)
         self.operator = operator
         self._echo = echo or (lambda line: None)
         self._lock = threading.Lock()
@@ -82,8 +85,8 @@ class ProcedureContext:
     def _on_truth(self, msg: m.TruthAttitude, _key: str) -> None:
         with self._lock:
             self.truth, self._truth_at = msg, self._arrival()
-        if not abs(msg.rate_deg_s) <= self.p["gyro_range_deg_s"]:
-            self.abort(f"rate {msg.rate_deg_s:.2f} deg/s beyond the gyro range +-{self.p['gyro_range_deg_s']:g}")
+        if not abs(msg.rate_deg_s) <= self.em.gyro_range_deg_s:  # written so that a NaN limit aborts too
+            self.abort(f"rate {msg.rate_deg_s:.2f} deg/s beyond the gyro range +-{self.em.gyro_range_deg_s:g}")
 
     def _on_telemetry(self, msg: m.Msg, _key: str) -> None:
         with self._lock:
@@ -95,7 +98,7 @@ class ProcedureContext:
             elif isinstance(msg, m.EmAttitude):
                 self.attitude = msg
                 if self.truth is not None:
-                    err = float(attitude_error_deg(np.array(msg.q_est), np.array(self.truth.q))[0])
+                    err = math.degrees(attitude_error(msg.q_est, self.truth.q))
                     rate = math.degrees(float(np.linalg.norm(np.subtract(msg.w_est, self.truth.w))))
                     self.errors.append((self._tlm_at[0], err, rate))
 
@@ -151,8 +154,7 @@ class ProcedureContext:
 
     def attitude_command(self, angle_deg: float, rate_deg_s: float = 0.0) -> None:
         """Command the attitude `angle_deg` about SBF-Z and the body rate `rate_deg_s` about it."""
-        h = math.radians(angle_deg) / 2.0
-        self.command("ATT_QUAT", args=(0.0, 0.0, math.sin(h), math.cos(h)))
+        self.command("ATT_QUAT", args=quat_z(math.radians(angle_deg)))
         self.command("BODY_RATES", args=(0.0, 0.0, math.radians(rate_deg_s)))
 
     def lamp(self, **fields: Any) -> None:

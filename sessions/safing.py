@@ -4,7 +4,7 @@ EM's own telemetry reads every thruster at 0.
 Why repeat: a ground command can be lost on the link or arrive while the FSW is mid-cycle, and with the control law
 off the FSW holds the last levels it was given, so one lost THRUSTLEVEL leaves a thruster firing. Why "every
 thruster of the model": no procedure parameter decides how many there are. The count is the EM model's
-(rig.em_config.EMConfig.thrusters) or, if the telemetry reports more (a bigger rig), that many.
+(bridge.em_model.EMConfig.n_thrusters) or, if the telemetry reports more (a rig built otherwise), that many.
 """
 
 from __future__ import annotations
@@ -14,8 +14,8 @@ import threading
 
 from bridge import messages as m
 from bridge.clock import Clock
+from bridge.em_model import EMConfig
 from bridge.node import Node
-from rig.em_config import EMConfig
 
 RESEND_S = 1.0  # testbed s: two cycles of the EM's 2 Hz FSW, so a reading this old after a send means it was missed
 NAG_S = 10.0  # how often an unconfirmed safing says so (critical) while it keeps trying
@@ -33,7 +33,7 @@ class Safing:
 
     def __init__(self, node: Node, clock: Clock, model: EMConfig | None = None) -> None:
         self.node, self.clock = node, clock
-        self.model_thrusters = (model or EMConfig()).thrusters
+        self.model_thrusters = (model or EMConfig()).n_thrusters
         self.reported_thrusters = 0
         self.confirmed = threading.Event()
         self.confirmed.set()

@@ -14,6 +14,7 @@ import pytest
 from bridge import messages as m
 from bridge.clock import WallClock
 from bridge.deployment import Deployment
+from bridge.em_model import EMConfig
 from bridge.testbed import DASHBOARD_TOKEN_ENV, TestbedConfig
 from conftest import ROOT, wait_for
 from rig.config import RigConfig
@@ -146,7 +147,7 @@ def test_the_sun_sensor_model_survives_any_lamp_the_model_allows():
 ABSURD = [  # the eight starts that were accepted and run
     ("ad-static", {"duration_s": "nan"}, "duration_s"),
     ("rate-nulling", {"thrusters": 0}, "thrusters"),
-    ("rate-nulling", {"gyro_range_deg_s": "nan"}, "gyro_range_deg_s"),
+    ("rate-nulling", {"gyro_range_deg_s": "nan"}, "gyro_range_deg_s"),  # no parameter: the EM model's range
     ("angle-slew", {"hold_s": -5}, "hold_s"),
     ("rate-nulling", {"null_timeout_s": "inf"}, "null_timeout_s"),
     ("rate-nulling", {"initial_rate_deg_s": 1e308}, "initial_rate_deg_s"),
@@ -263,13 +264,13 @@ def test_an_abort_repeats_until_the_em_reads_every_thruster_at_zero(make_node, t
 
 
 def test_a_nan_limit_cannot_disable_the_over_rate_abort(make_node):
+    """The gyro range is the EM model's now, not a parameter; and even a NaN one (a model built past its loader's
+    check) aborts on over-rate, because the test is written `not |rate| <= limit`."""
     node = make_node("run")
     proc = PROCEDURES["rate-nulling"]
-    with pytest.raises(ParamError):
+    with pytest.raises(ParamError, match="unknown parameter 'gyro_range_deg_s'"):
         proc.resolve({"gyro_range_deg_s": "nan"})
-    params = proc.resolve({})
-    params["gyro_range_deg_s"] = math.nan  # even if one got past the check, the comparison aborts
-    ctx = ProcedureContext(node, WallClock(), proc, params)
+    ctx = ProcedureContext(node, WallClock(), proc, proc.resolve({}), em=EMConfig(gyro_range_deg_s=math.nan))
     try:
         ctx._on_truth(m.TruthAttitude(t=1.0, q=(0, 0, 0, 1.0), w=(0, 0, 0.02), angle_deg=0.0, rate_deg_s=1.0), "")
         assert ctx.abort_reason and "beyond the gyro range" in ctx.abort_reason

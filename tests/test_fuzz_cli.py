@@ -39,7 +39,7 @@ def leaves(parser: argparse.ArgumentParser, path: tuple[str, ...] = ()):
         yield from leaves(child, path + (name,))
 
 
-PARSER = cli.build_parser()
+PARSER = cli.build_parser([])  # every registered subcommand
 LEAVES = dict(leaves(PARSER))
 
 

@@ -21,6 +21,7 @@ from hypothesis import strategies as st
 from bridge import messages as m
 from bridge.clock import WallClock
 from bridge.deployment import Deployment, free_loopback_port
+from bridge.em_model import EMConfig
 from bridge.node import Node
 from bridge.routing import CHANNELS, Router, RoutingConfig
 from dashboard.access import Access, Commander
@@ -145,7 +146,7 @@ def bus(tmp_path_factory):
     manager = SessionManager(nodes["session"], WallClock(), [], recordings)
     manager._hil = FakeChild
     parts = {"rig": RigNode(nodes["rig"], RigConfig(), seed=1, camera=False), "manager": manager,
-             "router": Router(nodes["route"], RoutingConfig.for_em((2, 3, 4))),
+             "router": Router(nodes["route"], RoutingConfig.for_em(EMConfig())),
              "commander": Commander(nodes["dashboard"], Access("127.0.0.1", None), now=lambda: 1.0e9)}
     yield nodes, parts
     manager.safing.close()

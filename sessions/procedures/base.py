@@ -12,7 +12,7 @@ from dataclasses import dataclass
 from abc import ABC, abstractmethod
 from typing import TYPE_CHECKING, Any, ClassVar
 
-from sessions.metrics import wrap180
+from bridge.attitude import wrap
 
 if TYPE_CHECKING:
     from sessions.runner import ProcedureContext
@@ -85,8 +85,6 @@ class Procedure(ABC):
     thesis: ClassVar[str]  # where the thesis describes it
     params: ClassVar[tuple[Param, ...]]
     COMMON: ClassVar[tuple[Param, ...]] = (
-        Param("gyro_range_deg_s", 20.0, "deg/s", "abort if the body turns faster (ADIS16251 range, 2.1.3)",
-              (0.1, 80.0)),
         Param("telemetry_timeout_s", 3.0, "s", "abort if no EM telemetry for this long (6 cycles at 2 Hz)",
               (0.5, 60.0)),
         Param("truth_timeout_s", 1.0, "s", "abort if the truth angle is missing for this long", (0.1, 60.0)),
@@ -139,7 +137,7 @@ class Procedure(ABC):
 
         def there() -> bool:  # a spinning start drifts in angle while the testbed comes up: check its rate only
             return abs(ctx.rate_deg_s - ini.rate_deg_s) < INITIAL_RATE_TOL_DEG_S and (
-                ini.rate_deg_s != 0.0 or abs(float(wrap180(ctx.angle_deg - ini.angle_deg))) < INITIAL_ANGLE_TOL_DEG)
+                ini.rate_deg_s != 0.0 or abs(wrap(ctx.angle_deg - ini.angle_deg, 360.0)) < INITIAL_ANGLE_TOL_DEG)
 
         ok = ctx.wait_for(there, p["initial_timeout_s"], "the initial condition (operator: set the EM up)")
         ctx.check("initial condition", ok, f"at {ctx.angle_deg:.1f} deg, {ctx.rate_deg_s:.3f} deg/s")
