@@ -45,6 +45,9 @@ def test_operator_commands(tmp_path, make_node, deployment):
         assert [(c.command, c.int_arg, c.args[0]) for c in commands[:3]] == [
             ("CONTROL", 0, 0.0), ("THRUSTLEVEL", 0, 0.0), ("THRUSTLEVEL", 1, 0.0)]
         wait_for(lambda: any(e.kind == "operator_abort" for e in events), timeout=10)
+        # No EM answers here, so the abort is said again every second until one would: let two more sets be on
+        # the record (the recorder's subscription may come up after its liveliness token).
+        wait_for(lambda: len(commands) >= 9, timeout=20)
         operator_command(operator, "stop_session")
         wait_for(lambda: any(e.kind == "session_stopped" for e in events), timeout=40)
 
