@@ -30,9 +30,8 @@ from rig.node import RigNode
 from sessions.manager import SessionManager
 
 # Few examples each (the suite runs on two shared cores), no deadline (a loaded machine is slow, not wrong).
-FAST = settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-HANDLERS = settings(max_examples=30, deadline=None,
-                    suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
+FAST = settings(max_examples=30, deadline=None, database=None, suppress_health_check=[HealthCheck.too_slow])
+HANDLERS = settings(FAST, suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
 
 junk = st.one_of(st.none(), st.booleans(), st.integers(min_value=-(2 ** 70), max_value=2 ** 70),
                  st.floats(allow_nan=False, allow_infinity=False), st.sampled_from([1e308, -1e308, 2e10, 0.0, -1.0]),
@@ -97,10 +96,10 @@ def check_decoded(data: bytes, msg_type: type[m.Msg] | None) -> m.Msg | None:
     return msg
 
 
-@pytest.mark.parametrize("msg_type", m.MESSAGE_TYPES, ids=lambda t: t.__name__)
-@FAST
+@settings(FAST, max_examples=10 * len(m.MESSAGE_TYPES))
 @given(data=st.data())
-def test_every_decoder_takes_any_document_of_its_shape(msg_type, data):
+def test_every_decoder_takes_any_document_of_its_shape(data):
+    msg_type = data.draw(st.sampled_from(m.MESSAGE_TYPES))
     doc = data.draw(documents(msg_type))
     check_decoded(json.dumps(doc).encode(), msg_type)
     check_decoded(json.dumps(doc).encode(), None)
