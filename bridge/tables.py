@@ -41,6 +41,8 @@ def read_toml(path: str | Path) -> dict[str, Any]:
         raise ConfigError(str(p), "", f"cannot read: {e.strerror}") from None
     except tomllib.TOMLDecodeError as e:
         raise ConfigError(str(p), "", f"not valid TOML: {e}") from None
+    except UnicodeDecodeError:
+        raise ConfigError(str(p), "", "not a text file (TOML is UTF-8 text)") from None
 
 
 def build(cls: type, table: Any, prefix: str, source: str) -> Any:

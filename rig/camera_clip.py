@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import csv
 import math
+import sys
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -193,7 +194,8 @@ def render_clip_command(args) -> int:
     """`hil rig render-clip` (its options: rig/cli.py)."""
     for option, value, known in (("--scenario", args.scenario, SCENARIOS), ("--codec", args.codec, CODECS)):
         if value not in known:
-            print(f"render-clip: {option} {value!r}: choose one of {', '.join(sorted(known))}")
+            print(f"hil rig render-clip: {option} {value!r}: choose one of {', '.join(sorted(known))}",
+                  file=sys.stderr)
             return 2
     try:
         base = CameraConfig.from_toml(args.camera_config, "camera") if args.camera_config else CameraConfig()
@@ -207,7 +209,7 @@ def render_clip_command(args) -> int:
                 raise ValueError(f"--size must look like 640x480, got {args.size!r}") from None
         truth = write_clip(args.out, args.scenario, args.duration, args.codec, base, width, height)
     except (OSError, ValueError, RuntimeError) as exc:
-        print(f"render-clip: {exc}")
+        print(f"hil rig render-clip: {exc}", file=sys.stderr)
         return 2
     print(f"wrote {args.out} and {truth}")
     return 0

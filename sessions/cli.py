@@ -207,6 +207,10 @@ def cmd_run(args: argparse.Namespace) -> int:
     except ParamError as exc:
         print(f"hil run: {exc}", file=sys.stderr)
         return 2
+    if args.rig_config:  # refused now, whichever way the procedure runs (hil maps the error to one line)
+        from bridge.em_model import EMConfig
+
+        EMConfig.load(args.rig_config)
     if args.connect:
         return _run_live(args, proc, params)
     return _run_embedded(args, proc, params)
