@@ -21,7 +21,7 @@ import zenoh
 from bridge import messages as m
 from bridge.commands import PluginError, bus_options, registrars
 from bridge.deployment import Deployment
-from bridge.errors import InputError, explain, zenoh_text
+from bridge.errors import InputError, explain, positional_names, zenoh_text
 from bridge.keys import Keys
 from bridge.lifecycle import setup_logging, stop_on_signals
 from bridge.node import Node
@@ -252,7 +252,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 130
     except Exception as exc:
         logging.getLogger("hil").debug("%s failed", prog, exc_info=True)
-        line, status = explain(exc, args)
+        line, status = explain(exc, args, positional_names(parser))
         print(f"{prog}: {line}", file=sys.stderr, flush=True)
         return status
 

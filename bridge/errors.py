@@ -48,24 +48,44 @@ def zenoh_text(exc: BaseException) -> str:
     return " ".join(text.split())[:300]
 
 
-def _option_for(args: argparse.Namespace | None, filename: Any) -> str:
-    """The option (or argument) of `args` that gave `filename`, e.g. `--out x.mcap`, else the file itself."""
-    if args is not None and filename is not None:
-        target = str(filename)
+def _option_for(args: argparse.Namespace | None, filename: Any, positionals: frozenset[str] = frozenset()) -> str:
+    """The option (or argument) of `args` that gave `filename` or a path inside it, e.g. `--out x.mcap` or
+    `--out a/b.mcap: a` (a positional argument by its value alone), else the file itself."""
+    if filename is None:
+        return "a file"
+    target = Path(str(filename))
+    if args is not None:
         for name, value in vars(args).items():
-            values = value if isinstance(value, (list, tuple)) else [value]
-            if any(isinstance(v, (str, Path)) and str(v) == target for v in values):
-                return f"--{name.replace('_', '-')} {target}" if not name.startswith("_") else target
-    return str(filename) if filename is not None else "a file"
+            for v in value if isinstance(value, (list, tuple)) else [value]:
+                if not isinstance(v, (str, Path)) or name.startswith("_"):
+                    continue
+                given = Path(str(v))
+                if given == target or target in given.parents:
+                    option = str(given) if name in positionals else f"--{name.replace('_', '-')} {given}"
+                    return option if given == target else f"{option}: {target}"
+    return str(target)
 
 
-def explain(exc: BaseException, args: argparse.Namespace | None = None) -> tuple[str, int]:
+def positional_names(parser: argparse.ArgumentParser) -> frozenset[str]:
+    """The dests of every positional argument of `parser` and its subcommands (named by value, not as options)."""
+    out: set[str] = set()
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for child in action.choices.values():
+                out |= positional_names(child)
+        elif not action.option_strings:
+            out.add(action.dest)
+    return frozenset(out)
+
+
+def explain(exc: BaseException, args: argparse.Namespace | None = None,
+            positionals: frozenset[str] = frozenset()) -> tuple[str, int]:
     """(one line, exit status) for an error that ended a command."""
     if isinstance(exc, InputError):
         return str(exc), BAD_INPUT
     if isinstance(exc, OSError) and exc.errno is not None:
         fix = _FIX_BY_ERRNO.get(exc.errno, "check the path")
-        where = _option_for(args, exc.filename)
+        where = _option_for(args, exc.filename, positionals)
         return f"{where}: {exc.strerror or exc}; {fix}", BAD_INPUT
     if type(exc).__module__.startswith("zenoh"):
         return (f"Zenoh refused the bus options: {zenoh_text(exc)}; check --connect, --listen, --rendezvous and "

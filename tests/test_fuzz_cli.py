@@ -23,7 +23,7 @@ READS = {"config", "zenoh_config", "calibration", "fswparam", "commands", "rig_c
 WRITES = {"out", "csv", "report", "recordings"}
 HANG_S = 15  # a bad input must be refused long before this; a command still running then accepted it
 HUNG = -1
-BAD_INPUT = 2
+NOT_JUDGED = 1
 # `hil sessions recover` refusing a file that is no MCAP at all (exit 2, input untouched) comes with the append-only
 # recordings work; until it lands, only its traceback-free ending is judged for those two files. Empty this then.
 NOT_YET_JUDGED = {("sessions", "recover")}
@@ -171,7 +171,7 @@ def test_every_subcommand_refuses_bad_arguments_and_files_without_a_traceback(fi
         logged = caplog.text
         caplog.clear()
         if status == 0 and path in NOT_YET_JUDGED and argv[-1] in (str(files["garbage"]), str(files["bad_toml"])):
-            status = BAD_INPUT
+            status = NOT_JUDGED
         if "Traceback" in out + err + logged or status in (0, HUNG):
             failures.append(f"hil {' '.join(argv)}: exit {status}\n{err[-600:]}{logged[-600:]}")
         elif status == 2 and "usage:" not in err and not any(
