@@ -149,7 +149,8 @@ class SessionManager:
         if out is None:
             return
         if out.suffix != ".mcap" or out.exists():
-            why = "exists (a recording is never overwritten)" if out.exists() else "must end in .mcap"
+            why = "exists (a recording is never overwritten); give a new file name" if out.exists() \
+                else "must end in .mcap"
             self._refuse("session_refused", f"session: {out} {why}")
             return
         meta = args.get("meta") or {}
