@@ -40,6 +40,11 @@ def cmd_record(args: argparse.Namespace) -> int:
     if out.is_dir():
         print(f"hil record: --out {out} is a folder: give a file name, e.g. {out / 'session.mcap'}", file=sys.stderr)
         return 2
+    not_folder = next((p for p in out.parents if p.exists() and not p.is_dir()), None)
+    if not_folder is not None:  # no disk fault to wait out: the path can never be written
+        print(f"hil record: --out {out}: {not_folder} is a file, not a folder; give a path in a folder",
+              file=sys.stderr)
+        return 2
     stop = stop_on_signals()
     if hasattr(signal, "SIGXFSZ"):  # a file-size limit is a write error (EFBIG) to handle, not a signal to die of
         signal.signal(signal.SIGXFSZ, signal.SIG_IGN)

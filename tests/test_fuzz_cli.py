@@ -23,10 +23,6 @@ READS = {"config", "zenoh_config", "calibration", "fswparam", "commands", "rig_c
 WRITES = {"out", "csv", "report", "recordings"}
 HANG_S = 15  # a bad input must be refused long before this; a command still running then accepted it
 HUNG = -1
-NOT_JUDGED = 1
-# `hil sessions recover` refusing a file that is no MCAP at all (exit 2, input untouched) comes with the append-only
-# recordings work; until it lands, only its traceback-free ending is judged for those two files. Empty this then.
-NOT_YET_JUDGED = {("sessions", "recover")}
 PROGRESS = open(os.environ["HIL_FUZZ_PROGRESS"], "a") if os.environ.get("HIL_FUZZ_PROGRESS") else None
 
 
@@ -170,8 +166,6 @@ def test_every_subcommand_refuses_bad_arguments_and_files_without_a_traceback(fi
         out, err = capsys.readouterr()
         logged = caplog.text
         caplog.clear()
-        if status == 0 and path in NOT_YET_JUDGED and argv[-1] in (str(files["garbage"]), str(files["bad_toml"])):
-            status = NOT_JUDGED
         if "Traceback" in out + err + logged or status in (0, HUNG):
             failures.append(f"hil {' '.join(argv)}: exit {status}\n{err[-600:]}{logged[-600:]}")
         elif status == 2 and "usage:" not in err and not any(
@@ -185,7 +179,7 @@ def test_every_subcommand_refuses_bad_arguments_and_files_without_a_traceback(fi
     (["echo", "truth", "--rig", "a/b"], "--rig a/b"),
     (["echo", "tsat/**/#"], "key expression"),
     (["echo", "truth", "--connect", "garbage"], "--connect garbage"),
-    (["record", "--out", "/proc/hil-fuzz/x.mcap"], "--out /proc/hil-fuzz/x.mcap"),
+    (["record", "--out", "/proc/hil-fuzz/x.mcap"], "/proc/hil-fuzz/x.mcap"),
 ])
 def test_as_a_user_runs_it_one_line_exit_2(argv, names, endpoint):
     done = subprocess.run([sys.executable, "-m", "bridge.cli", *argv, "--rendezvous", endpoint, "--timeout", "1"]

@@ -1,0 +1,63 @@
+"""Time from starting a node command to its first heartbeat on the bus, against a peer measured in the same run: a
+bare Python process that imports zenoh, joins the same bus and puts one message (the floor any node pays).
+
+    .venv/bin/python bench/heartbeat.py [--repeat N]
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+sys.path[0] = str(Path(__file__).resolve().parents[1])  # the package, not bench/bridge.py of the same name
+
+from bridge import Deployment, Node, free_loopback_port  # noqa: E402
+from bridge import messages as m  # noqa: E402
+
+COMMANDS = {"route": ["route"], "em": ["em", "--can", "virtual:bench-heartbeat", "--with-link"],
+            "rig": ["rig", "run", "--no-camera"], "vision": ["vision", "run", "--source", "bus"]}
+PEER = ("import sys, zenoh; c = zenoh.Config(); c.insert_json5('scouting/multicast/enabled', 'false'); "
+        "c.insert_json5('connect/endpoints', '[\"' + sys.argv[1] + '\"]'); s = zenoh.open(c); "
+        "s.put('tsat/rig1/bench/peer', b'x'); import time; time.sleep(2)")
+
+
+def first_arrival(argv: list[str], seen: dict[str, float], name: str, timeout_s: float = 60.0) -> float:
+    seen.pop(name, None)
+    t0 = time.monotonic()
+    proc = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        while name not in seen and time.monotonic() - t0 < timeout_s:
+            time.sleep(0.005)
+        return seen.get(name, float("nan")) - t0
+    finally:
+        proc.terminate()
+        proc.wait(10)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeat", type=int, default=3)
+    args = ap.parse_args()
+    endpoint = f"tcp/127.0.0.1:{free_loopback_port()}"
+    seen: dict[str, float] = {}
+    with Node("bench-observer", Deployment(rendezvous=endpoint)) as obs:
+        obs.subscribe(obs.keys.health("*"), lambda h, _k: seen.setdefault(h.node, time.monotonic()), m.NodeHealth)
+        obs.subscribe_raw("tsat/rig1/bench/peer", lambda _k, _p: seen.setdefault("peer", time.monotonic()))
+        time.sleep(0.5)
+        peer = [first_arrival([sys.executable, "-c", PEER, endpoint], seen, "peer") for _ in range(args.repeat)]
+        floor = statistics.median(peer)
+        print(f"peer (import zenoh, join, put one message): median {floor:.2f} s")
+        for name, argv in COMMANDS.items():
+            runs = [first_arrival([sys.executable, "-m", "bridge.cli", *argv, "--rendezvous", endpoint], seen, name)
+                    for _ in range(args.repeat)]
+            med = statistics.median(runs)
+            print(f"hil {name:<7} first heartbeat: median {med:.2f} s (runs {', '.join(f'{r:.2f}' for r in runs)}), "
+                  f"{med / floor:.1f}x the peer")
+
+
+if __name__ == "__main__":
+    main()
