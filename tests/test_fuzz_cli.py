@@ -169,7 +169,7 @@ def test_every_subcommand_refuses_bad_arguments_and_files_without_a_traceback(fi
         if "Traceback" in out + err + logged or status in (0, HUNG):
             failures.append(f"hil {' '.join(argv)}: exit {status}\n{err[-600:]}{logged[-600:]}")
         elif status == 2 and "usage:" not in err and not any(
-                line.startswith("hil ") for line in err.splitlines()):
+                line.startswith(("hil ", "hil:")) for line in err.splitlines()):
             failures.append(f"hil {' '.join(argv)}: exit 2 without a `hil {path[0]}: ...` line: {err[-300:]!r}")
     assert seen == set(LEAVES)
     assert not failures, "\n".join(failures)
