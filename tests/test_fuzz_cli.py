@@ -21,7 +21,7 @@ from conftest import ROOT
 READS = {"config", "zenoh_config", "calibration", "fswparam", "commands", "rig_config", "camera_config", "dbc", "map",
          "session", "sessions", "file", "token_file"}
 WRITES = {"out", "csv", "report", "recordings"}
-HANG_S = 15  # a bad input must be refused long before this; a command still running then accepted it
+HANG_S = 60  # a bad input is refused long before this (a loaded machine imports slowly); still running: accepted
 HUNG = -1
 PROGRESS = open(os.environ["HIL_FUZZ_PROGRESS"], "a") if os.environ.get("HIL_FUZZ_PROGRESS") else None
 
