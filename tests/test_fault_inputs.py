@@ -9,6 +9,7 @@ import threading
 import time
 from pathlib import Path
 
+import msgspec
 import pytest
 
 from bridge import messages as m
@@ -78,14 +79,12 @@ def test_an_invalid_message_is_counted_not_published(make_node):
     raw: list[bytes] = []
     watcher.subscribe_raw("tsat/rig1/sim/truth/attitude", lambda _k, p: raw.append(p))
     good = m.TruthAttitude(t=1.0, q=(0, 0, 0, 1.0), w=(0, 0, 0), angle_deg=0.0, rate_deg_s=0.0)
-    wait_for(lambda: node.publish(node.keys.truth("sim"), good) or raw)
-    n = len(raw)
-    node.publish(node.keys.truth("sim"), m.TruthAttitude(t=1.0, q=(0, 0, 0, 1.0), w=(0, 0, math.nan),
+    wait_for(lambda: node.publish(node.keys.truth("sim"), good) or raw)  # linked up
+    node.publish(node.keys.truth("sim"), m.TruthAttitude(t=1.5, q=(0, 0, 0, 1.0), w=(0, 0, math.nan),
                                                          angle_deg=0.0, rate_deg_s=math.nan))
-    node.publish(node.keys.truth("sim"), good)
-    wait_for(lambda: len(raw) == n + 1)
-    time.sleep(0.2)
-    assert len(raw) == n + 1 and all(b"null" not in p for p in raw)
+    node.publish(node.keys.truth("sim"), msgspec.structs.replace(good, t=2.0))
+    wait_for(lambda: any(m.decode(p).t == 2.0 for p in raw))  # published after the invalid one, in order
+    assert all(b"null" not in p and m.decode(p).t != 1.5 for p in raw)
     assert node.counters["publish_refused"] == 1
 
 
