@@ -98,7 +98,7 @@ class TestbedConfig:
         merged = {**base.modes, **modes}
         try:
             routing = RoutingConfig(modes=merged, stale_s=float(get("routing", "stale_s", (int, float), 0.3)),
-                                    recover_samples=int(get("routing", "recover_samples", int, 3)), em=em)
+                                    recover_s=float(get("routing", "recover_s", (int, float), 1.0)), em=em)
         except ValueError as exc:
             raise TestbedConfigError(f"{path}: {exc}") from None
         nodes = tuple(get("nodes", "run", list, list(NODE_NAMES)))
@@ -122,7 +122,7 @@ class TestbedConfig:
         return self.recordings / time.strftime("session-%Y%m%d-%H%M%S.mcap")
 
     def routing_args(self) -> list[str]:
-        args = ["--stale-s", str(self.routing.stale_s), "--recover-samples", str(self.routing.recover_samples)]
+        args = ["--stale-s", str(self.routing.stale_s), "--recover-s", str(self.routing.recover_s)]
         if self.rig_config:
             args += ["--rig-config", self.rig_config]
         for ch in CHANNELS:
@@ -134,15 +134,20 @@ class TestbedConfig:
         fast = ["--fast"] if self.fast else []
         rig_cfg = ["--config", self.rig_config] if self.rig_config else []
         out: dict[str, NodeSpec] = {}
-        clocked = [n for n in ("em", "vision", "session") if n in self.nodes and
-                   (n != "em" or self.em_link == "virtual") and (n != "vision" or self.camera == "synthetic")]
+        # Fast mode: the EM and the session manager ask the clock for time; the router, the link, the vision
+        # encoder and the recorder only forward or record, and the clock checks their delivery ledgers.
+        clocked = [n for n in ("em", "session") if n in self.nodes and (n != "em" or self.em_link == "virtual")]
         clocked += list(participants)
+        members = [n for n, on in (("route", "route" in self.nodes), ("link", "em" in self.nodes),
+                                   ("vision", "vision" in self.nodes and self.camera == "synthetic"),
+                                   ("record", self.record and session_file is not None)) if on]
         # The synthetic camera renders at 10 fps in fast mode: a 640x480 frame costs ~18 ms, and at 30 fps the
         # renderer alone would hold a rehearsal to under 2x real time.
         camera = ["--camera", "--camera-fps", "10" if self.fast else "30"] if self.camera == "synthetic" else ["--no-camera"]
         out["rig"] = NodeSpec("rig", ["rig", "run", "--seed", str(self.seed), *fast, *rig_cfg, *camera,
                                       *(["--emulate-em"] if self.em_link == "virtual" else []),
-                                      *(["--participants", ",".join(clocked)] if self.fast else [])])
+                                      *(["--participants", ",".join(clocked), "--members", ",".join(members)]
+                                        if self.fast else [])])
         if self.em_link == "virtual":
             out["em"] = NodeSpec("em", ["em", "--can", "virtual:tsat", "--with-link", *fast, *self.em_args,
                                         *(["--rig-config", self.rig_config] if self.rig_config else [])])

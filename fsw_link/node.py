@@ -34,7 +34,9 @@ class LinkNode:
 
     `source` tags the published telemetry (`hw` for the real EM, `sim` for the virtual one). `reopen`, if
     given, opens a fresh transport after a failure (a USB adapter unplugged and back), counting into the
-    link's stats, e.g. `lambda stats: open_transport(spec, stats)`.
+    link's stats, e.g. `lambda stats: open_transport(spec, stats)`. `ledger_peer`, in fast mode, names the EM node
+    whose records this link handles: each received record counts in the node's delivery ledger once its messages
+    are published, so the fast clock waits for the telemetry as it does for bus messages (bridge/clock.py).
 
     The raw link goes to CAN logs (`can_log.py`): to `can_log` for the node's life if given, and, with
     `session_logs`, to `<session>.can.log` beside each session the session manager records (from its
@@ -43,7 +45,7 @@ class LinkNode:
 
     def __init__(self, node: Node, transport: can.BusABC, bridge_map: BridgeMap | None = None, source: str = "hw",
                  reopen: Callable[[LinkStats], can.BusABC] | None = None, can_log: CanLog | None = None,
-                 session_logs: bool = True):
+                 session_logs: bool = True, ledger_peer: str | None = None):
         self.node = node
         self.map = bridge_map if bridge_map is not None else BridgeMap.load()
         self.link = Link(transport, self.map.dictionary, clock=lambda: node.now())
@@ -53,10 +55,13 @@ class LinkNode:
         self._send_lock = threading.Lock()
         self._reported = dict.fromkeys(ERROR_COUNTERS, 0)
         self._last_event: dict[str, float] = {}
+        self._ledger_peer = ledger_peer
+        if ledger_peer:
+            node.handled_extra(node.keys.em_link_records, ledger_peer, 0)
         self.can_log = can_log
         self.session_log: CanLog | None = None
         node.subscribe(node.keys.em_cmd, self._on_command, m.GroundCommand)
-        node.subscribe(node.keys.em_inject, self._on_injection, m.SensorInjection)
+        node.subscribe(node.keys.em_injections, self._on_injection, m.SensorInjection)
         if session_logs:
             node.subscribe(node.keys.session("event"), self._on_session_event, m.SessionEvent)
 
@@ -124,6 +129,8 @@ class LinkNode:
                     continue
                 for name, msg in done:
                     self.node.publish(self.node.keys.em_telemetry(name), msg)
+                if self._ledger_peer:
+                    self.node.handled_extra(self.node.keys.em_link_records, self._ledger_peer)
             if time.monotonic() >= next_report:
                 self.report()
                 next_report = time.monotonic() + REPORT_S

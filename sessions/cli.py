@@ -49,7 +49,7 @@ def cmd_record(args: argparse.Namespace) -> int:
     if hasattr(signal, "SIGXFSZ"):  # a file-size limit is a write error (EFBIG) to handle, not a signal to die of
         signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
     with Node(args.name, Deployment.from_args(args), rig=args.rig) as node:
-        clock = make_clock(node, args.fast, participant=False)  # the recorder's own events carry testbed time
+        clock = make_clock(node, args.fast, participant=False)  # testbed time: MCAP log_time, its own events
         _say(f"hil record: recording {node.keys.all} to {out}")
         try:
             result = record(node, out, meta, stop, duration_s=args.duration, flush_every_s=args.flush_every)
@@ -113,13 +113,19 @@ def cmd_analyze(args: argparse.Namespace) -> int:
     from sessions.analysis import analyze
     from sessions.session_file import SessionFileError
 
+    from sessions.progress import progress_bar
+
     runs, code = [], 0
+    bar = progress_bar("analyze", len(args.sessions), "session") if len(args.sessions) > 1 else None
     for path in args.sessions:
         try:
             series, summary = analyze(path)
         except SessionFileError as exc:
             print(f"hil analyze: {exc}", file=sys.stderr)
             return 2
+        finally:
+            if bar is not None:
+                bar.update(1)
         runs.append((_label(Path(path), args.sessions), series, summary))
         if summary["integrity"]["status"] != "complete":
             code = 1
@@ -127,6 +133,8 @@ def cmd_analyze(args: argparse.Namespace) -> int:
             print(json.dumps(summary), flush=True)
         else:
             _print_summary(summary)
+    if bar is not None:
+        bar.close()
     if args.report:
         from sessions.report import write_report
 
@@ -232,7 +240,7 @@ def cmd_session_manager(args: argparse.Namespace) -> int:
     stop = stop_on_signals()
     dep = Deployment.from_args(args)
     with Node(args.name, dep, rig=args.rig) as node:
-        clock = make_clock(node, args.fast)
+        clock = make_clock(node, args.fast, phase=0)  # a commander: it runs before the EM at a shared instant
         manager = SessionManager(node, clock, dep.to_args(), recordings,
                                  echo=lambda line: print(line, flush=True), em=em)
         print(f"hil session-manager: listening on {node.keys.session('operator')}", flush=True)
@@ -286,8 +294,7 @@ def _run_live(args: argparse.Namespace, proc, params: dict[str, str]) -> int:
         return 2
     stop = stop_on_signals()
     with Node(f"run-{proc.name}", Deployment.from_args(args), rig=args.rig) as node:
-        clock = WallClock()
-        node.now = clock.now
+        clock = WallClock(node)
         threading.Thread(target=lambda: (stop.wait(), clock.stop()), daemon=True).start()
         ctx = ProcedureContext(node, clock, proc, proc.resolve(params), operator=getpass.getuser(),
                                echo=lambda line: print(line, flush=True), em=em)
@@ -324,14 +331,15 @@ def _run_embedded(args: argparse.Namespace, proc, params: dict[str, str]) -> int
     from sessions.embedded import write_setup
 
     out = Path(args.out) if args.out else None
-    nodes = tuple(n for n in NODE_NAMES if n != "link" and (args.dashboard or n != "dashboard"))
+    nodes = tuple(n for n in NODE_NAMES if n != "link" and (args.dashboard or n != "dashboard")
+                  and (args.camera or n != "vision"))
     with tempfile.TemporaryDirectory(prefix=f"hil-{proc.name}-") as tmp:
         rig_config, em_args = write_setup(proc, params, Path(tmp))
         if args.rig_config:
             rig_config = merge_rig_config(rig_config, Path(args.rig_config))
         cfg = TestbedConfig(rig=args.rig, deployment=Deployment.from_args(args), fast=args.fast, seed=args.seed,
                             nodes=nodes, rig_config=str(rig_config), em_args=em_args,
-                            recordings=Path(args.recordings))
+                            recordings=Path(args.recordings), camera="synthetic" if args.camera else "none")
         return run_testbed(cfg, out, proc.name, params, None)
 
 
@@ -383,6 +391,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", metavar="FILE.mcap", help="session recording (default recordings/session-<time>.mcap)")
     p.add_argument("--recordings", default="recordings", help="folder for recordings and node logs")
     p.add_argument("--dashboard", action="store_true", help="also start the dashboard")
+    p.add_argument("--no-camera", dest="camera", action="store_false",
+                   help="no synthetic camera and no vision encoder (the truth is the simulation's)")
     p.add_argument("--rig-config", help="with --connect: the live rig's config, whose [em] table is the EM model; "
                                         "embedded: tables laid over the procedure's set-up (a campaign row)")
     bus_options(p)

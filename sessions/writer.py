@@ -153,7 +153,7 @@ class SessionWriter:
     # --- writing ------------------------------------------------------------------------------------------------
 
     def write(self, key: str, payload: bytes, log_ns: int) -> None:
-        """Record one payload that arrived on `key` at wall time `log_ns` (ns since the epoch). Raises only OSError
+        """Record one payload that arrived on `key` at testbed time `log_ns` (ns; the recorder's clock). Raises only OSError
         (the disk); anything the file cannot hold as a testbed message is kept wrapped and counted."""
         try:
             self._write(key, payload, log_ns)

@@ -59,7 +59,6 @@ def fly_over_bus(make_node, wire, cfg, param, duration_s, before=None, inject=Fa
     testbed = RigBench(make_node, cfg, ground, inject)
     em_node = make_node("em")
     clock = SimClock(em_node)
-    em_node.now = clock.now
     computer = EmComputer(param, cfg.em, clock=EmClock(3.0, 20e-6))
     process = EmProcess(computer, em_node, em_link, clock, sensors="sim")
     time.sleep(0.5)  # let the sessions learn each other's subscribers, or early messages are dropped
