@@ -150,6 +150,8 @@ class ProcedureContext:
 
     def command(self, command: str, int_arg: int = 0, args: tuple[float, ...] = ()) -> None:
         """A ground command the FSW executes at its next cycle (t_exec 0: at once)."""
+        if self.abort_reason is None:  # the run takes the EM over from its opening safing; an abort never yields
+            self.safing.handed_over()
         ground_command(self.node, self.now(), command, int_arg, args)
 
     def attitude_command(self, angle_deg: float, rate_deg_s: float = 0.0) -> None:
@@ -160,9 +162,10 @@ class ProcedureContext:
     def lamp(self, **fields: Any) -> None:
         self.node.publish(self.node.keys.lamp_cmd, m.LampCommand(t=self.now(), source="sim", **fields))
 
-    def thrusters_off(self, why: str = "making the rig safe") -> None:
-        """Control law off, every thruster of the EM model to 0, repeated until the EM's telemetry confirms it."""
-        self.safing.command_off(f"{self.procedure.name}: {why}")
+    def thrusters_off(self, why: str = "making the rig safe", abort: bool = True) -> None:
+        """Control law off, every thruster of the EM model to 0, repeated until the EM's telemetry confirms it (or,
+        for the opening's `abort=False`, until the procedure commands the EM itself)."""
+        self.safing.command_off(f"{self.procedure.name}: {why}", abort)
 
     def wait(self, seconds: float) -> None:
         """Let `seconds` of testbed time pass (aborts still apply)."""

@@ -39,6 +39,7 @@ class Safing:
         self.confirmed.set()
         self._lock = threading.Lock()
         self._reason = ""
+        self._abort = False
         self._sent_at = self._nagged_at = -math.inf
         self._sends = 0
         self._subs = [node.subscribe(node.keys.em_telemetry("control"), self._on_control, m.EmControl),
@@ -48,10 +49,11 @@ class Safing:
     def thrusters(self) -> int:
         return max(self.model_thrusters, self.reported_thrusters)
 
-    def command_off(self, reason: str) -> None:
-        """Control law off and every thruster to 0 now, then until confirmed (see module doc)."""
+    def command_off(self, reason: str, abort: bool = True) -> None:
+        """Control law off and every thruster to 0 now, then until confirmed (see module doc). Only a procedure's
+        own opening safing (`abort` False) may be handed over to the procedure before it is confirmed."""
         with self._lock:
-            self._reason, self._sends = reason, 0
+            self._reason, self._sends, self._abort = reason, 0, abort
             self.confirmed.clear()
             self._send()
 
@@ -61,11 +63,17 @@ class Safing:
         self.node.count("safing_commands")
         command_off(self.node, self._sent_at, self.thrusters)
 
+    def _seen_firing(self, levels: list[float]) -> None:
+        """A thruster reported firing exists, whatever the model says (the link pads the FSW's array to 8)."""
+        firing = [i for i, level in enumerate(levels) if level]
+        if firing:
+            self.reported_thrusters = max(self.reported_thrusters, firing[-1] + 1)
+
     def _on_state(self, msg: m.ThrusterState, _key: str) -> None:
-        self.reported_thrusters = max(self.reported_thrusters, len(msg.commanded))
+        self._seen_firing(msg.commanded)
 
     def _on_control(self, msg: m.EmControl, _key: str) -> None:
-        self.reported_thrusters = max(self.reported_thrusters, len(msg.thruster_cmd))
+        self._seen_firing(msg.thruster_cmd)
         with self._lock:
             if self.confirmed.is_set() or msg.t < self._sent_at:
                 return
@@ -77,6 +85,13 @@ class Safing:
             elif msg.t - self._sent_at >= RESEND_S:
                 self.node.count("safing_repeats")
                 self._send()
+
+    def handed_over(self) -> None:
+        """A running procedure (not aborted) commands the EM again after making it safe: stop re-sending, or the
+        repeats would switch its control law off under it."""
+        with self._lock:
+            if not self._abort:
+                self.confirmed.set()
 
     def tick(self) -> None:
         """Called every procedure tick: re-send while the EM is silent, and say so now and then."""

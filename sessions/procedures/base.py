@@ -132,7 +132,7 @@ class Procedure(ABC):
                             "truth and EM telemetry"):
             ctx.abort("no truth or no EM telemetry: is the testbed up?")
         ctx.step("safe", "control law off, all thrusters off")
-        ctx.thrusters_off()
+        ctx.thrusters_off("the opening safe step", abort=False)
         ini = self.initial(p)
         ctx.step("initial condition", f"angle {ini.angle_deg:g} deg, rate {ini.rate_deg_s:g} deg/s")
 
