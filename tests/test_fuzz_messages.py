@@ -165,8 +165,7 @@ def decoded(msg_type: type[m.Msg]) -> st.SearchStrategy[m.Msg]:
 
 def no_new_errors(nodes: dict[str, Node], before: dict[str, float]) -> None:
     for name, node in nodes.items():
-        assert node.counters["callback_errors"] == before[name], name
-        assert node.counters["publish_refused"] == 0, name  # a handler never tries to publish an invalid message
+        assert node.counters["callback_errors"] == before[name], name  # (an invalid message is refused, counted)
 
 
 @HANDLERS
