@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
+import math
 import sys
 import threading
 import time
@@ -14,9 +16,12 @@ from typing import Any, Sequence
 
 import msgspec
 
+import zenoh
+
 from bridge import messages as m
 from bridge.commands import PluginError, bus_options, registrars
 from bridge.deployment import Deployment
+from bridge.errors import InputError, explain, positional_names, zenoh_text
 from bridge.keys import Keys
 from bridge.lifecycle import setup_logging, stop_on_signals
 from bridge.node import Node
@@ -74,6 +79,11 @@ def cmd_echo(args: argparse.Namespace) -> int:
         print(f"hil echo: --window {args.window}: a rate needs at least 2 messages", file=sys.stderr)
         return 2
     key = _absolute(args.key, args.rig)
+    try:
+        zenoh.KeyExpr(key)
+    except zenoh.ZError as exc:
+        raise InputError(f"key expression {args.key!r}", zenoh_text(exc),
+                         "give one like truth/attitude, sensor/** or tsat/rig1/*/sensor/sun/3") from None
     done = threading.Event()
     lock = threading.Lock()
     seen = 0
@@ -158,6 +168,27 @@ def cmd_list(args: argparse.Namespace) -> int:
     return 0
 
 
+def finite_float(text: str) -> float:
+    """argparse's float, without NaN and the infinities (no option of any command means them)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"{text!r} is not a finite number")
+    return value
+
+
+def _finite_floats(parser: argparse.ArgumentParser) -> None:
+    """Every float option of every subcommand refuses NaN and infinities."""
+    for action in parser._actions:
+        if action.type is float:
+            action.type = finite_float
+        if isinstance(action, argparse._SubParsersAction):
+            for child in action.choices.values():
+                _finite_floats(child)
+
+
 def _command(argv: Sequence[str]) -> str | None:
     """The subcommand named on the command line (the first word that is not an option of `hil` itself)."""
     return next((a for a in argv if not a.startswith("-")), None)
@@ -194,24 +225,35 @@ def build_parser(argv: Sequence[str] | None = None) -> argparse.ArgumentParser:
     if command not in BUILTIN:
         for register in registrars(command):
             register(sub)
+    _finite_floats(parser)
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """Run one `hil` command. Every error ends as one line on stderr naming the input and the fix (bridge.errors):
+    exit 2 for bad input, 1 for anything unexpected (traceback only with -v), 130 on Ctrl-C."""
     try:
         parser = build_parser(argv)
     except PluginError as exc:
         print(f"hil: {exc}", file=sys.stderr)
         return 2
-    args = parser.parse_args(argv)
+    args = parser.parse_args(argv)  # a malformed command line: argparse's usage line, exit 2
     setup_logging(args.verbose)
-    if hasattr(args, "rig"):
-        try:
-            Keys(args.rig)  # validate the rig id early, with a clear message
-        except ValueError as exc:
-            print(f"hil: --rig: {exc}", file=sys.stderr)
-            return 2
-    return int(args.func(args) or 0)
+    prog = f"hil {args.command}"
+    try:
+        if hasattr(args, "rig"):
+            try:
+                Keys(args.rig)  # the rig id early, with a clear message
+            except ValueError as exc:
+                raise InputError(f"--rig {args.rig}", str(exc), "give a plain name such as rig1") from None
+        return int(args.func(args) or 0)
+    except KeyboardInterrupt:
+        return 130
+    except Exception as exc:
+        logging.getLogger("hil").debug("%s failed", prog, exc_info=True)
+        line, status = explain(exc, args, positional_names(parser))
+        print(f"{prog}: {line}", file=sys.stderr, flush=True)
+        return status
 
 
 if __name__ == "__main__":

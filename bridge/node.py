@@ -3,8 +3,11 @@
 Every testbed process is one Node (or a few). It is the only place that touches Zenoh publishers and
 subscribers, so every node counts the same things the same way: messages in and out, decode errors, callback
 errors, loop overruns, plus whatever counters the node adds (link statistics, frames lost, ...). A payload that
-does not decode as the expected type is counted, logged and reported as a SessionEvent (at most one a second per
-key, with the count since the last), and the subscriber carries on with the next message.
+does not decode as the expected type (malformed, too large, too deep, or a value beyond the range its type declares)
+is counted in `decode_errors`, logged and reported as a SessionEvent (at most one a second per key, with the count
+since the last), and the subscriber carries on with the next message. A message this node would publish with a value
+beyond its declared range (a NaN from a model, say) is not published: it is counted in `publish_refused` and
+reported the same way, so nothing invalid ever leaves a node. The first heartbeat goes out at once.
 
 Guards where messages enter, applied to every typed subscription alike (each refusal counted, and reported as a
 SessionEvent at most once a second per kind and key):
@@ -81,7 +84,7 @@ class Node:
         # per (subscription, key): publisher -> sequence number of the last message handled
         self._handled: dict[tuple[int, str], dict[str, int]] = {}
         self._extra_handled: dict[str, dict[str, int]] = {}  # ledger entries not on the bus (the EM link's records)
-        for c in ("msgs_in", "msgs_out", "decode_errors", "callback_errors", "loop_overruns"):
+        for c in ("msgs_in", "msgs_out", "decode_errors", "publish_refused", "callback_errors", "loop_overruns"):
             self.counters[c] = 0.0
         self._publishers: dict[str, zenoh.Publisher] = {}
         self._subscribers: list[Any] = []
@@ -131,11 +134,18 @@ class Node:
         return pub
 
     def publish(self, key: str, msg: m.Msg) -> None:
-        """Publish `msg` on `key`, with this node's instance, name and per-key sequence number attached."""
+        """Publish `msg` on `key`, with this node's instance, name and per-key sequence number attached. An invalid
+        message (see bridge.messages.encode) is not published but counted and reported: a node never sends what it
+        would refuse. A caller that must tell someone (an operator's form) checks with `m.encode` first."""
+        try:
+            payload = m.encode(msg)
+        except m.InvalidMessage as exc:
+            self._refused(key, msg, exc)
+            return
         pub = self.publisher(key)
         with self._pub_lock:  # the sequence number and the put in one order, whichever thread publishes
             seq = self.published[key] + 1
-            pub.put(m.encode(msg), attachment=f"{self.instance}|{self.name}|{seq}".encode())
+            pub.put(payload, attachment=f"{self.instance}|{self.name}|{seq}".encode())
             self.published[key] = seq
         self.counters["msgs_out"] += 1
 
@@ -241,6 +251,13 @@ class Node:
                 self._typed_exprs[sid] = None
             sub.undeclare()
 
+    def _refused(self, key: str, msg: m.Msg, exc: Exception) -> None:
+        if isinstance(msg, m.SessionEvent):  # an invalid event is only logged: its report could fail the same way
+            self.counters["publish_refused"] += 1
+            log.warning("%s: not publishing an invalid event on %s: %s", self.name, key, exc)
+            return
+        self._refuse("publish_refused", key, f"not published on {key}: {exc}"[:1000])
+
     def _refuse(self, counter: str, key: str, text: str, kind: str | None = None, **data: Any) -> None:
         """Count a refused message; report it as an event (`kind`, default the counter's name) at most once a
         second per counter and key."""
@@ -267,12 +284,14 @@ class Node:
 
     def _heartbeat_loop(self) -> None:
         key = self.keys.health(self.name)
-        while not self._closed.wait(self._heartbeat_s):
+        while True:  # the first beat at once: a (re)started node is seen as soon as it is up
             try:
                 self.publish(key, self.health())
             except zenoh.ZError:
                 if not self._closed.is_set():
                     log.exception("%s: heartbeat failed", self.name)
+            if self._closed.wait(self._heartbeat_s):
+                return
 
     # --- lifetime -------------------------------------------------------------------------------------------------
 

@@ -23,6 +23,7 @@ from bridge.tables import ConfigError
 
 NODE_NAMES = ("rig", "em", "link", "vision", "route", "record", "session", "dashboard")
 ALL_NODES = (*NODE_NAMES, "foxglove")  # the Foxglove live server only when asked (`hil demo --foxglove`, nodes.run)
+DASHBOARD_TOKEN_ENV = "HIL_DASHBOARD_TOKEN"  # read by dashboard.access (bridge imports nothing above it)
 
 
 class TestbedConfigError(ValueError):
@@ -174,9 +175,9 @@ class TestbedConfig:
         em_model = ["--rig-config", self.rig_config] if self.rig_config else []  # the EM every node must agree on
         out["session"] = NodeSpec("session", ["session-manager", *fast, *em_model])
         dash = ["dashboard", "--host", self.dashboard_host, "--port", str(self.dashboard_port), *fast, *em_model]
-        if self.dashboard_token:
-            dash += ["--token", self.dashboard_token]
-        out["dashboard"] = NodeSpec("dashboard", dash)
+        # The token goes through the child's environment, never its command line (which every local user can read).
+        out["dashboard"] = NodeSpec("dashboard", dash, env={DASHBOARD_TOKEN_ENV: self.dashboard_token}
+                                    if self.dashboard_token else {})
         out["foxglove"] = NodeSpec("foxglove", ["foxglove", "--port", str(self.foxglove_port), *fast])
         wanted = set(self.nodes) | ({"link"} if "em" in self.nodes and self.em_link != "virtual" else set())
         return [spec for name, spec in out.items() if name in wanted]

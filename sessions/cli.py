@@ -5,12 +5,14 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import threading
 from pathlib import Path
 
 from bridge.commands import bus_options, node_options
 from bridge.deployment import Deployment
+from bridge.errors import InputError
 from bridge.lifecycle import stop_on_signals
 from bridge.node import Node
 
@@ -37,6 +39,11 @@ def cmd_record(args: argparse.Namespace) -> int:
     out = Path(args.out)
     if out.is_dir():
         print(f"hil record: --out {out} is a folder: give a file name, e.g. {out / 'session.mcap'}", file=sys.stderr)
+        return 2
+    not_folder = next((p for p in out.parents if p.exists() and not p.is_dir()), None)
+    if not_folder is not None:  # no disk fault to wait out: the path can never be written
+        print(f"hil record: --out {out}: {not_folder} is a file, not a folder; give a path in a folder",
+              file=sys.stderr)
         return 2
     stop = stop_on_signals()
     if hasattr(signal, "SIGXFSZ"):  # a file-size limit is a write error (EFBIG) to handle, not a signal to die of
@@ -171,15 +178,19 @@ def _print_summary(s: dict) -> None:
 
 
 def cmd_replay(args: argparse.Namespace) -> int:
+    from bridge.clock import make_clock
     from bridge.peers import JOIN_TIMEOUT_S
     from sessions.replay import replay
-    from sessions.session_file import SessionFileError
+    from sessions.session_file import SessionFile, SessionFileError
 
     if args.speed < 0:
         print("hil replay: --speed must be >= 0", file=sys.stderr)
         return 2
-    from bridge.clock import make_clock
-
+    try:
+        SessionFile.open(args.session)  # a file that cannot be replayed is refused before any wait for the bus
+    except SessionFileError as exc:
+        print(f"hil replay: {exc}", file=sys.stderr)
+        return 2
     stop = stop_on_signals()
     with Node(args.name, Deployment.from_args(args), rig=args.rig) as node:
         clock = make_clock(node, args.fast, participant=False)  # the replay's own events carry testbed time
@@ -223,11 +234,15 @@ def cmd_session_manager(args: argparse.Namespace) -> int:
     except ConfigError as exc:
         print(f"hil session-manager: {exc}", file=sys.stderr)
         return 2
+    recordings = Path(args.recordings)
+    recordings.mkdir(parents=True, exist_ok=True)  # an unusable folder is refused now (hil names --recordings)
+    if not os.access(recordings, os.W_OK | os.X_OK):
+        raise InputError(f"--recordings {recordings}", "not writable", "choose a folder you may write")
     stop = stop_on_signals()
     dep = Deployment.from_args(args)
     with Node(args.name, dep, rig=args.rig) as node:
         clock = make_clock(node, args.fast, phase=0)  # a commander: it runs before the EM at a shared instant
-        manager = SessionManager(node, clock, dep.to_args(), Path(args.recordings),
+        manager = SessionManager(node, clock, dep.to_args(), recordings,
                                  echo=lambda line: print(line, flush=True), em=em)
         print(f"hil session-manager: listening on {node.keys.session('operator')}", flush=True)
         watcher = threading.Thread(target=lambda: (stop.wait(), clock.stop()), daemon=True)
@@ -255,6 +270,10 @@ def cmd_run(args: argparse.Namespace) -> int:
     except ParamError as exc:
         print(f"hil run: {exc}", file=sys.stderr)
         return 2
+    if args.rig_config:  # refused now, whichever way the procedure runs (hil maps the error to one line)
+        from bridge.em_model import EMConfig
+
+        EMConfig.load(args.rig_config)
     if args.connect:
         return _run_live(args, proc, params)
     return _run_embedded(args, proc, params)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 import logging
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -87,7 +88,7 @@ def _calibrate(args: argparse.Namespace) -> int:
         with open_source(args.source, fps=args.fps) as source:
             result = calibrate(source, args.frames, args.sbf_sign, args.sbf_zero_deg, turn)
     except (SourceError, ValueError) as exc:
-        print(f"hil vision calibrate: {exc}")
+        print(f"hil vision calibrate: {exc}", file=sys.stderr)
         return 2
     cal = result.calibration
     cal.save(args.out)
@@ -111,7 +112,7 @@ def _track(args: argparse.Namespace) -> int:
         with open_source(args.source, fps=args.fps) as source:
             summary = track_to_csv(source, args.csv, cal)
     except (SourceError, ValueError, OSError) as exc:
-        print(f"hil vision track: {exc}")
+        print(f"hil vision track: {exc}", file=sys.stderr)
         return 2
     print(f"{summary}\nwrote {args.csv}")
     return 0
@@ -128,7 +129,7 @@ def _run(args: argparse.Namespace) -> int:
     try:
         cal = _load_calibration(args.calibration)
     except ValueError as exc:
-        print(f"hil vision run: {exc}")
+        print(f"hil vision run: {exc}", file=sys.stderr)
         return 2
     stop = stop_on_signals()
     with Node(args.name, Deployment.from_args(args), rig=args.rig) as node:
@@ -144,7 +145,7 @@ def _run(args: argparse.Namespace) -> int:
             source = bus_source(node) if args.source == "bus" else open_source(args.source, now=clock.now)
         except SourceError as exc:
             node.event("error", "vision_source", str(exc))
-            print(f"hil vision run: {exc}")
+            print(f"hil vision run: {exc}", file=sys.stderr)
             return 2
         print(f"hil vision run: tracking {source.name}", flush=True)
         try:

@@ -19,7 +19,7 @@ import numpy as np
 
 from bridge.attitude import converged_s
 from rig.em.quat import mult_quat, properize, quat_z
-from sessions.procedures.base import Initial, Param, Procedure
+from sessions.procedures.base import ANGLE, ATT_TOL, DAY_S, DURATION, Initial, Param, Procedure, RATE_TOL
 
 ESTIMATE_ERROR_DRAW_DEG = (90.0, 180.0)  # attitude error of a drawn initial estimate: far from the truth
 RATE_ERROR_DRAW_DEG_S = (0.5, 1.0)  # and its body-rate error (the gyros' turn-on bias is ~0.2 deg/s)
@@ -35,17 +35,19 @@ class AdStatic(Procedure):
     summary = "static attitude determination: EM at rest, face 3 toward the lamp, filter must converge"
     thesis = "5.2.1, 5.2.2"
     params = (
-        Param("duration_s", 300.0, "s", "observation time from the filter's start (thesis: 5 min)"),
-        Param("angle_deg", 0.0, "deg", "EM angle about SBF-Z (0: face 3 toward a lamp at azimuth 180)"),
-        Param("att_tol_deg", 1.0, "deg", "attitude error that counts as converged"),
-        Param("rate_tol_deg_s", 0.05, "deg/s", "rate error that counts as converged"),
-        Param("converge_by_s", 200.0, "s", "both errors must stay converged from this time on (thesis: ~100 s)"),
+        Param("duration_s", 300.0, "s", "observation time from the filter's start (thesis: 5 min)", (1.0, DAY_S)),
+        Param("angle_deg", 0.0, "deg", "EM angle about SBF-Z (0: face 3 toward a lamp at azimuth 180)", ANGLE),
+        Param("att_tol_deg", 1.0, "deg", "attitude error that counts as converged", ATT_TOL),
+        Param("rate_tol_deg_s", 0.05, "deg/s", "rate error that counts as converged", RATE_TOL),
+        Param("converge_by_s", 200.0, "s", "both errors must stay converged from this time on (thesis: ~100 s)",
+              DURATION),
         Param("estimate_error_deg", -1.0, "deg",
               "attitude error of the filter's initial estimate, about an axis drawn from the seed "
-              f"(negative: drawn from the seed, {ESTIMATE_ERROR_DRAW_DEG[0]:g}-{ESTIMATE_ERROR_DRAW_DEG[1]:g} deg)"),
+              f"(negative: drawn from the seed, {ESTIMATE_ERROR_DRAW_DEG[0]:g}-{ESTIMATE_ERROR_DRAW_DEG[1]:g} deg)",
+              (-1.0, 180.0)),
         Param("estimate_rate_error_deg_s", -1.0, "deg/s",
               "body-rate error of the initial estimate, along a direction drawn from the seed "
-              f"(negative: drawn, {RATE_ERROR_DRAW_DEG_S[0]:g}-{RATE_ERROR_DRAW_DEG_S[1]:g} deg/s)"),
+              f"(negative: drawn, {RATE_ERROR_DRAW_DEG_S[0]:g}-{RATE_ERROR_DRAW_DEG_S[1]:g} deg/s)", (-1.0, 20.0)),
     )
 
     def initial(self, p: dict[str, Any]) -> Initial:
@@ -66,6 +68,12 @@ class AdStatic(Procedure):
         q0 = properize(mult_quat(np.array([*(math.sin(half) * axis), math.cos(half)]), quat_z(math.radians(ini.angle_deg))))
         w0 = np.array([0.0, 0.0, math.radians(ini.rate_deg_s)]) + math.radians(rate_err) * rate_dir
         return q0, w0
+
+    def problems(self, p: dict[str, Any]) -> str:
+        if p["converge_by_s"] > p["duration_s"]:
+            return (f"converge_by_s ({p['converge_by_s']:g} s) is after the observation ends "
+                    f"(duration_s {p['duration_s']:g} s)")
+        return ""
 
     def run(self, ctx, p: dict[str, Any]) -> None:
         self.prepare(ctx, p)
