@@ -99,7 +99,7 @@ class Spec:
                 raise CampaignError(f"{where} {kind} wants {'a list' if kind == 'choice' else 'two numbers'}")
         try:                                        # every run's values must make a valid run: check the first
             first = spec.draw(0)
-            setup(name, spec.params_of(first), spec.rig, spec.rig_values(first))
+            setup(name, spec.params_of(first), spec.rig, spec.rig_values(first), spec.seed)
         except (ParamError, ValueError) as exc:
             raise CampaignError(f"{source}: {exc}") from None
         return spec
@@ -169,10 +169,11 @@ def merge_tables(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
-def setup(procedure: str, params: dict[str, Any], rig: dict[str, Any], dispersed: dict[str, Any]
+def setup(procedure: str, params: dict[str, Any], rig: dict[str, Any], dispersed: dict[str, Any], seed: int
           ) -> tuple[Any, Any, dict[str, Any]]:
     """The rig config, FSW parameters and resolved procedure parameters of one run: the embedded testbed's set-up
-    of the procedure (its initial condition, the FSW booting with control off), then the spec's rig overrides,
+    of the procedure (its initial condition, the FSW booting with control off and, for the attitude-determination
+    procedures, from an initial estimate drawn from `seed`, as `hil run --seed` does), then the spec's rig overrides,
     then the run's dispersed rig values. Raises ValueError (ConfigError, ParamError) naming the key."""
     from rig.config import RigConfig
     from rig.em.fswparam import load_fswparam
@@ -182,7 +183,7 @@ def setup(procedure: str, params: dict[str, Any], rig: dict[str, Any], dispersed
     proc = PROCEDURES[procedure]
     p = proc.resolve(params)
     with tempfile.TemporaryDirectory() as tmp:
-        rig_file, em_args = write_setup(proc, params, Path(tmp))
+        rig_file, em_args = write_setup(proc, params, Path(tmp), seed)
         initial = tomllib.loads(rig_file.read_text())
         param = load_fswparam(em_args[em_args.index("--fswparam") + 1])
     initial.pop("camera", None)                       # the loop has no camera: the truth is the simulator's
@@ -199,7 +200,7 @@ def fly(procedure: str, params: dict[str, Any], rig: dict[str, Any], dispersed: 
     from sessions.procedures import PROCEDURES
     from sessions.runner import ProcedureContext
 
-    cfg, param, p = setup(procedure, params, rig, dispersed)
+    cfg, param, p = setup(procedure, params, rig, dispersed, seed)
     proc = PROCEDURES[procedure]
     bus = LoopBus()
     testbed = LoopTestbed(cfg, param, bus, seed=seed)

@@ -171,7 +171,7 @@ def _rerun(args: argparse.Namespace, spec) -> int:
         from bridge import free_loopback_port
         from sessions.analysis import analyze
 
-        cfg, _param, _p = setup(spec.procedure, spec.params_of(values), spec.rig, spec.rig_values(values))
+        cfg, _param, _p = setup(spec.procedure, spec.params_of(values), spec.rig, spec.rig_values(values), seed)
         Path(args.out).mkdir(parents=True, exist_ok=True)
         with tempfile.TemporaryDirectory(prefix="hil-campaign-") as tmp:
             rig_file = Path(tmp) / "row.rig.toml"
