@@ -31,7 +31,7 @@ def main() -> None:
     ap.add_argument("--runs", type=int, default=4, help="in-process runs")
     args = ap.parse_args()
     spec = Spec.from_dict({"procedure": args.procedure, "runs": args.runs, "seed": 1,
-                           "params": {"duration_s": args.duration}})
+                           "params": {"duration_s": args.duration, "converge_by_s": args.duration}})
     t0 = time.perf_counter()
     rows = run_campaign(spec, workers=0)
     serial = time.perf_counter() - t0
@@ -43,7 +43,8 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
         subprocess.run([sys.executable, "-m", "bridge.cli", "run", args.procedure, "--fast", "--seed", "1",
-                        "--param", f"duration_s={args.duration}", "--recordings", tmp,
+                        "--param", f"duration_s={args.duration}", "--param", f"converge_by_s={args.duration}",
+                        "--recordings", tmp,
                         "--rendezvous", f"tcp/127.0.0.1:{free_loopback_port()}"], check=False,
                        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         bus = time.perf_counter() - t0

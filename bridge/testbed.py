@@ -149,12 +149,12 @@ class TestbedConfig:
                                       *(["--emulate-em"] if self.em_link == "virtual" else []),
                                       *(["--participants", ",".join(clocked), "--members", ",".join(members)]
                                         if self.fast else [])])
-        if self.em_link == "virtual":
+        beside = ["--session", str(session_file)] if self.record and session_file is not None else []
+        if self.em_link == "virtual":  # the link runs in the EM's process: the raw link beside the session from there
             out["em"] = NodeSpec("em", ["em", "--can", "virtual:tsat", "--with-link", *fast, *self.em_args,
-                                        *(["--rig-config", self.rig_config] if self.rig_config else [])])
+                                        *(["--rig-config", self.rig_config] if self.rig_config else []), *beside])
         else:
             kind, _, rest = self.em_link.partition(":")
-            beside = ["--session", str(session_file)] if self.record and session_file is not None else []
             out["link"] = NodeSpec("link", ["link", f"--{kind}", rest, *beside])  # the raw link beside the session
         vision_src = "bus" if self.camera == "synthetic" else self.camera
         out["vision"] = NodeSpec("vision", ["vision", "run", "--source", vision_src,

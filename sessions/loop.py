@@ -18,6 +18,7 @@ import math
 from collections.abc import Callable
 from typing import Any
 
+import msgspec
 import zenoh
 
 from bridge import messages as m
@@ -153,7 +154,12 @@ class LoopTestbed:
         self.sim.command_thrusters(self.em.thr_cmd)
         seq = (self.em.fsw.time_cntr - 1) % 256          # the link's per-record sequence number
         for name, values in self.em.telemetry():
-            for record, msg in self._assembler.push(Record(name, values, seq=seq, t=tick.t)):
+            try:
+                done = self._assembler.push(Record(name, values, seq=seq, t=tick.t))
+            except msgspec.ValidationError:          # a NaN filter state: the link cannot send it either
+                self.bus.count("tlm_refused")
+                continue
+            for record, msg in done:
                 key = self._tlm.get(record)
                 if key is not None:
                     self.bus.publish(key, msg)

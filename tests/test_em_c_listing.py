@@ -27,8 +27,12 @@ from rig.em.quat import properize, quat_to_dcm
 REL = 1e-12
 P = load_fswparam()
 # no example database: a test leaves no files behind (a failure prints its example to reproduce it)
-FAST = settings(max_examples=1500, deadline=None, database=None, suppress_health_check=[HealthCheck.too_slow])
-SLOW = settings(max_examples=1000, deadline=None, database=None, suppress_health_check=[HealthCheck.too_slow])
+# derandomize: the same examples every run, so a verdict never depends on the draw (a new edge case is found by
+# raising max_examples or dropping derandomize by hand, then kept as an @example).
+FAST = settings(max_examples=1500, deadline=None, database=None, derandomize=True,
+                suppress_health_check=[HealthCheck.too_slow])
+SLOW = settings(max_examples=1000, deadline=None, database=None, derandomize=True,
+                suppress_health_check=[HealthCheck.too_slow])
 
 
 @pytest.fixture(scope="module")

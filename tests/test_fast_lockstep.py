@@ -68,5 +68,6 @@ def test_same_seed_same_session_idle_and_loaded(tmp_path: Path) -> None:
     for topic in quiet:
         assert quiet[topic] == loaded[topic], f"{topic}: {len(quiet[topic])} vs {len(loaded[topic])} messages differ"
     assert quiet_figures == loaded_figures
-    # duration_s is testbed time: the procedure's own length (its observation plus the 0.1 s set-up tick)
-    assert abs(quiet_figures["duration_s"] - (DURATION_S + 0.1)) < 0.05
+    # duration_s is testbed time: the procedure's own length (its observation from the filter's first estimate, at
+    # most one 0.5 s EM cycle after the 0.1 s set-up tick, plus that tick)
+    assert DURATION_S + 0.1 - 0.05 < quiet_figures["duration_s"] < DURATION_S + 0.6 + 0.05

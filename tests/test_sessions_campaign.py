@@ -49,7 +49,7 @@ def test_campaign_on_dask_gives_a_table_plots_and_rows_that_fly_again(tmp_path: 
 
 
 def test_serial_and_parallel_runs_agree() -> None:
-    spec = Spec.from_dict({"procedure": "ad-static", "runs": 2, "seed": 5, "params": {"duration_s": 15},
+    spec = Spec.from_dict({"procedure": "ad-static", "runs": 2, "seed": 5, "params": {"duration_s": 15, "converge_by_s": 15},
                            "disperse": {"rig.body.mass_kg": {"normal": [1.33, 0.05]}}})
     here = run_campaign(spec, workers=0)
     assert [r["rig.body.mass_kg"] for r in here] == [spec.draw(0)["rig.body.mass_kg"], spec.draw(1)["rig.body.mass_kg"]]

@@ -19,7 +19,7 @@ from tests.conftest import ROOT, hil_argv
 def rotating_session(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("resim")
     session = out / "rot.mcap"
-    r = subprocess.run(hil_argv("run", "ad-rotating", "--fast", "--seed", "3", "--param", "duration_s=40",
+    r = subprocess.run(hil_argv("run", "ad-rotating", "--fast", "--seed", "3", "--param", "duration_s=40", "--param", "converge_by_s=40",
                                 "--out", str(session), "--recordings", str(out),
                                 "--rendezvous", f"tcp/127.0.0.1:{free_loopback_port()}"),
                        capture_output=True, text=True, cwd=ROOT, timeout=400)
@@ -54,3 +54,16 @@ def test_resim_refuses_what_it_cannot_use(rotating_session: Path, tmp_path: Path
     r = subprocess.run(hil_argv("resim", str(empty), "--estimator", "ukf"), capture_output=True, text=True,
                        cwd=ROOT, timeout=120)
     assert r.returncode == 2 and "FSW cycle" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+
+
+def test_the_embedded_testbed_logs_the_raw_link_beside_the_session(rotating_session: Path) -> None:
+    """The virtual EM's in-process link writes the session's CAN log too (candump format, both directions), which
+    `hil link --replay` takes back in (tests/test_link_can_log.py)."""
+    from fsw_link.can_log import read_log, session_log_path
+    from fsw_link.stats import LinkStats
+
+    log = session_log_path(rotating_session)
+    lines = log.read_text().splitlines()
+    assert any(line.endswith(" R") for line in lines) and any(line.endswith(" T") for line in lines), lines[:3]
+    bad: list[str] = []
+    assert len(list(read_log(log, LinkStats(), lambda _n, line: bad.append(line)))) == len(lines) and not bad

@@ -115,7 +115,7 @@ def test_calibrate_cli_writes_the_file_and_the_picture(clips, tmp_path, capsys):
     err = errors(np.array([np.nan if m.lost else m.angle_deg for m in out_m]), clip.camera_angle_deg)
     assert sum(not m.lost for m in out_m) == len(out_m) and np.sqrt(np.mean(err**2)) <= 0.1
     assert hil(["vision", "calibrate", str(path), "-o", str(out), "--turn", "+z", "--frames", "2"]) == 2
-    assert "too little to tell the direction" in capsys.readouterr().out  # 2 frames at 10 deg/s: at rest
+    assert "too little to tell the direction" in capsys.readouterr().err  # 2 frames at 10 deg/s: at rest
 
 
 def test_a_still_frame_is_learnt_with_less(clips):

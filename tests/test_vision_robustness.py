@@ -31,7 +31,7 @@ def test_missing_file_is_a_clear_error(tmp_path, capsys):
     with pytest.raises(SourceError, match="not found: .*nope.avi"):
         open_video_file(tmp_path / "nope.avi")
     assert hil(["vision", "track", str(tmp_path / "nope.avi"), "--csv", str(tmp_path / "o.csv")]) == 2
-    assert "video file not found" in capsys.readouterr().out
+    assert "video file not found" in capsys.readouterr().err
     (tmp_path / "junk.avi").write_bytes(b"\x00garbage" * 100)
     with pytest.raises(SourceError, match="cannot open"):
         open_video_file(tmp_path / "junk.avi")

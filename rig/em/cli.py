@@ -41,12 +41,22 @@ def cmd_em(args: argparse.Namespace) -> int:
         print(f"hil em: {exc}", file=sys.stderr)
         return 2
     spec = f"can:{args.can}" if args.can else f"serial:{args.serial}"
+    if args.session and not args.with_link:
+        print("hil em: --session needs --with-link (the raw link is the link node's to log)", file=sys.stderr)
+        return 2
     if args.with_link and not args.can:
         print("hil em: --with-link needs --can (both ends of the link on one bus in this process)", file=sys.stderr)
         return 2
     if args.can and args.can.split(":")[0] == "virtual" and not args.with_link:
         log.warning("python-can virtual buses join only inside one process: a link node in another process will "
                     "not hear this EM (use --with-link, --serial with a pty, or a socketcan vcan)")
+    from fsw_link.can_log import CanLog, CanLogError, session_log_path
+
+    try:
+        can_log = CanLog(session_log_path(args.session)) if args.session else None
+    except CanLogError as exc:
+        print(f"hil em: --session {args.session}: {exc}", file=sys.stderr)
+        return 2
     try:
         transport = fsw_link.open_transport(spec)
         ground = fsw_link.open_transport(spec) if args.with_link else None
@@ -61,7 +71,7 @@ def cmd_em(args: argparse.Namespace) -> int:
         clock = make_clock(node, args.fast)
         link = fsw_link.Link(transport, clock=clock.now)
         em_clock = clock if isinstance(clock, SimClock) else None
-        link_thread = _start_link_node(ground, dep, args, stop, em_clock) if ground is not None else None
+        link_thread = _start_link_node(ground, dep, args, stop, em_clock, can_log) if ground is not None else None
         try:
             n = run_em(computer, node, link, clock, stop, args.duration, "sim" if args.sensors == "sim" else None)
         finally:
@@ -105,7 +115,7 @@ def fsw_metadata(em_args: list[str]) -> dict[str, str]:
 
 
 def _start_link_node(transport, dep: Deployment, args: argparse.Namespace, stop,
-                     em_clock: SimClock | None) -> threading.Thread:
+                     em_clock: SimClock | None, can_log=None) -> threading.Thread:
     """The testbed's end of the link (fsw_link.LinkNode, telemetry tagged ``sim``) in this process, on the same
     python-can bus: the embedded testbed's way of reaching a virtual bus, which spans one process only. In fast
     mode it reads the EM's clock (it stamps each record at the instant the EM sent it) and accounts for the EM's
@@ -122,7 +132,8 @@ def _start_link_node(transport, dep: Deployment, args: argparse.Namespace, stop,
 
         node = Node(args.link_name, dep, rig=args.rig, clock=own_clock)
         clock = node.clock
-        link_node = LinkNode(node, transport, source="sim", ledger_peer=args.name if em_clock else None)
+        link_node = LinkNode(node, transport, source="sim", ledger_peer=args.name if em_clock else None,
+                             can_log=can_log)
         ready.set()
         try:
             link_node.run(stop)
@@ -164,4 +175,6 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="also run the link node (fsw_link) in this process, on the other end of the --can bus")
     node_options(p, "em", fast_help="fast mode: follow the published sim clock in lockstep")
     p.add_argument("--link-name", default="link", help="node name of the --with-link link node (default link)")
+    p.add_argument("--session", metavar="FILE.mcap", help="with --with-link: the raw link to FILE.can.log beside this "
+                                                           "session recording (the testbed passes it)")
     p.set_defaults(func=cmd_em)
