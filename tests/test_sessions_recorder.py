@@ -17,6 +17,7 @@ from mcap.reader import make_reader
 
 from bridge import messages as m
 from bridge.keys import message_type_for
+from bridge.peers import wait_for_subscribers
 from conftest import ROOT, run_hil, spawn_hil, wait_for
 from msg_examples import example
 from sessions.recorder import Recorder
@@ -86,6 +87,7 @@ def test_recording_reads_back_through_foxglove_mcap_core(tmp_path, make_node, de
     node = make_node("traffic")
     health = recorder_health(node)
     wait_for(lambda: health, timeout=20)
+    assert wait_for_subscribers(node, [node.keys.sun(2)], 20)  # the recorder hears us (its heartbeat may come first)
     sent = bus_traffic(node)
     wait_for(lambda: all(health.get("recorded", 0) >= sum(sent.values()) for _ in [0]), timeout=20)
     said = stop_recorder(proc)
@@ -121,6 +123,9 @@ def test_sigkill_loses_at_most_the_last_second(tmp_path, make_node, deployment):
     node = make_node("gyro-source")
     health = recorder_health(node)
     wait_for(lambda: health, timeout=20)
+    # The recorder's heartbeat can reach us before its subscription does: what is sent before that is lost on the
+    # bus, not by the recorder, so the source starts once its publisher matches the recorder's subscriber.
+    assert wait_for_subscribers(node, [node.keys.gyro(3)], 20)
     sent: list[float] = []
     stop = threading.Event()
 
