@@ -53,9 +53,27 @@ def run_hil(*args: str, timeout: float = 60, **kw) -> subprocess.CompletedProces
     return subprocess.run(hil_argv(*args), capture_output=True, text=True, timeout=timeout, cwd=ROOT, **kw)
 
 
+_SPAWNED: list[subprocess.Popen] = []
+
+
 def spawn_hil(*args: str, **kw) -> subprocess.Popen:
-    """Start `hil ARGS` in a child process (the caller stops it)."""
-    return subprocess.Popen(hil_argv(*args), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT, **kw)
+    """Start `hil ARGS` in a child process (the caller stops it; one that a failed test leaves behind is killed
+    at the test's teardown)."""
+    proc = subprocess.Popen(hil_argv(*args), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT,
+                            **kw)
+    _SPAWNED.append(proc)
+    return proc
+
+
+@pytest.fixture(autouse=True)
+def _no_child_left() -> None:
+    """No `hil` child outlives its test, whatever the test did before it failed."""
+    yield
+    while _SPAWNED:
+        proc = _SPAWNED.pop()
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(10)
 
 
 def wait_for(pred: Callable[[], object], timeout: float = 10.0, every: float = 0.05) -> object:
