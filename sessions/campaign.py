@@ -34,6 +34,7 @@ from typing import Any
 import numpy as np
 
 from bridge.attitude import converged_s
+from sessions.files import unused_path
 
 FIGURES = ("attitude_error_deg_final", "attitude_error_deg_rms", "rate_error_deg_s_final", "attitude_converged_s",
            "rate_converged_s", "duration_s", "real_time_factor")
@@ -337,13 +338,8 @@ def write_outputs(spec: Spec, rows: list[dict[str, Any]], out: Path) -> dict[str
 
 
 def _fresh(path: Path) -> Path:
-    """`path`, or a numbered sibling if it exists: results are never overwritten."""
-    n = 1
-    out = path
-    while out.exists():
-        out = path.with_name(f"{path.stem}-{n}{path.suffix}")
-        n += 1
-    return out
+    """`path`, or its first free numbered sibling (`name-1.csv`, ...): results are never overwritten."""
+    return unused_path(path.parent, lambda n: f"{path.stem}-{n}{path.suffix}" if n else path.name)
 
 
 def _plots(spec: Spec, rows: list[dict[str, Any]], summ: dict[str, Any], out: Path) -> None:

@@ -37,6 +37,7 @@ from scipy.signal import lfilter
 from bridge import messages as m
 from rig.config import RigConfig
 from rig.thrusters import ThrusterGeometry
+from sessions.files import unused_path
 from sessions.session_file import SessionFile
 
 Z95 = 1.959963984540054
@@ -508,11 +509,7 @@ def write_parameter_files(res: Identification, cfg: RigConfig, session: Path, ou
     out_dir.mkdir(parents=True, exist_ok=True)
     written = []
     for suffix, text in zip(("rig", "fswparam"), parameter_files(res, cfg, session.name)):
-        path = out_dir / f"{session.stem}.identified.{suffix}.toml"
-        n = 1
-        while path.exists():
-            path = out_dir / f"{session.stem}.identified-{n}.{suffix}.toml"
-            n += 1
+        path = unused_path(out_dir, lambda n: f"{session.stem}.identified{f'-{n}' if n else ''}.{suffix}.toml")
         with open(path, "x") as f:
             f.write(text)
         written.append(path)

@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Protocol
 
 import numpy as np
 
@@ -49,16 +48,6 @@ class EstimatorParam:
     # The reported rate: the bias-corrected gyro smoothed by a constant-rate model whose rate wanders by this much
     # (rad/s^2 / sqrt(Hz)): ~1e-8 N m of unmodelled torque on the 2.2e-3 kg m^2 EM. Known thruster torque is fed in.
     rate_accel_sigma: float = 5e-6
-
-
-class Estimator(Protocol):
-    name: str
-
-    def cycle(self, dt: float, rates: np.ndarray, sun: np.ndarray | None, mag: np.ndarray,
-              q_triad: np.ndarray | None, accel: np.ndarray = ...) -> tuple[np.ndarray, np.ndarray]:
-        """One FSW cycle: body rates measured (rad/s), the valid Sun vector or None, the field (SBF), TRIAD's
-        quaternion or None, the commanded angular acceleration; returns the estimate (quaternion, body rates)."""
-        ...
 
 
 def compose(p: np.ndarray, q: np.ndarray) -> np.ndarray:
