@@ -16,8 +16,10 @@ Layout under `tsat/<rig>/`:
     session/{event,procedure,operator}
     routing/<channel>              the sensor-source map
     health/<node>, alive/<node>    heartbeats and liveliness tokens
-    chamber/...                    the vacuum chamber and its interlocks (no message type yet; the dashboard shows
-                                   whatever testbed message arrives there)
+    chamber/pressure               the selected chamber pressure (sim/ and hw/ carry each source's, routed like a sensor)
+    chamber/interlock              the thrust interlock's state (permit or not, and why)
+    actuator/ppu[/cmd]             the PPU's per-channel telemetry (routed: sim/ the rig's model, hw/ the EM link),
+                                   and the HV on/off command
     clock, clock/request           the fast-mode clock and its time-advance requests
     clock/report/<node>            each fast-mode node's delivery ledger (queried by the clock master)
 """
@@ -140,6 +142,20 @@ class Keys:
     def chamber(self, what: str = "**") -> str:
         return self._k("chamber", what)
 
+    def pressure(self, origin: Origin = None) -> str:
+        return self._k(*self._origin(origin), "chamber", "pressure")
+
+    @property
+    def interlock(self) -> str:
+        return self._k("chamber", "interlock")
+
+    def ppu(self, origin: Origin = None) -> str:
+        return self._k(*self._origin(origin), "actuator", "ppu")
+
+    @property
+    def ppu_cmd(self) -> str:
+        return self._k("actuator", "ppu", "cmd")
+
     def health(self, node: str = "*") -> str:
         return self._k("health", node)
 
@@ -188,6 +204,10 @@ def message_type_for(key: str) -> type[m.Msg] | None:
         ("em", "inject"): m.SensorInjection,
         ("actuator", "thrusters"): m.ThrusterState,
         ("actuator", "thrusters", "cmd"): m.ThrusterCommand,
+        ("actuator", "ppu"): m.PpuTelemetry,
+        ("actuator", "ppu", "cmd"): m.PpuCommand,
+        ("chamber", "pressure"): m.ChamberPressure,
+        ("chamber", "interlock"): m.Interlock,
         ("lamp",): m.Lamp,
         ("lamp", "cmd"): m.LampCommand,
         ("fault",): m.FaultInjection,

@@ -289,6 +289,60 @@ class OperatorCommand(Msg, tag="operator.cmd"):
     operator: Name = ""
 
 
+# --- the chamber and the PPU (thesis 2.2.3, 5.1.4) ------------------------------------------------------------
+
+PressurePa = _range(0.0, 2.0e5, "pressure, Pa (1 atm = 101325 Pa; 1 mbar = 100 Pa)")
+PpuVolts = _range(-2000.0, 2000.0, "emitter voltage, V (the Espace PPU drives up to +-1600 V)")
+PpuAmps = _range(-1.0e-2, 1.0e-2, "emitter current, A (an electrospray emits microamperes; an arc reads milliamperes)")
+ThrustN = _range(-1.0e-3, 1.0e-3, "thrust, N (an electrospray thruster gives micronewtons)")
+Polarity = Annotated[int, Meta(ge=-1, le=1, description="emitter polarity: +1, -1, or 0 while HV is off")]
+# Pfeiffer's gauge status codes 0..6 (TPG 26x/36x `PRx` reply), by name.
+GaugeStatus = Literal["ok", "underrange", "overrange", "sensor_error", "sensor_off", "no_sensor", "identification_error"]
+
+
+class ChamberPressure(Msg, tag="chamber.pressure"):
+    """The vacuum chamber's pressure from one gauge: `hw` a real gauge controller, `sim` the rig's chamber model.
+
+    `status` is the gauge's own; `pressure_pa` is None when the gauge gives no reading (sensor error, off, absent),
+    which the interlock treats like no reading at all."""
+
+    gauge: Name
+    status: GaugeStatus
+    pressure_pa: PressurePa | None
+
+
+class PpuTelemetry(Msg, tag="actuator.ppu"):
+    """What the PPU feeds back for each thruster channel (thesis 2.2.3), one list entry a channel, in the EM model's
+    thruster order: the applied emitter voltage and current, the polarity (alternated about once a second), whether
+    the channel's high voltage is on, and the thrust estimated from the measured V and I (eq. 2.2)."""
+
+    voltage_v: Annotated[list[PpuVolts], Meta(max_length=MAX_THRUSTERS)]
+    current_a: Annotated[list[PpuAmps], Meta(max_length=MAX_THRUSTERS)]
+    polarity: Annotated[list[Polarity], Meta(max_length=MAX_THRUSTERS)]
+    hv_enabled: Annotated[list[bool], Meta(max_length=MAX_THRUSTERS)]
+    thrust_est_n: Annotated[list[ThrustN], Meta(max_length=MAX_THRUSTERS)]
+
+
+class PpuCommand(Msg, tag="actuator.ppu.cmd"):
+    """Switch the PPU's high voltage on or off (every channel). HV on is hazardous: it passes the interlock only."""
+
+    hv_on: bool
+    operator: Name = ""
+
+
+class Interlock(Msg, tag="chamber.interlock"):
+    """The thrust interlock: `permit` is True only while the chamber pressure is fresh and below `limit_pa`, or an
+    operator override is in force (`override_by` names who). Without a fresh permit every gate stays closed: no
+    thruster level above 0 and no HV on leaves the testbed."""
+
+    permit: bool
+    reason: Text
+    limit_pa: PressurePa
+    pressure_pa: PressurePa | None = None
+    override: bool = False
+    override_by: Name = ""
+
+
 # --- session, health, routing, clock ----------------------------------------------------------------------------
 
 
@@ -373,6 +427,7 @@ MESSAGE_TYPES: tuple[type[Msg], ...] = (
     TruthAttitude, SunSensor, Gyro, Magnetometer, VisionAngle, CameraFrame,
     EmStatus, EmSensors, EmAttitude, EmControl,
     GroundCommand, SensorInjection, ThrusterCommand, ThrusterState, Lamp, LampCommand, FaultInjection,
+    ChamberPressure, PpuTelemetry, PpuCommand, Interlock,
     OperatorCommand, SessionEvent, ProcedureStatus, NodeHealth, SourceSelection, Clock, ClockRequest, ClockReport,
 )
 AnyMsg = Union[MESSAGE_TYPES]  # type: ignore[valid-type]
