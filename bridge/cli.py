@@ -12,6 +12,7 @@ import sys
 import threading
 import time
 from collections import deque
+from dataclasses import replace
 from typing import Any, Sequence
 
 import msgspec
@@ -19,6 +20,7 @@ import msgspec
 import zenoh
 
 from bridge import messages as m
+from bridge import trust
 from bridge.commands import PluginError, bus_options, registrars
 from bridge.deployment import Deployment
 from bridge.errors import InputError, explain, positional_names, zenoh_text
@@ -36,9 +38,9 @@ def _absolute(key: str, rig: str) -> str:
 
 def cmd_router(args: argparse.Namespace) -> int:
     """A Zenoh router in this Python process: the meeting point of a multi-machine testbed."""
-    listen = args.listen or ["tcp/127.0.0.1:7447"]
-    dep = Deployment(mode="router", listen=listen, connect=args.connect or [],
-                     config_file=Deployment.from_args(args).config_file)
+    listen = args.listen or [f"{'tls' if args.tls else 'tcp'}/127.0.0.1:7447"]
+    dep = replace(Deployment.from_args(args), mode="router", listen=listen, connect=args.connect or [],
+                  tls_role=trust.ROUTER)
     stop = stop_on_signals()
     with Node("router", dep, rig=args.rig):
         print(f"hil router listening on {', '.join(listen)}", flush=True)

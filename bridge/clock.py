@@ -170,6 +170,8 @@ class SimClockMaster:
         self._phase = -1
         self._step = 0
         self._expected = set(participants)
+        self._declared = frozenset(self._expected)  # named at start: then no one else takes part (bridge/trust.py)
+        self._ghosts: set[str] = set()
         self._members = set(members) | self._expected
         self._requests: dict[str, float] = {}
         self._commanders: set[str] = set()
@@ -181,6 +183,8 @@ class SimClockMaster:
         self._stall_warn_s = stall_warn_s
         self.rounds = 0
         node.attach_clock(self)
+        if self._declared:
+            node.expect_senders(node.keys.clock_request, tuple(sorted(self._declared)))
         node.subscribe(node.keys.clock_request, self._on_request, m.ClockRequest)
         self._live = node.session.liveliness().declare_subscriber(node.keys.alive("*"), self._on_liveliness)
         self._publish()
@@ -232,7 +236,9 @@ class SimClockMaster:
                 continue
             out[report.node] = report
             self._members.add(report.node)  # from now on its ledger is required (until its token vanishes)
-            if report.participant:
+            if report.participant and self._declared and report.node not in self._declared:
+                self._refuse_ghost(report.node)  # its ledger counts, its time requests do not
+            elif report.participant:
                 with self._cond:
                     self._expected.add(report.node)
                     if report.phase == 0:
@@ -244,6 +250,14 @@ class SimClockMaster:
                                        subscriptions=subs)
         self.rounds += 1
         return out
+
+    def _refuse_ghost(self, name: str) -> None:
+        self._node.count("sender_refused")
+        if name not in self._ghosts:
+            self._ghosts.add(name)
+            self._node.event("warning", "sender_refused", f"fast clock: {name} claims to take part but was not "
+                             f"named at start ({', '.join(sorted(self._declared))}); its time requests are ignored",
+                             publisher=name)
 
     def _subscribes(self, subs: list[str], key: str) -> bool:
         ck = (tuple(subs), key)

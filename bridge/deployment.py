@@ -12,6 +12,10 @@ the explicit options above then override it. A file never widens listening beyon
 `listen.endpoints` of its own (Zenoh's default would bind every interface) listens on loopback only. To listen on
 every interface, say so in the file (`listen: { endpoints: ["tcp/[::]:7447"] }`) or with `--listen`.
 
+`--tls DIR` (a multi-machine testbed): every link is mutual TLS under the testbed's CA with this node's role
+certificate, every endpoint must be `tls/`, and a router or peer enforces the testbed's access control
+(bridge/trust.py: who may publish the clock, verdicts and operator commands).
+
 Every option Zenoh rejects (an endpoint, a config file) is an InputError naming that option.
 """
 
@@ -27,6 +31,7 @@ from typing import Literal
 
 import zenoh
 
+from bridge import trust
 from bridge.errors import InputError, zenoh_text
 
 log = logging.getLogger(__name__)
@@ -48,10 +53,13 @@ class Deployment:
     may_host: bool = True  # False for onlookers (`hil echo`, `hil list`): they must never hold the meeting point
     instance: str = ""  # the testbed instance this node belongs to ("" for a standalone tool: it accepts any)
     max_skew_s: float = 1.0  # a testbed node refuses a message whose `t` is further than this from its clock
+    tls: Path | None = None  # mutual TLS and access control with the certificates in this folder (bridge/trust.py)
+    tls_role: str = trust.OPERATOR  # whose certificate this process presents (a node's name; see trust.role_of)
 
     @property
     def embedded(self) -> bool:
-        return self.mode == "peer" and not self.connect and not self.listen and self.config_file is None
+        return (self.mode == "peer" and not self.connect and not self.listen and self.config_file is None
+                and self.tls is None)
 
     def _file_config(self) -> zenoh.Config:
         if self.config_file is None:
@@ -76,10 +84,30 @@ class Deployment:
         # what a file that says nothing about listening reads back as): keep it on loopback.
         says_nothing = conf.get_json("listen/endpoints") == _DEFAULT_LISTEN
         if listen or (self.mode != "client" and says_nothing):
-            self._insert(conf, "listen/endpoints", listen or ["tcp/127.0.0.1:0"], "--listen")
+            self._insert(conf, "listen/endpoints", listen or [f"{'tls' if self.tls else 'tcp'}/127.0.0.1:0"],
+                         "--listen")
         if connect:
             self._insert(conf, "connect/endpoints", connect, "--connect")
+        if self.tls is not None:
+            self._secure(conf)
         return conf
+
+    def _secure(self, conf: zenoh.Config) -> None:
+        """Mutual TLS with this role's certificate on every link, and the testbed's access control wherever
+        links are accepted (a router, a peer). A plain `tcp/` endpoint beside them would be a way round both."""
+        for option, key in (("--listen", "listen/endpoints"), ("--connect", "connect/endpoints")):
+            if option == "--listen" and self.mode == "client":
+                continue  # a client accepts no links
+            endpoints = json.loads(conf.get_json(key))
+            if isinstance(endpoints, dict):  # Zenoh's per-mode form
+                endpoints = endpoints.get(self.mode) or []
+            plain = [e for e in endpoints if not str(e).startswith("tls/")]
+            if plain:
+                raise InputError(f"{option} {' '.join(map(str, plain))}", "not a TLS endpoint, and --tls is given",
+                                 "give tls/HOST:PORT endpoints")
+        conf.insert_json5("transport/link/tls", json.dumps(trust.tls_files(self.tls, self.tls_role)))
+        if self.mode != "client":
+            conf.insert_json5("access_control", json.dumps(trust.access_control()))
 
     @staticmethod
     def _insert(conf: zenoh.Config, key: str, endpoints: list[str], option: str) -> None:
@@ -121,9 +149,11 @@ class Deployment:
         mode = getattr(args, "mode", None) or ("client" if connect and not listen else "peer")
         cfg = getattr(args, "zenoh_config", None)
         rendezvous = getattr(args, "rendezvous", None) or EMBEDDED_ENDPOINT
+        tls = getattr(args, "tls", None)
         return cls(mode=mode, connect=connect, listen=listen, config_file=Path(cfg) if cfg else None,
                    rendezvous=rendezvous, instance=getattr(args, "instance", None) or "",
-                   max_skew_s=getattr(args, "max_skew_s", None) or 1.0)
+                   max_skew_s=getattr(args, "max_skew_s", None) or 1.0, tls=Path(tls) if tls else None,
+                   tls_role=trust.role_of(getattr(args, "name", None) or trust.OPERATOR))
 
     def to_args(self) -> list[str]:
         """The command-line options that reproduce this deployment in a child process."""
@@ -140,6 +170,8 @@ class Deployment:
             out += ["--instance", self.instance]
         if self.max_skew_s != 1.0:
             out += ["--max-skew-s", str(self.max_skew_s)]
+        if self.tls:  # each child presents the certificate of its own name (its --name)
+            out += ["--tls", str(self.tls)]
         return out
 
 
@@ -156,6 +188,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                    help=f"embedded mode's loopback meeting point (default {EMBEDDED_ENDPOINT})")
     g.add_argument("--instance", metavar="ID", help="testbed instance id (the supervisor gives one to each node it "
                                                       "starts; messages of another instance are refused)")
+    g.add_argument("--tls", metavar="DIR", help="mutual TLS and the testbed's access control, with DIR/ca.pem and "
+                                                "this node's DIR/<name>.pem, DIR/<name>-key.pem (multi-machine)")
     g.add_argument("--max-skew-s", type=float, metavar="S",
                    help="a testbed node refuses a message stamped further than S from its clock (default 1)")
 

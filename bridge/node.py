@@ -13,6 +13,8 @@ Guards where messages enter, applied to every typed subscription alike (each ref
 SessionEvent at most once a second per kind and key):
 - another testbed: every put carries an attachment `instance|publisher|seq`; a message of another testbed instance
   (a second testbed on the same bus, or a node left over from a dead one) is refused (`foreign_refused`);
+- another sender: on the keys that steer a run (the clock, verdicts, operator commands: bridge/trust.py) a node of a
+  testbed instance takes a message only from the node names trusted there (`sender_refused`);
 - another clock: a message whose `t` is more than `max_skew_s` from this node's clock is refused (`stale_refused`,
   `future_refused`), so no filter, unwrapper or staleness test ever sees it. The limit is the deployment's
   (`--max-skew-s`, default 1 s) for the nodes of a testbed instance; a standalone tool or test node, which has no
@@ -37,6 +39,7 @@ from typing import TYPE_CHECKING, Any, Callable, TypeVar
 import zenoh
 
 from bridge import messages as m
+from bridge import trust
 from bridge.deployment import Deployment
 from bridge.keys import Keys
 from bridge.throttle import EventThrottle
@@ -92,6 +95,7 @@ class Node:
         self._sid_of: dict[int, int] = {}  # id(subscriber) -> subscription id
         self._pub_lock = threading.RLock()  # reentrant: a local subscriber may publish from inside a put
         self._refusals = EventThrottle(self)  # one event per counter and key a second, the rest counted
+        self._senders = trust.senders(self.keys.all.removesuffix("/**")) if self.instance else {}  # key -> who may publish there
         self._started = time.monotonic()
         self._closed = threading.Event()
         self._attach_lock = threading.Lock()
@@ -167,6 +171,11 @@ class Node:
                 except m.DecodeError as exc:
                     self._refuse("decode_errors", k, f"undecodable payload on {k}: {exc}", kind="decode_error")
                     return
+                names = self._senders.get(k)
+                if names is not None and not trust.accepted(publisher, names, msg):
+                    self._refuse("sender_refused", k, f"{type(msg).__name__} on {k} from {publisher or 'no named sender'}"
+                                 f" refused: only {', '.join(names)} may publish there", publisher=publisher)
+                    return
                 if self.max_skew_s is not None and not isinstance(msg, UNGUARDED):
                     skew = msg.t - self.now()
                     if abs(skew) > self.max_skew_s:
@@ -191,6 +200,10 @@ class Node:
         self._typed_exprs.append(zenoh.KeyExpr(key))
         self._sid_of[id(sub)] = sid
         return sub
+
+    def expect_senders(self, key: str, names: tuple[str, ...]) -> None:
+        """Take messages on `key` only from the nodes `names` (the fast clock's declared participants)."""
+        self._senders[key] = tuple(names)
 
     def handled_extra(self, key: str, publisher: str, n: int = 1) -> None:
         """Count `n` items from `publisher` handled on a ledger entry that is not a bus key (fast mode's

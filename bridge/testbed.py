@@ -81,9 +81,10 @@ class TestbedConfig:
             if key not in known:
                 raise TestbedConfigError(f"{path}: unknown key {key!r} (expected one of {', '.join(sorted(known))})")
         zcfg = get("zenoh", "config", str, None)
+        tls = get("zenoh", "tls", str, None)
         dep = Deployment(mode=get("zenoh", "mode", str, "peer"), connect=list(get("zenoh", "connect", list, [])),
                          listen=list(get("zenoh", "listen", list, [])),
-                         config_file=(path.parent / zcfg) if zcfg else None)
+                         config_file=(path.parent / zcfg) if zcfg else None, tls=(path.parent / tls) if tls else None)
         if dep.mode not in ("peer", "client", "router"):
             raise TestbedConfigError(f"{path}: zenoh.mode must be peer, client or router, not {dep.mode!r}")
         modes = get("", "sources", dict, {})

@@ -71,7 +71,7 @@ def run_testbed(cfg: TestbedConfig, out: Path | None, procedure: str | None, par
     stop = stop_on_signals()
     # One testbed per bus: this run's instance id goes to every node it starts; their messages carry it, and
     # whatever carries another (a second testbed, nodes left over from a dead one) is refused and counted.
-    dep = replace(dep, instance=dep.instance or uuid.uuid4().hex[:12])
+    dep = replace(dep, instance=dep.instance or uuid.uuid4().hex[:12], tls_role="supervisor")
     node = Node("supervisor", dep, rig=cfg.rig, clock=(lambda n: SimClock(n, participant=False)) if cfg.fast else None)
     node.subscribe(node.keys.health("*"), lambda _msg, _k: None, m.NodeHealth)  # to see (and refuse) strangers
     statuses: list[m.ProcedureStatus] = []
@@ -220,6 +220,8 @@ def cmd_up(args: argparse.Namespace) -> int:
         return 2
     if args.connect or args.listen or args.mode:
         cfg.deployment = Deployment.from_args(args)
+    if args.tls:  # the multi-machine testbed: mutual TLS and the access control (bridge/trust.py)
+        cfg.deployment = replace(cfg.deployment, tls=Path(args.tls))
     return run_testbed(cfg, Path(args.out) if args.out else None, args.procedure, _params(args.param), args.duration)
 
 

@@ -1,0 +1,96 @@
+"""The bus's trust model at the application level (bridge/trust.py), on the embedded loopback default: a testbed node
+takes the clock, verdicts and operator commands only from the nodes trusted for them, and the fast clock only from
+the participants named at start. (The same forgeries between machines, refused by the router's TLS access control:
+tests/test_bus_trust_netns.py.)"""
+
+from __future__ import annotations
+
+import threading
+import time
+from dataclasses import replace
+
+from bridge import Deployment, Node, SimClock, SimClockMaster
+from bridge import messages as m
+from bridge import trust
+from conftest import wait_for
+
+
+def _steering(node: Node, tag: str) -> list[tuple[str, m.Msg]]:
+    t = node.now()
+    return [(node.keys.clock, m.Clock(t=1e6 if tag == "forged" else 1.0, source="sim", step=1)),
+            (node.keys.session("procedure"), m.ProcedureStatus(t=t, source="sim", procedure="ad-static", step="done",
+                                                               state="passed", verdict="pass", detail=tag)),
+            (node.keys.session("operator"), m.OperatorCommand(t=t, source="sim", action="stop_procedure",
+                                                              operator=tag))]
+
+
+def test_forged_clock_verdict_and_operator_command_are_refused(deployment: Deployment) -> None:
+    dep = replace(deployment, instance="trust-test")
+    nodes = {n: Node(n, dep) for n in ("supervisor", "rig", "session", "dashboard", "vision")}
+    try:
+        sup = nodes["supervisor"]
+        got: list[tuple[str, m.Msg]] = []
+        events: list[m.SessionEvent] = []
+        for key in (sup.keys.clock, sup.keys.session("procedure"), sup.keys.session("operator")):
+            sup.subscribe(key, lambda msg, k: got.append((k, msg)))
+        nodes["rig"].subscribe(sup.keys.session("event"), lambda e, _k: events.append(e), m.SessionEvent)
+        time.sleep(0.5)
+        forger = nodes["vision"]  # a real testbed node, of this instance, trusted for none of these keys
+        for key, msg in _steering(forger, "forged"):
+            forger.publish(key, msg)
+            forger.session.put(key, m.encode(msg))  # a bare Zenoh put: no sender at all
+        for (key, msg), sender in zip(_steering(sup, "genuine"), ("rig", "session", "dashboard")):
+            nodes[sender].publish(key, msg)
+        wait_for(lambda: len(got) >= 3, timeout=15)
+        wait_for(lambda: sup.counters["sender_refused"] >= 6, timeout=15)
+        time.sleep(0.3)
+        kinds = {type(msg).__name__: msg for _k, msg in got}
+        assert len(got) == 3 and set(kinds) == {"Clock", "OperatorCommand", "ProcedureStatus"}
+        assert kinds["Clock"].t == 1.0 and kinds["ProcedureStatus"].detail == "genuine"
+        assert kinds["OperatorCommand"].operator == "genuine"
+        assert sup.counters["sender_refused"] == 6
+        refused = wait_for(lambda: [e for e in events if e.kind == "sender_refused" and e.node == "supervisor"])
+        assert any("from vision refused" in e.text for e in refused), [e.text for e in refused]
+    finally:
+        for n in nodes.values():
+            n.close()
+
+
+def test_only_declared_participants_take_part_in_the_fast_clock(make_node) -> None:
+    """A ghost asking the clock to wait for it (the issue's frozen clock) is refused: the master steps on for the
+    one participant the supervisor named, and says so."""
+    master = SimClockMaster(make_node("rig"), participants=["em"])
+    ghost, em = make_node("ghost"), make_node("em")
+    for _ in range(3):  # it asks to be waited for at t = 0.05, before the em's first instant
+        ghost.publish(ghost.keys.clock_request, m.ClockRequest(t=0.0, source="sim", node="ghost", t_next=0.05))
+        time.sleep(0.1)
+    seen: list[float] = []
+
+    def follower() -> None:
+        clock = SimClock(em)
+        for t in (0.5, 1.0):
+            assert clock.wait_until(t)
+            seen.append(clock.now())
+
+    th = threading.Thread(target=follower)
+    th.start()
+    for i in range(1, 101):
+        assert master.wait_until(round(0.01 * i, 9))
+    th.join(10)
+    master.stop()
+    assert [round(x, 6) for x in seen] == [0.5, 1.0]
+    assert master._node.counters["sender_refused"] >= 3
+
+
+def test_the_access_control_names_every_trusted_key() -> None:
+    """The router's rules come from the same table the nodes check: deny by default, and on each trusted key a
+    deny for every role not trusted there (the router itself only relays)."""
+    acl = trust.access_control()
+    assert acl["enabled"] and acl["default_permission"] == "deny"
+    subjects = {s["id"]: set(s["cert_common_names"]) for s in acl["subjects"]}
+    rules = {r["id"]: r for r in acl["rules"]}
+    for rel, (_names, roles) in trust.TRUSTED.items():
+        tag = rel.replace("/", "-")
+        assert rules[f"only-{tag}"]["key_exprs"] == [f"tsat/*/{rel}"]
+        assert subjects[f"not-{tag}"] == set(trust.ROLES) - set(roles) - {trust.ROUTER}
+    assert subjects["not-clock"] >= {"vision", "em", "session", "dashboard", "operator"}
