@@ -5,6 +5,7 @@ tests/test_bus_trust_netns.py.)"""
 
 from __future__ import annotations
 
+import argparse
 import threading
 import time
 from dataclasses import replace
@@ -12,7 +13,8 @@ from dataclasses import replace
 from bridge import Deployment, Node, SimClock, SimClockMaster
 from bridge import messages as m
 from bridge import trust
-from conftest import wait_for
+from conftest import run_hil, spawn_hil, wait_for
+from trust_actors import make_certs
 
 
 def _steering(node: Node, tag: str) -> list[tuple[str, m.Msg]]:
@@ -94,3 +96,39 @@ def test_the_access_control_names_every_trusted_key() -> None:
         assert rules[f"only-{tag}"]["key_exprs"] == [f"tsat/*/{rel}"]
         assert subjects[f"not-{tag}"] == set(trust.ROLES) - set(roles) - {trust.ROUTER}
     assert subjects["not-clock"] >= {"vision", "em", "session", "dashboard", "operator"}
+
+
+def test_hil_up_with_tls_joins_every_node_by_its_role_certificate(tmp_path, endpoint: str) -> None:
+    """`hil up --tls DIR` on a TLS router: the supervisor and each node it starts present their own role's
+    certificate (here on loopback; between machines: tests/test_bus_trust_netns.py)."""
+    certs = make_certs(tmp_path / "certs", ("127.0.0.1",))
+    tls = endpoint.replace("tcp/", "tls/")
+    (tmp_path / "lab.toml").write_text(f'[zenoh]\nmode = "client"\nconnect = ["{tls}"]\n'
+                                       '[nodes]\nrun = ["session"]\n[recorder]\nenabled = false\ndir = "rec"\n')
+    router = spawn_hil("router", "--listen", tls, "--tls", str(certs))
+    assert "listening" in router.stdout.readline(), router.stderr.read()
+    seen: set[str] = set()
+    with Node("watch", Deployment(mode="client", connect=[tls], tls=certs)) as watch:  # the operator's certificate
+        watch.subscribe(watch.keys.health("*"), lambda h, _k: seen.add(h.node), m.NodeHealth)
+        up = spawn_hil("up", "--config", str(tmp_path / "lab.toml"), "--tls", str(certs), "--duration", "60")
+        wait_for(lambda: {"supervisor", "session"} <= seen, timeout=60)
+        up.terminate()
+        assert up.wait(30) == 0, up.stderr.read()[-2000:]
+    router.terminate()
+    router.wait(10)
+
+
+def test_tls_inputs_are_checked_in_one_line(tmp_path) -> None:
+    """A missing certificate, a private key others can read, a plain endpoint beside TLS: refused before any link,
+    naming the input and the fix."""
+    certs = make_certs(tmp_path / "certs", ("127.0.0.1",))
+    out = run_hil("router", "--listen", "tls/127.0.0.1:0", "--tls", str(tmp_path / "nowhere"))
+    assert out.returncode == 2 and "Traceback" not in out.stderr and "ca.pem" in out.stderr, out.stderr
+    out = run_hil("router", "--listen", "tcp/127.0.0.1:0", "--tls", str(certs))
+    assert out.returncode == 2 and "not a TLS endpoint" in out.stderr, out.stderr
+    (certs / "router-key.pem").chmod(0o644)
+    out = run_hil("router", "--listen", "tls/127.0.0.1:0", "--tls", str(certs))
+    assert out.returncode == 2 and "chmod 600" in out.stderr, out.stderr
+    args = argparse.Namespace(name="rig", tls=str(certs), connect=["tls/h:7447"])
+    dep = Deployment.from_args(args)
+    assert dep.tls_role == "rig" and dep.to_args()[-2:] == ["--tls", str(certs)]
