@@ -1,12 +1,17 @@
 """Time from starting a node command to its first heartbeat on the bus, against a peer measured in the same run: a
 bare Python process that imports zenoh, joins the same bus and puts one message (the floor any node pays).
 
-    .venv/bin/python bench/heartbeat.py [--repeat N]
+    .venv/bin/python bench/heartbeat.py [--repeat N] [--busy N]
+
+`--busy N` runs N CPU-bound processes (a Python busy loop each) beside the measurement, so a figure "beside two
+busy processes" on a 2-core machine means every core already has a process that wants all of it.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import os
 import statistics
 import subprocess
 import sys
@@ -35,16 +40,34 @@ def first_arrival(argv: list[str], seen: dict[str, float], name: str, timeout_s:
         return seen.get(name, float("nan")) - t0
     finally:
         proc.terminate()
-        proc.wait(10)
+        try:
+            proc.wait(20)
+        except subprocess.TimeoutExpired:  # a saturated machine: stop it the hard way
+            proc.kill()
+            proc.wait()
+
+
+@contextlib.contextmanager
+def busy(n: int):
+    """`n` busy-looping processes for the duration of the block."""
+    procs = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(n)]
+    try:
+        yield
+    finally:
+        for p in procs:
+            p.kill()
+            p.wait()
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--busy", type=int, default=0, help="CPU-bound processes to run beside the measurement")
     args = ap.parse_args()
     endpoint = f"tcp/127.0.0.1:{free_loopback_port()}"
     seen: dict[str, float] = {}
-    with Node("bench-observer", Deployment(rendezvous=endpoint)) as obs:
+    print(f"load average before: {os.getloadavg()[0]:.1f}; {args.busy} busy process(es) beside", flush=True)
+    with busy(args.busy), Node("bench-observer", Deployment(rendezvous=endpoint)) as obs:
         obs.subscribe(obs.keys.health("*"), lambda h, _k: seen.setdefault(h.node, time.monotonic()), m.NodeHealth)
         obs.subscribe_raw("tsat/rig1/bench/peer", lambda _k, _p: seen.setdefault("peer", time.monotonic()))
         time.sleep(0.5)

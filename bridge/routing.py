@@ -37,7 +37,6 @@ from dataclasses import dataclass, field
 from typing import Callable, Literal
 
 from bridge import messages as m
-from bridge.attitude import quat_z
 from bridge.em_model import N_FACES, EMConfig
 from bridge.clock import SimClock
 from bridge.node import Node
@@ -68,6 +67,8 @@ def within_limits(msg: m.Msg, em: EMConfig) -> str:
 
 def vision_to_truth(msg: m.VisionAngle) -> m.TruthAttitude:
     """The camera's Z angle as a truth sample (the camera sees no x/y tilt, so those are taken as zero)."""
+    from bridge.attitude import quat_z  # here, not at import: numpy would hold `hil route`'s first heartbeat back
+
     return m.TruthAttitude(t=msg.t, source="vision", q=quat_z(math.radians(msg.angle_deg or 0.0)),
                            w=(0.0, 0.0, math.radians(msg.rate_deg_s or 0.0)), angle_deg=msg.angle_deg or 0.0,
                            rate_deg_s=msg.rate_deg_s or 0.0)

@@ -52,24 +52,32 @@ def cmd_render_clip(args: argparse.Namespace) -> int:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
+    from bridge.clock import SimClockMaster
     from bridge.deployment import Deployment
     from bridge.lifecycle import stop_on_signals
     from bridge.node import Node
-    from rig.config import ConfigError, RigConfig
-    from rig.node import RigNode
 
-    try:
-        cfg = RigConfig.load(args.config)
-    except ConfigError as e:
-        print(f"hil rig run: {e}", file=sys.stderr)
-        return 2
-    if args.camera or args.camera_fps:
-        camera = dict(cfg.camera or {})
-        if args.camera_fps:
-            camera["fps"] = args.camera_fps
-        cfg = dataclasses.replace(cfg, camera=camera)
     stop = stop_on_signals()
-    with Node(args.name, Deployment.from_args(args), rig=args.rig) as node:
+    participants = tuple(p for p in args.participants.split(",") if p)
+    members = tuple(p for p in args.members.split(",") if p)
+    # Fast mode: the clock master from the start, so even the first heartbeat carries testbed time.
+    master = (lambda n: SimClockMaster(n, participants, t0=0.0, members=members)) if args.fast else None
+    # On the bus first, then the simulator's imports and set-up: the first heartbeat is out within the 2 s a
+    # (re)started node has to be seen (a bad config still ends the node with one line, exit 2).
+    with Node(args.name, Deployment.from_args(args), rig=args.rig, clock=master) as node:
+        from rig.config import ConfigError, RigConfig
+        from rig.node import RigNode
+
+        try:
+            cfg = RigConfig.load(args.config)
+        except ConfigError as e:
+            print(f"hil rig run: {e}", file=sys.stderr)
+            return 2
+        if args.camera or args.camera_fps:
+            camera = dict(cfg.camera or {})
+            if args.camera_fps:
+                camera["fps"] = args.camera_fps
+            cfg = dataclasses.replace(cfg, camera=camera)
         try:
             rig = RigNode(node, cfg, seed=args.seed, fast=args.fast, camera=not args.no_camera,
                           emulate_em=args.emulate_em)
@@ -78,8 +86,6 @@ def cmd_run(args: argparse.Namespace) -> int:
             return 2
         mode = "fast" if args.fast else "real-time"
         log.info("rig %s running in %s mode, seed %d, config %s", args.rig, mode, rig.sim.seed, cfg.source)
-        participants = tuple(p for p in args.participants.split(",") if p)
-        members = tuple(p for p in args.members.split(",") if p)
         stats = rig.run(args.duration, stop, participants, members)
     log.info("rig stopped at t = %.2f s: %d steps, %d missed deadlines, %d ledger rounds", rig.sim.t, stats.steps,
              stats.missed, stats.ledger_rounds)

@@ -253,7 +253,8 @@ class RigNode:
     def _run_fast(self, duration_s: float | None, stop: threading.Event, participants: tuple[str, ...],
                   members: tuple[str, ...]) -> PaceStats:
         sim, stats = self.sim, PaceStats()
-        master = SimClockMaster(self.node, participants, t0=0.0, members=members)
+        master = self.node.clock if isinstance(self.node.clock, SimClockMaster) else SimClockMaster(
+            self.node, participants, t0=0.0, members=members)  # `hil rig run` makes it with the node
         once, finished = threading.Lock(), threading.Event()
 
         def stop_master() -> None:

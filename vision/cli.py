@@ -123,17 +123,22 @@ def _run(args: argparse.Namespace) -> int:
     from bridge.deployment import Deployment
     from bridge.lifecycle import stop_on_signals
     from bridge.node import Node
-    from vision.node import EncoderNode, bus_source
-    from vision.sources import SourceError, open_source
 
-    try:
-        cal = _load_calibration(args.calibration)
-    except ValueError as exc:
-        print(f"hil vision run: {exc}", file=sys.stderr)
-        return 2
     stop = stop_on_signals()
-    with Node(args.name, Deployment.from_args(args), rig=args.rig) as node:
-        clock = make_clock(node, fast=args.fast, participant=False)
+    # On the bus first (with its clock, so the first heartbeat carries testbed time), then OpenCV and the
+    # encoder's set-up: a (re)started encoder is seen within 2 s. A bad calibration still ends it in one line.
+    with Node(args.name, Deployment.from_args(args), rig=args.rig,
+              clock=lambda n: make_clock(n, fast=args.fast, participant=False)) as node:
+        clock = node.clock
+        from vision.node import EncoderNode, bus_source
+        from vision.sources import SourceError, open_source
+
+        try:
+            cal = _load_calibration(args.calibration)
+        except ValueError as exc:
+            clock.stop()
+            print(f"hil vision run: {exc}", file=sys.stderr)
+            return 2
         encoder = EncoderNode(node, cal, jpeg_hz=args.jpeg_hz)
         if args.fast and args.source == "bus":  # lockstep: each frame handled in its subscription (vision/node.py)
             encoder.track_bus_in_lockstep()

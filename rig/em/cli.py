@@ -19,56 +19,31 @@ log = logging.getLogger(__name__)
 
 
 def cmd_em(args: argparse.Namespace) -> int:
-    import fsw_link
     from bridge.clock import SimClock, make_clock
     from bridge.deployment import Deployment
     from bridge.lifecycle import stop_on_signals
     from bridge.node import Node
-    from rig.config import ConfigError, RigConfig
 
-    from .cbuild import FswBuildError
-    from .computer import EmClock, EmComputer
-    from .fswparam import FswConfigError, load_fswparam
-    from .guidance import load_command_script
-    from .node import run_em
-
-    try:
-        param = load_fswparam(args.fswparam)
-        commands = load_command_script(args.commands, param) if args.commands else []
-        em_cfg = RigConfig.load(args.rig_config).em
-        flight = flight_code(args, param)
-    except (FswConfigError, ConfigError, FswBuildError) as exc:
-        print(f"hil em: {exc}", file=sys.stderr)
-        return 2
-    spec = f"can:{args.can}" if args.can else f"serial:{args.serial}"
     if args.session and not args.with_link:
         print("hil em: --session needs --with-link (the raw link is the link node's to log)", file=sys.stderr)
         return 2
     if args.with_link and not args.can:
         print("hil em: --with-link needs --can (both ends of the link on one bus in this process)", file=sys.stderr)
         return 2
-    if args.can and args.can.split(":")[0] == "virtual" and not args.with_link:
-        log.warning("python-can virtual buses join only inside one process: a link node in another process will "
-                    "not hear this EM (use --with-link, --serial with a pty, or a socketcan vcan)")
-    from fsw_link.can_log import CanLog, CanLogError, session_log_path
-
-    try:
-        can_log = CanLog(session_log_path(args.session)) if args.session else None
-    except CanLogError as exc:
-        print(f"hil em: --session {args.session}: {exc}", file=sys.stderr)
-        return 2
-    try:
-        transport = fsw_link.open_transport(spec)
-        ground = fsw_link.open_transport(spec) if args.with_link else None
-    except fsw_link.TransportError as exc:
-        print(f"hil em: {exc}", file=sys.stderr)
-        return 2
     stop = stop_on_signals()
-    computer = EmComputer(param, em_cfg, commands, EmClock(args.clock_offset, args.clock_drift_ppm * 1e-6),
-                          flight=flight)
     dep = Deployment.from_args(args)
-    with Node(args.name, dep, rig=args.rig) as node:
-        clock = make_clock(node, args.fast)
+    # On the bus first (with its clock, so the first heartbeat carries testbed time), then the flight software's
+    # imports and set-up: a (re)started EM is seen within 2 s. A bad file still ends it with one line, exit 2.
+    with Node(args.name, dep, rig=args.rig, clock=lambda n: make_clock(n, args.fast)) as node:
+        clock = node.clock
+        ready = _prepare(args)
+        if isinstance(ready, int):
+            clock.stop()
+            return ready
+        computer, transport, ground, can_log = ready
+        import fsw_link
+        from .node import run_em
+
         link = fsw_link.Link(transport, clock=clock.now)
         em_clock = clock if isinstance(clock, SimClock) else None
         link_thread = _start_link_node(ground, dep, args, stop, em_clock, can_log) if ground is not None else None
@@ -82,6 +57,46 @@ def cmd_em(args: argparse.Namespace) -> int:
                 link_thread.join(5)
     log.info("virtual EM stopped after %d FSW cycles", n)
     return 0
+
+
+def _prepare(args: argparse.Namespace) -> tuple | int:
+    """The EM's flight computer, its end of the link (and the ground's, with --with-link) and the raw link log,
+    from the command's files; or the exit status 2 after one line naming the bad input."""
+    import fsw_link
+    from fsw_link.can_log import CanLog, CanLogError, session_log_path
+    from rig.config import ConfigError, RigConfig
+
+    from .cbuild import FswBuildError
+    from .computer import EmClock, EmComputer
+    from .fswparam import FswConfigError, load_fswparam
+    from .guidance import load_command_script
+
+    try:
+        param = load_fswparam(args.fswparam)
+        commands = load_command_script(args.commands, param) if args.commands else []
+        em_cfg = RigConfig.load(args.rig_config).em
+        flight = flight_code(args, param)
+    except (FswConfigError, ConfigError, FswBuildError) as exc:
+        print(f"hil em: {exc}", file=sys.stderr)
+        return 2
+    spec = f"can:{args.can}" if args.can else f"serial:{args.serial}"
+    if args.can and args.can.split(":")[0] == "virtual" and not args.with_link:
+        log.warning("python-can virtual buses join only inside one process: a link node in another process will "
+                    "not hear this EM (use --with-link, --serial with a pty, or a socketcan vcan)")
+    try:
+        can_log = CanLog(session_log_path(args.session)) if args.session else None
+    except CanLogError as exc:
+        print(f"hil em: --session {args.session}: {exc}", file=sys.stderr)
+        return 2
+    try:
+        transport = fsw_link.open_transport(spec)
+        ground = fsw_link.open_transport(spec) if args.with_link else None
+    except fsw_link.TransportError as exc:
+        print(f"hil em: {exc}", file=sys.stderr)
+        return 2
+    computer = EmComputer(param, em_cfg, commands, EmClock(args.clock_offset, args.clock_drift_ppm * 1e-6),
+                          flight=flight)
+    return computer, transport, ground, can_log
 
 
 def flight_code(args: argparse.Namespace, param):
