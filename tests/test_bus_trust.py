@@ -10,9 +10,13 @@ import threading
 import time
 from dataclasses import replace
 
+import pytest
+
 from bridge import Deployment, Node, SimClock, SimClockMaster
 from bridge import messages as m
 from bridge import trust
+from bridge.errors import InputError
+from bridge.testbed import TestbedConfig
 from conftest import run_hil, spawn_hil, wait_for
 from trust_actors import make_certs
 
@@ -119,16 +123,18 @@ def test_hil_up_with_tls_joins_every_node_by_its_role_certificate(tmp_path, endp
 
 
 def test_tls_inputs_are_checked_in_one_line(tmp_path) -> None:
-    """A missing certificate, a private key others can read, a plain endpoint beside TLS: refused before any link,
-    naming the input and the fix."""
-    certs = make_certs(tmp_path / "certs", ("127.0.0.1",))
+    """A missing certificate, a plain endpoint beside TLS, a private key others can read: refused before any link,
+    naming the input and the fix; a testbed config's `[zenoh] tls` is a folder beside the file."""
+    certs = make_certs(tmp_path / "certs", ("127.0.0.1",), roles=("router",))
     out = run_hil("router", "--listen", "tls/127.0.0.1:0", "--tls", str(tmp_path / "nowhere"))
     assert out.returncode == 2 and "Traceback" not in out.stderr and "ca.pem" in out.stderr, out.stderr
-    out = run_hil("router", "--listen", "tcp/127.0.0.1:0", "--tls", str(certs))
-    assert out.returncode == 2 and "not a TLS endpoint" in out.stderr, out.stderr
+    router = Deployment(mode="router", listen=["tcp/127.0.0.1:0"], tls=certs, tls_role="router")
+    with pytest.raises(InputError, match="not a TLS endpoint"):
+        router.zenoh_config()
     (certs / "router-key.pem").chmod(0o644)
-    out = run_hil("router", "--listen", "tls/127.0.0.1:0", "--tls", str(certs))
-    assert out.returncode == 2 and "chmod 600" in out.stderr, out.stderr
-    args = argparse.Namespace(name="rig", tls=str(certs), connect=["tls/h:7447"])
-    dep = Deployment.from_args(args)
+    with pytest.raises(InputError, match="chmod 600"):
+        replace(router, listen=["tls/127.0.0.1:0"]).zenoh_config()
+    dep = Deployment.from_args(argparse.Namespace(name="rig", tls=str(certs), connect=["tls/h:7447"]))
     assert dep.tls_role == "rig" and dep.to_args()[-2:] == ["--tls", str(certs)]
+    cfg = TestbedConfig.from_dict({"zenoh": {"mode": "client", "tls": "certs"}}, tmp_path / "lab.toml")
+    assert cfg.deployment.tls == tmp_path / "certs"

@@ -9,62 +9,26 @@ host forbids namespaces or lacks openssl."""
 from __future__ import annotations
 
 import json
-import os
 import shutil
 import subprocess
-import sys
 import uuid
 from pathlib import Path
 
 import pytest
 
 from conftest import ROOT
+from netns import in_ns, namespaces
 from trust_actors import make_certs
 
 NET = "10.232"  # only ever configured inside this test's own namespaces, so nothing leaves the machine
 
 
-def sh(*cmd: str) -> subprocess.CompletedProcess:
-    return subprocess.run(cmd, capture_output=True, text=True)
-
-
 @pytest.fixture
 def hosts():
-    if shutil.which("ip") is None or shutil.which("openssl") is None:
-        pytest.skip("iproute2 (ip) or openssl is not installed")
-    tag = uuid.uuid4().hex[:6]
-    names = {"router": f"htr{tag}", "testbed": f"htt{tag}", "forger": f"htf{tag}"}
-    probe = sh("ip", "netns", "add", names["router"])
-    if probe.returncode != 0:
-        pytest.skip(f"this host forbids network namespaces: {probe.stderr.strip()}")
-    made = [names["router"]]
-    try:
-        sh("ip", "netns", "exec", names["router"], "ip", "link", "set", "lo", "up")
-        for i, host in enumerate(("testbed", "forger"), start=1):
-            ns = names[host]
-            assert sh("ip", "netns", "add", ns).returncode == 0
-            made.append(ns)
-            a, b = f"tr{i}{tag}", f"th{i}{tag}"
-            for cmd in (["ip", "link", "add", a, "type", "veth", "peer", "name", b],
-                        ["ip", "link", "set", a, "netns", names["router"]],
-                        ["ip", "link", "set", b, "netns", ns],
-                        ["ip", "-n", names["router"], "addr", "add", f"{NET}.{i}.1/24", "dev", a],
-                        ["ip", "-n", ns, "addr", "add", f"{NET}.{i}.2/24", "dev", b],
-                        ["ip", "-n", names["router"], "link", "set", a, "up"],
-                        ["ip", "-n", ns, "link", "set", b, "up"],
-                        ["ip", "-n", ns, "link", "set", "lo", "up"]):
-                r = sh(*cmd)
-                assert r.returncode == 0, f"{' '.join(cmd)}: {r.stderr}"
+    if shutil.which("openssl") is None:
+        pytest.skip("openssl is not installed (it makes the test's CA and certificates)")
+    with namespaces(NET, "router", ("testbed", "forger")) as names:
         yield names
-    finally:
-        for ns in made:  # the veth pairs go with their namespaces
-            sh("ip", "netns", "del", ns)
-
-
-def in_ns(ns: str, *argv: str, stdin=None) -> subprocess.Popen:
-    return subprocess.Popen(["ip", "netns", "exec", ns, sys.executable, *argv], cwd=ROOT, stdin=stdin,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            env={**os.environ, "PYTHONUNBUFFERED": "1", "PYTHONPATH": str(ROOT)})
 
 
 def test_forgeries_from_an_unauthorised_machine_are_refused(hosts, tmp_path: Path) -> None:

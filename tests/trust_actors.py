@@ -25,7 +25,7 @@ ROLES = ("router", "supervisor", "rig", "em", "session", "dashboard", "vision", 
          "stranger")  # stranger: a certificate of the testbed's CA that names no role
 
 
-def make_certs(folder: Path, router_ips: tuple[str, ...]) -> Path:
+def make_certs(folder: Path, router_ips: tuple[str, ...], roles: tuple[str, ...] = ROLES) -> Path:
     """A CA and one certificate per role (common name = the role; the router's names its addresses), made with
     openssl into `folder` (a test's temporary folder: no private key is ever committed)."""
     folder.mkdir()
@@ -35,7 +35,7 @@ def make_certs(folder: Path, router_ips: tuple[str, ...]) -> Path:
         subprocess.run(["openssl", *args], cwd=folder, check=True, capture_output=True)
 
     run("req", "-x509", *ec, "-keyout", "ca-key.pem", "-out", "ca.pem", "-days", "1", "-subj", "/CN=tsat-test-ca")
-    for role in ROLES:
+    for role in roles:
         run("req", *ec, "-keyout", f"{role}-key.pem", "-out", f"{role}.csr", "-subj", f"/CN={role}")
         sans = ",".join(f"IP:{ip}" for ip in router_ips) if role == "router" else f"DNS:{role}"
         (folder / f"{role}.ext").write_text(f"subjectAltName={sans}\nbasicConstraints=CA:FALSE\n"
