@@ -10,7 +10,7 @@ clock):
 | clock | Clock | rig (the clock master) | rig |
 | clock/request | ClockRequest | the fast clock's participants | em, session |
 | session/procedure | ProcedureStatus, verdicts | session (the session manager), run-* (`hil run --connect`) | session, operator |
-| session/operator | OperatorCommand | dashboard, supervisor (`hil demo/up/run`) | dashboard, supervisor, operator |
+| session/operator | OperatorCommand | dashboard, supervisor (`hil demo/up/run`), operator (the CLI) | dashboard, supervisor, operator |
 
 1. In every node of a testbed instance (`Node`, which has its instance id from the supervisor), a message on one of
    these keys whose sender (the attachment's publisher name, the one sender identity a Zenoh receiver is handed)
@@ -50,7 +50,7 @@ TRUSTED: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
     "clock": ((CLOCK_MASTER,), (CLOCK_MASTER,)),
     "clock/request": (PARTICIPANTS, PARTICIPANTS),
     "session/procedure": (("session", "run-*"), ("session", OPERATOR)),
-    "session/operator": (("dashboard", "supervisor"), ("dashboard", "supervisor", OPERATOR)),
+    "session/operator": (("dashboard", "supervisor", OPERATOR), ("dashboard", "supervisor", OPERATOR)),
 }
 _EVERY_MESSAGE = ["put", "delete", "declare_subscriber", "query", "declare_queryable", "reply", "liveliness_token",
                   "declare_liveliness_subscriber", "liveliness_query"]
