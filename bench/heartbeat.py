@@ -3,8 +3,10 @@ bare Python process that imports zenoh, joins the same bus and puts one message 
 
     .venv/bin/python bench/heartbeat.py [--repeat N] [--busy N]
 
-`--busy N` runs N CPU-bound processes (a Python busy loop each) beside the measurement, so a figure "beside two
-busy processes" on a 2-core machine means every core already has a process that wants all of it.
+Besides the wall time it prints the CPU seconds the process had used by its first heartbeat (from /proc): what
+the start costs whatever else the machine runs. `--busy N` runs N CPU-bound processes (a Python busy loop each)
+beside the measurement, so a figure "beside two busy processes" on a 2-core machine means every core already has
+a process that wants all of it.
 """
 
 from __future__ import annotations
@@ -30,14 +32,22 @@ PEER = ("import sys, zenoh; c = zenoh.Config(); c.insert_json5('scouting/multica
         "s.put('tsat/rig1/bench/peer', b'x'); import time; time.sleep(2)")
 
 
-def first_arrival(argv: list[str], seen: dict[str, float], name: str, timeout_s: float = 60.0) -> float:
+def cpu_s(pid: int) -> float:
+    """CPU seconds (user + system, all threads) process `pid` has used so far, from /proc."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rpartition(")")[2].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def first_arrival(argv: list[str], seen: dict[str, float], name: str, timeout_s: float = 60.0) -> tuple[float, float]:
+    """(wall seconds, CPU seconds of the process) from the start of `argv` to the first heartbeat of `name`."""
     seen.pop(name, None)
     t0 = time.monotonic()
     proc = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         while name not in seen and time.monotonic() - t0 < timeout_s:
             time.sleep(0.005)
-        return seen.get(name, float("nan")) - t0
+        cpu = cpu_s(proc.pid)
+        return seen.get(name, float("nan")) - t0, cpu
     finally:
         proc.terminate()
         try:
@@ -72,14 +82,14 @@ def main() -> None:
         obs.subscribe_raw("tsat/rig1/bench/peer", lambda _k, _p: seen.setdefault("peer", time.monotonic()))
         time.sleep(0.5)
         peer = [first_arrival([sys.executable, "-c", PEER, endpoint], seen, "peer") for _ in range(args.repeat)]
-        floor = statistics.median(peer)
-        print(f"peer (import zenoh, join, put one message): median {floor:.2f} s")
+        floor, floor_cpu = (statistics.median(x) for x in zip(*peer))
+        print(f"peer (import zenoh, join, put one message): median {floor:.2f} s, {floor_cpu:.2f} CPU s")
         for name, argv in COMMANDS.items():
             runs = [first_arrival([sys.executable, "-m", "bridge.cli", *argv, "--rendezvous", endpoint], seen, name)
                     for _ in range(args.repeat)]
-            med = statistics.median(runs)
-            print(f"hil {name:<7} first heartbeat: median {med:.2f} s (runs {', '.join(f'{r:.2f}' for r in runs)}), "
-                  f"{med / floor:.1f}x the peer")
+            med, cpu = (statistics.median(x) for x in zip(*runs))
+            print(f"hil {name:<7} first heartbeat: median {med:.2f} s (runs {', '.join(f'{r:.2f}' for r, _c in runs)}),"
+                  f" {med / floor:.1f}x the peer; {cpu:.2f} CPU s by then ({cpu / floor_cpu:.1f}x the peer)")
 
 
 if __name__ == "__main__":

@@ -95,6 +95,9 @@ class Deployment:
     def _secure(self, conf: zenoh.Config) -> None:
         """Mutual TLS with this role's certificate on every link, and the testbed's access control wherever
         links are accepted (a router, a peer). A plain `tcp/` endpoint beside them would be a way round both."""
+        if self.mode == "peer" and not self.connect and not self.listen:
+            raise InputError(f"--tls {self.tls}", "a TLS node needs a meeting point (the embedded loopback "
+                             "rendezvous is plain TCP)", "give --connect tls/ROUTER:7447 (a `hil router --tls`)")
         for option, key in (("--listen", "listen/endpoints"), ("--connect", "connect/endpoints")):
             if option == "--listen" and self.mode == "client":
                 continue  # a client accepts no links

@@ -433,8 +433,7 @@ MESSAGE_TYPES: tuple[type[Msg], ...] = (
 AnyMsg = Union[MESSAGE_TYPES]  # type: ignore[valid-type]
 
 _encoder = msgspec.json.Encoder()
-_any_decoder: msgspec.json.Decoder = msgspec.json.Decoder(AnyMsg)
-_decoders: dict[type, msgspec.json.Decoder] = {}
+_decoders: dict[type | None, msgspec.json.Decoder] = {}  # built on first use: a node pays for the types it uses
 DecodeError = msgspec.ValidationError, msgspec.DecodeError
 _ANY_MAX_BYTES = max(t.max_bytes for t in MESSAGE_TYPES)
 _STRING = re.compile(rb'"(?:[^"\\]|\\.)*"')
@@ -446,11 +445,9 @@ class InvalidMessage(ValueError):
 
 
 def _decoder(msg_type: type[Msg] | None) -> msgspec.json.Decoder:
-    if msg_type is None:
-        return _any_decoder
     dec = _decoders.get(msg_type)
     if dec is None:
-        dec = _decoders[msg_type] = msgspec.json.Decoder(msg_type)
+        dec = _decoders[msg_type] = msgspec.json.Decoder(AnyMsg if msg_type is None else msg_type)
     return dec
 
 
@@ -465,7 +462,7 @@ def _bare(t: Any) -> Any:
     return t.type if isinstance(t, msgspec.inspect.Metadata) else t
 
 
-_FREE: dict[type, tuple[str, ...]] = {t: _free_fields(t) for t in MESSAGE_TYPES}
+_FREE: dict[type, tuple[str, ...]] = {}  # by type, on its first encode (not at import: a node's start pays it)
 
 
 def _check_tree(value: Any, where: str, depth: int = 1) -> None:
@@ -488,7 +485,10 @@ def encode(msg: Msg) -> bytes:
 
     Raises InvalidMessage for a message that would not decode (a number beyond its declared range, NaN or an
     infinity, which msgspec would write as `null`), so what a node publishes always passes every receiver's check."""
-    for name in _FREE[type(msg)]:
+    free = _FREE.get(type(msg))
+    if free is None:
+        free = _FREE[type(msg)] = _free_fields(type(msg))
+    for name in free:
         _check_tree(getattr(msg, name), name)
     data = _encoder.encode(msg)
     try:

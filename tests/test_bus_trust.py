@@ -134,6 +134,8 @@ def test_tls_inputs_are_checked_in_one_line(tmp_path) -> None:
     (certs / "router-key.pem").chmod(0o644)
     with pytest.raises(InputError, match="chmod 600"):
         replace(router, listen=["tls/127.0.0.1:0"]).zenoh_config()
+    with pytest.raises(InputError, match="meeting point"):
+        Deployment(tls=certs).zenoh_config()
     dep = Deployment.from_args(argparse.Namespace(name="rig", tls=str(certs), connect=["tls/h:7447"]))
     assert dep.tls_role == "rig" and dep.to_args()[-2:] == ["--tls", str(certs)]
     cfg = TestbedConfig.from_dict({"zenoh": {"mode": "client", "tls": "certs"}}, tmp_path / "lab.toml")
