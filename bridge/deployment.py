@@ -186,7 +186,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                    help="join a router, e.g. tcp/HOST:7447 (client mode unless --mode says otherwise)")
     g.add_argument("--listen", action="append", metavar="ENDPOINT", help="listen on ENDPOINT, e.g. tcp/127.0.0.1:0")
     g.add_argument("--mode", choices=("peer", "client", "router"), help="Zenoh mode (default peer, client with --connect)")
-    g.add_argument("--zenoh-config", metavar="FILE.json5", help="a Zenoh JSON5 config (TLS, access control, ...)")
+    g.add_argument("--zenoh-config", metavar="FILE.json5", help="a Zenoh JSON5 config (any Zenoh option; TLS with the testbed's access control: --tls)")
     g.add_argument("--rendezvous", metavar="ENDPOINT",
                    help=f"embedded mode's loopback meeting point (default {EMBEDDED_ENDPOINT})")
     g.add_argument("--instance", metavar="ID", help="testbed instance id (the supervisor gives one to each node it "

@@ -95,7 +95,8 @@ class Node:
         self._sid_of: dict[int, int] = {}  # id(subscriber) -> subscription id
         self._pub_lock = threading.RLock()  # reentrant: a local subscriber may publish from inside a put
         self._refusals = EventThrottle(self)  # one event per counter and key a second, the rest counted
-        self._senders = trust.senders(self.keys.all.removesuffix("/**")) if self.instance else {}  # key -> who may publish there
+        # key -> the node names whose messages this node takes there (only a testbed instance's nodes check)
+        self._senders = trust.senders(self.keys.all.removesuffix("/**")) if self.instance else {}
         self._started = time.monotonic()
         self._closed = threading.Event()
         self._attach_lock = threading.Lock()
@@ -173,8 +174,9 @@ class Node:
                     return
                 names = self._senders.get(k)
                 if names is not None and not trust.accepted(publisher, names, msg):
-                    self._refuse("sender_refused", k, f"{type(msg).__name__} on {k} from {publisher or 'no named sender'}"
-                                 f" refused: only {', '.join(names)} may publish there", publisher=publisher)
+                    self._refuse("sender_refused", k, f"{type(msg).__name__} on {k} from "
+                                 f"{publisher or 'no named sender'} refused: only {', '.join(names)} may publish "
+                                 "there", publisher=publisher)
                     return
                 if self.max_skew_s is not None and not isinstance(msg, UNGUARDED):
                     skew = msg.t - self.now()
