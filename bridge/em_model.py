@@ -21,9 +21,22 @@ Sensors the EM lacks are still simulated so the bridge can inject them.
 
 Thrusters (Fig. 3-2, 1.2.2, 2.2): the testbed configuration has two on the +X face, 5 cm from the axis, at the
 height of the centre of mass (so they torque about Z only), thruster 0 pushing +Y (+Z torque), thruster 1 -Y.
+
+The PPU (2.2.3, 2.2.4): each thruster's I-V characteristic is a lookup table (|V| -> current, linear between
+points, flat at 0 below the 700-800 V startup), and eq. 2.2, F = phi I sqrt(2 |V| / (q/m)), gives the thrust of a
+measured V and I. The PPU interface (end of 2.2.3) turns a command, a fraction of `max_thrust_N`, into the voltage
+at which eq. 2.2 on the curve gives that thrust (`voltage_for`), so the curve must reach `max_thrust_N` within the
+PPU's `max_voltage_v`; the loader refuses one that does not. `efficiency` stays what it was: the real thruster's
+thrust relative to that nominal figure (a degraded emitter draws the same current and gives less thrust, which
+the thrust estimate, using the nominal phi, does not see).
+Choices (the thesis gives no curve): the default curve is flat to 750 V and rises to 380 uA at 1600 V, like the
+efficient Boro-45 shape of Fig. 2-14; q/m is EMI-BF4's pure EMI+ ion regime (2.2.2), 96485 C/mol / 0.11117 kg/mol
+= 8.68e5 C/kg; phi = 0.9, under the ideal 0.95 (2.2.4). Full thrust is then 20.8 uN at 1600 V, over the 20 uN.
 """
 from __future__ import annotations
 
+import math
+from bisect import bisect_right
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -40,6 +53,8 @@ FACE_NORMALS: tuple[tuple[float, float, float], ...] = (
     (0.0, 0.0, -1.0),
 )
 N_FACES = 6
+PPU_MAX_VOLTAGE_V = 2000.0  # the bounds of bridge.messages.PpuVolts / PpuAmps: what the PPU telemetry can carry
+PPU_MAX_CURRENT_A = 5.0e-3  # half PpuAmps' range, so an arc spike on top still reads
 
 
 @dataclass(frozen=True)
@@ -50,9 +65,52 @@ class ThrusterConfig:
     efficiency: float = param(1.0, ge=0.0, le=1.0)             # relative to max_thrust_N (phi/phi_nominal)
     misalignment_deg: tuple[float, ...] = param([0.0, 0.0, 0.0], length=3)  # rotation vector applied to direction
     tau_s: float = param(0.15, gt=0.0)  # first-order PPU voltage rise: 10-90 % in 0.33 s, "several hundred ms" (2.2.4)
+    # The I-V characteristic (2.2.4, Fig. 2-14): |V| points (V, rising from 0) and the current drawn at each (A).
+    iv_voltage_v: tuple[float, ...] = param([0.0, 750.0, 1000.0, 1300.0, 1600.0])
+    iv_current_a: tuple[float, ...] = param([0.0, 0.0, 60.0e-6, 200.0e-6, 380.0e-6])
+    phi: float = param(0.9, ge=0.0, le=1.0)                    # eq. 2.2's efficiency; 0.95 at best (2.2.4)
+    q_over_m_C_kg: float = param(8.68e5, gt=0.0)               # EMI-BF4, pure EMI+ ions (2.2.2)
 
     def problems(self) -> list[tuple[str, str]]:
-        return [] if any(self.direction) else [("direction", "must be a non-zero vector")]
+        out = [] if any(self.direction) else [("direction", "must be a non-zero vector")]
+        v, i = self.iv_voltage_v, self.iv_current_a
+        if len(v) < 2 or len(v) != len(i):
+            return out + [("iv_current_a", f"needs one current per voltage, at least 2 points ({len(v)} voltages, "
+                                           f"{len(i)} currents)")]
+        if v[0] != 0.0 or any(b <= a for a, b in zip(v, v[1:])):
+            out.append(("iv_voltage_v", f"must start at 0 and rise strictly, got {list(v)}"))
+        if i[0] != 0.0 or any(b < a for a, b in zip(i, i[1:])) or i[-1] > PPU_MAX_CURRENT_A:
+            out.append(("iv_current_a", f"must start at 0, never fall, and stay within {PPU_MAX_CURRENT_A} A, "
+                                        f"got {list(i)}"))
+        return out
+
+    def current_a(self, voltage_v: float) -> float:
+        """The current drawn at the applied voltage (either polarity): the I-V table, linear between its points,
+        held at its last point beyond it."""
+        v, i, a = self.iv_voltage_v, self.iv_current_a, abs(voltage_v)
+        k = bisect_right(v, a)
+        if k >= len(v):
+            return i[-1]
+        return i[k - 1] + (i[k] - i[k - 1]) * (a - v[k - 1]) / (v[k] - v[k - 1])
+
+    def thrust_n(self, voltage_v: float, current_a: float) -> float:
+        """Eq. 2.2: F = phi I sqrt(2 |V| / (q/m)), the thrust of a measured voltage and current."""
+        return self.phi * abs(current_a) * math.sqrt(2.0 * abs(voltage_v) / self.q_over_m_C_kg)
+
+    def voltage_for(self, fraction: float, max_voltage_v: float) -> float:
+        """The PPU interface (2.2.3): the voltage at which the I-V curve and eq. 2.2 give `fraction` of
+        max_thrust_N (0 V for 0; bisection, since the thrust rises with the voltage once emission starts)."""
+        want = min(1.0, max(0.0, fraction)) * self.max_thrust_N
+        if want <= 0.0:
+            return 0.0
+        lo, hi = 0.0, max_voltage_v
+        for _ in range(48):   # 1600 V / 2^48: far below the 16-bit command step
+            mid = 0.5 * (lo + hi)
+            if self.thrust_n(mid, self.current_a(mid)) < want:
+                lo = mid
+            else:
+                hi = mid
+        return hi
 
 
 @dataclass(frozen=True)
@@ -60,9 +118,29 @@ class ThrustersConfig:
     command_bits: int = param(16, ge=1)            # 16-bit PPU command resolution (2.2.3)
     units: tuple[ThrusterConfig, ...] = field(default_factory=lambda: (
         ThrusterConfig(direction=(0.0, 1.0, 0.0)), ThrusterConfig(direction=(0.0, -1.0, 0.0))))
+    max_voltage_v: float = param(1600.0, gt=0.0, le=PPU_MAX_VOLTAGE_V)  # the Espace PPU's +-1600 V (2.2.3)
+    # Polarity alternation (2.2.3: "on the order of 1 Hz"): reversals per second, the first at polarity_phase_s.
+    polarity_hz: float = param(1.0, gt=0.0, le=50.0)
+    polarity_phase_s: float = param(0.25, ge=0.0)   # choice: off the 10 Hz and 2 Hz sample instants
+    # A reversal swings the emitter through 0 V: |V| recovers as 1 - exp(-s / reversal_tau_s). The thesis gives no
+    # figure; 10 ms (the polarity board switches, the command path's rise is tau_s) dips the emission ~6 ms a
+    # reversal. The torque model keeps the thrust-fraction lag: the dip is in the PPU telemetry (rig/README.md).
+    reversal_tau_s: float = param(0.01, gt=0.0)
+    # Choice: the PPU powers up with HV on, so the all-simulated testbed flies as it always did; a real run and
+    # every abort switch it with PpuCommand.
+    hv_on_at_start: bool = True
 
     def problems(self) -> list[tuple[str, str]]:
-        return [] if self.units else [("units", "the EM needs at least one thruster")]
+        if not self.units:
+            return [("units", "the EM needs at least one thruster")]
+        out = []
+        for n, u in enumerate(self.units):
+            full = u.thrust_n(self.max_voltage_v, u.current_a(self.max_voltage_v))
+            if full < u.max_thrust_N:
+                out.append((f"units[{n}].iv_current_a", f"the I-V curve gives {full * 1e6:.2f} uN at "
+                            f"{self.max_voltage_v:g} V (eq. 2.2, phi {u.phi}, q/m {u.q_over_m_C_kg:g}), under "
+                            f"max_thrust_N {u.max_thrust_N * 1e6:.2f} uN"))
+        return out
 
 
 @dataclass(frozen=True)

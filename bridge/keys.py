@@ -71,15 +71,17 @@ class Keys:
         return self._k(*self._origin(origin), "sensor", "mag")
 
     def channel(self, channel: str, origin: Origin = None) -> str:
-        """The key of a routed channel by name: `truth`, `mag`, `sun/<face>` or `gyro/<face>`."""
+        """The key of a routed channel by name: `truth`, `mag`, `sun/<face>`, `gyro/<face>` or `ppu`."""
         if channel == "truth":
             return self.truth(origin)
+        if channel == "ppu":
+            return self.ppu(origin)
         if channel == "mag":
             return self.mag(origin)
         kind, _, face = channel.partition("/")
         if kind in ("sun", "gyro") and face.isdigit():
             return self._k(*self._origin(origin), "sensor", kind, face)
-        raise ValueError(f"unknown channel {channel!r}: expected truth, mag, sun/<face> or gyro/<face>")
+        raise ValueError(f"unknown channel {channel!r}: expected truth, mag, sun/<face>, gyro/<face> or ppu")
 
     @property
     def vision_angle(self) -> str:
@@ -178,6 +180,10 @@ class Keys:
     def em_link_records(self) -> str:
         """Not a bus key: the ledger entry of the EM's link records (CAN or serial) in fast mode's accounting."""
         return self._k("em", "link", "records")
+
+    def at(self, relative: str) -> str:
+        """The absolute key of `relative` (a key written without `tsat/<rig>/`, as in a config file)."""
+        return self._k(relative)
 
     def relative(self, key: str) -> str:
         """`key` without the `tsat/<rig>/` prefix (a topic name for the recorder and dashboard)."""

@@ -270,7 +270,7 @@ class FaultInjection(Msg, tag="fault.inject"):
     """A fault on a simulated part between `t_start` and `t_end` (None: until cleared).
 
     `target` is `sun/<face>`, `gyro/<face>`, `mag`, `thruster/<i>` or `camera`; `kind` one of dead, stuck, bias,
-    noise, delay (sensors), failed, weak (thrusters), blackout (camera); `value` its size (bias, sigma, delay s,
+    noise, delay (sensors), failed, weak, arc (thrusters), blackout (camera); `value` its size (bias, sigma, delay s,
     efficiency)."""
 
     target: Annotated[str, Meta(max_length=32)]

@@ -5,7 +5,10 @@ Each channel has two inputs and one output on the bus:
     hw/sensor/sun/<f>  (the EM's own sensor; on the embedded testbed, the rig emulating that hardware)
     sim/sensor/sun/<f> (the truth simulator's model of the same sensor)      -->  sensor/sun/<f>  (selected)
 
-and for the truth, `vision/angle` (the camera encoder, as hw) and `sim/truth/attitude` -> `truth/attitude`.
+and for the truth, `vision/angle` (the camera encoder, as hw) and `sim/truth/attitude` -> `truth/attitude`; and the
+PPU's feedback, channel `ppu`: `hw/actuator/ppu` (the EM link) and `sim/actuator/ppu` (the rig's model) ->
+`actuator/ppu`, never injected (the EM's PPU is its own). Its default is `hw`: the PPU exists on the EM (the
+virtual EM's stands in for it), and it reports once a 2 Hz cycle, slower than `auto`'s `stale_s` allows.
 The selected stream is what the dashboard and the recorder call the channel, each sample keeping its `source`.
 Whenever a channel's selected source is the simulation, every selected sample is also sent to the EM as a
 `SensorInjection` (`em/inject/<channel>`, through the link), so the EM flies on it in place of the sensor it lacks or lost;
@@ -44,7 +47,8 @@ from bridge.node import Node
 
 Mode = Literal["hw", "sim", "auto"]
 SENSOR_CHANNELS = tuple([f"sun/{f}" for f in range(N_FACES)] + [f"gyro/{f}" for f in range(N_FACES)] + ["mag"])
-CHANNELS = ("truth",) + SENSOR_CHANNELS
+ROUTED_CHANNELS = SENSOR_CHANNELS + ("ppu",)  # hw/ and sim/ under the same key (Keys.channel)
+CHANNELS = ("truth",) + ROUTED_CHANNELS
 
 
 def within_limits(msg: m.Msg, em: EMConfig) -> str:
@@ -132,7 +136,7 @@ class RoutingConfig:
     @classmethod
     def for_em(cls, em: EMConfig, truth: Mode = "auto", **kw) -> "RoutingConfig":
         """The testbed default: the EM's fitted sensors `auto`, the rest (and the fed field) `sim`."""
-        modes: dict[str, Mode] = {"truth": truth, "mag": "sim"}
+        modes: dict[str, Mode] = {"truth": truth, "mag": "sim", "ppu": "hw"}
         for f in range(N_FACES):
             modes[f"sun/{f}"] = modes[f"gyro/{f}"] = "auto" if em.is_fitted(f) else "sim"
         return cls(modes=modes, em=em, **kw)
@@ -150,7 +154,7 @@ class Router:
         self.routes = {ch: ChannelRoute(ch, mode, "hw" if mode == "hw" else "sim")
                        for ch, mode in ((c, config.modes.get(c, "sim")) for c in CHANNELS)}
         k = node.keys
-        for ch in SENSOR_CHANNELS:
+        for ch in ROUTED_CHANNELS:
             node.subscribe(k.channel(ch, "hw"), self._handler(ch, "hw"))
             node.subscribe(k.channel(ch, "sim"), self._handler(ch, "sim"))
         node.subscribe(k.vision_angle, self._on_vision, m.VisionAngle)

@@ -1,7 +1,7 @@
 """Where the link dictionary meets the bridge's message types, as written in bridge_map.toml.
 
-Telemetry records become EmStatus/EmSensors/EmAttitude/EmControl; GroundCommand and SensorInjection become
-command records. Everything is checked at load against both the DBC and the message types, so a mistake in
+Telemetry records become EmStatus/EmSensors/EmAttitude/EmControl and PpuTelemetry; GroundCommand,
+SensorInjection and PpuCommand become command records. Everything is checked at load against both the DBC and the message types, so a mistake in
 either shows at start with the file and key, not as a silent zero in a recording.
 """
 
@@ -53,7 +53,8 @@ class SignalRef:
 class TelemetryMessage:
     """One bridge message built from the records of one cycle."""
 
-    name: str  # the key's last part: em/telemetry/<name>
+    name: str  # the table's name: em/telemetry/<name> unless `key` says otherwise
+    key: str  # relative to tsat/<rig>/
     msg_type: type[m.Msg]
     fields: dict[str, SignalRef]
     records: frozenset[str]
@@ -87,6 +88,7 @@ class BridgeMap:
                                             {"t_exec", "num", "int_arg", "args"})
         self.inject = {channel: self._command_record(spec, f"inject.{channel}", {"value", "active"}, {"face"})
                        for channel, spec in _get(config, "inject", dict, path).items()}
+        self.ppu_command = self._command_record(_get(config, "ppu_command", dict, path), "ppu_command", {"hv_on"})
         choices = dictionary.spec(self.command.record).message.get_signal_by_name(self.command.signals["num"]).choices
         self.command_numbers = {str(name): int(number) for number, name in (choices or {}).items()}
         self._check_by_example()
@@ -104,9 +106,18 @@ class BridgeMap:
 
     def _telemetry(self, name: str, fields: Any) -> TelemetryMessage:
         where = f"{self.path}: [telemetry.{name}]"
-        msg_type = message_type_for(Keys().em_telemetry(name)) if name in EM_RECORDS else None
-        if msg_type is None or not isinstance(fields, dict):
-            raise MapError(f"{where}: expected a table named after an EM record key ({', '.join(EM_RECORDS)})")
+        if not isinstance(fields, dict):
+            raise MapError(f"{where}: expected a table of field = \"RECORD.signal\"")
+        fields = dict(fields)
+        key = fields.pop("key", None)
+        if key is None:
+            msg_type = message_type_for(Keys().em_telemetry(name)) if name in EM_RECORDS else None
+            if msg_type is None:
+                raise MapError(f"{where}: expected a table named after an EM record key ({', '.join(EM_RECORDS)}) "
+                               "or one that names its key")
+            key = Keys().relative(Keys().em_telemetry(name))
+        elif not isinstance(key, str) or (msg_type := message_type_for(Keys().at(key))) is None:
+            raise MapError(f"{where} key: {key!r} is no key of the bridge's scheme with a message type")
         info = {f.name: f for f in msgspec.structs.fields(msg_type) if f.name not in FILLED_BY_LINK}
         unknown = sorted(set(fields) - set(info))
         if unknown:
@@ -115,7 +126,7 @@ class BridgeMap:
         if missing:
             raise MapError(f"{where}: {msg_type.__name__} needs {', '.join(missing)}")
         refs = {field: self._ref(text, f"{where} {field}") for field, text in fields.items()}
-        return TelemetryMessage(name, msg_type, refs, frozenset(r.record for r in refs.values()),
+        return TelemetryMessage(name, key, msg_type, refs, frozenset(r.record for r in refs.values()),
                                 frozenset(n for n, f in info.items() if f.type is bool))
 
     def _ref(self, text: Any, where: str) -> SignalRef:
@@ -190,6 +201,10 @@ class BridgeMap:
         if "face" in spec.signals:
             values[spec.signals["face"]] = msg.face
         return spec.record, values
+
+    def hv_command(self, msg: m.PpuCommand) -> tuple[str, dict[str, float]]:
+        """The record switching the PPU's high voltage."""
+        return self.ppu_command.record, {self.ppu_command.signals["hv_on"]: 1 if msg.hv_on else 0}
 
     def cycle(self, source: str = "hw") -> CycleAssembler:
         return CycleAssembler(self, source)

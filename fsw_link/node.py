@@ -1,4 +1,5 @@
-"""The link as a node on the bridge: EM telemetry out as bridge messages, ground commands and injections in.
+"""The link as a node on the bridge: EM telemetry (and the PPU's, on hw/actuator/ppu) out as bridge messages,
+ground commands, injections and the PPU's HV command in.
 
 `LinkNode(node, transport).run(stop)` works over any already-open transport, so the embedded testbed can run
 the virtual EM and the link in one process on a python-can virtual bus; `hil link` opens the transport itself.
@@ -63,6 +64,8 @@ class LinkNode:
         self.session_log: CanLog | None = None
         node.subscribe(node.keys.em_cmd, self._on_command, m.GroundCommand)
         node.subscribe(node.keys.em_injections, self._on_injection, m.SensorInjection)
+        node.subscribe(node.keys.ppu_cmd, self._on_hv, m.PpuCommand)
+        self._tlm_keys = {tm.name: node.keys.at(tm.key) for tm in self.map.telemetry}
         if session_logs:
             node.subscribe(node.keys.session("event"), self._on_session_event, m.SessionEvent)
 
@@ -99,6 +102,9 @@ class LinkNode:
     def _on_injection(self, msg: m.SensorInjection, _key: str) -> None:
         self._send(lambda: self.map.injection(msg), f"{msg.channel} injection")
 
+    def _on_hv(self, msg: m.PpuCommand, _key: str) -> None:
+        self._send(lambda: self.map.hv_command(msg), f"PPU HV {'on' if msg.hv_on else 'off'}")
+
     def _send(self, build: Callable[[], tuple[str, dict[str, float]]], what: str) -> None:
         try:
             name, values = build()
@@ -129,7 +135,7 @@ class LinkNode:
                     self._event("error", "link_telemetry_refused", f"EM telemetry {record.name} refused: {exc}")
                     continue
                 for name, msg in done:
-                    self.node.publish(self.node.keys.em_telemetry(name), msg)
+                    self.node.publish(self._tlm_keys[name], msg)
                 if self._ledger_peer:
                     self.node.handled_extra(self.node.keys.em_link_records, self._ledger_peer)
             if time.monotonic() >= next_report:

@@ -7,7 +7,9 @@ a kind, a start and an end (testbed seconds; end may be inf) and one value whose
 * sensors: ``dead`` reads zero (no photocurrent / no rate output; the FSW still reads the channel), ``stuck``
   holds the first reading taken after the start, ``bias`` adds ``value`` (the reading's unit: mV, rad/s, T per
   axis), ``noise`` adds white noise of RMS ``value``, ``delay`` adds ``value`` seconds of latency;
-* thrusters: ``failed`` gives no thrust, ``weak`` scales thrust by ``value`` (0..1);
+* thrusters: ``failed`` gives no thrust, ``weak`` scales thrust by ``value`` (0..1), ``arc`` adds ``value``
+  amperes (0..5 mA) to the current the PPU reads on that channel while HV is on (a breakdown between emitter and
+  extractor: current without emission, so no thrust of its own; the eq. 2.2 estimate, fooled, rises);
 * camera: ``blackout`` renders black frames.
 """
 from __future__ import annotations
@@ -19,7 +21,8 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 SENSOR_KINDS = ("dead", "stuck", "bias", "noise", "delay")
-THRUSTER_KINDS = ("failed", "weak")
+THRUSTER_KINDS = ("failed", "weak", "arc")
+ARC_MAX_A = 5.0e-3  # bridge.em_model.PPU_MAX_CURRENT_A: an arc on top of full emission still fits PpuAmps
 CAMERA_KINDS = ("blackout",)
 _SENSOR_TARGET = re.compile(r"^((sun|gyro)/[0-5]|mag)$")
 _THRUSTER_TARGET = re.compile(r"^thruster/([0-9]+)$")
@@ -66,6 +69,8 @@ class Fault:
             out.append(("end_s", f"must be after start_s ({self.start_s}), got {self.end_s}"))
         if self.kind == "weak" and not 0.0 <= self.value <= 1.0:
             out.append(("value", f"weak thruster scale must be in 0..1, got {self.value}"))
+        if self.kind == "arc" and not 0.0 < self.value <= ARC_MAX_A:
+            out.append(("value", f"arc current must be in (0, {ARC_MAX_A}] A, got {self.value}"))
         if self.kind in ("noise", "delay") and not self.value >= 0.0:
             out.append(("value", f"{self.kind} must be >= 0, got {self.value}"))
         return out
@@ -148,9 +153,14 @@ class FaultBook:
         scale = 1.0
         for i in self._by_target.get(thruster_target(index), ()):
             f = self._faults[i]
-            if f.active(t):
+            if f.active(t) and f.kind != "arc":
                 scale *= 0.0 if f.kind == "failed" else f.value
         return scale
+
+    def arc_current(self, index: int, t: float) -> float:
+        """Extra current (A) the arcs in force on thruster ``index`` draw at ``t``."""
+        return sum(self._faults[i].value for i in self._by_target.get(thruster_target(index), ())
+                   if self._faults[i].kind == "arc" and self._faults[i].active(t))
 
     def dead(self, target: str, t: float) -> bool:
         """Whether a `dead` fault silences ``target`` at ``t``."""

@@ -2,8 +2,9 @@
 
 Publishes (all ``source="sim"``, on the ``sim/`` keys that the bridge's source routing reads): truth attitude, every
 simulated sensor on all six faces (the EM's missing ones too), and on the plain keys the thruster state, the lamp,
-synthetic camera frames (when the config has a ``[camera]`` table) and fault start/end as SessionEvents. Subscribes
-to thruster commands, lamp commands and fault injections; a bad one is counted and reported, never raised.
+synthetic camera frames (when the config has a ``[camera]`` table) and fault start/end as SessionEvents; the PPU
+model's telemetry on ``sim/actuator/ppu``. Subscribes to thruster commands, the PPU's HV command, lamp commands
+and fault injections; a bad one is counted and reported, never raised.
 
 Emulating the EM's hardware (``emulate_em=True``, the embedded testbed, where the virtual EM has no sensors of its
 own): for the faces the EM has fitted, the rig also publishes on the ``hw/`` keys what those physical sensors read,
@@ -131,7 +132,9 @@ class RigNode:
         self._sun_hw = [keys.sun(f, "hw") for f in range(6)]
         self._gyro_hw = [keys.gyro(f, "hw") for f in range(6)]
         self._mag, self._truth = keys.mag("sim"), keys.truth("sim")
+        self._ppu = keys.ppu("sim")
         node.subscribe(keys.thruster_cmd, self._on_thrusters, m.ThrusterCommand)
+        node.subscribe(keys.ppu_cmd, self._on_hv, m.PpuCommand)
         node.subscribe(keys.lamp_cmd, self._on_lamp, m.LampCommand)
         node.subscribe(keys.fault, self._on_fault, m.FaultInjection)
 
@@ -164,6 +167,14 @@ class RigNode:
                 self.sim.command_thrusters(msg.levels)
             except ValueError as e:
                 self._refuse("thruster command", e, levels=list(msg.levels))
+        self._enqueue(msg.t, apply)
+
+    def _on_hv(self, msg: m.PpuCommand, _key: str) -> None:
+        def apply() -> None:
+            if msg.hv_on != self.sim.thrusters.hv_on:
+                self.node.event("info", "ppu_hv", f"rig PPU: HV {'on' if msg.hv_on else 'off'} "
+                                f"({msg.operator or 'no operator named'})", hv_on=msg.hv_on, operator=msg.operator)
+            self.sim.command_hv(msg.hv_on)
         self._enqueue(msg.t, apply)
 
     def _on_lamp(self, msg: m.LampCommand, _key: str) -> None:
@@ -226,6 +237,8 @@ class RigNode:
             th = tick.thrusters
             node.publish(node.keys.thrusters, m.ThrusterState(t=t0 + th.t, source="sim", commanded=list(th.commands),
                                                               actual=list(th.actual), torque=th.torque_Nm))
+        if tick.ppu is not None:
+            node.publish(self._ppu, m.PpuTelemetry(t=t0 + tick.t, source="sim", **tick.ppu._asdict()))
         if tick.lamp is not None:
             la = tick.lamp
             node.publish(node.keys.lamp, m.Lamp(t=t0 + la.t, source="sim", position_m=la.position_m, on=la.on,

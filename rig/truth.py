@@ -19,7 +19,7 @@ from rig.dynamics import Quat, RigidBody, Vec3
 from rig.faults import Fault, FaultBook
 from rig.lamp import Lamp, LampState
 from rig.sensors import SensorReading, SensorSuite
-from rig.thrusters import ThrusterBank
+from rig.thrusters import PpuSample, ThrusterBank
 
 
 @dataclass(frozen=True, slots=True)
@@ -47,6 +47,7 @@ class Tick:
     truth: TruthSample | None = None
     readings: list[SensorReading] = field(default_factory=list)
     thrusters: ThrusterSample | None = None
+    ppu: PpuSample | None = None
     lamp: LampState | None = None
     fault_events: list[tuple[Fault, str]] = field(default_factory=list)
 
@@ -83,6 +84,9 @@ class TruthSim:
     def command_thrusters(self, fractions: list[float] | tuple[float, ...]) -> None:
         self.thrusters.command(fractions)
 
+    def command_hv(self, on: bool) -> None:
+        self.thrusters.set_hv(on)
+
     def command_lamp(self, **changes: float | bool | None) -> LampState:
         return self.lamp.command(self.t, **changes)  # type: ignore[arg-type]
 
@@ -104,6 +108,7 @@ class TruthSim:
         if k % self._state_every == 0:
             tick.thrusters = ThrusterSample(t, tuple(thr.commands), tuple(thr.actual()), tuple(thr.thrusts_N()),
                                             thr.torque)
+            tick.ppu = thr.ppu(t)
             tick.lamp = lamp
         return tick
 

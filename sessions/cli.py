@@ -227,11 +227,13 @@ def cmd_session_manager(args: argparse.Namespace) -> int:
     from bridge.clock import make_clock
     from bridge.em_model import EMConfig
     from bridge.tables import ConfigError
+    from sessions.limits import Limits, LimitsError
     from sessions.manager import SessionManager
 
     try:
         em = EMConfig.load(args.rig_config)
-    except ConfigError as exc:
+        limits = Limits.load(args.limits)
+    except (ConfigError, LimitsError) as exc:
         print(f"hil session-manager: {exc}", file=sys.stderr)
         return 2
     recordings = Path(args.recordings)
@@ -243,7 +245,7 @@ def cmd_session_manager(args: argparse.Namespace) -> int:
     with Node(args.name, dep, rig=args.rig) as node:
         clock = make_clock(node, args.fast, phase=0)  # a commander: it runs before the EM at a shared instant
         manager = SessionManager(node, clock, dep.to_args(), recordings,
-                                 echo=lambda line: print(line, flush=True), em=em)
+                                 echo=lambda line: print(line, flush=True), em=em, limits=limits)
         print(f"hil session-manager: listening on {node.keys.session('operator')}", flush=True)
         watcher = threading.Thread(target=lambda: (stop.wait(), clock.stop()), daemon=True)
         watcher.start()
@@ -426,4 +428,5 @@ def register(sub: argparse._SubParsersAction) -> None:
     node_options(p, "session", fast_help="fast mode: follow the published sim clock as a participant")
     p.add_argument("--recordings", default="recordings", help="folder for recordings it starts")
     p.add_argument("--rig-config", help="rig config whose [em] table is the EM model (the thrusters an abort stops)")
+    p.add_argument("--limits", metavar="TOML", help="telemetry limits (default fsw_link/limits.toml; sessions/README.md)")
     p.set_defaults(func=cmd_session_manager)

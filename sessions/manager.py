@@ -6,6 +6,10 @@ running procedure itself, see sessions/runner.py; with none running, the manager
 `hil replay` child process: the recorded session republished with `source=replay`). Procedures run one at a time on the
 manager's own thread, so in fast mode the manager is the single sim-clock participant of the sessions package:
 idle, it asks for the clock in TICK_S steps; running, the procedure's waits do.
+
+It also runs the limit monitor (sessions/limits.py, the limits of fsw_link/limits.toml with the running
+procedure's overrides): an acting red limit aborts the running procedure, or with none running commands the EM
+safe (thrusters 0, HV off) all the same.
 """
 
 from __future__ import annotations
@@ -26,6 +30,7 @@ from bridge.clock import Clock
 from bridge.em_model import EMConfig
 from bridge.lifecycle import die_with_parent
 from bridge.node import Node
+from sessions.limits import LimitMonitor, Limits
 from sessions.procedures import PROCEDURES, ParamError, Procedure
 from sessions.runner import TICK_S, ProcedureContext
 from sessions.safing import Safing
@@ -37,7 +42,8 @@ REPLAY_SPEED_MAX = 1000.0
 
 class SessionManager:
     def __init__(self, node: Node, clock: Clock, recorder_args: list[str], recordings: Path = Path("recordings"),
-                 echo: Callable[[str], None] = print, em: EMConfig | None = None) -> None:
+                 echo: Callable[[str], None] = print, em: EMConfig | None = None,
+                 limits: Limits | None = None) -> None:
         self.node, self.clock, self.echo = node, clock, echo
         self.em = em or EMConfig()  # the EM model whose thrusters an abort stops
         self.recorder_args = recorder_args  # bus options for a `hil record` child
@@ -49,6 +55,17 @@ class SessionManager:
         self.verdicts: list[tuple[str, str]] = []
         self.safing = Safing(node, clock, self.em)  # outlives each run: an abort is confirmed even after its run has ended
         node.subscribe(node.keys.session("operator"), self._on_operator, m.OperatorCommand)
+        self.limits = LimitMonitor(node, limits if limits is not None else Limits.load(), self._on_red_limit)
+
+    def _on_red_limit(self, reason: str) -> None:
+        """An acting red limit: the running procedure aborts (thrusters 0, HV off); with none, the EM is made safe."""
+        running = self.running
+        if running is not None:
+            running.abort(reason)
+            return
+        self.safing.command_off(reason)
+        self.node.event("critical", "limit_abort", f"{reason}: no procedure running; control law off, all "
+                        f"{self.safing.thrusters} thrusters and the HV commanded off until telemetry confirms")
 
     def _on_operator(self, cmd: m.OperatorCommand, _key: str) -> None:
         who = cmd.operator or "?"
@@ -101,10 +118,12 @@ class SessionManager:
         ctx = ProcedureContext(self.node, self.clock, proc, params, operator=operator, echo=self.echo, em=self.em,
                                safing=self.safing)
         self.running = ctx
+        self.limits.use_procedure(proc.name)
         try:
             self.verdicts.append((proc.name, ctx.execute()))
         finally:
             self.running = None
+            self.limits.use_procedure(None)
             ctx.close()
 
     def loop(self, stop: threading.Event) -> None:
@@ -200,6 +219,7 @@ class SessionManager:
         self.recorder = None
 
     def close(self) -> None:
+        self.limits.close()
         if self.recorder is not None:
             self._stop_recording()
         if self.replayer is not None and self.replayer.poll() is None:

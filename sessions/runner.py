@@ -1,8 +1,8 @@
 """Running one procedure on the bus: the ProcedureContext a procedure's `run` talks to.
 
 The context follows the truth, the EM's telemetry, the gyros, the lamp and the operator's commands, and enforces
-the global aborts on every procedure alike. An abort commands the control law off and every thruster of the EM
-model to 0 at once -- from the callback that saw it (operator abort, over-rate) or from the next tick (silence) --
+the global aborts on every procedure alike. An abort commands the control law off, every thruster of the EM
+model to 0 and the PPU's HV off at once -- from the callback that saw it (operator abort, over-rate) or from the next tick (silence) --
 as ground commands the FSW executes at its next cycle, so within one control cycle, and repeats them until the EM's
 telemetry reads every thruster at 0 (sessions/safing.py); then it records why (a critical SessionEvent, the final
 ProcedureStatus). No parameter takes part in an abort: the thrusters and the gyro range are the EM model's, and the
@@ -162,10 +162,11 @@ class ProcedureContext:
     def lamp(self, **fields: Any) -> None:
         self.node.publish(self.node.keys.lamp_cmd, m.LampCommand(t=self.now(), source="sim", **fields))
 
-    def thrusters_off(self, why: str = "making the rig safe", abort: bool = True) -> None:
-        """Control law off, every thruster of the EM model to 0, repeated until the EM's telemetry confirms it (or,
-        for the opening's `abort=False`, until the procedure commands the EM itself)."""
-        self.safing.command_off(f"{self.procedure.name}: {why}", abort)
+    def thrusters_off(self, why: str = "making the rig safe", abort: bool = True, hv_off: bool | None = None) -> None:
+        """Control law off, every thruster of the EM model to 0 (and the HV off: by default on an abort),
+        repeated until the EM's telemetry confirms it (or, for the opening's `abort=False`, until the procedure
+        commands the EM itself)."""
+        self.safing.command_off(f"{self.procedure.name}: {why}", abort, hv_off)
 
     def wait(self, seconds: float) -> None:
         """Let `seconds` of testbed time pass (aborts still apply)."""
@@ -261,7 +262,8 @@ class ProcedureContext:
             self.abort(f"procedure error: {exc!r}")
             verdict, detail = "aborted", self.abort_reason or repr(exc)
         self.step_name = "done"
-        self.thrusters_off(f"run ended ({verdict})")  # every run ends with the rig safe, whatever it left commanded
+        # every run ends with the rig safe, whatever it left commanded; an aborted one with the HV off as well
+        self.thrusters_off(f"run ended ({verdict})", hv_off=self.abort_reason is not None)
         if not self._await_safe():
             detail += "; thrusters NOT confirmed off (still being commanded off)"
         self.status(FINAL[verdict], verdict=verdict, detail=detail)

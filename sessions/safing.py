@@ -1,10 +1,15 @@
-"""Making the EM safe, unconditionally: control law off, every thruster of the EM model to 0, and again until the
-EM's own telemetry reads every thruster at 0.
+"""Making the EM safe, unconditionally: control law off, every thruster of the EM model to 0 and, on an abort, the
+PPU's high voltage off; and again until the EM's own telemetry reads every thruster at 0 and the PPU's reads every
+channel's HV off.
 
 Why repeat: a ground command can be lost on the link or arrive while the FSW is mid-cycle, and with the control law
 off the FSW holds the last levels it was given, so one lost THRUSTLEVEL leaves a thruster firing. Why "every
 thruster of the model": no procedure parameter decides how many there are. The count is the EM model's
 (bridge.em_model.EMConfig.n_thrusters) or, if the telemetry reports more (a rig built otherwise), that many.
+Why HV off only on an abort: a procedure's opening safing and the end of a run that was not aborted leave the PPU
+as it was, so the next procedure can fire; an aborted run leaves it off until an operator switches it on again
+(PpuCommand). The HV is confirmed off by the routed PPU telemetry (actuator/ppu); a testbed whose PPU has never
+reported (no PPU telemetry heard at all) is confirmed by the thrusters alone, and the event says so.
 """
 
 from __future__ import annotations
@@ -21,11 +26,14 @@ RESEND_S = 1.0  # testbed s: two cycles of the EM's 2 Hz FSW, so a reading this 
 NAG_S = 10.0  # how often an unconfirmed safing says so (critical) while it keeps trying
 
 
-def command_off(node: Node, t: float, thrusters: int) -> None:
-    """Control law off, then every thruster to level 0 (ground commands executed at the FSW's next cycle)."""
+def command_off(node: Node, t: float, thrusters: int, hv_off: bool) -> None:
+    """Control law off, then every thruster to level 0 (ground commands executed at the FSW's next cycle), and the
+    PPU's HV off if `hv_off` (the rig's PPU model and, through the link, the EM's obey it)."""
     for command, int_arg in (("CONTROL", 0), *(("THRUSTLEVEL", i) for i in range(thrusters))):
         node.publish(node.keys.em_cmd, m.GroundCommand(t=t, source="sim", t_exec=0.0, command=command,
                                                        int_arg=int_arg))
+    if hv_off:
+        node.publish(node.keys.ppu_cmd, m.PpuCommand(t=t, source="sim", hv_on=False, operator="safing"))
 
 
 class Safing:
@@ -39,21 +47,27 @@ class Safing:
         self.confirmed.set()
         self._lock = threading.Lock()
         self._reason = ""
-        self._abort = False
+        self._abort = self._hv_off = False
+        self._thrusters_safe = self._hv_safe = False
+        self._ppu_heard = False
         self._sent_at = self._nagged_at = -math.inf
         self._sends = 0
         self._subs = [node.subscribe(node.keys.em_telemetry("control"), self._on_control, m.EmControl),
-                      node.subscribe(node.keys.thrusters, self._on_state, m.ThrusterState)]
+                      node.subscribe(node.keys.thrusters, self._on_state, m.ThrusterState),
+                      node.subscribe(node.keys.ppu(), self._on_ppu, m.PpuTelemetry)]
 
     @property
     def thrusters(self) -> int:
         return max(self.model_thrusters, self.reported_thrusters)
 
-    def command_off(self, reason: str, abort: bool = True) -> None:
-        """Control law off and every thruster to 0 now, then until confirmed (see module doc). Only a procedure's
-        own opening safing (`abort` False) may be handed over to the procedure before it is confirmed."""
+    def command_off(self, reason: str, abort: bool = True, hv_off: bool | None = None) -> None:
+        """Control law off and every thruster to 0 now, and HV off if `hv_off` (default: on an abort), then until
+        confirmed (see module doc). Only a procedure's own opening safing (`abort` False) may be handed over to
+        the procedure before it is confirmed."""
         with self._lock:
             self._reason, self._sends, self._abort = reason, 0, abort
+            self._hv_off = abort if hv_off is None else hv_off
+            self._thrusters_safe, self._hv_safe = False, not self._hv_off
             self.confirmed.clear()
             self._send()
 
@@ -61,7 +75,29 @@ class Safing:
         self._sent_at = self.clock.now()
         self._sends += 1
         self.node.count("safing_commands")
-        command_off(self.node, self._sent_at, self.thrusters)
+        command_off(self.node, self._sent_at, self.thrusters, self._hv_off)
+
+    def _confirm_if_safe(self) -> None:  # with the lock held
+        if not self._thrusters_safe or not (self._hv_safe or not self._ppu_heard):
+            return
+        self.confirmed.set()
+        hv = ("" if not self._hv_off else ", PPU telemetry reads HV off" if self._hv_safe
+              else ", no PPU telemetry heard to confirm HV off")
+        self.node.event("info", "thrusters_safe", f"EM telemetry reads all thrusters at 0{hv} ({self._reason}; "
+                        f"{self._sends} command set(s) sent)", reason=self._reason, sends=self._sends,
+                        hv_off=self._hv_off and self._hv_safe)
+
+    def _on_ppu(self, msg: m.PpuTelemetry, _key: str) -> None:
+        with self._lock:
+            self._ppu_heard = True
+            if self.confirmed.is_set() or msg.t < self._sent_at or not self._hv_off:
+                return
+            if not any(msg.hv_enabled):
+                self._hv_safe = True
+                self._confirm_if_safe()
+            elif msg.t - self._sent_at >= RESEND_S:
+                self.node.count("safing_repeats")
+                self._send()
 
     def _seen_firing(self, levels: list[float]) -> None:
         """A thruster reported firing exists, whatever the model says (the link pads the FSW's array to 8)."""
@@ -78,10 +114,8 @@ class Safing:
             if self.confirmed.is_set() or msg.t < self._sent_at:
                 return
             if not any(msg.thruster_cmd):
-                self.confirmed.set()
-                self.node.event("info", "thrusters_safe", f"EM telemetry reads all {len(msg.thruster_cmd)} "
-                                f"thrusters at 0 ({self._reason}; {self._sends} command set(s) sent)",
-                                reason=self._reason, sends=self._sends)
+                self._thrusters_safe = True
+                self._confirm_if_safe()
             elif msg.t - self._sent_at >= RESEND_S:
                 self.node.count("safing_repeats")
                 self._send()
@@ -106,8 +140,10 @@ class Safing:
                 self._nagged_at = now
                 if self._sends > 2:
                     self.node.event("critical", "thrusters_unconfirmed",
-                                    f"thrusters not yet confirmed off ({self._reason}): {self._sends} command sets "
-                                    f"sent, EM telemetry still reads a thruster on or is silent", reason=self._reason)
+                                    f"thrusters{' and HV' if self._hv_off else ''} not yet confirmed off "
+                                    f"({self._reason}): {self._sends} command sets sent, EM telemetry still reads "
+                                    f"a thruster on{', HV on' if self._hv_off else ''} or is silent",
+                                    reason=self._reason)
 
     def close(self) -> None:
         for sub in self._subs:

@@ -20,7 +20,7 @@ def assemble(dictionary, frames, stats=None):
 
 def test_dictionary_covers_telemetry_commands_and_every_sensor_injection(dictionary):
     assert set(dictionary.telemetry) >= {"TLM_STATUS", "TLM_SENSORS", "TLM_ESTIMATE", "TLM_CONTROL"}
-    assert set(dictionary.commands) == {"CMD_GROUND", "INJ_SUN", "INJ_GYRO", "INJ_MAG"}
+    assert set(dictionary.commands) == {"CMD_GROUND", "CMD_PPU", "INJ_SUN", "INJ_GYRO", "INJ_MAG"}
     sensors = dictionary.signals("TLM_SENSORS")
     assert [f"sunsensor_raw_{i}" for i in range(6)] + [f"gy_gyro_out_{i}" for i in range(6)] == sensors[:12]
     # the thesis's ground command row: time, command number, int arg, 4 double args (A.7)

@@ -84,7 +84,52 @@ def test_a_telemetry_cycle_becomes_the_four_em_messages(running):
     assert attitude.q_meas == tuple(records["TLM_MEASUREMENT"].array("att_quat_meas"))
     assert control.thruster_cmd == records["TLM_CONTROL"].array("thr_cmd")
     assert control.alloc_fault == bool(int(records["TLM_STATUS"].values["fault"]) & 1)
-    wait_for(lambda: link_node.node.health().counters.get("link_records_published") == published + 18)
+    wait_for(lambda: link_node.node.health().counters.get("link_records_published")
+             == published + 3 * len(DICTIONARY.telemetry))
+
+
+def test_ppu_frames_round_trip_through_the_link(running, make_node):
+    """TLM_PPU from the virtual EM's own PPU model (an arc on thruster 0) over the virtual bus becomes PpuTelemetry on
+    hw/actuator/ppu, value for value within the DBC's steps; a PpuCommand on the bus reaches the EM as CMD_PPU."""
+    from rig.em.computer import EmComputer
+    from rig.em.fswparam import load_fswparam
+    from rig.faults import Fault
+
+    em, link_node, listener = running
+    got: list[m.PpuTelemetry] = []
+    listener.node.subscribe(listener.node.keys.ppu("hw"), lambda msg, _k: got.append(msg), m.PpuTelemetry)
+    computer = EmComputer(load_fswparam(None))
+    computer.inject_fault(Fault("thruster/0", "arc", 0.0, 10.0, 2.0e-3))
+    for num, intarg, level in ((4, 0, 0.0), (1, 1, 0.6)):  # CONTROL off, THRUSTLEVEL thruster 1 at 0.6
+        computer.handle("CMD_GROUND", {"ground_cmd_time": 0.0, "ground_cmd_num": num, "ground_cmd_intarg": intarg,
+                                       "ground_cmd_dubarg1": level, "ground_cmd_dubarg2": 0.0,
+                                       "ground_cmd_dubarg3": 0.0, "ground_cmd_dubarg4": 0.0})
+    for _ in range(4):  # two seconds of 2 Hz cycles: the level rises, the polarity reverses
+        computer.cycle()
+    sent = dict(computer.telemetry())
+    for name, values in computer.telemetry():
+        em.send(name, values)
+    wait_for(lambda: got)
+    ppu, rec = got[-1], Record("TLM_PPU", sent["TLM_PPU"])
+    assert len(ppu.voltage_v) == 6 and ppu.source == "sim"
+    assert ppu.voltage_v == pytest.approx(rec.array("ppu_voltage"), abs=0.05)
+    assert ppu.current_a == pytest.approx(rec.array("ppu_current"), abs=0.5e-6)
+    assert ppu.thrust_est_n == pytest.approx(rec.array("thrust_est"), abs=0.5e-8)
+    assert ppu.polarity == [int(p) for p in rec.array("polarity")] and ppu.polarity[1] in (1, -1)
+    assert ppu.hv_enabled == [True] * 6
+    assert ppu.current_a[0] == pytest.approx(2.0e-3, abs=1e-6)        # the arc: no emission, 2 mA
+    assert abs(ppu.voltage_v[1]) > 1000.0 and ppu.current_a[1] > 100e-6 and ppu.thrust_est_n[1] > 10e-6
+    # HV off from the bus: the link sends CMD_PPU, the EM's PPU obeys, its next TLM_PPU reads HV off and no emission
+    off = m.PpuCommand(t=0.0, hv_on=False, operator="test")
+    wait_for(lambda: listener.node.publish(listener.node.keys.ppu_cmd, off) or
+             [r for r in em.records(timeout=0.1) if r.name == "CMD_PPU"], every=0.1)
+    computer.handle("CMD_PPU", {"hv_on": 0.0})
+    computer.cycle()
+    got.clear()
+    for name, values in computer.telemetry():
+        em.send(name, values)
+    wait_for(lambda: got)
+    assert got[-1].hv_enabled == [False] * 6 and not any(got[-1].current_a) and not any(got[-1].thrust_est_n)
 
 
 def test_a_cycle_missing_a_record_publishes_only_what_it_can(running):

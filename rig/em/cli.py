@@ -35,7 +35,8 @@ def cmd_em(args: argparse.Namespace) -> int:
     try:
         param = load_fswparam(args.fswparam)
         commands = load_command_script(args.commands, param) if args.commands else []
-        em_cfg = RigConfig.load(args.rig_config).em
+        rig_cfg = RigConfig.load(args.rig_config)
+        em_cfg = rig_cfg.em
         flight = flight_code(args, param)
     except (FswConfigError, ConfigError, FswBuildError) as exc:
         print(f"hil em: {exc}", file=sys.stderr)
@@ -73,7 +74,8 @@ def cmd_em(args: argparse.Namespace) -> int:
         em_clock = clock if isinstance(clock, SimClock) else None
         link_thread = _start_link_node(ground, dep, args, stop, em_clock, can_log) if ground is not None else None
         try:
-            n = run_em(computer, node, link, clock, stop, args.duration, "sim" if args.sensors == "sim" else None)
+            n = run_em(computer, node, link, clock, stop, args.duration, "sim" if args.sensors == "sim" else None,
+                       rig_cfg.faults)
         finally:
             clock.stop()
             link.close()

@@ -1,7 +1,9 @@
 """The EM's flight computer around tsat_gnc: its sensor registers, its own clock, its link records.
 
 Transport-free, so the same object runs behind the bridge (rig/em/node.py) and directly on a TruthSim
-(rig/em/sim_loop.py). Sensor values are face-indexed (3.1.1), as the rig publishes them and the link injects them;
+(rig/em/sim_loop.py). Its PPU is the rig's own thruster model (rig/thrusters.py) on the EM model's thrusters, fed
+the FSW's commands and switched by CMD_PPU; its feedback goes out as TLM_PPU each cycle, as the Espace PPU's does
+through the flight computer (2.2.3). Sensor values are face-indexed (3.1.1), as the rig publishes them and the link injects them;
 the EM's harness swap of panels 0 and 3 (5.1.3) is the rig's business (bridge/em_model.py), since the FSW's own
 remap turns harness channels back into faces.
 """
@@ -15,6 +17,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from bridge.em_model import N_FACES, EMConfig
+from rig.faults import Fault, FaultBook
+from rig.thrusters import ThrusterBank
 
 from .fsw import tsat_gnc
 from .fswparam import FswParam
@@ -23,8 +27,10 @@ from .state import FswState
 
 FlightCode = Callable[[FswState, FswParam, CommandTable], list[GroundCommand]]  # tsat_gnc or CFlight.tsat_gnc
 
-TLM_RECORDS = ("TLM_STATUS", "TLM_SENSORS", "TLM_MEASUREMENT", "TLM_ESTIMATE", "TLM_GUIDANCE", "TLM_CONTROL")
+TLM_RECORDS = ("TLM_STATUS", "TLM_SENSORS", "TLM_MEASUREMENT", "TLM_ESTIMATE", "TLM_GUIDANCE", "TLM_CONTROL",
+               "TLM_PPU")
 N_THR_TLM = 8  # thr_cmd[8] of fswstate (A.8)
+N_PPU_TLM = 6  # the Espace PPU's six command channels (2.2.3), TLM_PPU in tsat.dbc
 FAULT_THRUST_ALLOC = 1  # TLM_STATUS fault bit (tsat.dbc)
 
 
@@ -125,7 +131,12 @@ class EmComputer:
         self.clock = clock
         self.fsw = FswState.initial(param)
         self.table = CommandTable(list(commands))
-        self.latch = SensorLatch(em or EMConfig())
+        em = em or EMConfig()
+        self.latch = SensorLatch(em)
+        self.ppu_faults = FaultBook(np.random.default_rng(0))  # thruster faults only, which draw no noise
+        self.ppu = ThrusterBank(em.thrusters, self.ppu_faults)
+        self._ppu_t: float | None = None
+        self._ppu_sample = self.ppu.ppu(t_boot)
         self.boot(t_boot)
         self.rejected: dict[str, int] = {}
         self._last_cmd_num = 0
@@ -148,11 +159,27 @@ class EmComputer:
         # zeroes sensors that are missing or see only ambient light; the testbed injects precisely to fill them).
         fsw.ss_channels = frozenset(self.param.ss_channels_used) | self.latch.injected_sun
         self.cycle_fsw_time = fsw.time  # tsat_gnc advances fsw.time at its end; telemetry stamps the cycle start
+        self._advance_ppu(self.next_cycle_t())
         done = self.flight(fsw, self.param, self.table)
+        self.ppu.command(self.thr_cmd[:len(self.ppu)])
         if done:
             self._n_executed += len(done)
             self._last_cmd_num = done[-1].num
         return done
+
+    def _advance_ppu(self, t: float) -> None:
+        """The PPU from the last cycle to `t` under the levels commanded then, and its feedback at `t`."""
+        if self._ppu_t is not None and t > self._ppu_t:
+            self.ppu.advance(self._ppu_t, t - self._ppu_t)
+        self._ppu_t = t
+        self._ppu_sample = self.ppu.ppu(t)
+
+    def inject_fault(self, fault: Fault) -> None:
+        """A fault on the EM's own thrusters (an arc, a weak one), in testbed time; ValueError if it cannot apply."""
+        self.ppu_faults.add(fault)
+
+    def clear_faults(self, target: str, t: float) -> None:
+        self.ppu_faults.clear(target, t)
 
     @property
     def thr_cmd(self) -> list[float]:
@@ -173,6 +200,8 @@ class EmComputer:
                     raise ValueError(f"face {face}")
                 key = "sunsensor_raw" if name == "INJ_SUN" else "gy_gyro_out"
                 self.latch.inject("sun" if name == "INJ_SUN" else "gyro", face, values[key], bool(values["active"]))
+            elif name == "CMD_PPU":
+                self.ppu.set_hv(bool(values["hv_on"]))
             elif name == "INJ_MAG":
                 self.latch.inject("mag", -1, [values[f"B_magnetometer_{i}"] for i in range(3)], bool(values["active"]))
             else:
@@ -205,4 +234,18 @@ class EmComputer:
                               "Q_kf_trace": float(np.trace(f.Q_kf))}),
             ("TLM_GUIDANCE", {**arr("att_quat_cmd", f.att_quat_cmd), **arr("body_rates_cmd", f.body_rates_cmd)}),
             ("TLM_CONTROL", {**arr("torque_cmd", f.torque_cmd), **arr("thr_cmd", thr)}),
+            ("TLM_PPU", self._ppu_record()),
         ]
+
+    def _ppu_record(self) -> dict[str, float]:
+        """TLM_PPU: the PPU's feedback at this cycle's instant, its unused channels at 0 V with the HV flag of all."""
+        p, hv = self._ppu_sample, float(self.ppu.hv_on)
+        out: dict[str, float] = {}
+        for i in range(N_PPU_TLM):
+            used = i < len(p.voltage_v)
+            out[f"hv_enabled_{i}"] = hv
+            out[f"polarity_{i}"] = float(p.polarity[i]) if used else 0.0
+            out[f"ppu_voltage_{i}"] = p.voltage_v[i] if used else 0.0
+            out[f"ppu_current_{i}"] = p.current_a[i] if used else 0.0
+            out[f"thrust_est_{i}"] = p.thrust_est_n[i] if used else 0.0
+        return out

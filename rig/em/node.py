@@ -4,15 +4,19 @@ commands over the EM link (fsw_link) like the real EM.
 What the EM reads from the bridge is what its own hardware would measure: the selected sun sensor and gyro of
 each fitted face (bridge/em_model.py) and the magnetometer. Everything else reaches it as the link's sensor
 injections (INJ_SUN / INJ_GYRO / INJ_MAG), sent by the testbed for the channels the EM lacks; ground commands come
-as CMD_GROUND. It commands the rig's thrusters by publishing ThrusterCommand, and sends its telemetry records at the
-end of every cycle. Cycles fall when its own clock (offset, drift) says; in fast mode ``clock.wait_until`` makes the
+as CMD_GROUND, the PPU's HV switch as CMD_PPU. It commands the rig's thrusters by publishing ThrusterCommand, and
+sends its telemetry records (its PPU's feedback among them, TLM_PPU) at the end of every cycle. Fault injections on
+a thruster (`thruster/<i>`: an arc, a weak or failed one) reach its PPU model too, as they reach the rig's, so the
+PPU feedback the link decodes shows them. Cycles fall when its own clock (offset, drift) says; in fast mode ``clock.wait_until`` makes the
 loop lockstep with the rig's truth simulator.
 """
 from __future__ import annotations
 
 import logging
+import math
 import threading
 from collections.abc import Mapping
+from dataclasses import replace
 
 import can
 
@@ -22,6 +26,7 @@ from bridge.keys import Origin
 from bridge.node import Node
 from bridge.throttle import EventThrottle
 from fsw_link import DictionaryError, Link
+from rig.faults import Fault
 
 from .computer import EmComputer
 
@@ -50,10 +55,13 @@ def saturate(link: Link, name: str, values: Mapping[str, float]) -> tuple[dict[s
 class EmProcess:
     """One EmComputer wired to a bridge node and an open link."""
 
-    def __init__(self, computer: EmComputer, node: Node, link: Link, clock: Clock, sensors: Origin = None):
+    def __init__(self, computer: EmComputer, node: Node, link: Link, clock: Clock, sensors: Origin = None,
+                 faults: tuple[Fault, ...] = ()):
         """``sensors``: None reads the routed (selected) sensor keys, ``"sim"`` the truth simulator's own keys
-        (for a testbed without source routing)."""
+        (for a testbed without source routing). ``faults``: the rig config's scheduled faults; those on a thruster
+        apply to the EM's PPU too, their times counted from the EM's boot (the rig's t = 0 in fast mode)."""
         self.em, self.node, self.link, self.clock = computer, node, link, clock
+        self._faults = tuple(f for f in faults if f.thruster_index is not None)
         # Bridge callbacks write the latch while a cycle reads it. In fast mode a cycle also waits until the sensor
         # stream has caught up with the clock: Zenoh delivers each subscription on its own thread, so a reading
         # published before the clock step may still be in flight when the clock wakes the EM. One subscription for
@@ -65,6 +73,7 @@ class EmProcess:
         self._reported: dict[str, int] = {}
         sensor_keys = node.keys.mag(sensors).rsplit("/", 1)[0] + "/**"  # .../sensor/** of the Keys scheme
         node.subscribe(sensor_keys, self._on_sensor)
+        node.subscribe(node.keys.fault, self._on_fault, m.FaultInjection)
 
     def _command_thrusters(self, t: float) -> None:
         self.node.publish(self.node.keys.thruster_cmd, m.ThrusterCommand(t=t, source="sim", levels=self.em.thr_cmd))
@@ -82,6 +91,19 @@ class EmProcess:
         with self._cond:
             self.em.latch.hardware(*reading, msg.t)
             self._cond.notify_all()
+
+    def _on_fault(self, msg: m.FaultInjection, _key: str) -> None:
+        if not msg.target.startswith("thruster/"):
+            return  # the EM's sensors are the rig's to break (rig/node.py)
+        with self._cond:
+            if msg.kind == "clear":
+                self.em.clear_faults(msg.target, self.clock.now())
+                return
+            try:
+                self.em.inject_fault(Fault(msg.target, msg.kind, msg.t_start,
+                                           math.inf if msg.t_end is None else msg.t_end, msg.value))
+            except ValueError as exc:  # the rig refuses it with the reason too
+                self._bad_input("em_fault_refused", f"EM: fault {msg.kind} on {msg.target} refused: {exc}")
 
     def _bad_input(self, kind: str, text: str, n: int = 1) -> None:
         """Count it; publish an event unless one of this kind went out in the last EVENT_EVERY_S."""
@@ -141,6 +163,9 @@ class EmProcess:
         self._command_thrusters(self.clock.now())
         if self.em.fsw.time_cntr == 0:
             self.em.boot(self.clock.now())
+        t0 = self.clock.now()
+        for f in self._faults:
+            self.em.inject_fault(replace(f, start_s=t0 + f.start_s, end_s=t0 + f.end_s))
         t_end = None if duration_s is None else self.em.next_cycle_t() + duration_s
         n = 0
         while not stop.is_set():
@@ -158,7 +183,7 @@ class EmProcess:
 
 
 def run_em(computer: EmComputer, node: Node, link: Link, clock: Clock, stop: threading.Event,
-           duration_s: float | None = None, sensors: Origin = None) -> int:
+           duration_s: float | None = None, sensors: Origin = None, faults: tuple[Fault, ...] = ()) -> int:
     """Run the virtual EM over an already-open link (the embedded testbed puts the EM and the link node on one
     python-can virtual bus in one process). Returns the number of FSW cycles run."""
-    return EmProcess(computer, node, link, clock, sensors).run(stop, duration_s)
+    return EmProcess(computer, node, link, clock, sensors, faults).run(stop, duration_s)
