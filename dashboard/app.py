@@ -30,6 +30,7 @@ from dashboard.access import Access, Commander
 from dashboard.config import DashboardConfig
 from dashboard.controls import Controls
 from dashboard.glance import Glance
+from dashboard.limits import LimitBoard
 from dashboard.plots import headings, plot_specs, uplot_options, window_data, x_scale
 from dashboard.scene import RigScene
 from dashboard.status import Status, block, esc
@@ -119,6 +120,7 @@ class Dashboard:
         self.access = Access(self.host, token)
         self.telemetry = Telemetry(cfg.history_s)
         self.status = Status(cfg.event_lines)
+        self.limit_board = LimitBoard()
         self.glance = Glance(self.status, cfg.att_tol_deg, cfg.rate_tol_deg_s)
         self.specs = plot_specs(cfg.em.n_thrusters)
         self.node = Node(name, deployment, rig)
@@ -183,6 +185,8 @@ class Dashboard:
         sub(k.routing("**"), st.on_source, m.SourceSelection)
         sub(k.session("procedure"), st.on_procedure, m.ProcedureStatus)
         sub(k.session("event"), st.on_event, m.SessionEvent)
+        sub(k.session("event"), self.limit_board.on_event, m.SessionEvent)
+        sub(k.ppu(), self.limit_board.on_ppu, m.PpuTelemetry)
 
     def _build_shared_gui(self) -> None:
         gui = self.server.gui
@@ -197,6 +201,7 @@ class Dashboard:
             gui.add_html(block(RigScene.LEGEND))
             self.procedure_html = gui.add_html(self.status.procedure_html())
             self.sources_html = gui.add_html(self.status.sources_html())
+            self.limits_html = gui.add_html(self.limit_board.html())
             self.nodes_html = gui.add_html(self.status.nodes_html())
             self.events_html = gui.add_html(self.status.events_html())
         with tabs.add_tab("Camera", viser.Icon.CAMERA):
@@ -263,6 +268,7 @@ class Dashboard:
             self.sources_html.content = self.status.sources_html()
             self.nodes_html.content = self.status.nodes_html()
             self.events_html.content = self.status.events_html()
+            self.limits_html.content = self.limit_board.html()
             sources = dict(self.status.sources)
             for p in pages:
                 p.controls.show_sources(sources)
