@@ -171,3 +171,20 @@ def test_a_simulated_arc_aborts_a_fast_run_on_its_red_limit(tmp_path: Path):
     assert cmds and all(not any(c.levels) for c in cmds)
     assert ppu and all(not any(p.hv_enabled) and not any(p.thrust_est_n) for p in ppu)
     assert sim and all(not any(p.hv_enabled) and not any(p.current_a) for p in sim)
+
+
+def test_dashboard_limit_board_shows_states_in_colour_and_the_ppu():
+    from dashboard.limits import LimitBoard
+
+    board = LimitBoard()
+    assert "within limits" in board.html() and "PPU:</b> no telemetry" in board.html()
+    for level, value, limit in (("yellow", 6e-4, 4.5e-4), ("red", 2e-3, 1e-3)):
+        board.on_event(m.SessionEvent(t=5.0, severity="error", node="session", kind="limit", text="", data={
+            "name": "ppu_current", "key": "actuator/ppu", "field": "current_a[0]", "value": value, "limit": limit,
+            "level": level}))
+    board.on_event(m.SessionEvent(t=5.0, severity="warning", node="session", kind="other", text=""))
+    board.on_ppu(m.PpuTelemetry(t=5.0, source="hw", voltage_v=[-1304.4, 0.0], current_a=[2e-3, 0.0],
+                                polarity=[-1, 0], hv_enabled=[True, False], thrust_est_n=[1e-5, 0.0]))
+    page = board.html()
+    assert page.count("current_a[0]") == 1 and 'color:#c92a2a">RED' in page and "0.002" in page
+    assert "0: HV - -1304 V 2000 uA 10.0 uN" in page and "1: off 0 0 V 0 uA 0.0 uN" in page
