@@ -99,18 +99,26 @@ class ThrusterConfig:
 
     def voltage_for(self, fraction: float, max_voltage_v: float) -> float:
         """The PPU interface (2.2.3): the voltage at which the I-V curve and eq. 2.2 give `fraction` of
-        max_thrust_N (0 V for 0; bisection, since the thrust rises with the voltage once emission starts)."""
+        max_thrust_N (0 V for 0). On the curve's segment where that thrust lies, with x = sqrt(V) and the current
+        i0 + s (V - v0), eq. 2.2 is the cubic c (s x^3 + (i0 - s v0) x), increasing and convex: Newton's method
+        from the segment's top converges from above, in a few steps."""
         want = min(1.0, max(0.0, fraction)) * self.max_thrust_N
         if want <= 0.0:
             return 0.0
-        lo, hi = 0.0, max_voltage_v
-        for _ in range(48):   # 1600 V / 2^48: far below the 16-bit command step
-            mid = 0.5 * (lo + hi)
-            if self.thrust_n(mid, self.current_a(mid)) < want:
-                lo = mid
-            else:
-                hi = mid
-        return hi
+        v, i = self.iv_voltage_v, self.iv_current_a
+        c = self.phi * math.sqrt(2.0 / self.q_over_m_C_kg)
+        k = next((k for k in range(1, len(v)) if c * i[k] * math.sqrt(v[k]) >= want), len(v))
+        if k == len(v):        # beyond the table the current holds: F = c i_last sqrt(V)
+            return min(max_voltage_v, (want / (c * i[-1])) ** 2)
+        s = (i[k] - i[k - 1]) / (v[k] - v[k - 1])
+        a, b = c * s, c * (i[k - 1] - s * v[k - 1])
+        x = math.sqrt(v[k])
+        for _ in range(60):
+            step = (a * x ** 3 + b * x - want) / (3.0 * a * x * x + b)
+            x -= step
+            if step <= 1e-13 * x:
+                break
+        return min(max_voltage_v, x * x)
 
 
 @dataclass(frozen=True)

@@ -16,7 +16,7 @@ from bridge.routing import CHANNELS
 from dashboard.access import Commander, Outcome
 from dashboard.config import DashboardConfig
 
-FAULT_KINDS = ("dead", "stuck", "bias", "noise", "delay", "failed", "weak", "blackout", "clear")
+FAULT_KINDS = ("dead", "stuck", "bias", "noise", "delay", "failed", "weak", "arc", "blackout", "clear")
 MODES = ("auto", "hw", "sim")
 
 

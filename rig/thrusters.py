@@ -78,6 +78,7 @@ class ThrusterBank:
         self.levels = [0.0] * len(self.geometry)     # thrust fraction the PPU has reached
         self._scale = [1.0] * len(self.geometry)
         self._torque: Vec3 = (0.0, 0.0, 0.0)
+        self._applied = [(0.0, 0.0)] * len(self.geometry)  # (level, voltage): a steady level is not solved again
 
     def __len__(self) -> int:
         return len(self.geometry)
@@ -139,7 +140,10 @@ class ThrusterBank:
         swing = 1.0 - math.exp(-since / self.cfg.reversal_tau_s)
         out = PpuSample([], [], [], [], [])
         for i, unit in enumerate(self.cfg.units):
-            v = unit.voltage_for(self.levels[i], self.cfg.max_voltage_v) * swing if self.hv_on else 0.0
+            level = self.levels[i]
+            if self._applied[i][0] != level:
+                self._applied[i] = (level, unit.voltage_for(level, self.cfg.max_voltage_v))
+            v = self._applied[i][1] * swing if self.hv_on else 0.0
             amps = unit.current_a(v) + self._faults.arc_current(i, t) if self.hv_on else 0.0
             out.voltage_v.append(sign * v if v else 0.0)
             out.current_a.append(amps)
