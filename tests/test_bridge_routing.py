@@ -92,3 +92,35 @@ def test_truth_follows_camera_and_falls_back(make_node) -> None:
     wait_for(lambda: truth and truth[-1].t >= 1.0 - 1e-9)
     by_t = {round(x.t, 3): x.source for x in truth}
     assert by_t[0.3] == "vision" and by_t[0.6] == "sim" and by_t[1.0] == "vision"
+
+
+def test_the_ppu_channel_routes_the_em_link_by_default(make_node) -> None:
+    """Channel `ppu`: `hw` in the testbed default (the PPU is on the EM), so only the link's report reaches
+    actuator/ppu; `sim` selects the rig's model; neither is ever injected into the EM."""
+    from bridge.em_model import EMConfig
+
+    route_node, src, probe = make_node("route"), make_node("src"), make_node("probe")
+    route_node.attach_clock(StampClock())
+    config = RoutingConfig.for_em(EMConfig())
+    assert config.modes["ppu"] == "hw"
+    router = Router(route_node, config)
+    k = src.keys
+    selected: list[m.PpuTelemetry] = []
+    injections: list[m.SensorInjection] = []
+    probe.subscribe(k.ppu(), lambda x, _k: selected.append(x), m.PpuTelemetry)
+    probe.subscribe(k.em_injections, lambda x, _k: injections.append(x), m.SensorInjection)
+
+    def report(t: float, origin: str) -> m.PpuTelemetry:
+        return m.PpuTelemetry(t=t, source=origin, voltage_v=[1300.0 if origin == "hw" else 1200.0],
+                              current_a=[2e-4], polarity=[1], hv_enabled=[True], thrust_est_n=[1e-5])
+
+    wait_for(lambda: src.publish(k.ppu("hw"), report(0.0, "hw")) or selected, every=0.1)
+    src.publish(k.ppu("sim"), report(0.1, "sim"))
+    src.publish(k.ppu("hw"), report(0.5, "hw"))
+    wait_for(lambda: any(s.t == 0.5 for s in selected))
+    assert {s.source for s in selected} == {"hw"}
+    router.on_sample("ppu", "sim", report(0.6, "sim"))  # the operator's switch to the model, driven directly
+    router.routes["ppu"].mode = router.routes["ppu"].selected = "sim"
+    router.on_sample("ppu", "sim", report(0.7, "sim"))
+    wait_for(lambda: any(s.source == "sim" for s in selected))
+    assert not injections
