@@ -1,8 +1,8 @@
 """Where the link dictionary meets the bridge's message types, as written in bridge_map.toml.
 
-Telemetry records become EmStatus/EmSensors/EmAttitude/EmControl and PpuTelemetry; GroundCommand,
-SensorInjection and PpuCommand become command records. Everything is checked at load against both the DBC and the message types, so a mistake in
-either shows at start with the file and key, not as a silent zero in a recording.
+Telemetry records become EmStatus/EmSensors/EmAttitude/EmControl and PpuTelemetry; GroundCommand, SensorInjection
+and PpuCommand become command records. Everything is checked at load against both the DBC and the message types, so
+a mistake in either shows at start with the file and key, not as a silent zero in a recording.
 """
 
 from __future__ import annotations

@@ -3,9 +3,9 @@
 Transport-free, so the same object runs behind the bridge (rig/em/node.py) and directly on a TruthSim
 (rig/em/sim_loop.py). Its PPU is the rig's own thruster model (rig/thrusters.py) on the EM model's thrusters, fed
 the FSW's commands and switched by CMD_PPU; its feedback goes out as TLM_PPU each cycle, as the Espace PPU's does
-through the flight computer (2.2.3). Sensor values are face-indexed (3.1.1), as the rig publishes them and the link injects them;
-the EM's harness swap of panels 0 and 3 (5.1.3) is the rig's business (bridge/em_model.py), since the FSW's own
-remap turns harness channels back into faces.
+through the flight computer (2.2.3). Sensor values are face-indexed (3.1.1), as the rig publishes them and the link
+injects them; the EM's harness swap of panels 0 and 3 (5.1.3) is the rig's business (bridge/em_model.py), since the
+FSW's own remap turns harness channels back into faces.
 """
 from __future__ import annotations
 

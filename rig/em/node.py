@@ -1,14 +1,14 @@
 """The virtual EM as a testbed process: its sensors from the bridge, its thrusters to the rig, its telemetry and
 commands over the EM link (fsw_link) like the real EM.
 
-What the EM reads from the bridge is what its own hardware would measure: the selected sun sensor and gyro of
-each fitted face (bridge/em_model.py) and the magnetometer. Everything else reaches it as the link's sensor
-injections (INJ_SUN / INJ_GYRO / INJ_MAG), sent by the testbed for the channels the EM lacks; ground commands come
-as CMD_GROUND, the PPU's HV switch as CMD_PPU. It commands the rig's thrusters by publishing ThrusterCommand, and
-sends its telemetry records (its PPU's feedback among them, TLM_PPU) at the end of every cycle. Fault injections on
-a thruster (`thruster/<i>`: an arc, a weak or failed one) reach its PPU model too, as they reach the rig's, so the
-PPU feedback the link decodes shows them. Cycles fall when its own clock (offset, drift) says; in fast mode ``clock.wait_until`` makes the
-loop lockstep with the rig's truth simulator.
+What the EM reads from the bridge is what its own hardware would measure: the selected sun sensor and gyro of each
+fitted face (bridge/em_model.py) and the magnetometer. Everything else reaches it as the link's sensor injections
+(INJ_SUN / INJ_GYRO / INJ_MAG), sent by the testbed for the channels the EM lacks; ground commands come as
+CMD_GROUND, the PPU's HV switch as CMD_PPU. It commands the rig's thrusters by publishing ThrusterCommand, and sends
+its telemetry records (its PPU's feedback among them, TLM_PPU) at the end of every cycle. Fault injections on a
+thruster (`thruster/<i>`: an arc, a weak or failed one) reach its PPU model too, as they reach the rig's, so the PPU
+feedback the link decodes shows them. Cycles fall when its own clock (offset, drift) says; in fast mode
+``clock.wait_until`` makes the loop lockstep with the rig's truth simulator.
 """
 from __future__ import annotations
 
