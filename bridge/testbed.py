@@ -50,6 +50,7 @@ class TestbedConfig:
     fast: bool = False
     seed: int = 1
     rig_config: str | None = None
+    limits: str | None = None  # the session manager's telemetry limits (None: fsw_link/limits.toml)
     source: Path | None = None
 
     @classmethod
@@ -76,7 +77,7 @@ class TestbedConfig:
             return value
 
         known = {"rig", "seed", "fast", "zenoh", "em", "camera", "sources", "routing", "recorder", "dashboard",
-                 "foxglove", "nodes"}
+                 "foxglove", "nodes", "limits"}
         for key in doc:
             if key not in known:
                 raise TestbedConfigError(f"{path}: unknown key {key!r} (expected one of {', '.join(sorted(known))})")
@@ -107,6 +108,7 @@ class TestbedConfig:
             if n not in ALL_NODES:
                 raise TestbedConfigError(f"{path}: nodes.run: unknown node {n!r} (known: {', '.join(ALL_NODES)})")
         cal = get("camera", "calibration", str, None)
+        limits = get("limits", "file", str, None)
         return cls(rig=get("", "rig", str, "rig1"), deployment=dep, em_link=get("em", "link", str, "virtual"),
                    em_args=list(get("em", "args", list, [])), camera=str(get("camera", "source", (str, int), "synthetic")),
                    calibration=str(path.parent / cal) if cal else None, routing=routing,
@@ -117,7 +119,7 @@ class TestbedConfig:
                    dashboard_token=get("dashboard", "token", str, None),
                    foxglove_port=get("foxglove", "port", int, 8765), nodes=nodes,
                    fast=get("", "fast", bool, False), seed=get("", "seed", int, 1),
-                   rig_config=rig_config, source=path)
+                   rig_config=rig_config, limits=str(path.parent / limits) if limits else None, source=path)
 
     def session_file(self) -> Path:
         return self.recordings / time.strftime("session-%Y%m%d-%H%M%S.mcap")
@@ -173,7 +175,8 @@ class TestbedConfig:
                                                 *meta_args],
                                      stop_timeout_s=20)
         em_model = ["--rig-config", self.rig_config] if self.rig_config else []  # the EM every node must agree on
-        out["session"] = NodeSpec("session", ["session-manager", *fast, *em_model])
+        limits = ["--limits", self.limits] if self.limits else []
+        out["session"] = NodeSpec("session", ["session-manager", *fast, *em_model, *limits])
         dash = ["dashboard", "--host", self.dashboard_host, "--port", str(self.dashboard_port), *fast, *em_model]
         # The token goes through the child's environment, never its command line (which every local user can read).
         out["dashboard"] = NodeSpec("dashboard", dash, env={DASHBOARD_TOKEN_ENV: self.dashboard_token}

@@ -276,6 +276,14 @@ def cmd_run(args: argparse.Namespace) -> int:
         from bridge.em_model import EMConfig
 
         EMConfig.load(args.rig_config)
+    if args.limits:
+        from sessions.limits import Limits, LimitsError
+
+        try:
+            Limits.load(args.limits)
+        except LimitsError as exc:
+            print(f"hil run: {exc}", file=sys.stderr)
+            return 2
     if args.connect:
         return _run_live(args, proc, params)
     return _run_embedded(args, proc, params)
@@ -347,7 +355,8 @@ def _run_embedded(args: argparse.Namespace, proc, params: dict[str, str]) -> int
             rig_config = merge_rig_config(rig_config, Path(args.rig_config))
         cfg = TestbedConfig(rig=args.rig, deployment=Deployment.from_args(args), fast=args.fast, seed=args.seed,
                             nodes=nodes, rig_config=str(rig_config), em_args=em_args,
-                            recordings=Path(args.recordings), camera="synthetic" if args.camera else "none")
+                            recordings=Path(args.recordings), camera="synthetic" if args.camera else "none",
+                            limits=args.limits)
         return run_testbed(cfg, out, proc.name, params, None)
 
 
@@ -416,6 +425,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="no synthetic camera and no vision encoder (the truth is the simulation's)")
     p.add_argument("--rig-config", help="with --connect: the live rig's config, whose [em] table is the EM model; "
                                         "embedded: tables laid over the procedure's set-up (a campaign row)")
+    p.add_argument("--limits", metavar="TOML", help="embedded: the session manager's telemetry limits (default "
+                                                    "fsw_link/limits.toml; with --connect the live testbed's apply)")
     p.add_argument("--fsw", choices=("python", "c"), default="python",
                    help="the virtual EM's flight code (hil em --fsw; embedded testbed only)")
     p.add_argument("--fixes", metavar="all|NAME,...",

@@ -144,10 +144,13 @@ def test_a_simulated_arc_aborts_a_fast_run_on_its_red_limit(tmp_path: Path):
     rig = tmp_path / "arc.toml"
     rig.write_text('[[faults]]\ntarget = "thruster/1"\nkind = "arc"\nvalue = 6.0e-4\nstart_s = 2.0\nend_s = 3.0\n\n'
                    '[[faults]]\ntarget = "thruster/0"\nkind = "arc"\nvalue = 2.0e-3\nstart_s = 5.0\n')
+    limits = tmp_path / "limits.toml"  # a lab's own file (`hil run --limits`): yellow at 500 uA, not the shipped 450
+    limits.write_text('[[limit]]\nname = "ppu_current"\nmessage = "PpuTelemetry"\nfield = "current_a"\n'
+                      'yellow_high = 5.0e-4\nred_high = 1.0e-3\nact = "abort"\n')
     out = tmp_path / "arc.mcap"
-    done = run_hil("run", "rate-nulling", "--fast", "--no-camera", "--rig-config", str(rig), "--out", str(out),
-                   "--recordings", str(tmp_path / "rec"), "--rendezvous", f"tcp/127.0.0.1:{free_loopback_port()}",
-                   timeout=240)
+    done = run_hil("run", "rate-nulling", "--fast", "--no-camera", "--rig-config", str(rig), "--limits", str(limits),
+                   "--out", str(out), "--recordings", str(tmp_path / "rec"),
+                   "--rendezvous", f"tcp/127.0.0.1:{free_loopback_port()}", timeout=240)
     assert "verdict: aborted" in done.stdout, done.stdout + done.stderr
     sf = SessionFile.open(out)
     events = [msg for _t, msg in sf.messages({sf.key("session/event")})]
@@ -155,8 +158,9 @@ def test_a_simulated_arc_aborts_a_fast_run_on_its_red_limit(tmp_path: Path):
     yellow = next(e for e in limit if e.data["level"] == "yellow")
     red = next(e for e in limit if e.data["level"] == "red")
     aborted = next(e for e in events if e.kind == "procedure_aborted")
-    assert yellow.severity == "warning" and yellow.data["field"] == "current_a[1]" and yellow.data["key"] == "actuator/ppu"
-    assert yellow.data["value"] == pytest.approx(6e-4, abs=1e-6) and yellow.data["limit"] == 4.5e-4
+    assert yellow.severity == "warning" and yellow.data["key"] == "actuator/ppu"
+    assert yellow.data["field"] == "current_a[1]" and yellow.data["level"] == "yellow"
+    assert yellow.data["value"] == pytest.approx(6e-4, abs=1e-6) and yellow.data["limit"] == 5.0e-4
     assert 2.0 <= yellow.t < 3.0 < red.t                  # the yellow did not act: the run went on past it
     assert red.severity == "error" and red.data["field"] == "current_a[0]" and red.data["value"] >= 1e-3
     assert "ppu_current" in aborted.data["reason"] and aborted.t - red.t < 0.5   # within one 2 Hz control cycle
