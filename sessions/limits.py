@@ -2,18 +2,17 @@
 one file beside the link dictionary (fsw_link/limits.toml), and the monitor that judges every arriving message.
 
 A limit names a message type and a field (`current_a` every entry of a list, `current_a[1]` one), its levels
-(`yellow_low`, `yellow_high`, `red_low`, `red_high`, any of them), `persistence` (a new state holds only after
-that many samples in a row, entering and leaving alike) and `act` ("abort": a red state aborts the running
-procedure, commands every thruster to 0 and the HV off). It watches the selected stream of its type, the plain
-keys of the bridge's scheme (actuator/ppu, not hw/ or sim/), unless it names a `key`. `[override.<procedure>.<limit>]`
-changes a limit's levels, persistence or act while that procedure runs. Everything is checked at load against
-the message types and the procedures: an unknown type, field, key or procedure is a LimitsError naming the file
-and the key.
+(`yellow_low`, `yellow_high`, `red_low`, `red_high`, any of them), `persistence` (a new state holds only after that
+many samples in a row, entering and leaving alike) and `act` ("abort": a red state aborts the running procedure,
+commands every thruster to 0 and the HV off). It watches the selected stream of its type, the plain keys of the
+bridge's scheme (actuator/ppu, not hw/ or sim/), unless it names a `key`. `[override.<procedure>.<limit>]` changes a
+limit's levels, persistence or act while that procedure runs. Everything is checked at load against the message
+types and the procedures: an unknown type, field, key or procedure is a LimitsError naming the file and the key.
 
 Each change of state (normal, yellow, red) of each watched entry is a SessionEvent kind "limit": severity warning
-for yellow, error for red, info back to normal; its data: `name` (the limit's), `key`, `field`, `value`, `limit` (the
-bound's value; None back to normal), `level`, `bound` (low or high), `previous`. The dashboard shows the states from these events; the recorder keeps them.
-"""
+for yellow, error for red, info back to normal; its data: `name` (the limit's), `key`, `field`, `value`, `limit`
+(the bound's value; None back to normal), `level`, `bound` (low or high), `previous`. The dashboard shows the states
+from these events; the recorder keeps them."""
 
 from __future__ import annotations
 

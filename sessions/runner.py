@@ -1,12 +1,12 @@
 """Running one procedure on the bus: the ProcedureContext a procedure's `run` talks to.
 
-The context follows the truth, the EM's telemetry, the gyros, the lamp and the operator's commands, and enforces
-the global aborts on every procedure alike. An abort commands the control law off, every thruster of the EM
-model to 0 and the PPU's HV off at once -- from the callback that saw it (operator abort, over-rate) or from the next tick (silence) --
-as ground commands the FSW executes at its next cycle, so within one control cycle, and repeats them until the EM's
-telemetry reads every thruster at 0 (sessions/safing.py); then it records why (a critical SessionEvent, the final
-ProcedureStatus). No parameter takes part in an abort: the thrusters and the gyro range are the EM model's, and the
-over-rate test is written `not rate <= limit`, so even a NaN limit aborts.
+The context follows the truth, the EM's telemetry, the gyros, the lamp and the operator's commands, and enforces the
+global aborts on every procedure alike. An abort commands the control law off, every thruster of the EM model to 0
+and the PPU's HV off at once -- from the callback that saw it (operator abort, over-rate) or from the next tick
+(silence) -- as ground commands the FSW executes at its next cycle, so within one control cycle, and repeats them
+until the EM's telemetry reads every thruster at 0 (sessions/safing.py); then it records why (a critical
+SessionEvent, the final ProcedureStatus). No parameter takes part in an abort: the thrusters and the gyro range are
+the EM model's, and the over-rate test is written `not rate <= limit`, so even a NaN limit aborts.
 
 Time is testbed time throughout: `wait` goes through the node's clock, so in fast mode the procedure is a lockstep
 participant of the sim clock and a 5-minute test takes as long as the machine needs, not 5 minutes.
