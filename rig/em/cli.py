@@ -40,7 +40,7 @@ def cmd_em(args: argparse.Namespace) -> int:
         if isinstance(ready, int):
             clock.stop()
             return ready
-        computer, transport, ground, can_log = ready
+        computer, transport, ground, can_log, faults = ready
         import fsw_link
         from .node import run_em
 
@@ -48,7 +48,8 @@ def cmd_em(args: argparse.Namespace) -> int:
         em_clock = clock if isinstance(clock, SimClock) else None
         link_thread = _start_link_node(ground, dep, args, stop, em_clock, can_log) if ground is not None else None
         try:
-            n = run_em(computer, node, link, clock, stop, args.duration, "sim" if args.sensors == "sim" else None)
+            n = run_em(computer, node, link, clock, stop, args.duration, "sim" if args.sensors == "sim" else None,
+                       faults)
         finally:
             clock.stop()
             link.close()
@@ -60,8 +61,8 @@ def cmd_em(args: argparse.Namespace) -> int:
 
 
 def _prepare(args: argparse.Namespace) -> tuple | int:
-    """The EM's flight computer, its end of the link (and the ground's, with --with-link) and the raw link log,
-    from the command's files; or the exit status 2 after one line naming the bad input."""
+    """The EM's flight computer, its end of the link (and the ground's, with --with-link), the raw link log and the
+    rig config's faults, from the command's files; or the exit status 2 after one line naming the bad input."""
     import fsw_link
     from fsw_link.can_log import CanLog, CanLogError, session_log_path
     from rig.config import ConfigError, RigConfig
@@ -74,7 +75,8 @@ def _prepare(args: argparse.Namespace) -> tuple | int:
     try:
         param = load_fswparam(args.fswparam)
         commands = load_command_script(args.commands, param) if args.commands else []
-        em_cfg = RigConfig.load(args.rig_config).em
+        rig_cfg = RigConfig.load(args.rig_config)
+        em_cfg = rig_cfg.em
         flight = flight_code(args, param)
     except (FswConfigError, ConfigError, FswBuildError) as exc:
         print(f"hil em: {exc}", file=sys.stderr)
@@ -96,7 +98,7 @@ def _prepare(args: argparse.Namespace) -> tuple | int:
         return 2
     computer = EmComputer(param, em_cfg, commands, EmClock(args.clock_offset, args.clock_drift_ppm * 1e-6),
                           flight=flight)
-    return computer, transport, ground, can_log
+    return computer, transport, ground, can_log, rig_cfg.faults
 
 
 def flight_code(args: argparse.Namespace, param):
