@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import math
 import tempfile
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Callable
 
@@ -28,6 +28,7 @@ import numpy as np
 from bridge import messages as m
 from bridge.attitude import attitude_error, converged_s
 from bridge.em_model import EMConfig
+from rig.config import RigConfig
 from rig.em.estimators import ESTIMATORS, make_estimator
 from rig.em.fsw import gnc_attitude_determination, gnc_sensor_processing
 from rig.em.fswparam import FswParam, load_fswparam
@@ -53,11 +54,12 @@ class Cycles:
     mag: np.ndarray          # (n, 3) T
     use_kf: np.ndarray       # (n,) bool: the UKF was on (TLM_STATUS)
     thr_cmd: np.ndarray      # (n, k) the previous cycle's thruster commands (what M_tot was made of)
-    live_q: np.ndarray       # (n, 4) the EM's estimate
+    live_q: np.ndarray       # (n, 4) the EM's estimate (NaN where it sent none: a NaN filter state)
     live_w: np.ndarray       # (n, 3)
     truth_q: np.ndarray = field(default_factory=lambda: np.zeros((0, 4)))
     truth_w: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
     judged: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))   # the cycles of the procedure's run
+    truth: str = "session"   # "simulation": the rig simulator's own state, recorded beside the routed truth
 
 
 def load_cycles(sf: SessionFile) -> Cycles:
@@ -75,13 +77,14 @@ def load_cycles(sf: SessionFile) -> Cycles:
                 table[round(msg.fsw_time, 6)] = msg
         if isinstance(msg, m.EmAttitude):
             att_order.append(round(msg.fsw_time, 6))
-    times = sorted(set(sensors) & set(attitude))
-    if len(times) < 2:
-        raise ResimError(f"{sf.path}: {len(times)} FSW cycle(s) with both sensor and estimate telemetry: a session "
-                         f"with the EM (or the virtual EM) and its link is needed")
+    times = sorted(sensors)                  # every cycle the EM read: its estimate stops if its filter goes NaN
+    if len(times) < 2 or not attitude:
+        raise ResimError(f"{sf.path}: {len(times)} FSW cycle(s) of sensor telemetry and {len(attitude)} estimate(s): "
+                         f"a session with the EM (or the virtual EM) and its link is needed")
     series = load(sf, run_only=False)        # the analysis's mapping of FSW time onto testbed time, every cycle
-    on_testbed = dict(zip(att_order, series.est_t))
-    t = np.array([on_testbed[x] for x in times])
+    est_fsw = np.array(att_order)
+    offset = series.est_t - est_fsw          # testbed minus FSW time at each estimate; between them, interpolated
+    t = np.array(times) + np.interp(times, est_fsw, offset)
     width = max((len(c.thruster_cmd) for c in control.values()), default=0)
     prev, thr = np.zeros(width), []
     for x in times:                          # M_tot of a cycle comes from the cycle before it
@@ -95,8 +98,14 @@ def load_cycles(sf: SessionFile) -> Cycles:
                  mag=np.array([sensors[x].mag_tesla for x in times], float),
                  use_kf=np.array([bool(status[x].estimator) if x in status else True for x in times]),
                  thr_cmd=np.array(thr, float).reshape(len(times), width),
-                 live_q=np.array([attitude[x].q_est for x in times], float),
-                 live_w=np.array([attitude[x].w_est for x in times], float))
+                 live_q=np.array([attitude[x].q_est if x in attitude else [np.nan] * 4 for x in times], float),
+                 live_w=np.array([attitude[x].w_est if x in attitude else [np.nan] * 3 for x in times], float))
+    cyc.truth = "simulation" if sf.counts.get(k("sim/truth/attitude")) else "session"
+    if cyc.truth == "simulation":            # the simulator's exact state, not the camera (a sensor of its own)
+        rows = [(msg.t, *msg.q, msg.angle_deg, *msg.w) for _t, msg in sf.messages({k("sim/truth/attitude")})
+                if isinstance(msg, m.TruthAttitude)]
+        tr = np.array(sorted(rows), float).reshape(-1, 9)
+        series = replace(series, truth_t=tr[:, 0], truth_q=tr[:, 1:5], truth_angle=tr[:, 5], truth_w=tr[:, 6:9])
     cyc.truth_q, _, cyc.truth_w = truth_at(series, cyc.t)
     run = series.statuses            # judged as `hil analyze` judges: over the procedure's run, if one ran
     cyc.judged = ((cyc.t >= run[0].t - 1e-9) & (cyc.t <= run[-1].t + 1e-9)) if len(run) > 1 else \
@@ -148,20 +157,25 @@ def run_ukf(cyc: Cycles, param: FswParam, em: EMConfig, tick: Callable[[], None]
     return np.array(qs), np.array(ws)
 
 
-def run_gyro_driven(name: str, cyc: Cycles, param: FswParam, em: EMConfig, tick: Callable[[], None]
+def run_gyro_driven(name: str, cyc: Cycles, param: FswParam, rig: RigConfig, tick: Callable[[], None]
                     ) -> tuple[np.ndarray, np.ndarray]:
-    """A gyro-driven filter on the FSW's processed sensors of each recorded cycle."""
-    est = make_estimator(name, param.att_quat0, param.sunvec_actual, param.B_actual)
+    """A gyro-driven filter on each recorded cycle: the FSW's processed gyros and TRIAD, and (dmr) the six
+    sun-sensor registers themselves, of the faces that hold a reading (the EM's own, and those injected)."""
+    em = rig.em
+    est = make_estimator(name, param.att_quat0, param.sunvec_actual, param.B_actual, rig.lamp.distance_m,
+                         0.5 * rig.body.size_m)
     qs, ws = [], []
     last = None
     for i in range(len(cyc.t)):
-        valid, sun = gnc_process_ss(cyc.sun_raw[i], param, _channels(cyc.sun_raw[i], param, em))
+        raw = cyc.sun_raw[i]
+        valid, sun = gnc_process_ss(raw, param, _channels(raw, param, em))
         rates = gnc_process_gyro(cyc.gyro_raw[i], param)
         q_triad = gnc_TRIAD(cyc.mag[i], sun, param.B_actual, param.sunvec_actual, shepperd=True,  # not the listing's
                             degenerate_no_meas=True) if valid else None  # 4 q4 division (rig/em/README.md)
         dt = 0.0 if last is None else float(cyc.fsw_time[i] - last)
         last = cyc.fsw_time[i]
-        q, w = est.cycle(dt, rates, sun if valid else None, cyc.mag[i], q_triad)
+        read = set(em.fitted_faces) | {f for f in em.missing_faces if raw[f] != 0.0}
+        q, w = est.cycle(dt, rates, cyc.mag[i], q_triad, sun_mV=raw, read_faces=read)
         qs.append(q)
         ws.append(w)
         tick()
@@ -181,8 +195,11 @@ def figures(cyc: Cycles, q: np.ndarray, w: np.ndarray, p: dict[str, Any]) -> dic
     t0 = float(t[0])
     att_c, rate_c = converged_s(t, att < att_tol, t0), converged_s(t, rate < rate_tol, t0)
     ok = att_c is not None and rate_c is not None and att_c <= by and rate_c <= by
-    return {"attitude_error_deg_rms": float(np.sqrt(np.mean(att ** 2))), "attitude_error_deg_final": float(att[-1]),
-            "rate_error_deg_s_rms": float(np.sqrt(np.mean(rate ** 2))), "rate_error_deg_s_final": float(rate[-1]),
+    has = np.isfinite(att) & np.isfinite(rate)      # a NaN filter state is no estimate (and never converged)
+    rms = (lambda e: float(np.sqrt(np.mean(e[has] ** 2)))) if has.any() else (lambda e: math.nan)
+    return {"estimates": int(has.sum()), "cycles": int(k.sum()),
+            "attitude_error_deg_rms": rms(att), "attitude_error_deg_final": float(att[-1]),
+            "rate_error_deg_s_rms": rms(rate), "rate_error_deg_s_final": float(rate[-1]),
             "attitude_converged_s": att_c, "rate_converged_s": rate_c,
             "verdict": "pass" if ok else "fail", "criteria": {"att_tol_deg": att_tol, "rate_tol_deg_s": rate_tol,
                                                               "converge_by_s": by},
@@ -199,18 +216,21 @@ def resim(path: str | Path, estimators: list[str], fswparam: str | Path | None =
     sf = SessionFile.open(path)
     cyc = load_cycles(sf)
     param = session_fswparam(sf, fswparam)
-    em = EMConfig.load(rig_config)
+    rig = RigConfig.load(rig_config)
+    em = rig.em
     p = sf.procedure_params()
-    out: dict[str, Any] = {"session": str(path), "cycles": len(cyc.t), "procedure":
+    out: dict[str, Any] = {"session": str(path), "cycles": len(cyc.t), "truth": cyc.truth, "procedure":
                            sf.metadata.get("procedure", {}).get("name"), "live": figures(cyc, cyc.live_q,
                                                                                          cyc.live_w, p)}
     for name in estimators:
         if name == "ukf":
             q, w = run_ukf(cyc, param, em, progress)
             res = figures(cyc, q, w, p)
-            res["vs_live"] = {"attitude_deg_max": float(np.degrees(np.max(np.abs(attitude_error(q, cyc.live_q))))),
-                              "rate_deg_s_max": float(np.degrees(np.max(np.linalg.norm(w - cyc.live_w, axis=1))))}
+            live = np.isfinite(cyc.live_q).all(axis=1)   # where the EM sent an estimate; elsewhere it was NaN
+            res["vs_live"] = {
+                "attitude_deg_max": float(np.degrees(np.max(np.abs(attitude_error(q[live], cyc.live_q[live]))))),
+                "rate_deg_s_max": float(np.degrees(np.max(np.linalg.norm(w[live] - cyc.live_w[live], axis=1))))}
         else:
-            res = figures(cyc, *run_gyro_driven(name, cyc, param, em, progress), p)
+            res = figures(cyc, *run_gyro_driven(name, cyc, param, rig, progress), p)
         out[name] = res
     return out

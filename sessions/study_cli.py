@@ -79,23 +79,25 @@ def cmd_resim(args: argparse.Namespace) -> int:
         print(json.dumps(out))
         return 0
     crit = out["live"]["criteria"]
-    print(f"{out['session']}: {out['cycles']} FSW cycles ({out['procedure'] or 'no procedure'}); converged = "
+    print(f"{out['session']}: {out['cycles']} FSW cycles ({out['procedure'] or 'no procedure'}), against the "
+          f"{'simulator' if out['truth'] == 'simulation' else 'session'}'s truth; converged = "
           f"attitude < {crit['att_tol_deg']:g} deg and rate < {crit['rate_tol_deg_s']:g} deg/s by "
           f"{crit['converge_by_s']:g} s")
-    print(f"  {'estimator':<12}{'att RMS':>9}{'att final':>10}{'rate RMS':>10}{'conv. att':>10}{'conv. rate':>11}"
-          f"  verdict")
+    print(f"  {'estimator':<12}{'estimates':>10}{'att RMS':>9}{'att final':>10}{'rate RMS':>10}{'conv. att':>10}"
+          f"{'conv. rate':>11}  verdict")
     for key in ("live", *names):
         r = out[key]
 
         def s_(x: float | None) -> str:
             return "never" if x is None else f"{x:.0f} s"
-        print(f"  {('EM live' if key == 'live' else key):<12}{r['attitude_error_deg_rms']:>8.2f}°"
+        print(f"  {('EM live' if key == 'live' else key):<12}{r['estimates']:>5}/{r['cycles']:<4}"
+              f"{r['attitude_error_deg_rms']:>8.2f}°"
               f"{r['attitude_error_deg_final']:>9.2f}°{r['rate_error_deg_s_rms']:>9.3f}°/s"
               f"{s_(r['attitude_converged_s']):>8}{s_(r['rate_converged_s']):>11}  {r['verdict']}")
     if "ukf" in out:
         v = out["ukf"]["vs_live"]
         print(f"  ukf re-run vs the EM's recorded estimate: {v['attitude_deg_max']:.2g} deg, "
-              f"{v['rate_deg_s_max']:.2g} deg/s at most")
+              f"{v['rate_deg_s_max']:.2g} deg/s at most, over the cycles it sent one")
     return 0
 
 
@@ -109,7 +111,7 @@ def _plot_resim(out: dict, names: list[str], path: Path) -> None:
     for key in ("live", *names):
         ser = out[key]["series"]
         label = "EM live" if key == "live" else key
-        a1.semilogy(ser["t"], ser["att_err_deg"].clip(1e-3), label=label, lw=1)
+        a1.semilogy(ser["t"], ser["att_err_deg"].clip(1e-3), label=label, lw=1)  # NaN (no estimate): a gap
         a2.semilogy(ser["t"], ser["rate_err_deg_s"].clip(1e-4), label=label, lw=1)
     crit = out["live"]["criteria"]
     a1.axhline(crit["att_tol_deg"], color="k", ls=":", lw=0.8)

@@ -2,35 +2,38 @@
 
 The thesis UKF propagates its rate states with the rigid-body model and updates only with a full TRIAD quaternion,
 so with sparse Sun fixes (the EM rotating) it has nothing to go on between them and fails to converge (5.2.3,
-6.1.4). The thesis recommends replacing the dynamic model by the gyros and estimating their bias. Two such filters:
+6.1.4). The thesis recommends replacing the dynamic model by the gyros and estimating their bias. Two such filters,
+one state and propagation, two measurement models:
 
-* ``dmr``: the thesis's recommendation: an error-state (multiplicative) Kalman filter whose attitude is propagated
-  by the measured rates less the estimated gyro bias, with the bias as three more states, updated by each vector
-  it has on its own: the Sun vector when the FSW declares it valid, the magnetometer every cycle, so a cycle without
-  the Sun still corrects the tilt and the bias about x/y.
+* ``dmr``: the thesis's recommendation, with a measurement model of the photodiodes themselves (`SunPhotodiodes`):
+  an error-state (multiplicative) Kalman filter whose attitude is propagated by the measured rates less the
+  estimated gyro bias, with the bias as three more states, updated by the direction of the read faces'
+  ambient-corrected signals (no threshold) and by the magnetometer every cycle.
 * ``mekf``: the well-known baseline (Lefferts, Markley and Shuster 1982; Markley 2003): the same gyro-driven
-  error-state filter updated, like the UKF, only by the full TRIAD quaternion.
+  error-state filter updated, like the UKF, only by the FSW's TRIAD quaternion (its thresholded sun vector).
 
-Both work on the FSW's processed sensors (gnc_process_ss, gnc_process_gyro, gnc_TRIAD of the port) and the lab
-reference vectors of fswparam, in the FSW's conventions: quaternions scalar last, lab -> SBF, A(q) v_lab = v_sbf,
-q' = 0.5 Omega(w) q, attitude errors as small body-frame rotations, q_true = dq(dtheta) (x) q_est with
-A(p (x) q) = A(p) A(q).  The rate they report is the bias-corrected gyro smoothed by a
-constant-rate model (the gyros' 0.14 deg/s noise is three times the procedures' 0.05 deg/s tolerance). Their noise figures come from the
-sensors' data-sheet values of chapter 2 (`EstimatorParam`); the filters start from the FSW's initial estimate and,
-while their attitude uncertainty is above 30 deg, take the first full TRIAD attitude as it is (first-fix
-initialisation: linearising about an arbitrary start would only slow them down).
+Conventions are the FSW's: quaternions scalar last, lab -> SBF, A(q) v_lab = v_sbf, attitude errors as small
+body-frame rotations, q_true = dq(dtheta) (x) q_est with A(p (x) q) = A(p) A(q). The rate they report is the
+bias-corrected gyro smoothed by a constant-rate model (the gyros' 0.14 deg/s noise is three times the procedures'
+0.05 deg/s tolerance). Noise figures come from the sensors' data-sheet values of chapter 2 (`EstimatorParam`, each
+with its source and reason); the filters start from the FSW's initial estimate and, while their attitude
+uncertainty is above 30 deg, take the first full TRIAD attitude as it is (first-fix initialisation: linearising
+about an arbitrary start would only slow them down). rig/em/README.md "Estimators" has the model written out.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 from dataclasses import dataclass
 
 import numpy as np
 
+from bridge.em_model import FACE_NORMALS
 from rig.dynamics import dcm
 
 ESTIMATORS = ("ukf", "dmr", "mekf")   # ukf: the thesis's own filter in the FSW (rig/em/attitude_kf.py)
+_NORMALS = np.array(FACE_NORMALS)
 
 
 @dataclass(frozen=True)
@@ -40,14 +43,32 @@ class EstimatorParam:
     gyro_noise_rad_s: float = math.radians(0.14)          # ADIS16251 white noise, RMS per sample (2.1.3)
     gyro_bias_sigma_rad_s: float = math.radians(0.3)      # turn-on bias spread the filter allows for (6.1.2)
     gyro_bias_drift_rad_s_per_sqrt_s: float = math.radians(1e-3)  # generous against the rig's 1e-4 deg/s/sqrt(s)
-    sun_sigma_rad: float = math.radians(3.0)              # 1.85 deg typical, 3.5 deg max (2.1.2); edges (5.2.3)
     mag_sigma_rad: float = math.radians(1.5)              # 0.7 uT resolution of a ~50 uT field (2.1.1)
-    triad_sigma_rad: float = math.radians(3.0)            # TRIAD attitude from the two vectors above
+    triad_sigma_rad: float = math.radians(3.0)            # the FSW's TRIAD attitude (mekf's measurement)
     attitude_sigma0_rad: float = math.radians(90.0)       # arbitrary initial estimate (5.2.1)
     first_fix_above_rad: float = math.radians(30.0)
+    # After the first fix: the FSW's TRIAD is this far off at worst on the rig (its sun vector carries the 12 mV
+    # ambient bias, 0.29 of C, and a single lit face snaps it to the face normal: 5.2.3; rig/em/README.md).
+    first_fix_sigma_rad: float = math.radians(20.0)
     # The reported rate: the bias-corrected gyro smoothed by a constant-rate model whose rate wanders by this much
     # (rad/s^2 / sqrt(Hz)): ~1e-8 N m of unmodelled torque on the 2.2e-3 kg m^2 EM. Known thruster torque is fed in.
     rate_accel_sigma: float = 5e-6
+    # --- dmr's photodiode model (SunPhotodiodes) ---
+    # Per-face signal noise: 1 mV of photodiode noise (1.85 deg typical at 45 deg off normal with C = 42 mV, 2.1.2),
+    # the 10-bit ADC over 3.3 V (3.2 mV steps, "highly quantised", 6.1.2: 0.93 mV RMS) and the growth of the error
+    # off normal (6.1.2: unusable beyond ~30 deg) taken together.
+    photodiode_sigma_mV: float = 2.0
+    # Ambient light each face reads in the dark (Fig. 2-4: ~12 mV), learnt per face from then on: the mean of the
+    # readings of a face turned away from the lamp (predicted cosine below -dark_cos) over ~ambient_window cycles.
+    ambient_mV: float = 12.0
+    dark_cos: float = 0.2
+    ambient_window: int = 100
+    # The lamp counts as seen when the read faces' ambient-corrected signals sum to a vector this long (5 sigma).
+    sun_floor_mV: float = 10.0
+    # The registers the FSW reads were sampled before its read: up to one 10 Hz sensor period (rig/em/computer.py
+    # SensorLatch; on the EM the sensor tasks run before attitude determination, 3.1). The sun measurement is
+    # predicted at the cycle instant less this age, turned back by the measured rate (0.5 deg at 5 deg/s).
+    sensor_age_s: float = 0.1
 
 
 def compose(p: np.ndarray, q: np.ndarray) -> np.ndarray:
@@ -68,87 +89,209 @@ def _cross_matrix(v: np.ndarray) -> np.ndarray:
     return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
 
 
-class GyroDrivenFilter:
-    """The error-state filter both `dmr` and `mekf` are: attitude propagated by the gyros, bias states, and an
-    update by vectors (`vectors=True`) or by the TRIAD quaternion."""
+class SunPhotodiodes:
+    """The measurement model of the six photodiodes (2.1.2) for a lamp at a known place, with no threshold.
 
-    def __init__(self, name: str, q0: np.ndarray, sun_ref: np.ndarray, mag_ref: np.ndarray, vectors: bool,
-                 param: EstimatorParam = EstimatorParam()):
-        self.name, self.param, self.vectors = name, param, vectors
+    Face f reads V_f = a_f + C g_f(q) + noise, g_f = (n_f . d_f / |d_f|) / |d_f|^2 for cos > 0 (else 0), where
+    d_f = A(q) p_lamp - h n_f is the lamp seen from the photodiode at the face's centre (h: half the cube's side): a
+    point source 1 m away, not the Sun at infinity, so each face has its own direction and inverse-square distance
+    (up to 1.4 deg and 10 % between neighbours on the rig). The measurement is the direction of
+    sum_f (V_f - a_f) n_f over the faces that carry a reading, against the same sum of g_f: the unknown gain C (lamp
+    intensity, the motion blur of 6.1.2) and the light lost at the edge two lit faces share (5.2.3) scale both
+    faces alike and cancel, which a threshold on each component (the FSW's) cannot do. A face without a reading is
+    left out of both sums, so one lit face among unread neighbours gives no azimuth, as it should."""
+
+    def __init__(self, lamp_lab_m: np.ndarray, face_offset_m: float, param: EstimatorParam):
+        self.lamp_lab = np.asarray(lamp_lab_m, float)
+        self.h, self.param = float(face_offset_m), param
+        self.ambient = np.full(6, param.ambient_mV)
+        self._dark_n = np.zeros(6)
+
+    def signals(self, q: np.ndarray) -> np.ndarray:
+        """g_f per face (1/m^2, without C) at attitude q."""
+        d = dcm(tuple(q)) @ self.lamp_lab - self.h * _NORMALS                  # type: ignore[arg-type]
+        r = np.linalg.norm(d, axis=1)
+        cos = np.einsum("ij,ij->i", _NORMALS, d) / r
+        return np.where(cos > 0.0, cos / r ** 2, 0.0), cos
+
+    def direction(self, q: np.ndarray, read: np.ndarray) -> np.ndarray:
+        v = (self.signals(q)[0] * read) @ _NORMALS
+        n = np.linalg.norm(v)
+        return v / n if n > 0.0 else v
+
+    def learn_ambient(self, sun_mV: np.ndarray, read: np.ndarray, q: np.ndarray) -> None:
+        """Faces turned away from the lamp read their ambient light alone: a running mean of those readings."""
+        dark = read & (self.signals(q)[1] < -self.param.dark_cos)
+        self._dark_n[dark] = np.minimum(self._dark_n[dark] + 1, self.param.ambient_window)
+        self.ambient[dark] += (sun_mV[dark] - self.ambient[dark]) / self._dark_n[dark]
+
+    def measurement(self, sun_mV: np.ndarray, read: np.ndarray) -> tuple[np.ndarray, float] | None:
+        """The measured unit direction and its per-component sigma, or None when the lamp is not seen."""
+        v = ((np.asarray(sun_mV, float) - self.ambient) * read) @ _NORMALS
+        n = float(np.linalg.norm(v))
+        if n < self.param.sun_floor_mV:
+            return None
+        return v / n, math.sqrt(2.0) * self.param.photodiode_sigma_mV / n   # two faces per axis, one of them dark
+
+
+class GyroDrivenFilter:
+    """The error-state filter both `dmr` and `mekf` are: the attitude error and the gyro bias as states, the
+    attitude carried by the gyros, and an update by the photodiodes (`sun` given: dmr) or by the TRIAD quaternion
+    (mekf).
+
+    mekf (`rate_state` False) is the textbook form: the attitude integrated from each gyro sample less the bias,
+    states [dtheta, db]. dmr (`rate_state` True) also carries the body rate as a state, [dtheta, dw, db]: a random
+    walk (`rate_accel_sigma`, plus the commanded acceleration M_tot / I when known) that the gyros measure every
+    cycle with their bias, w_gyro = w + b + v. No inertia and no torque model enter: the gyros still replace the
+    dynamics (6.1.4), but the 2 Hz FSW reads one 10 Hz gyro sample per cycle, and integrating that one sample over
+    0.5 s walks the attitude 0.07 deg per cycle (0.14 deg/s of noise), more than the sparse sun fixes can undo
+    within the procedures' 1 deg; with the rate as a state the gyro noise averages out over many cycles."""
+
+    def __init__(self, name: str, q0: np.ndarray, mag_ref: np.ndarray, sun: SunPhotodiodes | None,
+                 param: EstimatorParam = EstimatorParam(), rate_state: bool = False):
+        self.name, self.param, self.sun = name, param, sun
         self.q = np.asarray(q0, float) / np.linalg.norm(q0)
         self.bias = np.zeros(3)
-        self.P = np.diag([param.attitude_sigma0_rad ** 2] * 3 + [param.gyro_bias_sigma_rad_s ** 2] * 3)
-        self._sun_ref = np.asarray(sun_ref, float) / np.linalg.norm(sun_ref)
+        self.rate = np.zeros(3)                  # the reported body rate (dmr: the rate state)
+        self.rate_state = rate_state
+        n = 9 if rate_state else 6
+        self._b = slice(n - 3, n)                # the bias states; the rate states are 3:6 with rate_state
+        sig = [param.attitude_sigma0_rad] * 3 + [10.0 * param.gyro_noise_rad_s] * (3 if rate_state else 0) + \
+            [param.gyro_bias_sigma_rad_s] * 3
+        self.P = np.diag(np.square(sig))
         self._mag_ref = np.asarray(mag_ref, float) / np.linalg.norm(mag_ref)
         self.updates = 0
-        self.rate = np.zeros(3)                  # smoothed body rate (the reported one)
-        self._rate_var = (10.0 * param.gyro_noise_rad_s) ** 2
+        self._rate_var = (10.0 * param.gyro_noise_rad_s) ** 2   # mekf's smoother of the reported rate
+        self._started = False
 
-    def _propagate(self, dt: float, w: np.ndarray) -> None:
+    def _sigma_att(self) -> float:
+        return math.sqrt(np.trace(self.P[:3, :3]) / 3.0)
+
+    def _propagate(self, dt: float, w: np.ndarray, accel: np.ndarray) -> None:
+        """Attitude turned by `w` over dt; the error covariance with it (dmr: the rate error turns it too)."""
         self.q = compose(small_rotation(w * dt), self.q)
         self.q /= np.linalg.norm(self.q)
-        phi = np.eye(6)
+        p, n = self.param, self.P.shape[0]
+        phi = np.eye(n)
         phi[:3, :3] -= _cross_matrix(w) * dt
-        phi[:3, 3:] = -np.eye(3) * dt
-        p = self.param
-        q = np.diag([(p.gyro_noise_rad_s * dt) ** 2] * 3 + [p.gyro_bias_drift_rad_s_per_sqrt_s ** 2 * dt] * 3)
-        self.P = phi @ self.P @ phi.T + q
+        q = np.zeros(n)
+        if self.rate_state:
+            phi[:3, 3:6] = np.eye(3) * dt
+            self.rate = self.rate + accel * dt
+            q[3:6] = p.rate_accel_sigma ** 2 * dt
+        else:
+            phi[:3, self._b] = -np.eye(3) * dt
+            q[:3] = (p.gyro_noise_rad_s * dt) ** 2
+        q[self._b] = p.gyro_bias_drift_rad_s_per_sqrt_s ** 2 * dt
+        self.P = phi @ self.P @ phi.T + np.diag(q)
 
     def _update(self, residual: np.ndarray, h: np.ndarray, r: np.ndarray) -> None:
         s = h @ self.P @ h.T + r
         k = np.linalg.solve(s, h @ self.P).T
         dx = k @ residual
-        joseph = np.eye(6) - k @ h
+        joseph = np.eye(self.P.shape[0]) - k @ h
         self.P = joseph @ self.P @ joseph.T + k @ r @ k.T
         self.q = compose(small_rotation(dx[:3]), self.q)
         self.q /= np.linalg.norm(self.q)
-        self.bias = self.bias + dx[3:]
+        if self.rate_state:
+            self.rate = self.rate + dx[3:6]
+        self.bias = self.bias + dx[self._b]
         self.updates += 1
 
-    def _vector_update(self, measured: np.ndarray, reference: np.ndarray, sigma: float) -> None:
+    def _gyro_update(self, rates: np.ndarray) -> None:
+        """dmr: the processed gyros measure the rate plus the bias."""
+        h = np.zeros((3, 9))
+        h[:, 3:6] = h[:, 6:9] = np.eye(3)
+        self._update(rates - self.rate - self.bias, h, np.eye(3) * self.param.gyro_noise_rad_s ** 2)
+
+    def _mag_update(self, measured: np.ndarray) -> None:
         b = measured / np.linalg.norm(measured)
-        predicted = dcm(tuple(self.q)) @ reference      # type: ignore[arg-type]
-        h = np.zeros((3, 6))
+        predicted = dcm(tuple(self.q)) @ self._mag_ref      # type: ignore[arg-type]
+        h = np.zeros((3, self.P.shape[0]))
         h[:, :3] = _cross_matrix(predicted)
-        self._update(b - predicted, h, np.eye(3) * sigma ** 2)
+        self._update(b - predicted, h, np.eye(3) * self.param.mag_sigma_rad ** 2)
+
+    def _sun_update(self, sun_mV: np.ndarray, read: np.ndarray, w: np.ndarray) -> None:
+        """The photodiode direction, predicted at the registers' sample time (the estimate turned back by the
+        rate over `sensor_age_s`); the Jacobian by central differences of the model."""
+        sun = self.sun
+        assert sun is not None
+        meas = sun.measurement(sun_mV, read)
+        if meas is None:
+            return
+        y, sigma = meas
+        back = small_rotation(-w * self.param.sensor_age_s)
+        predicted = sun.direction(compose(back, self.q), read)
+        if not predicted.any():
+            return
+        h = np.zeros((3, self.P.shape[0]))
+        eps = 1e-4
+        for i in range(3):
+            step = np.zeros(3)
+            step[i] = eps
+            h[:, i] = (sun.direction(compose(back, compose(small_rotation(step), self.q)), read)
+                       - sun.direction(compose(back, compose(small_rotation(-step), self.q)), read)) / (2 * eps)
+        self._update(y - predicted, h, np.eye(3) * sigma ** 2)
 
     def _smooth_rate(self, dt: float, measured: np.ndarray, accel: np.ndarray) -> None:
-        """A constant-rate Kalman filter per axis on the bias-corrected gyro (the same gain for all three)."""
+        """mekf's reported rate: a constant-rate Kalman filter per axis on the bias-corrected gyro."""
         self.rate = self.rate + accel * dt
         self._rate_var += self.param.rate_accel_sigma ** 2 * dt
         gain = self._rate_var / (self._rate_var + self.param.gyro_noise_rad_s ** 2)
         self.rate = self.rate + gain * (measured - self.rate)
         self._rate_var *= 1.0 - gain
 
-    def cycle(self, dt: float, rates: np.ndarray, sun: np.ndarray | None, mag: np.ndarray,
-              q_triad: np.ndarray | None, accel: np.ndarray = np.zeros(3)) -> tuple[np.ndarray, np.ndarray]:
-        """`accel`: the angular acceleration the FSW commanded over the last cycle (M_tot / I), if known."""
-        w = np.asarray(rates, float) - self.bias
+    def cycle(self, dt: float, rates: np.ndarray, mag: np.ndarray, q_triad: np.ndarray | None,
+              sun_mV: np.ndarray | None = None, read_faces: Iterable[int] = (),
+              accel: np.ndarray = np.zeros(3)) -> tuple[np.ndarray, np.ndarray]:
+        """One FSW cycle: `rates` the FSW's processed gyros, `mag` the field, `q_triad` the FSW's TRIAD attitude
+        (None without a valid sun vector), `sun_mV` the six sun-sensor registers and `read_faces` the faces whose
+        register holds a reading (dmr), `accel` the angular acceleration the FSW commanded over the last cycle
+        (M_tot / I), if known. Returns the attitude and body-rate estimates."""
+        rates, accel = np.asarray(rates, float), np.asarray(accel, float)
+        if self.rate_state and not self._started:
+            self.rate = rates - self.bias                    # the rate state starts on the first gyro reading
+        self._started = True
+        w = (self.rate + 0.5 * accel * dt) if self.rate_state else rates - self.bias
         if dt > 0.0:
-            self._propagate(dt, w)
+            self._propagate(dt, w, accel)
+        if self.rate_state:
+            self._gyro_update(rates)
+            w = self.rate
         p = self.param
-        if q_triad is not None and math.sqrt(np.trace(self.P[:3, :3]) / 3.0) > p.first_fix_above_rad:
+        if q_triad is not None and self._sigma_att() > p.first_fix_above_rad:
             self.q = np.asarray(q_triad, float) / np.linalg.norm(q_triad)   # first fix: take it as it is
-            self.P[:3, :3] = np.eye(3) * p.triad_sigma_rad ** 2
+            self.P[:3, :3] = np.eye(3) * p.first_fix_sigma_rad ** 2
             self.P[:3, 3:] = self.P[3:, :3] = 0.0
-        elif self.vectors:
+        elif self.sun is not None:
             if np.linalg.norm(mag) > 0.0:
-                self._vector_update(np.asarray(mag, float), self._mag_ref, p.mag_sigma_rad)
-            if sun is not None:
-                self._vector_update(np.asarray(sun, float), self._sun_ref, p.sun_sigma_rad)
+                self._mag_update(np.asarray(mag, float))
+            if sun_mV is not None and self._sigma_att() <= p.first_fix_above_rad:
+                read = np.zeros(6, bool)
+                read[list(read_faces)] = True
+                self._sun_update(np.asarray(sun_mV, float), read, w)
+                if self._sigma_att() < math.radians(5.0):      # the dark faces are known: learn their ambient
+                    self.sun.learn_ambient(np.asarray(sun_mV, float), read, self.q)
         elif q_triad is not None:
             dq = compose(np.asarray(q_triad, float), np.array([*-self.q[:3], self.q[3]]))
             dq = dq if dq[3] >= 0.0 else -dq
-            h = np.zeros((3, 6))
+            h = np.zeros((3, self.P.shape[0]))
             h[:, :3] = np.eye(3)
             self._update(2.0 * dq[:3], h, np.eye(3) * p.triad_sigma_rad ** 2)
-        self._smooth_rate(dt, np.asarray(rates, float) - self.bias, np.asarray(accel, float))
+        if not self.rate_state:
+            self._smooth_rate(dt, rates - self.bias, accel)
         return self.q.copy(), self.rate.copy()
 
 
-def make_estimator(name: str, q0: np.ndarray, sun_ref: np.ndarray, mag_ref: np.ndarray,
-                   param: EstimatorParam = EstimatorParam()) -> GyroDrivenFilter:
-    """A gyro-driven estimator by name (`dmr` or `mekf`); the thesis UKF is the FSW's own (`ukf`)."""
+def make_estimator(name: str, q0: np.ndarray, sun_ref: np.ndarray, mag_ref: np.ndarray, lamp_distance_m: float,
+                   face_offset_m: float, param: EstimatorParam = EstimatorParam()) -> GyroDrivenFilter:
+    """A gyro-driven estimator by name (`dmr` or `mekf`); the thesis UKF is the FSW's own (`ukf`). The lamp sits at
+    `lamp_distance_m` along the lab reference `sun_ref` (fswparam's sunvec_actual, the rig's lamp distance), the
+    photodiodes `face_offset_m` from the centre (half the EM's side)."""
     if name not in ("dmr", "mekf"):
         raise ValueError(f"unknown estimator {name!r}: expected one of {', '.join(ESTIMATORS)}")
-    return GyroDrivenFilter(name, q0, sun_ref, mag_ref, vectors=name == "dmr", param=param)
+    sun = None
+    if name == "dmr":
+        s = np.asarray(sun_ref, float)
+        sun = SunPhotodiodes(lamp_distance_m * s / np.linalg.norm(s), face_offset_m, param)
+    return GyroDrivenFilter(name, q0, mag_ref, sun, param=param, rate_state=name == "dmr")
