@@ -29,12 +29,11 @@ from bridge import messages as m
 from bridge.attitude import attitude_error, converged_s
 from bridge.em_model import EMConfig
 from rig.config import RigConfig
-from rig.em.estimators import ESTIMATORS, make_estimator
+from rig.em.estimator_task import EstimatorTask
+from rig.em.estimators import ESTIMATORS
 from rig.em.fsw import gnc_attitude_determination, gnc_sensor_processing
 from rig.em.fswparam import FswParam, load_fswparam
-from rig.em.sensor_processing import gnc_process_gyro, gnc_process_ss
 from rig.em.state import FswState
-from rig.em.triad import gnc_TRIAD
 from sessions.analysis import ATT_CONVERGED_DEG, RATE_CONVERGED_DEG_S, load, truth_at
 from sessions.session_file import SessionFile
 
@@ -139,45 +138,25 @@ def _channels(raw: np.ndarray, param: FswParam, em: EMConfig) -> frozenset[int]:
     return frozenset(param.ss_channels_used) | injected
 
 
-def run_ukf(cyc: Cycles, param: FswParam, em: EMConfig, tick: Callable[[], None]) -> tuple[np.ndarray, np.ndarray]:
-    """The EM's own attitude determination on the recorded registers, cycle by cycle."""
+def run_estimator(name: str, cyc: Cycles, param: FswParam, rig: RigConfig, tick: Callable[[], None]
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """The FSW's sensor processing and attitude-determination task on the recorded registers, cycle by cycle:
+    the EM's own (TRIAD + UKF) for `ukf`, the task `hil em --estimator NAME` flies for the others."""
+    determine = gnc_attitude_determination if name == "ukf" else \
+        EstimatorTask(name, param, rig.em, rig.lamp.distance_m, 0.5 * rig.body.size_m)
     fsw = FswState.initial(param)
     qs, ws = [], []
     for i in range(len(cyc.t)):
         fsw.sunsensor_raw, fsw.gy_gyro_out, fsw.B_magnetometer = cyc.sun_raw[i], cyc.gyro_raw[i], cyc.mag[i]
-        fsw.ss_channels = _channels(cyc.sun_raw[i], param, em)
+        fsw.ss_channels = _channels(cyc.sun_raw[i], param, rig.em)
         fsw.use_attitude_kf = bool(cyc.use_kf[i])
+        fsw.time = float(cyc.fsw_time[i])
         n = min(len(param.thr_torque_mag), cyc.thr_cmd.shape[1])
         fsw.M_tot = (cyc.thr_cmd[i, :n] * param.thr_torque_mag[:n]) @ param.thr_torque_uvecs[:n]
         gnc_sensor_processing(fsw, param)
-        gnc_attitude_determination(fsw, param)
+        determine(fsw, param)
         qs.append(fsw.att_quat.copy())
         ws.append(fsw.body_rates.copy())
-        tick()
-    return np.array(qs), np.array(ws)
-
-
-def run_gyro_driven(name: str, cyc: Cycles, param: FswParam, rig: RigConfig, tick: Callable[[], None]
-                    ) -> tuple[np.ndarray, np.ndarray]:
-    """A gyro-driven filter on each recorded cycle: the FSW's processed gyros and TRIAD, and (dmr) the six
-    sun-sensor registers themselves, of the faces that hold a reading (the EM's own, and those injected)."""
-    em = rig.em
-    est = make_estimator(name, param.att_quat0, param.sunvec_actual, param.B_actual, rig.lamp.distance_m,
-                         0.5 * rig.body.size_m)
-    qs, ws = [], []
-    last = None
-    for i in range(len(cyc.t)):
-        raw = cyc.sun_raw[i]
-        valid, sun = gnc_process_ss(raw, param, _channels(raw, param, em))
-        rates = gnc_process_gyro(cyc.gyro_raw[i], param)
-        q_triad = gnc_TRIAD(cyc.mag[i], sun, param.B_actual, param.sunvec_actual, shepperd=True,  # not the listing's
-                            degenerate_no_meas=True) if valid else None  # 4 q4 division (rig/em/README.md)
-        dt = 0.0 if last is None else float(cyc.fsw_time[i] - last)
-        last = cyc.fsw_time[i]
-        read = set(em.fitted_faces) | {f for f in em.missing_faces if raw[f] != 0.0}
-        q, w = est.cycle(dt, rates, cyc.mag[i], q_triad, sun_mV=raw, read_faces=read)
-        qs.append(q)
-        ws.append(w)
         tick()
     return np.array(qs), np.array(ws)
 
@@ -217,20 +196,17 @@ def resim(path: str | Path, estimators: list[str], fswparam: str | Path | None =
     cyc = load_cycles(sf)
     param = session_fswparam(sf, fswparam)
     rig = RigConfig.load(rig_config)
-    em = rig.em
     p = sf.procedure_params()
     out: dict[str, Any] = {"session": str(path), "cycles": len(cyc.t), "truth": cyc.truth, "procedure":
                            sf.metadata.get("procedure", {}).get("name"), "live": figures(cyc, cyc.live_q,
                                                                                          cyc.live_w, p)}
     for name in estimators:
+        q, w = run_estimator(name, cyc, param, rig, progress)
+        res = figures(cyc, q, w, p)
         if name == "ukf":
-            q, w = run_ukf(cyc, param, em, progress)
-            res = figures(cyc, q, w, p)
             live = np.isfinite(cyc.live_q).all(axis=1)   # where the EM sent an estimate; elsewhere it was NaN
             res["vs_live"] = {
                 "attitude_deg_max": float(np.degrees(np.max(np.abs(attitude_error(q[live], cyc.live_q[live]))))),
                 "rate_deg_s_max": float(np.degrees(np.max(np.linalg.norm(w[live] - cyc.live_w[live], axis=1))))}
-        else:
-            res = figures(cyc, *run_gyro_driven(name, cyc, param, rig, progress), p)
         out[name] = res
     return out

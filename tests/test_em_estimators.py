@@ -1,9 +1,12 @@
-"""The gyro-driven estimators' attitude algebra against the rig's attitude matrix, and the filters against the
-rig's own sensors: flown in-process on the truth simulator's readings through the FSW's sensor processing."""
+"""The gyro-driven estimators' attitude algebra against the rig's attitude matrix, the photodiode model, and dmr
+flown as the FSW's attitude-determination task (`hil em --estimator`) in-process on the truth simulator."""
 
 from __future__ import annotations
 
 import math
+import tempfile
+from functools import partial
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -12,11 +15,14 @@ from bridge.attitude import attitude_error, quat_z
 from rig.config import RigConfig
 from rig.dynamics import dcm
 from rig.em.computer import EmComputer
-from rig.em.estimators import compose, make_estimator, small_rotation
+from rig.em.estimator_task import EstimatorTask
+from rig.em.estimators import EstimatorParam, SunPhotodiodes, compose, small_rotation
+from rig.em.fsw import tsat_gnc
 from rig.em.fswparam import load_fswparam
-from rig.em.sensor_processing import gnc_process_gyro, gnc_process_ss
-from rig.em.triad import gnc_TRIAD
+from rig.em.sim_loop import fly
 from rig.truth import TruthSim
+from sessions.embedded import write_setup
+from sessions.procedures import PROCEDURES
 
 
 def random_quat(rng: np.random.Generator) -> np.ndarray:
@@ -44,38 +50,61 @@ def test_small_rotation_turns_the_body_about_its_own_axis() -> None:
                        np.array(dcm(tuple(q))), atol=2e-3)
 
 
-@pytest.mark.parametrize("name", ["dmr", "mekf"])
-def test_gyro_driven_filters_converge_on_a_rotating_em_with_biased_gyros(name: str) -> None:
-    """The rig's ad-rotating set-up (5 deg/s, sun vector in at most a quarter of each turn, gyro turn-on bias):
-    flown in-process, the FSW's processed sensors each cycle into the filter, started 120 deg off. They settle to
-    the accuracy of the FSW's thresholded sun vector (about 1 deg RMS, 2.5 deg at worst: components below ss_thresh
-    are zeroed) and hold the rate to the gyros' noise smoothed (0.14 deg/s per sample)."""
-    cfg = RigConfig.from_dict({"initial": {"rate_deg_s": 5.0}})
-    truth = TruthSim(cfg, seed=7)
-    param = load_fswparam()
-    em = EmComputer(param, cfg.em)
-    est = make_estimator(name, quat_z(math.radians(120.0)), param.sunvec_actual, param.B_actual)
-    errs, rate_errs, last = [], [], None
-    while truth.t < 240.0:
-        due = em.next_cycle_t()
-        tick = truth.step()
-        for r in tick.readings:
-            if r.kind != "mag" and r.face not in em.latch.fitted:
-                em.latch.inject(r.kind, r.face, r.value, True)
-            else:
-                em.latch.hardware(r.kind, r.face, r.value, r.t)
-        if tick.t + 1e-9 < due:
-            continue
-        sun_raw, gyro_raw, mag = em.latch.read(due)
-        em.cycle()
-        valid, sun = gnc_process_ss(sun_raw, param, em.fsw.ss_channels)
-        q_triad = gnc_TRIAD(mag, sun, param.B_actual, param.sunvec_actual, shepperd=True,
-                            degenerate_no_meas=True) if valid else None  # repaired TRIAD: no NaN at 180 deg
-        q, w = est.cycle(0.0 if last is None else due - last, gnc_process_gyro(gyro_raw, param),
-                         sun if valid else None, mag, q_triad)
-        last = due
-        errs.append(abs(math.degrees(attitude_error(q, np.array(truth.body.q)))))
-        rate_errs.append(math.degrees(float(np.linalg.norm(w - np.array(truth.body.w)))))
-    late = slice(len(errs) * 2 // 3, None)      # the last 80 s
-    assert math.sqrt(np.mean(np.square(errs[late]))) < 1.5 and max(errs[late]) < 3.0, (name, max(errs[late]))
-    assert max(rate_errs[late]) < 0.1, (name, max(rate_errs[late]))
+def fly_ad_rotating(estimator: str, inject: bool, seed: int = 3, duration_s: float = 300.0
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The ad-rotating set-up of the embedded testbed (5 deg/s, the filter booted from the estimate the seed
+    draws), flown in-process with `estimator` as the FSW's attitude-determination task (`hil em --estimator`):
+    per cycle its time, attitude error (deg, NaN: no estimate) and rate error (deg/s) against the truth."""
+    with tempfile.TemporaryDirectory() as tmp:
+        rig, em_args = write_setup(PROCEDURES["ad-rotating"], {}, Path(tmp), seed)
+        cfg, param = RigConfig.load(rig), load_fswparam(em_args[1])
+    flight = tsat_gnc if estimator == "ukf" else partial(tsat_gnc, determine=EstimatorTask(
+        estimator, param, cfg.em, cfg.lamp.distance_m, 0.5 * cfg.body.size_m))
+    truth, em = TruthSim(cfg, seed=seed), EmComputer(param, cfg.em, flight=flight)
+    rows: list[tuple[float, float, float]] = []
+    log = fly(truth, em, duration_s, inject_missing=inject, on_cycle=lambda: rows.append(
+        (truth.t, float(np.degrees(abs(attitude_error(em.fsw.att_quat, np.array(truth.body.q))))),
+         float(np.degrees(np.linalg.norm(em.fsw.body_rates - np.array(truth.body.w)))))))
+    assert log.t.size == len(rows)
+    a = np.array(rows)
+    return a[:, 0], a[:, 1], a[:, 2]
+
+
+def test_dmr_flown_as_the_fsw_task_passes_ad_rotating_where_the_thesis_ukf_fails() -> None:
+    """Thesis 5.2.3 turned around, in-process, the missing faces injected as on the embedded testbed: the listing's
+    UKF goes NaN the first time the EM passes 180 deg with one face lit (TRIAD's 4 q4 division) and never comes
+    back; dmr (photodiode model, gyro bias, the rate a state) holds < 1 deg and < 0.05 deg/s from well before the
+    procedure's 200 s (ad-rotating's criteria: every estimate from then on)."""
+    t, att, rate = fly_ad_rotating("ukf", inject=True, duration_s=100.0)
+    assert np.isnan(att[-1]) and np.isnan(att).mean() > 0.5
+    t, att, rate = fly_ad_rotating("dmr", inject=True)
+    late = t >= 200.0
+    assert np.all(att[late] < 1.0) and np.all(rate[late] < 0.05), (att[late].max(), rate[late].max())
+
+
+def test_dmr_on_the_em_alone_converges_where_every_filter_was_90_deg_off() -> None:
+    """The EM's own sensors only (faces 2, 3, 4: no injection): a sun direction only while faces 3 and 4 are
+    both lit, a quarter of each turn. The listing's UKF is tens of degrees off (it trusts the thresholded sun
+    vector of one lit face, snapped to its normal); dmr, which reads a direction only from two read faces' ratio,
+    ends within a few degrees and at the gyros' rate."""
+    t, att, rate = fly_ad_rotating("ukf", inject=False, duration_s=200.0)
+    assert np.median(att[t > 100.0]) > 20.0
+    t, att, rate = fly_ad_rotating("dmr", inject=False, duration_s=200.0)
+    assert np.median(att[t > 100.0]) < 3.0 and np.max(rate[t > 100.0]) < 0.1, (np.median(att[t > 100.0]),
+                                                                               np.max(rate[t > 100.0]))
+
+
+def test_the_photodiode_model_cancels_the_lamp_gain_and_reads_no_azimuth_from_one_face() -> None:
+    """The dmr measurement is a direction: the same for any lamp intensity; with one lit face among unread
+    neighbours its prediction does not move with the azimuth (no information), with two it does."""
+    sun = SunPhotodiodes(np.array([-1.0, 0.0, 0.0]), 0.05, EstimatorParam())
+    q = quat_z(math.radians(30.0))
+    all_faces = np.ones(6, bool)
+    g = sun.signals(q)[0]
+    for c in (20.0, 42.0, 400.0):
+        y, _sigma = sun.measurement(12.0 + c * g / g.max(), all_faces)
+        assert np.allclose(y, sun.direction(q, all_faces), atol=1e-9)
+    only_3 = np.zeros(6, bool)
+    only_3[3] = True
+    assert np.allclose(sun.direction(q, only_3), sun.direction(quat_z(math.radians(20.0)), only_3))
+    assert not np.allclose(sun.direction(q, all_faces), sun.direction(quat_z(math.radians(20.0)), all_faces))

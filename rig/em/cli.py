@@ -35,8 +35,9 @@ def cmd_em(args: argparse.Namespace) -> int:
     try:
         param = load_fswparam(args.fswparam)
         commands = load_command_script(args.commands, param) if args.commands else []
-        em_cfg = RigConfig.load(args.rig_config).em
-        flight = flight_code(args, param)
+        rig_cfg = RigConfig.load(args.rig_config)
+        em_cfg = rig_cfg.em
+        flight = flight_code(args, param, rig_cfg)
     except (FswConfigError, ConfigError, FswBuildError) as exc:
         print(f"hil em: {exc}", file=sys.stderr)
         return 2
@@ -84,12 +85,26 @@ def cmd_em(args: argparse.Namespace) -> int:
     return 0
 
 
-def flight_code(args: argparse.Namespace, param):
-    """The flight code ``--fsw`` / ``--fsw-src`` name: the Python port, or C compiled now unless cached."""
+def flight_code(args: argparse.Namespace, param, rig_cfg):
+    """The flight code ``--fsw`` / ``--fsw-src`` name: the Python port, or C compiled now unless cached; with
+    ``--estimator`` other than the thesis UKF, the port with that estimator as its attitude-determination task."""
     if args.fsw_src is None and args.fsw != "c":
         from .fsw import tsat_gnc
 
-        return tsat_gnc
+        if args.estimator == "ukf":
+            return tsat_gnc
+        from functools import partial
+
+        from .estimator_task import EstimatorTask
+
+        log.info("attitude determination: %s (rig/em/estimators.py) instead of the thesis UKF", args.estimator)
+        return partial(tsat_gnc, determine=EstimatorTask(args.estimator, param, rig_cfg.em,
+                                                         rig_cfg.lamp.distance_m, 0.5 * rig_cfg.body.size_m))
+    if args.estimator != "ukf":
+        from .fswparam import FswConfigError
+
+        raise FswConfigError(f"--estimator {args.estimator} runs in the Python port only: the compiled flight code "
+                             f"is the listing's TRIAD + UKF (drop --fsw c / --fsw-src, or --estimator ukf)")
     from .flight_c import LISTING_SRC, CFlight
 
     cf = CFlight(param, args.fsw_src or LISTING_SRC)
@@ -110,7 +125,7 @@ def fsw_metadata(em_args: list[str]) -> dict[str, str]:
     except (argparse.ArgumentError, FswConfigError, SystemExit) as exc:
         return {"error": f"EM arguments not understood: {exc}"}
     code = f"c:{args.fsw_src}" if args.fsw_src else ("c:rig/em/c (thesis listings)" if args.fsw == "c" else "python")
-    return {"code": code, "fswparam": args.fswparam or "defaults",
+    return {"code": code, "fswparam": args.fswparam or "defaults", "estimator": args.estimator,
             "departures": ",".join(sorted(param.fixes)) or "none (the Appendix A listing)"}
 
 
@@ -151,6 +166,8 @@ def _start_link_node(transport, dep: Deployment, args: argparse.Namespace, stop,
 
 
 def register(sub: argparse._SubParsersAction) -> None:
+    from .estimators import ESTIMATORS
+
     p = sub.add_parser("em", help="run the virtual EM (thesis FSW port) behind the EM link",
                        description="The virtual engineering model: the thesis's flight software (rig/em) reading the "
                                    "rig's sensors over the bus and speaking the EM link's dictionary.")
@@ -164,6 +181,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "in C (rig/em/c), compiled by the system C compiler on first use")
     p.add_argument("--fsw-src", metavar="DIR", type=Path,
                    help="run the lab's own flight C sources from DIR (with its fswstate.h); implies --fsw c")
+    p.add_argument("--estimator", choices=ESTIMATORS, default="ukf",
+                   help="attitude determination: the thesis UKF of the Appendix A code (default), or a gyro-driven "
+                        "filter of rig/em/estimators.py flown live: dmr (6.1.4, photodiode model, gyro bias) or mekf "
+                        "(the textbook MEKF on the FSW's TRIAD); Python port only")
     p.add_argument("--commands", metavar="FILE", help="ground-command script (.toml) or thesis fswcmd table")
     p.add_argument("--rig-config", metavar="TOML", help="rig config whose [em] names the fitted panels")
     p.add_argument("--clock-offset", type=float, default=0.0, metavar="S", help="EM clock offset from testbed time")

@@ -164,6 +164,10 @@ class GyroDrivenFilter:
         self._rate_var = (10.0 * param.gyro_noise_rad_s) ** 2   # mekf's smoother of the reported rate
         self._started = False
 
+    def rate_covariance(self) -> np.ndarray:
+        """The covariance of the reported body rate (rad/s)^2."""
+        return self.P[3:6, 3:6].copy() if self.rate_state else np.eye(3) * self._rate_var
+
     def _sigma_att(self) -> float:
         return math.sqrt(np.trace(self.P[:3, :3]) / 3.0)
 

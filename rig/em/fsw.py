@@ -1,6 +1,8 @@
 """The FSW master tsat_gnc (A.1.2): the five tasks of one control cycle over the shared state."""
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 
 from .attitude_kf import gnc_attitude_kf
@@ -61,12 +63,14 @@ def gnc_cmd_prep(fsw: FswState, param: FswParam) -> None:
     fsw.M_tot = fsw.torque_thr.copy()
 
 
-def tsat_gnc(fsw: FswState, param: FswParam, table: CommandTable) -> list[GroundCommand]:
+def tsat_gnc(fsw: FswState, param: FswParam, table: CommandTable,
+             determine: Callable[[FswState, FswParam], None] = gnc_attitude_determination) -> list[GroundCommand]:
     """One control cycle: sensor processing, attitude determination, guidance, control law, command preparation,
     then the FSW clock advances by one period. The caller has written the sensor inputs into ``fsw``.
-    Returns the ground commands executed this cycle."""
+    ``determine`` is the attitude-determination task: the thesis's TRIAD + UKF, or another estimator
+    (rig/em/estimator_task.py, ``hil em --estimator``). Returns the ground commands executed this cycle."""
     gnc_sensor_processing(fsw, param)
-    gnc_attitude_determination(fsw, param)
+    determine(fsw, param)
     executed = gnc_guidance(fsw, table, param)
     if fsw.control_enabled:
         gnc_attitude_cl(fsw, param)
