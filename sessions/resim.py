@@ -7,7 +7,13 @@ TLM_CONTROL. Each estimator is run on exactly those inputs through the FSW's own
 
 * ``ukf``: the thesis filter, the EM's own code (rig/em), so the re-run reproduces the recorded estimate (to the
   link's telemetry resolution: what is compared is the re-run's estimate against the recorded one);
-* ``dmr`` and ``mekf``: the gyro-driven filters of rig/em/estimators.py.
+* ``dmr`` and ``mekf``: the gyro-driven filters of rig/em/estimators.py, as the attitude-determination task
+  `hil em --estimator NAME` flies live (rig/em/estimator_task.py).
+
+Every cycle with a sensor record is re-run, also after the EM's own estimate stopped (a NaN filter state is not
+sent). Judged against the simulator's own truth when the session recorded it (`sim/truth/attitude`: the camera
+is a sensor too, and its rate, a 0.2 s regression, is 0.02 deg/s RMS and up to 0.12 deg/s off on a 5 deg/s
+spin, more than the 0.05 deg/s criterion), else against the session's truth as `hil analyze` is.
 
 The FSW parameters are the session's: the set-up the embedded testbed wrote for its procedure, rebuilt from the
 recording's procedure and parameters (sessions.embedded), or `--fswparam FILE`. A sun sensor the testbed injected
@@ -147,6 +153,14 @@ def run_estimator(name: str, cyc: Cycles, param: FswParam, rig: RigConfig, tick:
     fsw = FswState.initial(param)
     qs, ws = [], []
     for i in range(len(cyc.t)):
+        if name == "ukf" and i and cyc.fsw_time[i] - cyc.fsw_time[i - 1] > 1.5 * param.cyc_period:
+            # A cycle whose registers were not recorded (the link loses TLM_SENSORS with a NaN TLM_MEASUREMENT):
+            # the UKF steps one period per cycle and cannot be carried across it; no estimate from here on.
+            qs.extend([[math.nan] * 4] * (len(cyc.t) - i))
+            ws.extend([[math.nan] * 3] * (len(cyc.t) - i))
+            for _ in range(len(cyc.t) - i):
+                tick()
+            break
         fsw.sunsensor_raw, fsw.gy_gyro_out, fsw.B_magnetometer = cyc.sun_raw[i], cyc.gyro_raw[i], cyc.mag[i]
         fsw.ss_channels = _channels(cyc.sun_raw[i], param, rig.em)
         fsw.use_attitude_kf = bool(cyc.use_kf[i])

@@ -269,3 +269,41 @@ def test_hil_em_with_link_publishes_telemetry_and_takes_commands_from_the_bus(ma
     assert proc.returncode == 0, err
     assert all(s.source == "sim" for s in status) and attitude
     assert np.allclose(np.diff([s.fsw_time for s in status]), 0.5)
+
+
+def test_hil_em_flies_the_chosen_estimator_in_fast_mode(make_node, deployment, tmp_path):
+    """`hil em --estimator dmr --fast`: the EM process, lockstep with the rig node (the clock master), its
+    telemetry on the bus carries dmr's estimates. On a rotating EM with its own sensors only, the thesis UKF
+    ends tens of degrees off (tests/test_em_estimators.py); dmr's estimates follow the truth."""
+    from conftest import spawn_hil
+
+    rig_toml = tmp_path / "rot.rig.toml"
+    rig_toml.write_text("[initial]\nrate_deg_s = 5.0\n")
+    fswparam = tmp_path / "rot.fswparam.toml"
+    fswparam.write_text("[cycle]\ncontrol_enabled = false\n")   # the spin is left alone, as ad-rotating does
+    cfg = RigConfig.load(rig_toml)
+    rig_node = make_node("rig")
+    rig = RigNode(rig_node, cfg, fast=True, camera=False)
+    truth: list[m.TruthAttitude] = []
+    attitude: list[m.EmAttitude] = []
+    rig_node.subscribe(rig_node.keys.truth("sim"), lambda msg, _k: truth.append(msg), m.TruthAttitude)
+    probe = make_node("probe")
+    probe.subscribe(probe.keys.em_telemetry("attitude"), lambda msg, _k: attitude.append(msg), m.EmAttitude)
+    duration = 200.0
+    proc = spawn_hil("em", "--can", f"virtual:em-{id(probe):x}", "--with-link", "--fast", "--sensors", "sim",
+                     "--estimator", "dmr", "--rig-config", str(rig_toml), "--fswparam", str(fswparam), "--duration", str(duration),
+                     "--rendezvous", deployment.rendezvous)
+    try:
+        rig.run(duration, threading.Event(), participants=("em",))
+        out, err = proc.communicate(timeout=120)
+    finally:
+        proc.kill()
+    assert proc.returncode == 0, err[-2000:]
+    assert "dmr" in err, err[-2000:]             # the EM says which estimator flies
+    assert len(attitude) > 0.8 * duration / 0.5, len(attitude)
+    tt = np.array([x.t for x in truth])
+    late = [a for a in attitude if a.t > duration - 30.0]
+    at = [truth[min(int(np.searchsorted(tt, a.t)), len(truth) - 1)] for a in late]
+    errs = [np.degrees(angle_between(np.array(a.q_est), np.array(x.q))) for a, x in zip(late, at)]
+    rate_errs = [np.degrees(a.w_est[2] - x.w[2]) for a, x in zip(late, at)]
+    assert np.median(errs) < 3.0 and np.max(np.abs(rate_errs)) < 0.05, (np.median(errs), np.max(rate_errs))

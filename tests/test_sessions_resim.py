@@ -38,7 +38,12 @@ def test_ukf_rerun_reproduces_the_recorded_estimate_and_others_are_judged(rotati
     # The telemetry carries the estimate at 3e-5 per quaternion element (0.004 deg) and rates at 1.5e-5 rad/s.
     assert out["ukf"]["vs_live"]["attitude_deg_max"] < 0.01
     assert out["ukf"]["vs_live"]["rate_deg_s_max"] < 0.002
-    assert out["ukf"]["attitude_error_deg_rms"] == pytest.approx(out["live"]["attitude_error_deg_rms"], rel=0.01)
+    # The listing's filter may go NaN (TRIAD at 180 deg): the EM then sends no estimate, the re-run compares where
+    # it did; that cycle's sensor record is lost with it (its TLM_MEASUREMENT is NaN), so the re-run goes on.
+    assert 0 < out["live"]["estimates"] <= out["ukf"]["estimates"]
+    if out["live"]["estimates"] == out["live"]["cycles"]:
+        assert out["ukf"]["attitude_error_deg_rms"] == pytest.approx(out["live"]["attitude_error_deg_rms"], rel=0.01)
+    assert out["truth"] == "simulation"
     for name in ("dmr", "mekf"):
         assert out[name]["verdict"] in ("pass", "fail") and out[name]["attitude_error_deg_final"] < 10.0
     assert (tmp_path / "resim.png").stat().st_size > 10_000
