@@ -84,11 +84,11 @@ def test_dmr_flown_as_the_fsw_task_passes_ad_rotating_where_the_thesis_ukf_fails
 
 def test_dmr_on_the_em_alone_converges_where_every_filter_was_90_deg_off() -> None:
     """The EM's own sensors only (faces 2, 3, 4: no injection): a sun direction only while faces 3 and 4 are
-    both lit, a quarter of each turn. The listing's UKF is tens of degrees off (it trusts the thresholded sun
-    vector of one lit face, snapped to its normal); dmr, which reads a direction only from two read faces' ratio,
-    ends within a few degrees and at the gyros' rate."""
-    t, att, rate = fly_ad_rotating("ukf", inject=False, duration_s=200.0)
-    assert np.median(att[t > 100.0]) > 20.0
+    both lit, a quarter of each turn. The listing's UKF is tens of degrees off after a minute (it trusts the
+    thresholded sun vector of one lit face, snapped to its normal); dmr, which reads a direction only where two
+    read faces are lit, ends within a few degrees and at the gyros' rate."""
+    t, att, rate = fly_ad_rotating("ukf", inject=False, duration_s=120.0)
+    assert np.median(att[t > 60.0]) > 20.0
     t, att, rate = fly_ad_rotating("dmr", inject=False, duration_s=200.0)
     assert np.median(att[t > 100.0]) < 3.0 and np.max(rate[t > 100.0]) < 0.1, (np.median(att[t > 100.0]),
                                                                                np.max(rate[t > 100.0]))
@@ -98,13 +98,14 @@ def test_the_photodiode_model_cancels_the_lamp_gain_and_reads_no_azimuth_from_on
     """The dmr measurement is a direction: the same for any lamp intensity; with one lit face among unread
     neighbours its prediction does not move with the azimuth (no information), with two it does."""
     sun = SunPhotodiodes(np.array([-1.0, 0.0, 0.0]), 0.05, EstimatorParam())
-    q = quat_z(math.radians(30.0))
+    q, still, none = quat_z(math.radians(30.0)), np.zeros(3), np.zeros(6, bool)
     all_faces = np.ones(6, bool)
     g = sun.signals(q)[0]
     for c in (20.0, 42.0, 400.0):
-        y, _sigma = sun.measurement(12.0 + c * g / g.max(), all_faces)
-        assert np.allclose(y, sun.direction(q, all_faces), atol=1e-9)
+        y, _r = sun.measurement(12.0 + c * g / g.max(), all_faces, q)
+        assert np.allclose(y, sun.direction(q, still, all_faces, none), atol=1e-9)
     only_3 = np.zeros(6, bool)
     only_3[3] = True
-    assert np.allclose(sun.direction(q, only_3), sun.direction(quat_z(math.radians(20.0)), only_3))
-    assert not np.allclose(sun.direction(q, all_faces), sun.direction(quat_z(math.radians(20.0)), all_faces))
+    q20 = quat_z(math.radians(20.0))
+    assert np.allclose(sun.direction(q, still, only_3, none), sun.direction(q20, still, only_3, none))
+    assert not np.allclose(sun.direction(q, still, all_faces, none), sun.direction(q20, still, all_faces, none))

@@ -48,9 +48,10 @@ class EstimatorTask:
         dt = 0.0 if self._last_time is None else fsw.time - self._last_time
         self._last_time = fsw.time
         # The faces whose register holds a reading: the EM's own, and the missing ones the testbed injects.
-        read = self._fitted | (frozenset(fsw.ss_channels) & self._missing)
+        injected = frozenset(fsw.ss_channels) & self._missing
         q, w = self.filter.cycle(dt, fsw.body_rates_meas, fsw.B_magnetometer, q_meas, sun_mV=fsw.sunsensor_raw,
-                                 read_faces=read, accel=self._inv_inertia @ fsw.M_tot)
+                                 read_faces=self._fitted | injected, injected_faces=injected,
+                                 accel=self._inv_inertia @ fsw.M_tot)
         fsw.att_quat, fsw.body_rates = q, w
         cov = np.zeros((7, 7))
         cov[:3, :3] = 0.25 * self.filter.P[:3, :3]

@@ -54,10 +54,12 @@ class EstimatorParam:
     # (rad/s^2 / sqrt(Hz)): ~1e-8 N m of unmodelled torque on the 2.2e-3 kg m^2 EM. Known thruster torque is fed in.
     rate_accel_sigma: float = 5e-6
     # --- dmr's photodiode model (SunPhotodiodes) ---
-    # Per-face signal noise: 1 mV of photodiode noise (1.85 deg typical at 45 deg off normal with C = 42 mV, 2.1.2),
-    # the 10-bit ADC over 3.3 V (3.2 mV steps, "highly quantised", 6.1.2: 0.93 mV RMS) and the growth of the error
-    # off normal (6.1.2: unusable beyond ~30 deg) taken together.
-    photodiode_sigma_mV: float = 2.0
+    # Per-face signal noise: 1 mV of photodiode noise (1.85 deg typical at 45 deg off normal with C = 42 mV, 2.1.2)
+    # and the 10-bit ADC over 3.3 V (3.2 mV steps, "highly quantised", 6.1.2: 0.93 mV RMS) ...
+    photodiode_noise_mV: float = 1.4
+    # ... growing for a lit face from 30 deg off normal (6.1.2: unusable beyond ~30 deg) by up to this at 90 deg.
+    offnormal_noise_mV: float = 4.0
+    offnormal_start_deg: float = 30.0
     # Ambient light each face reads in the dark (Fig. 2-4: ~12 mV), learnt per face from then on: the mean of the
     # readings of a face turned away from the lamp (predicted cosine below -dark_cos) over ~ambient_window cycles.
     ambient_mV: float = 12.0
@@ -65,14 +67,17 @@ class EstimatorParam:
     ambient_window: int = 100
     # The lamp counts as seen when the read faces' ambient-corrected signals sum to a vector this long (5 sigma).
     sun_floor_mV: float = 10.0
-    # The registers the FSW reads were sampled before its read: up to one 10 Hz sensor period (rig/em/computer.py
-    # SensorLatch; on the EM the sensor tasks run before attitude determination, 3.1). The sun measurement is
-    # predicted at the cycle instant less this age, turned back by the measured rate (0.5 deg at 5 deg/s).
+    # How old each register is when the FSW reads it (measured on recorded sessions: sessions/README.md). The EM's
+    # own sensors: the newest 10 Hz sample before the cycle instant (rig/em/computer.py SensorLatch), 0.1 s; a
+    # channel the testbed injects: the sample of the cycle instant itself, delivered before the cycle runs. Each
+    # face's signal is predicted at its own sample time, the estimate turned back by the rate (0.5 deg at 5 deg/s).
     sensor_age_s: float = 0.1
+    injected_age_s: float = 0.0
 
 
 def compose(p: np.ndarray, q: np.ndarray) -> np.ndarray:
     """p (x) q for scalar-last quaternions, with A(p (x) q) = A(p) A(q) (Markley's convention)."""
+    p, q = np.asarray(p, float), np.asarray(q, float)
     pv, pw, qv, qw = p[:3], p[3], q[:3], q[3]
     return np.concatenate((pw * qv + qw * pv - np.cross(pv, qv), [pw * qw - pv @ qv]))
 
@@ -114,8 +119,12 @@ class SunPhotodiodes:
         cos = np.einsum("ij,ij->i", _NORMALS, d) / r
         return np.where(cos > 0.0, cos / r ** 2, 0.0), cos
 
-    def direction(self, q: np.ndarray, read: np.ndarray) -> np.ndarray:
-        v = (self.signals(q)[0] * read) @ _NORMALS
+    def direction(self, q: np.ndarray, w: np.ndarray, read: np.ndarray, injected: np.ndarray) -> np.ndarray:
+        """The predicted unit direction at estimate q and rate w: each face at its register's sample time."""
+        p = self.param
+        own = self.signals(compose(small_rotation(-w * p.sensor_age_s), q))[0]
+        inj = self.signals(compose(small_rotation(-w * p.injected_age_s), q))[0]
+        v = (np.where(injected, inj, own) * read) @ _NORMALS
         n = np.linalg.norm(v)
         return v / n if n > 0.0 else v
 
@@ -125,13 +134,25 @@ class SunPhotodiodes:
         self._dark_n[dark] = np.minimum(self._dark_n[dark] + 1, self.param.ambient_window)
         self.ambient[dark] += (sun_mV[dark] - self.ambient[dark]) / self._dark_n[dark]
 
-    def measurement(self, sun_mV: np.ndarray, read: np.ndarray) -> tuple[np.ndarray, float] | None:
-        """The measured unit direction and its per-component sigma, or None when the lamp is not seen."""
+    def measurement(self, sun_mV: np.ndarray, read: np.ndarray, q: np.ndarray
+                    ) -> tuple[np.ndarray, np.ndarray] | None:
+        """The measured unit direction and its covariance (from each read face's noise, larger off normal, at the
+        estimate q), or None when the lamp is not seen."""
+        p = self.param
         v = ((np.asarray(sun_mV, float) - self.ambient) * read) @ _NORMALS
         n = float(np.linalg.norm(v))
-        if n < self.param.sun_floor_mV:
+        if n < p.sun_floor_mV:
             return None
-        return v / n, math.sqrt(2.0) * self.param.photodiode_sigma_mV / n   # two faces per axis, one of them dark
+        y = v / n
+        cos = np.clip(self.signals(q)[1], -1.0, 1.0)
+        off = np.clip((np.degrees(np.arccos(cos)) - p.offnormal_start_deg) / (90.0 - p.offnormal_start_deg), 0.0, 1.0)
+        var = np.where(cos > 0.0, p.photodiode_noise_mV ** 2 + (p.offnormal_noise_mV * off) ** 2,
+                       p.photodiode_noise_mV ** 2) * read
+        cov_v = (_NORMALS.T * var) @ _NORMALS
+        j = (np.eye(3) - np.outer(y, y)) / n                 # d(v / |v|) / dv
+        # plus one face's noise in every direction: it keeps the update well posed along y (no information there)
+        # and about an axis no read face measures (the EM alone: no face along Y lit)
+        return y, j @ cov_v @ j.T + np.eye(3) * (p.photodiode_noise_mV / n) ** 2
 
 
 class GyroDrivenFilter:
@@ -215,17 +236,17 @@ class GyroDrivenFilter:
         h[:, :3] = _cross_matrix(predicted)
         self._update(b - predicted, h, np.eye(3) * self.param.mag_sigma_rad ** 2)
 
-    def _sun_update(self, sun_mV: np.ndarray, read: np.ndarray, w: np.ndarray) -> None:
-        """The photodiode direction, predicted at the registers' sample time (the estimate turned back by the
-        rate over `sensor_age_s`); the Jacobian by central differences of the model."""
+    def _sun_update(self, sun_mV: np.ndarray, read: np.ndarray, injected: np.ndarray, w: np.ndarray) -> None:
+        """The photodiode direction against its prediction (each face at its sample time); the Jacobian by central
+        differences of the model."""
         sun = self.sun
         assert sun is not None
-        meas = sun.measurement(sun_mV, read)
+        read = read & (sun.signals(self.q)[1] >= -self.param.dark_cos)   # a face turned away adds only noise
+        meas = sun.measurement(sun_mV, read, self.q)
         if meas is None:
             return
-        y, sigma = meas
-        back = small_rotation(-w * self.param.sensor_age_s)
-        predicted = sun.direction(compose(back, self.q), read)
+        y, r = meas
+        predicted = sun.direction(self.q, w, read, injected)
         if not predicted.any():
             return
         h = np.zeros((3, self.P.shape[0]))
@@ -233,9 +254,9 @@ class GyroDrivenFilter:
         for i in range(3):
             step = np.zeros(3)
             step[i] = eps
-            h[:, i] = (sun.direction(compose(back, compose(small_rotation(step), self.q)), read)
-                       - sun.direction(compose(back, compose(small_rotation(-step), self.q)), read)) / (2 * eps)
-        self._update(y - predicted, h, np.eye(3) * sigma ** 2)
+            h[:, i] = (sun.direction(compose(small_rotation(step), self.q), w, read, injected)
+                       - sun.direction(compose(small_rotation(-step), self.q), w, read, injected)) / (2 * eps)
+        self._update(y - predicted, h, r)
 
     def _smooth_rate(self, dt: float, measured: np.ndarray, accel: np.ndarray) -> None:
         """mekf's reported rate: a constant-rate Kalman filter per axis on the bias-corrected gyro."""
@@ -246,11 +267,11 @@ class GyroDrivenFilter:
         self._rate_var *= 1.0 - gain
 
     def cycle(self, dt: float, rates: np.ndarray, mag: np.ndarray, q_triad: np.ndarray | None,
-              sun_mV: np.ndarray | None = None, read_faces: Iterable[int] = (),
+              sun_mV: np.ndarray | None = None, read_faces: Iterable[int] = (), injected_faces: Iterable[int] = (),
               accel: np.ndarray = np.zeros(3)) -> tuple[np.ndarray, np.ndarray]:
         """One FSW cycle: `rates` the FSW's processed gyros, `mag` the field, `q_triad` the FSW's TRIAD attitude
-        (None without a valid sun vector), `sun_mV` the six sun-sensor registers and `read_faces` the faces whose
-        register holds a reading (dmr), `accel` the angular acceleration the FSW commanded over the last cycle
+        (None without a valid sun vector), `sun_mV` the six sun-sensor registers, `read_faces` the faces whose
+        register holds a reading and `injected_faces` those of them the testbed injects (dmr), `accel` the angular acceleration the FSW commanded over the last cycle
         (M_tot / I), if known. Returns the attitude and body-rate estimates."""
         rates, accel = np.asarray(rates, float), np.asarray(accel, float)
         if self.rate_state and not self._started:
@@ -271,9 +292,10 @@ class GyroDrivenFilter:
             if np.linalg.norm(mag) > 0.0:
                 self._mag_update(np.asarray(mag, float))
             if sun_mV is not None and self._sigma_att() <= p.first_fix_above_rad:
-                read = np.zeros(6, bool)
+                read, injected = np.zeros(6, bool), np.zeros(6, bool)
                 read[list(read_faces)] = True
-                self._sun_update(np.asarray(sun_mV, float), read, w)
+                injected[list(injected_faces)] = True
+                self._sun_update(np.asarray(sun_mV, float), read, injected & read, w)
                 if self._sigma_att() < math.radians(5.0):      # the dark faces are known: learn their ambient
                     self.sun.learn_ambient(np.asarray(sun_mV, float), read, self.q)
         elif q_triad is not None:
