@@ -84,11 +84,10 @@ def test_dmr_flown_as_the_fsw_task_passes_ad_rotating_where_the_thesis_ukf_fails
 
 def test_dmr_on_the_em_alone_converges_where_every_filter_was_90_deg_off() -> None:
     """The EM's own sensors only (faces 2, 3, 4: no injection): a sun direction only while faces 3 and 4 are
-    both lit, a quarter of each turn. The listing's UKF is tens of degrees off after a minute (it trusts the
-    thresholded sun vector of one lit face, snapped to its normal); dmr, which reads a direction only where two
-    read faces are lit, ends within a few degrees and at the gyros' rate."""
-    t, att, rate = fly_ad_rotating("ukf", inject=False, duration_s=120.0)
-    assert np.median(att[t > 60.0]) > 20.0
+    both lit, a quarter of each turn. The listing's UKF stays tens of degrees off (it trusts the thresholded sun
+    vector of one lit face, snapped to its normal: tests/test_em_closed_loop_sim.py
+    test_constant_rotation_with_em_sensors_does_not_converge); dmr, which reads a direction only where two read
+    faces are lit, ends within a few degrees and at the gyros' rate."""
     t, att, rate = fly_ad_rotating("dmr", inject=False, duration_s=200.0)
     assert np.median(att[t > 100.0]) < 3.0 and np.max(rate[t > 100.0]) < 0.1, (np.median(att[t > 100.0]),
                                                                                np.max(rate[t > 100.0]))
