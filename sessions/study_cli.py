@@ -241,7 +241,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="ukf, dmr or mekf (repeatable, or comma-separated)")
     p.add_argument("--fswparam", metavar="FILE", help="the FSW parameters the session ran with (default: rebuilt "
                                                        "from the recorded procedure, else the packaged defaults)")
-    p.add_argument("--rig-config", metavar="RIG.toml", help="the EM model (faces it lacks), its size and the lamp distance (dmr), default built-in")
+    p.add_argument("--rig-config", metavar="RIG.toml",
+                   help="the EM model (faces it lacks), its size and the lamp distance (dmr), default built-in")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--plot", metavar="FILE.png", help="write the error plot of every estimator")
     p.set_defaults(func=cmd_resim)

@@ -291,8 +291,8 @@ def test_hil_em_flies_the_chosen_estimator_in_fast_mode(make_node, deployment, t
     probe.subscribe(probe.keys.em_telemetry("attitude"), lambda msg, _k: attitude.append(msg), m.EmAttitude)
     duration = 200.0
     proc = spawn_hil("em", "--can", f"virtual:em-{id(probe):x}", "--with-link", "--fast", "--sensors", "sim",
-                     "--estimator", "dmr", "--rig-config", str(rig_toml), "--fswparam", str(fswparam), "--duration", str(duration),
-                     "--rendezvous", deployment.rendezvous)
+                     "--estimator", "dmr", "--rig-config", str(rig_toml), "--fswparam", str(fswparam),
+                     "--duration", str(duration), "--rendezvous", deployment.rendezvous)
     try:
         rig.run(duration, threading.Event(), participants=("em",))
         out, err = proc.communicate(timeout=120)

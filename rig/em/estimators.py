@@ -2,23 +2,24 @@
 
 The thesis UKF propagates its rate states with the rigid-body model and updates only with a full TRIAD quaternion,
 so with sparse Sun fixes (the EM rotating) it has nothing to go on between them and fails to converge (5.2.3,
-6.1.4). The thesis recommends replacing the dynamic model by the gyros and estimating their bias. Two such filters,
-one state and propagation, two measurement models:
+6.1.4). The thesis recommends an error-state filter in which the gyros replace the dynamic model and their bias is
+estimated. Two such filters:
 
-* ``dmr``: the thesis's recommendation, with a measurement model of the photodiodes themselves (`SunPhotodiodes`):
-  an error-state (multiplicative) Kalman filter whose attitude is propagated by the measured rates less the
-  estimated gyro bias, with the bias as three more states, updated by the direction of the read faces'
-  ambient-corrected signals (no threshold) and by the magnetometer every cycle.
-* ``mekf``: the well-known baseline (Lefferts, Markley and Shuster 1982; Markley 2003): the same gyro-driven
-  error-state filter updated, like the UKF, only by the FSW's TRIAD quaternion (its thresholded sun vector).
+* ``dmr``: the thesis's recommendation: states attitude error, body rate and gyro bias; the rate a random walk
+  (no inertia, no torque model beyond the commanded M_tot / I) that the gyros measure every cycle with their bias;
+  updated by the magnetometer and by the direction of the read faces' ambient-corrected photodiode voltages
+  (`SunPhotodiodes`: no threshold, a point-source lamp, each face at its register's sample time).
+* ``mekf``: the well-known baseline (Lefferts, Markley and Shuster 1982; Markley 2003): states attitude error and
+  gyro bias, the attitude integrated from each gyro sample less the bias, updated like the UKF only by the FSW's
+  TRIAD quaternion (its thresholded sun vector); its reported rate is the bias-corrected gyro smoothed by a
+  constant-rate model.
 
 Conventions are the FSW's: quaternions scalar last, lab -> SBF, A(q) v_lab = v_sbf, attitude errors as small
-body-frame rotations, q_true = dq(dtheta) (x) q_est with A(p (x) q) = A(p) A(q). The rate they report is the
-bias-corrected gyro smoothed by a constant-rate model (the gyros' 0.14 deg/s noise is three times the procedures'
-0.05 deg/s tolerance). Noise figures come from the sensors' data-sheet values of chapter 2 (`EstimatorParam`, each
-with its source and reason); the filters start from the FSW's initial estimate and, while their attitude
-uncertainty is above 30 deg, take the first full TRIAD attitude as it is (first-fix initialisation: linearising
-about an arbitrary start would only slow them down). rig/em/README.md "Estimators" has the model written out.
+body-frame rotations, q_true = dq(dtheta) (x) q_est with A(p (x) q) = A(p) A(q). Noise figures come from the
+sensors' data-sheet values of chapter 2 (`EstimatorParam`, each with its source and reason); the filters start from
+the FSW's initial estimate and, while their attitude uncertainty is above 30 deg, take the first full TRIAD attitude
+as it is (first-fix initialisation: linearising about an arbitrary start would only slow them down).
+rig/em/README.md "Estimators beside the thesis UKF" has the model written out, and why.
 """
 
 from __future__ import annotations
@@ -50,8 +51,9 @@ class EstimatorParam:
     # After the first fix: the FSW's TRIAD is this far off at worst on the rig (its sun vector carries the 12 mV
     # ambient bias, 0.29 of C, and a single lit face snaps it to the face normal: 5.2.3; rig/em/README.md).
     first_fix_sigma_rad: float = math.radians(20.0)
-    # The reported rate: the bias-corrected gyro smoothed by a constant-rate model whose rate wanders by this much
-    # (rad/s^2 / sqrt(Hz)): ~1e-8 N m of unmodelled torque on the 2.2e-3 kg m^2 EM. Known thruster torque is fed in.
+    # The body rate's random walk (rad/s^2 / sqrt(Hz)): dmr's rate state and mekf's smoother of the reported rate.
+    # ~1e-8 N m of unmodelled torque (air drag, magnetic forces: 6.1.4) on the 2.2e-3 kg m^2 EM; the commanded
+    # thruster torque is fed in.
     rate_accel_sigma: float = 5e-6
     # --- dmr's photodiode model (SunPhotodiodes) ---
     # Per-face signal noise: 1 mV of photodiode noise (1.85 deg typical at 45 deg off normal with C = 42 mV, 2.1.2)
@@ -271,8 +273,9 @@ class GyroDrivenFilter:
               accel: np.ndarray = np.zeros(3)) -> tuple[np.ndarray, np.ndarray]:
         """One FSW cycle: `rates` the FSW's processed gyros, `mag` the field, `q_triad` the FSW's TRIAD attitude
         (None without a valid sun vector), `sun_mV` the six sun-sensor registers, `read_faces` the faces whose
-        register holds a reading and `injected_faces` those of them the testbed injects (dmr), `accel` the angular acceleration the FSW commanded over the last cycle
-        (M_tot / I), if known. Returns the attitude and body-rate estimates."""
+        register holds a reading and `injected_faces` those of them the testbed injects (dmr), `accel` the
+        angular acceleration the FSW commanded over the last cycle (M_tot / I), if known. Returns the attitude and
+        body-rate estimates."""
         rates, accel = np.asarray(rates, float), np.asarray(accel, float)
         if self.rate_state and not self._started:
             self.rate = rates - self.bias                    # the rate state starts on the first gyro reading
