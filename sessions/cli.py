@@ -331,8 +331,13 @@ def _run_embedded(args: argparse.Namespace, proc, params: dict[str, str]) -> int
     from bridge.testbed_cli import run_testbed
     from sessions.embedded import write_setup
 
+    from rig.em.estimators import ESTIMATORS
+
     try:
         fixes = _fixes(args.fixes, args.fsw)
+        if args.estimator not in ESTIMATORS or (args.estimator != "ukf" and args.fsw != "python"):
+            raise ValueError(f"--estimator {args.estimator!r}: expected one of {', '.join(ESTIMATORS)} (not ukf: "
+                             f"with --fsw python only)")
     except ValueError as exc:
         print(f"hil run: {exc}", file=sys.stderr)
         return 2
@@ -341,6 +346,8 @@ def _run_embedded(args: argparse.Namespace, proc, params: dict[str, str]) -> int
                   and (args.camera or n != "vision"))
     with tempfile.TemporaryDirectory(prefix=f"hil-{proc.name}-") as tmp:
         rig_config, em_args = write_setup(proc, params, Path(tmp), args.seed, args.fsw, fixes)
+        if args.estimator != "ukf":
+            em_args += ["--estimator", args.estimator]
         if args.rig_config:
             rig_config = merge_rig_config(rig_config, Path(args.rig_config))
         cfg = TestbedConfig(rig=args.rig, deployment=Deployment.from_args(args), fast=args.fast, seed=args.seed,
@@ -418,6 +425,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="the virtual EM's flight code (hil em --fsw; embedded testbed only)")
     p.add_argument("--fixes", metavar="all|NAME,...",
                    help="departures from the Appendix A listing to put in force (rig/em/fswparam.toml; python only)")
+    p.add_argument("--estimator", metavar="ukf|dmr|mekf", default="ukf",
+                   help="the virtual EM's attitude determination (hil em --estimator; default the thesis UKF)")
     bus_options(p)
     p.set_defaults(func=cmd_run)
 

@@ -202,7 +202,8 @@ def figures(cyc: Cycles, q: np.ndarray, w: np.ndarray, p: dict[str, Any]) -> dic
 def resim(path: str | Path, estimators: list[str], fswparam: str | Path | None = None,
           rig_config: str | Path | None = None, progress: Callable[[], None] = lambda: None) -> dict[str, Any]:
     """Re-run `estimators` on the session at `path`; per estimator its figures, plus the live estimate's, and for
-    the UKF its largest departure from the recorded estimate."""
+    the one the EM flew (the recording's fsw metadata; the thesis UKF before it named one) its largest departure
+    from the recorded estimate."""
     unknown = [e for e in estimators if e not in ESTIMATORS]
     if unknown:
         raise ResimError(f"unknown estimator {unknown[0]!r}: expected {', '.join(ESTIMATORS)}")
@@ -211,14 +212,15 @@ def resim(path: str | Path, estimators: list[str], fswparam: str | Path | None =
     param = session_fswparam(sf, fswparam)
     rig = RigConfig.load(rig_config)
     p = sf.procedure_params()
-    out: dict[str, Any] = {"session": str(path), "cycles": len(cyc.t), "truth": cyc.truth, "procedure":
+    out: dict[str, Any] = {"session": str(path), "cycles": len(cyc.t), "truth": cyc.truth,
+                           "live_estimator": sf.metadata.get("fsw", {}).get("estimator", "ukf"), "procedure":
                            sf.metadata.get("procedure", {}).get("name"), "live": figures(cyc, cyc.live_q,
                                                                                          cyc.live_w, p)}
     for name in estimators:
         q, w = run_estimator(name, cyc, param, rig, progress)
         res = figures(cyc, q, w, p)
-        if name == "ukf":
-            live = np.isfinite(cyc.live_q).all(axis=1)   # where the EM sent an estimate; elsewhere it was NaN
+        if name == out["live_estimator"]:              # the one the EM flew: the re-run must reproduce it
+            live = np.isfinite(cyc.live_q).all(axis=1) & np.isfinite(q).all(axis=1)   # where both have one
             res["vs_live"] = {
                 "attitude_deg_max": float(np.degrees(np.max(np.abs(attitude_error(q[live], cyc.live_q[live]))))),
                 "rate_deg_s_max": float(np.degrees(np.max(np.linalg.norm(w[live] - cyc.live_w[live], axis=1))))}

@@ -94,9 +94,9 @@ def cmd_resim(args: argparse.Namespace) -> int:
               f"{r['attitude_error_deg_rms']:>8.2f}°"
               f"{r['attitude_error_deg_final']:>9.2f}°{r['rate_error_deg_s_rms']:>9.3f}°/s"
               f"{s_(r['attitude_converged_s']):>8}{s_(r['rate_converged_s']):>11}  {r['verdict']}")
-    if "ukf" in out:
-        v = out["ukf"]["vs_live"]
-        print(f"  ukf re-run vs the EM's recorded estimate: {v['attitude_deg_max']:.2g} deg, "
+    if out["live_estimator"] in out:
+        v = out[out["live_estimator"]]["vs_live"]
+        print(f"  {out['live_estimator']} re-run vs the EM's recorded estimate: {v['attitude_deg_max']:.2g} deg, "
               f"{v['rate_deg_s_max']:.2g} deg/s at most, over the cycles it sent one")
     return 0
 
