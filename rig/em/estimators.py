@@ -103,10 +103,11 @@ class SunPhotodiodes:
     d_f = A(q) p_lamp - h n_f is the lamp seen from the photodiode at the face's centre (h: half the cube's side): a
     point source 1 m away, not the Sun at infinity, so each face has its own direction and inverse-square distance
     (up to 1.4 deg and 10 % between neighbours on the rig). The measurement is the direction of
-    sum_f (V_f - a_f) n_f over the faces that carry a reading, against the same sum of g_f: the unknown gain C (lamp
-    intensity, the motion blur of 6.1.2) and the light lost at the edge two lit faces share (5.2.3) scale both
-    faces alike and cancel, which a threshold on each component (the FSW's) cannot do. A face without a reading is
-    left out of both sums, so one lit face among unread neighbours gives no azimuth, as it should."""
+    sum_f (V_f - a_f) n_f over the faces that carry a reading (and do not face away from the lamp: those add only
+    noise), against the same sum of g_f: the unknown gain C (lamp intensity, the motion blur of 6.1.2) and the light
+    lost at the edge two lit faces share (5.2.3) scale both faces alike and cancel, which a threshold on each
+    component (the FSW's) cannot do. A face without a reading is left out of both sums, so one lit face among
+    unread neighbours gives no azimuth, as it should."""
 
     def __init__(self, lamp_lab_m: np.ndarray, face_offset_m: float, param: EstimatorParam):
         self.lamp_lab = np.asarray(lamp_lab_m, float)
@@ -114,8 +115,8 @@ class SunPhotodiodes:
         self.ambient = np.full(6, param.ambient_mV)
         self._dark_n = np.zeros(6)
 
-    def signals(self, q: np.ndarray) -> np.ndarray:
-        """g_f per face (1/m^2, without C) at attitude q."""
+    def signals(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Per face at attitude q: g_f (1/m^2, without C) and cos(beta_f)."""
         d = dcm(tuple(q)) @ self.lamp_lab - self.h * _NORMALS                  # type: ignore[arg-type]
         r = np.linalg.norm(d, axis=1)
         cos = np.einsum("ij,ij->i", _NORMALS, d) / r
@@ -183,7 +184,6 @@ class GyroDrivenFilter:
             [param.gyro_bias_sigma_rad_s] * 3
         self.P = np.diag(np.square(sig))
         self._mag_ref = np.asarray(mag_ref, float) / np.linalg.norm(mag_ref)
-        self.updates = 0
         self._rate_var = (10.0 * param.gyro_noise_rad_s) ** 2   # mekf's smoother of the reported rate
         self._started = False
 
@@ -223,7 +223,6 @@ class GyroDrivenFilter:
         if self.rate_state:
             self.rate = self.rate + dx[3:6]
         self.bias = self.bias + dx[self._b]
-        self.updates += 1
 
     def _gyro_update(self, rates: np.ndarray) -> None:
         """dmr: the processed gyros measure the rate plus the bias."""
