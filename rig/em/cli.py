@@ -74,7 +74,8 @@ def cmd_em(args: argparse.Namespace) -> int:
         em_clock = clock if isinstance(clock, SimClock) else None
         link_thread = _start_link_node(ground, dep, args, stop, em_clock, can_log) if ground is not None else None
         try:
-            n = run_em(computer, node, link, clock, stop, args.duration, "sim" if args.sensors == "sim" else None)
+            n = run_em(computer, node, link, clock, stop, args.duration, "sim" if args.sensors == "sim" else None,
+                       rig_cfg.faults)
         finally:
             clock.stop()
             link.close()
