@@ -7,7 +7,13 @@ TLM_CONTROL. Each estimator is run on exactly those inputs through the FSW's own
 
 * ``ukf``: the thesis filter, the EM's own code (rig/em), so the re-run reproduces the recorded estimate (to the
   link's telemetry resolution: what is compared is the re-run's estimate against the recorded one);
-* ``dmr`` and ``mekf``: the gyro-driven filters of rig/em/estimators.py.
+* ``dmr`` and ``mekf``: the gyro-driven filters of rig/em/estimators.py, as the attitude-determination task
+  `hil em --estimator NAME` flies live (rig/em/estimator_task.py).
+
+Every cycle with a sensor record is re-run, also after the EM's own estimate stopped (a NaN filter state is not
+sent). Judged against the simulator's own truth when the session recorded it (`sim/truth/attitude`: the camera
+is a sensor too, and its rate, a 0.2 s regression, is 0.02 deg/s RMS and up to 0.12 deg/s off on a 5 deg/s
+spin, more than the 0.05 deg/s criterion), else against the session's truth as `hil analyze` is.
 
 The FSW parameters are the session's: the set-up the embedded testbed wrote for its procedure, rebuilt from the
 recording's procedure and parameters (sessions.embedded), or `--fswparam FILE`. A sun sensor the testbed injected
@@ -19,7 +25,7 @@ from __future__ import annotations
 
 import math
 import tempfile
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Callable
 
@@ -28,12 +34,12 @@ import numpy as np
 from bridge import messages as m
 from bridge.attitude import attitude_error, converged_s
 from bridge.em_model import EMConfig
-from rig.em.estimators import ESTIMATORS, make_estimator
+from rig.config import RigConfig
+from rig.em.estimator_task import EstimatorTask
+from rig.em.estimators import ESTIMATORS
 from rig.em.fsw import gnc_attitude_determination, gnc_sensor_processing
 from rig.em.fswparam import FswParam, load_fswparam
-from rig.em.sensor_processing import gnc_process_gyro, gnc_process_ss
 from rig.em.state import FswState
-from rig.em.triad import gnc_TRIAD
 from sessions.analysis import ATT_CONVERGED_DEG, RATE_CONVERGED_DEG_S, load, truth_at
 from sessions.session_file import SessionFile
 
@@ -53,11 +59,12 @@ class Cycles:
     mag: np.ndarray          # (n, 3) T
     use_kf: np.ndarray       # (n,) bool: the UKF was on (TLM_STATUS)
     thr_cmd: np.ndarray      # (n, k) the previous cycle's thruster commands (what M_tot was made of)
-    live_q: np.ndarray       # (n, 4) the EM's estimate
+    live_q: np.ndarray       # (n, 4) the EM's estimate (NaN where it sent none: a NaN filter state)
     live_w: np.ndarray       # (n, 3)
     truth_q: np.ndarray = field(default_factory=lambda: np.zeros((0, 4)))
     truth_w: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
     judged: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))   # the cycles of the procedure's run
+    truth: str = "session"   # "simulation": the rig simulator's own state, recorded beside the routed truth
 
 
 def load_cycles(sf: SessionFile) -> Cycles:
@@ -75,13 +82,14 @@ def load_cycles(sf: SessionFile) -> Cycles:
                 table[round(msg.fsw_time, 6)] = msg
         if isinstance(msg, m.EmAttitude):
             att_order.append(round(msg.fsw_time, 6))
-    times = sorted(set(sensors) & set(attitude))
-    if len(times) < 2:
-        raise ResimError(f"{sf.path}: {len(times)} FSW cycle(s) with both sensor and estimate telemetry: a session "
-                         f"with the EM (or the virtual EM) and its link is needed")
+    times = sorted(sensors)                  # every cycle the EM read: its estimate stops if its filter goes NaN
+    if len(times) < 2 or not attitude:
+        raise ResimError(f"{sf.path}: {len(times)} FSW cycle(s) of sensor telemetry and {len(attitude)} estimate(s): "
+                         f"a session with the EM (or the virtual EM) and its link is needed")
     series = load(sf, run_only=False)        # the analysis's mapping of FSW time onto testbed time, every cycle
-    on_testbed = dict(zip(att_order, series.est_t))
-    t = np.array([on_testbed[x] for x in times])
+    est_fsw = np.array(att_order)
+    offset = series.est_t - est_fsw          # testbed minus FSW time at each estimate; between them, interpolated
+    t = np.array(times) + np.interp(times, est_fsw, offset)
     width = max((len(c.thruster_cmd) for c in control.values()), default=0)
     prev, thr = np.zeros(width), []
     for x in times:                          # M_tot of a cycle comes from the cycle before it
@@ -95,8 +103,14 @@ def load_cycles(sf: SessionFile) -> Cycles:
                  mag=np.array([sensors[x].mag_tesla for x in times], float),
                  use_kf=np.array([bool(status[x].estimator) if x in status else True for x in times]),
                  thr_cmd=np.array(thr, float).reshape(len(times), width),
-                 live_q=np.array([attitude[x].q_est for x in times], float),
-                 live_w=np.array([attitude[x].w_est for x in times], float))
+                 live_q=np.array([attitude[x].q_est if x in attitude else [np.nan] * 4 for x in times], float),
+                 live_w=np.array([attitude[x].w_est if x in attitude else [np.nan] * 3 for x in times], float))
+    cyc.truth = "simulation" if sf.counts.get(k("sim/truth/attitude")) else "session"
+    if cyc.truth == "simulation":            # the simulator's exact state, not the camera (a sensor of its own)
+        rows = [(msg.t, *msg.q, msg.angle_deg, *msg.w) for _t, msg in sf.messages({k("sim/truth/attitude")})
+                if isinstance(msg, m.TruthAttitude)]
+        tr = np.array(sorted(rows), float).reshape(-1, 9)
+        series = replace(series, truth_t=tr[:, 0], truth_q=tr[:, 1:5], truth_angle=tr[:, 5], truth_w=tr[:, 6:9])
     cyc.truth_q, _, cyc.truth_w = truth_at(series, cyc.t)
     run = series.statuses            # judged as `hil analyze` judges: over the procedure's run, if one ran
     cyc.judged = ((cyc.t >= run[0].t - 1e-9) & (cyc.t <= run[-1].t + 1e-9)) if len(run) > 1 else \
@@ -130,40 +144,33 @@ def _channels(raw: np.ndarray, param: FswParam, em: EMConfig) -> frozenset[int]:
     return frozenset(param.ss_channels_used) | injected
 
 
-def run_ukf(cyc: Cycles, param: FswParam, em: EMConfig, tick: Callable[[], None]) -> tuple[np.ndarray, np.ndarray]:
-    """The EM's own attitude determination on the recorded registers, cycle by cycle."""
+def run_estimator(name: str, cyc: Cycles, param: FswParam, rig: RigConfig, tick: Callable[[], None]
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """The FSW's sensor processing and attitude-determination task on the recorded registers, cycle by cycle:
+    the EM's own (TRIAD + UKF) for `ukf`, the task `hil em --estimator NAME` flies for the others."""
+    determine = gnc_attitude_determination if name == "ukf" else \
+        EstimatorTask(name, param, rig.em, rig.lamp.distance_m, 0.5 * rig.body.size_m)
     fsw = FswState.initial(param)
     qs, ws = [], []
     for i in range(len(cyc.t)):
+        if name == "ukf" and i and cyc.fsw_time[i] - cyc.fsw_time[i - 1] > 1.5 * param.cyc_period:
+            # A cycle whose registers were not recorded (the link loses TLM_SENSORS with a NaN TLM_MEASUREMENT):
+            # the UKF steps one period per cycle and cannot be carried across it; no estimate from here on.
+            qs.extend([[math.nan] * 4] * (len(cyc.t) - i))
+            ws.extend([[math.nan] * 3] * (len(cyc.t) - i))
+            for _ in range(len(cyc.t) - i):
+                tick()
+            break
         fsw.sunsensor_raw, fsw.gy_gyro_out, fsw.B_magnetometer = cyc.sun_raw[i], cyc.gyro_raw[i], cyc.mag[i]
-        fsw.ss_channels = _channels(cyc.sun_raw[i], param, em)
+        fsw.ss_channels = _channels(cyc.sun_raw[i], param, rig.em)
         fsw.use_attitude_kf = bool(cyc.use_kf[i])
+        fsw.time = float(cyc.fsw_time[i])
         n = min(len(param.thr_torque_mag), cyc.thr_cmd.shape[1])
         fsw.M_tot = (cyc.thr_cmd[i, :n] * param.thr_torque_mag[:n]) @ param.thr_torque_uvecs[:n]
         gnc_sensor_processing(fsw, param)
-        gnc_attitude_determination(fsw, param)
+        determine(fsw, param)
         qs.append(fsw.att_quat.copy())
         ws.append(fsw.body_rates.copy())
-        tick()
-    return np.array(qs), np.array(ws)
-
-
-def run_gyro_driven(name: str, cyc: Cycles, param: FswParam, em: EMConfig, tick: Callable[[], None]
-                    ) -> tuple[np.ndarray, np.ndarray]:
-    """A gyro-driven filter on the FSW's processed sensors of each recorded cycle."""
-    est = make_estimator(name, param.att_quat0, param.sunvec_actual, param.B_actual)
-    qs, ws = [], []
-    last = None
-    for i in range(len(cyc.t)):
-        valid, sun = gnc_process_ss(cyc.sun_raw[i], param, _channels(cyc.sun_raw[i], param, em))
-        rates = gnc_process_gyro(cyc.gyro_raw[i], param)
-        q_triad = gnc_TRIAD(cyc.mag[i], sun, param.B_actual, param.sunvec_actual, shepperd=True,  # not the listing's
-                            degenerate_no_meas=True) if valid else None  # 4 q4 division (rig/em/README.md)
-        dt = 0.0 if last is None else float(cyc.fsw_time[i] - last)
-        last = cyc.fsw_time[i]
-        q, w = est.cycle(dt, rates, sun if valid else None, cyc.mag[i], q_triad)
-        qs.append(q)
-        ws.append(w)
         tick()
     return np.array(qs), np.array(ws)
 
@@ -181,8 +188,11 @@ def figures(cyc: Cycles, q: np.ndarray, w: np.ndarray, p: dict[str, Any]) -> dic
     t0 = float(t[0])
     att_c, rate_c = converged_s(t, att < att_tol, t0), converged_s(t, rate < rate_tol, t0)
     ok = att_c is not None and rate_c is not None and att_c <= by and rate_c <= by
-    return {"attitude_error_deg_rms": float(np.sqrt(np.mean(att ** 2))), "attitude_error_deg_final": float(att[-1]),
-            "rate_error_deg_s_rms": float(np.sqrt(np.mean(rate ** 2))), "rate_error_deg_s_final": float(rate[-1]),
+    has = np.isfinite(att) & np.isfinite(rate)      # a NaN filter state is no estimate (and never converged)
+    rms = (lambda e: float(np.sqrt(np.mean(e[has] ** 2)))) if has.any() else (lambda e: math.nan)
+    return {"estimates": int(has.sum()), "cycles": int(k.sum()),
+            "attitude_error_deg_rms": rms(att), "attitude_error_deg_final": float(att[-1]),
+            "rate_error_deg_s_rms": rms(rate), "rate_error_deg_s_final": float(rate[-1]),
             "attitude_converged_s": att_c, "rate_converged_s": rate_c,
             "verdict": "pass" if ok else "fail", "criteria": {"att_tol_deg": att_tol, "rate_tol_deg_s": rate_tol,
                                                               "converge_by_s": by},
@@ -192,25 +202,27 @@ def figures(cyc: Cycles, q: np.ndarray, w: np.ndarray, p: dict[str, Any]) -> dic
 def resim(path: str | Path, estimators: list[str], fswparam: str | Path | None = None,
           rig_config: str | Path | None = None, progress: Callable[[], None] = lambda: None) -> dict[str, Any]:
     """Re-run `estimators` on the session at `path`; per estimator its figures, plus the live estimate's, and for
-    the UKF its largest departure from the recorded estimate."""
+    the one the EM flew (the recording's fsw metadata; the thesis UKF before it named one) its largest departure
+    from the recorded estimate."""
     unknown = [e for e in estimators if e not in ESTIMATORS]
     if unknown:
         raise ResimError(f"unknown estimator {unknown[0]!r}: expected {', '.join(ESTIMATORS)}")
     sf = SessionFile.open(path)
     cyc = load_cycles(sf)
     param = session_fswparam(sf, fswparam)
-    em = EMConfig.load(rig_config)
+    rig = RigConfig.load(rig_config)
     p = sf.procedure_params()
-    out: dict[str, Any] = {"session": str(path), "cycles": len(cyc.t), "procedure":
+    out: dict[str, Any] = {"session": str(path), "cycles": len(cyc.t), "truth": cyc.truth,
+                           "live_estimator": sf.metadata.get("fsw", {}).get("estimator", "ukf"), "procedure":
                            sf.metadata.get("procedure", {}).get("name"), "live": figures(cyc, cyc.live_q,
                                                                                          cyc.live_w, p)}
     for name in estimators:
-        if name == "ukf":
-            q, w = run_ukf(cyc, param, em, progress)
-            res = figures(cyc, q, w, p)
-            res["vs_live"] = {"attitude_deg_max": float(np.degrees(np.max(np.abs(attitude_error(q, cyc.live_q))))),
-                              "rate_deg_s_max": float(np.degrees(np.max(np.linalg.norm(w - cyc.live_w, axis=1))))}
-        else:
-            res = figures(cyc, *run_gyro_driven(name, cyc, param, em, progress), p)
+        q, w = run_estimator(name, cyc, param, rig, progress)
+        res = figures(cyc, q, w, p)
+        if name == out["live_estimator"]:              # the one the EM flew: the re-run must reproduce it
+            live = np.isfinite(cyc.live_q).all(axis=1) & np.isfinite(q).all(axis=1)   # where both have one
+            res["vs_live"] = {
+                "attitude_deg_max": float(np.degrees(np.max(np.abs(attitude_error(q[live], cyc.live_q[live]))))),
+                "rate_deg_s_max": float(np.degrees(np.max(np.linalg.norm(w[live] - cyc.live_w[live], axis=1))))}
         out[name] = res
     return out
