@@ -182,7 +182,7 @@ def _start_link_node(transport, dep: Deployment, args: argparse.Namespace, stop,
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    from .estimators import ESTIMATORS
+    from .estimator_names import ESTIMATORS  # not .estimators: numpy before the first heartbeat
 
     p = sub.add_parser("em", help="run the virtual EM (thesis FSW port) behind the EM link",
                        description="The virtual engineering model: the thesis's flight software (rig/em) reading the "

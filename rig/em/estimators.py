@@ -32,8 +32,8 @@ import numpy as np
 
 from bridge.em_model import FACE_NORMALS
 from rig.dynamics import dcm
+from rig.em.estimator_names import ESTIMATORS
 
-ESTIMATORS = ("ukf", "dmr", "mekf")   # ukf: the thesis's own filter in the FSW (rig/em/attitude_kf.py)
 _NORMALS = np.array(FACE_NORMALS)
 
 
