@@ -27,10 +27,12 @@ from __future__ import annotations
 
 import logging
 import math
+import queue
 import threading
 import time
-from typing import Iterable, Protocol
+from typing import Callable, Iterable, Protocol
 
+import msgspec
 import zenoh
 
 from bridge import messages as m
@@ -39,6 +41,9 @@ from bridge.node import Node
 log = logging.getLogger(__name__)
 EPS = 1e-9
 UNCOUNTED = ("/health/", "/session/event", "/clock")  # heartbeats, events and the clock's own traffic: not inputs
+CATCH_UP_S = 0.05  # longest a node holds its ledger's answer, waiting to have handled what the query says was put
+EXPECT_MAX_BYTES = 1 << 16
+_expect_decoder = msgspec.json.Decoder(dict[str, dict[str, int]])
 
 
 class Clock(Protocol):
@@ -93,11 +98,22 @@ class SimClock:
         self._t_next: float | None = None
         self._cond = threading.Condition()
         self._stopped = False
+        self._ledger = ledger
+        self._queryable: zenoh.Queryable | None = None
+        self._queries: queue.Queue[zenoh.Query | None] = queue.Queue()
+        self._start_lock = threading.Lock()
         node.attach_clock(self)
         if source is None:
             node.subscribe(node.keys.clock, self._on_clock, m.Clock)
-        self._queryable = (node.session.declare_queryable(node.keys.clock_report(node.name), self._on_query)
-                           if ledger else None)
+
+    def start(self) -> None:
+        """Answer the master's ledger query from now on (Node.start, once the node's subscriptions are declared: a
+        node the master counts must already hear what it is counted for). A participant starts at its first wait."""
+        with self._start_lock:
+            if self._ledger and self._queryable is None and not self._stopped:
+                self._queryable = self._node.session.declare_queryable(
+                    self._node.keys.clock_report(self._node.name), self._queries.put)
+                threading.Thread(target=self._answer, name=f"{self._node.name}-ledger", daemon=True).start()
 
     def _on_clock(self, msg: m.Clock, _key: str) -> None:
         with self._cond:
@@ -105,7 +121,30 @@ class SimClock:
                 self._t, self._t_phase = msg.t, msg.phase
                 self._cond.notify_all()
 
+    def _answer(self) -> None:
+        """The ledger's own thread: a query may wait (up to CATCH_UP_S) for this node to catch up."""
+        while (query := self._queries.get()) is not None:
+            try:
+                self._on_query(query)
+            except zenoh.ZError:  # the master left meanwhile
+                pass
+            finally:
+                query.drop()  # the end of the replies: the master's get returns without waiting for its time-out
+
     def _on_query(self, query: zenoh.Query) -> None:
+        """Answer with this node's ledger, once it has handled what the query says was put on its keys (at most
+        CATCH_UP_S later): then the master's next round finds it caught up, instead of polling it."""
+        try:
+            payload = query.payload
+            data = payload.to_bytes() if payload is not None else b""
+            if len(data) > EXPECT_MAX_BYTES:
+                raise msgspec.DecodeError(f"{len(data)} bytes")
+            expect = _expect_decoder.decode(data) if data else {}
+        except msgspec.DecodeError:
+            self._node.count("clock_queries_refused")
+            expect = {}
+        if expect:
+            self._node.wait_handled(expect, CATCH_UP_S)
         handled, published, subs = self._node.ledger()
         report = m.ClockReport(t=self.now(), source="sim", node=self._node.name, instance=self._node.instance,
                                published=published, handled=handled, subscriptions=subs,
@@ -128,6 +167,7 @@ class SimClock:
 
     def wait_until(self, t: float) -> bool:
         if self._participant:
+            self._node.start()
             self._request(t)
         with self._cond:
             while not self._reached(t) and not self._stopped:
@@ -146,9 +186,11 @@ class SimClock:
         with self._cond:
             self._stopped = True
             self._cond.notify_all()
-        queryable, self._queryable = self._queryable, None
+        with self._start_lock:
+            queryable, self._queryable = self._queryable, None
         if queryable is not None:
             queryable.undeclare()
+            self._queries.put(None)
 
 
 class SimClockMaster:
@@ -176,13 +218,14 @@ class SimClockMaster:
         self._written_off: dict[tuple[str, str, str], int] = {}
         self._owed_since: dict[tuple[str, str, str], float] = {}
         self._match: dict[tuple[tuple[str, ...], str], bool] = {}
+        self._put_seen: dict[str, dict[str, int]] = {}  # key -> publisher -> what it had put, by the last round
         self._cond = threading.Condition()
         self._stopped = False
         self._stall_warn_s = stall_warn_s
         self.rounds = 0
         node.attach_clock(self)
         node.subscribe(node.keys.clock_request, self._on_request, m.ClockRequest)
-        self._live = node.session.liveliness().declare_subscriber(node.keys.alive("*"), self._on_liveliness)
+        self._live = node.watch_peers(self._on_liveliness)  # another instance's tokens: refused there
         self._publish()
 
     def _publish(self) -> None:
@@ -200,10 +243,9 @@ class SimClockMaster:
         if behind:  # a late joiner may have missed the clock message that already satisfies it
             self._publish()
 
-    def _on_liveliness(self, sample: zenoh.Sample) -> None:
-        if sample.kind != zenoh.SampleKind.DELETE:
+    def _on_liveliness(self, name: str, alive: bool) -> None:
+        if alive:
             return
-        name = str(sample.key_expr).rsplit("/", 1)[-1]
         with self._cond:
             if name not in self._expected and name not in self._members:
                 return
@@ -217,14 +259,21 @@ class SimClockMaster:
     # --- ledgers ----------------------------------------------------------------------------------------------
 
     def _reports(self) -> dict[str, m.ClockReport]:
-        """Every fast-mode node's ledger, this one's included; reports of another testbed instance are refused."""
+        """Every fast-mode node's ledger, this one's included; reports of another testbed instance are refused.
+        The query carries what every node had put by the last round (and this one now): each node answers once it
+        has handled that much of it, so a round is seldom wasted on a node still working."""
         out: dict[str, m.ClockReport] = {}
         node = self._node
+        expect = dict(self._put_seen)
+        for key, n in node.ledger()[1].items():
+            if not any(u in key for u in UNCOUNTED):
+                expect[key] = {**expect.get(key, {}), node.name: n}
         for reply in node.session.get(node.keys.clock_report("*"), timeout=self.QUERY_TIMEOUT_S,
-                                      consolidation=zenoh.ConsolidationMode.NONE):
+                                      consolidation=zenoh.ConsolidationMode.NONE,
+                                      payload=msgspec.json.encode(expect)):
             try:
                 report = m.decode(reply.ok.payload.to_bytes(), m.ClockReport)
-            except (m.DecodeError, AttributeError, TypeError):  # an error reply or a foreign payload
+            except (*m.DecodeError, AttributeError, TypeError):  # an error reply or a foreign payload
                 node.count("clock_reports_refused")
                 continue
             if node.instance and report.instance and report.instance != node.instance:
@@ -243,6 +292,12 @@ class SimClockMaster:
         out[node.name] = m.ClockReport(t=self._t, node=node.name, published=published, handled=handled,
                                        subscriptions=subs)
         self.rounds += 1
+        seen: dict[str, dict[str, int]] = {}
+        for report in out.values():
+            for key, n in report.published.items():
+                if not any(u in key for u in UNCOUNTED):
+                    seen.setdefault(key, {})[report.node] = n
+        self._put_seen = seen
         return out
 
     def _subscribes(self, subs: list[str], key: str) -> bool:
@@ -280,14 +335,14 @@ class SimClockMaster:
         """Block until every node has handled everything put so far (or the clock is stopped). A member whose
         ledger did not come back this round (busy in a long handler) counts as owing."""
         waited = time.monotonic()
-        pause = 0.0005  # between rounds, growing to 8 ms: each round queries every node
+        pause = 0.0  # between rounds: none at first (the nodes hold their answers until caught up), then up to 8 ms
         while not self._stopped and (owed := self._owed_or_silent(self._reports())):
             if time.monotonic() - waited > self._stall_warn_s:
                 log.warning("fast clock held at t=%.3f s: not yet handled %s", self._t,
                             ", ".join(f"{k} from {p} by {s}" for s, p, k in owed[:5]))
                 waited = time.monotonic()
             time.sleep(pause)
-            pause = min(2 * pause, 0.008)
+            pause = min(2 * pause or 0.0005, 0.008)
 
     def _owed_or_silent(self, reports: dict[str, m.ClockReport]) -> list[tuple[str, str, str]]:
         with self._cond:
@@ -345,13 +400,17 @@ class SimClockMaster:
         for phase in ((0, 1) if two_phases else (1,)):
             if self._stopped:
                 return False
-            if busy or first or both:
+            waking = busy or first or both
+            if waking:
+                self._node.flush()  # the batch of the steps since the last instant (bridge.node)
                 self._settle()  # what was sent before must be handled before anyone runs
             with self._cond:
                 if (t, phase) > (self._t, self._phase):
                     self._t, self._phase = t, phase
                     self._step += 1
             self._publish()
+            if waking:
+                self._node.flush()  # the clock message that wakes them, at once
             if phase == 0:  # the commanders finish t (and ask for more) before the others run at t
                 with self._cond:
                     while not self._stopped and any(self._requests.get(n, -math.inf) <= t + EPS
@@ -364,9 +423,19 @@ class SimClockMaster:
         with self._cond:
             self._stopped = True
             self._cond.notify_all()
-        self._live.undeclare()
+        self._node.unsubscribe(self._live)
+
+
+def clock_factory(fast: bool, participant: bool = True, phase: int = 1,
+                  ledger: bool = True) -> Callable[[Node], Clock]:
+    """What a node is constructed with (`Node(..., clock=clock_factory(fast))`): the WallClock in real time, a
+    SimClock in fast mode; `Node.start()` then opens its ledger."""
+    return lambda node: SimClock(node, participant, phase, ledger=ledger) if fast else WallClock(node)
 
 
 def make_clock(node: Node, fast: bool, participant: bool = True, phase: int = 1, ledger: bool = True) -> Clock:
-    """The clock a follower node uses: WallClock in real time, SimClock in fast mode (attached to `node`)."""
-    return SimClock(node, participant, phase, ledger=ledger) if fast else WallClock(node)
+    """A clock attached to an already wired node (tests and tools that build a node first), started at once."""
+    clock = clock_factory(fast, participant, phase, ledger)(node)
+    if isinstance(clock, SimClock):
+        clock.start()
+    return clock

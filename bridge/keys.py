@@ -15,7 +15,9 @@ Layout under `tsat/<rig>/`:
     lamp, lamp/cmd, fault          rig lamp state and commands, fault injections
     session/{event,procedure,operator}
     routing/<channel>              the sensor-source map
-    health/<node>, alive/<node>    heartbeats and liveliness tokens
+    health/<node>                  heartbeats
+    alive/<node>/<instance>        liveliness tokens, with the testbed instance id ("-": a standalone tool)
+    batch/<node>                   fast mode: one put carrying many messages, each with its own key (bridge.node)
     chamber/pressure               the selected chamber pressure (sim/ and hw/ carry each source's, routed like a sensor)
     chamber/interlock              the thrust interlock's state (permit or not, and why)
     actuator/ppu[/cmd]             the PPU's per-channel telemetry (routed: sim/ the rig's model, hw/ the EM link),
@@ -159,8 +161,18 @@ class Keys:
     def health(self, node: str = "*") -> str:
         return self._k("health", node)
 
-    def alive(self, node: str = "*") -> str:
-        return self._k("alive", node)
+    def alive(self, node: str = "*", instance: str = "*") -> str:
+        """A node's liveliness token: `alive/<node>/<instance>` ("-" for a standalone tool, which has none)."""
+        return self._k("alive", node, instance or "-")
+
+    def alive_parts(self, key: str) -> tuple[str, str]:
+        """(node, instance) of a liveliness token's key ("" for the instance of a standalone tool's token)."""
+        *_, node, instance = key.split("/")
+        return node, "" if instance == "-" else instance
+
+    def batch(self, node: str = "*") -> str:
+        """Fast mode: the messages a node put in one batch (bridge.node), unpacked by every Node on receipt."""
+        return self._k("batch", node)
 
     @property
     def clock(self) -> str:

@@ -32,8 +32,10 @@ import socket
 import threading
 import time
 from collections import defaultdict
-from typing import TYPE_CHECKING, Any, Callable, TypeVar
+from contextlib import contextmanager
+from typing import TYPE_CHECKING, Any, Callable, Iterator, TypeVar
 
+import msgspec
 import zenoh
 
 from bridge import messages as m
@@ -50,6 +52,9 @@ M = TypeVar("M", bound=m.Msg)
 Callback = Callable[[Any, str], None]
 _DEPLOYMENT: Any = object()  # max_skew_s default: the deployment's, for a node of a testbed instance
 UNGUARDED = (m.Clock, m.ClockRequest)  # the clock's own protocol: a jump in time is what a clock message is for
+BATCH_MAX_ENTRIES = 4096  # messages in one batch (a put flushes at this many); more in a received one: refused
+BATCH_MAX_BYTES = 16 << 20  # a received batch's size limit (each message in it is bounded by its own type too)
+_batch_decoder = msgspec.json.Decoder(list[tuple[str, int, msgspec.Raw]])
 
 
 def _attachment(sample: zenoh.Sample) -> tuple[str, str, int]:
@@ -63,13 +68,17 @@ def _attachment(sample: zenoh.Sample) -> tuple[str, str, int]:
 
 
 class Node:
-    """One named participant of the testbed on one rig's key space."""
+    """One named participant of the testbed on one rig's key space.
+
+    Its life: constructed with its clock (`clock=`, a factory given the node), its subscriptions declared, then
+    `start()` (in fast mode the clock's delivery ledger answers from then on, so the clock master never counts a
+    node that is not yet listening), run until a stop event, `close()`."""
 
     def __init__(self, name: str, deployment: Deployment | None = None, rig: str = "rig1",
                  heartbeat_s: float = 1.0, session: zenoh.Session | None = None,
                  clock: "Callable[[Node], Clock] | None" = None, max_skew_s: float | None = _DEPLOYMENT) -> None:
-        """`clock`: builds this node's clock (e.g. `lambda n: SimClock(n)`); None: the wall clock, unless a clock
-        attaches itself later (once). `max_skew_s`: the time guard (None: off, for tools that read old data)."""
+        """`clock`: builds this node's clock (e.g. `clock_factory(fast)`); None: the wall clock. `max_skew_s`: the
+        time guard (None: off, for tools that read old data)."""
         self.name = name
         self.keys = Keys(rig)
         self.deployment = deployment or Deployment()
@@ -90,18 +99,45 @@ class Node:
         self._subscribers: list[Any] = []
         self._typed_exprs: list[zenoh.KeyExpr | None] = []  # by subscription id; None once unsubscribed
         self._sid_of: dict[int, int] = {}  # id(subscriber) -> subscription id
+        # Batches (fast mode): every subscription, by id, as the batch unpacker delivers to it
+        self._deliver: dict[int, tuple[zenoh.KeyExpr, Callable[[str, str, str, int, bytes], None]]] = {}
+        self._routes: dict[str, tuple[list[Callable[[str, str, str, int, bytes], None]], list[int]]] = {}  # key ->
+        # (its deliveries, the ledger's subscription ids among them)
+        self._batch_sub: Any = None
+        self._batch_prefix = self.keys.batch("")
+        self._local = threading.local()  # this thread's open batch, if any
+        # Never held across a put: a receiving thread must not wait on a put blocked by a congested peer
+        self._sub_lock = threading.Lock()
         self._pub_lock = threading.RLock()  # reentrant: a local subscriber may publish from inside a put
         self._refusals = EventThrottle(self)  # one event per counter and key a second, the rest counted
         self._started = time.monotonic()
         self._closed = threading.Event()
         self._attach_lock = threading.Lock()
+        self._running = False
+        self._progress = threading.Condition()  # notified when messages count as handled (wait_handled)
+        self._progress_waiters = 0
+        self._raw_sid = 0  # raw subscriptions take ids below 0: they are in no ledger
         self.clock: Clock | None = None
         if clock is not None:
-            clock(self)  # the clock attaches itself (attach_clock)
-        self._token = self.session.liveliness().declare_token(self.keys.alive(name))
+            made = clock(self)  # a bridge.clock clock attaches itself; anything else with now() is attached here
+            if self.clock is None:
+                self.attach_clock(made)
+        self._token = self.session.liveliness().declare_token(self.keys.alive(name, self.instance))
         self._heartbeat_s = heartbeat_s
         self._hb = threading.Thread(target=self._heartbeat_loop, name=f"{name}-heartbeat", daemon=True)
         self._hb.start()
+
+    def start(self) -> "Node":
+        """Ready: this node's subscriptions are in place. Starts its clock (a fast-mode clock's delivery ledger
+        answers the master from now on). Idempotent."""
+        with self._attach_lock:
+            if self._running:
+                return self
+            self._running = True
+        start = getattr(self.clock, "start", None)
+        if start is not None:
+            start()
+        return self
 
     # --- time ---------------------------------------------------------------------------------------------------
 
@@ -136,34 +172,133 @@ class Node:
     def publish(self, key: str, msg: m.Msg) -> None:
         """Publish `msg` on `key`, with this node's instance, name and per-key sequence number attached. An invalid
         message (see bridge.messages.encode) is not published but counted and reported: a node never sends what it
-        would refuse. A caller that must tell someone (an operator's form) checks with `m.encode` first."""
+        would refuse. A caller that must tell someone (an operator's form) checks with `m.encode` first. Inside a
+        `batch()` of this thread the message waits for the batch's put."""
         try:
             payload = m.encode(msg)
         except m.InvalidMessage as exc:
             self._refused(key, msg, exc)
+            return
+        self.counters["msgs_out"] += 1
+        entries = getattr(self._local, "batch", None)
+        if entries is not None:
+            entries.append((key, payload))
+            if len(entries) >= BATCH_MAX_ENTRIES:
+                self.flush()
             return
         pub = self.publisher(key)
         with self._pub_lock:  # the sequence number and the put in one order, whichever thread publishes
             seq = self.published[key] + 1
             pub.put(payload, attachment=f"{self.instance}|{self.name}|{seq}".encode())
             self.published[key] = seq
-        self.counters["msgs_out"] += 1
+
+    @contextmanager
+    def batch(self) -> Iterator[None]:
+        """Fast mode: what this thread publishes inside goes out as one put on `batch/<node>` (at the end, or at
+        each `flush()`), each message with its own key and sequence number; every Node unpacks it and delivers each
+        message to its subscriptions as if it had come on its own key. Subscribers see the same keys, types and
+        order per key; the bus carries one put instead of dozens. Nested: the outermost batch puts."""
+        if getattr(self._local, "batch", None) is not None:
+            yield
+            return
+        self._local.batch = []
+        self.publisher(self.keys.batch(self.name))  # declared before the first put (see rig.node)
+        try:
+            yield
+        finally:
+            self.flush()
+            self._local.batch = None
+
+    def flush(self) -> None:
+        """Put this thread's open batch now (the clock master does before it waits for the ledgers)."""
+        entries = getattr(self._local, "batch", None)
+        if not entries:
+            return
+        self._local.batch = []
+        pub = self.publisher(self.keys.batch(self.name))
+        with self._pub_lock:  # sequence numbers in put order, as for a single put
+            body = []
+            for key, payload in entries:
+                seq = self.published[key] + 1
+                self.published[key] = seq
+                body.append((key, seq, msgspec.Raw(payload)))
+            pub.put(msgspec.json.encode(body), attachment=f"{self.instance}|{self.name}|0".encode())
+
+    def _refuse_foreign(self, key: str, inst: str, publisher: str) -> bool:
+        if self.instance and inst and inst != self.instance:
+            self._refuse("foreign_refused", key, f"message of testbed instance {inst} (node {publisher}) "
+                         f"on {key} refused: this is instance {self.instance}", instance=inst, publisher=publisher)
+            return True
+        return False
+
+    def _on_batch(self, sample: zenoh.Sample) -> None:
+        """Unpack a batch and deliver each message to the subscriptions whose key expression it matches; what
+        the handlers publish goes out as one batch, before any of the batch's messages counts as handled."""
+        k = str(sample.key_expr)
+        inst, publisher, _seq = _attachment(sample)
+        if not publisher or self._refuse_foreign(k, inst, publisher):
+            return
+        data = sample.payload.to_bytes()
+        try:
+            if len(data) > BATCH_MAX_BYTES:
+                raise msgspec.DecodeError(f"batch of {len(data)} bytes (limit {BATCH_MAX_BYTES})")
+            body = _batch_decoder.decode(data)
+            if len(body) > BATCH_MAX_ENTRIES:
+                raise msgspec.DecodeError(f"batch of {len(body)} messages (limit {BATCH_MAX_ENTRIES})")
+        except msgspec.DecodeError as exc:
+            self._refuse("decode_errors", k, f"undecodable batch on {k}: {exc}", kind="decode_error")
+            return
+        done: list[tuple[str, int, list[int]]] = []
+        routes = self._routes
+        with self.batch():
+            for key, seq, raw in body:
+                route = routes.get(key)
+                if route is None:
+                    route = self._route(key)
+                if route[0]:
+                    payload = bytes(raw)
+                    for deliver in route[0]:
+                        deliver(key, "", publisher, -1, payload)  # handled marks after the flush, below
+                    done.append((key, seq, route[1]))
+        for key, seq, sids in done:
+            for sid in sids:
+                seen = self._handled.setdefault((sid, key), {})
+                seen[publisher] = max(seq, seen.get(publisher, 0))
+        self._progressed()
+
+    def _route(self, key: str) -> tuple[list[Callable[[str, str, str, int, bytes], None]], list[int]]:
+        """Where a batch's message on `key` goes (cached per key): nowhere for a key outside this rig's space."""
+        try:
+            if not key.startswith(self.keys.all[:-2]) or key.startswith(self._batch_prefix):
+                raise zenoh.ZError("not a key of this rig")
+            ke = zenoh.KeyExpr(key)
+        except zenoh.ZError as exc:
+            self._refuse("decode_errors", "batch", f"batched message on {key!r:.200} refused: {exc}",
+                         kind="decode_error")
+            return [], []
+        with self._sub_lock:
+            hits = [(sid, deliver) for sid, (expr, deliver) in self._deliver.items() if expr.intersects(ke)]
+            route = self._routes[key] = ([d for _s, d in hits], [s for s, _d in hits if s >= 0])
+        return route
+
+    def _register(self, sid: int, key: str, deliver: Callable[[str, str, str, int, bytes], None]) -> None:
+        with self._sub_lock:
+            self._deliver[sid] = (zenoh.KeyExpr(key), deliver)
+            self._routes = {}
+            if self._batch_sub is None:
+                self._batch_sub = self.session.declare_subscriber(self.keys.batch("*"), self._on_batch)
 
     def subscribe(self, key: str, callback: Callback, msg_type: type[m.Msg] | None = None) -> Any:
         """Call `callback(msg, key)` for each message on `key` that decodes as `msg_type` (None: any message)."""
 
         sid = len(self._typed_exprs)
 
-        def on_sample(sample: zenoh.Sample) -> None:
-            k = str(sample.key_expr)
-            inst, publisher, seq = _attachment(sample)
+        def deliver(k: str, inst: str, publisher: str, seq: int, payload: bytes) -> None:
             try:
-                if self.instance and inst and inst != self.instance:
-                    self._refuse("foreign_refused", k, f"message of testbed instance {inst} (node {publisher}) "
-                                 f"on {k} refused: this is instance {self.instance}", instance=inst, publisher=publisher)
+                if self._refuse_foreign(k, inst, publisher):
                     return
                 try:
-                    msg = m.decode(sample.payload.to_bytes(), msg_type)
+                    msg = m.decode(payload, msg_type)
                 except m.DecodeError as exc:
                     self._refuse("decode_errors", k, f"undecodable payload on {k}: {exc}", kind="decode_error")
                     return
@@ -182,14 +317,22 @@ class Node:
                     self.counters["callback_errors"] += 1
                     log.exception("%s: handler for %s failed", self.name, k)
             finally:
-                if publisher:
+                if publisher and seq >= 0:
                     seen = self._handled.setdefault((sid, k), {})
                     seen[publisher] = max(seq, seen.get(publisher, 0))
+                    self._progressed()
+
+        def on_sample(sample: zenoh.Sample) -> None:
+            k = str(sample.key_expr)
+            if k.startswith(self._batch_prefix):  # unpacked by _on_batch
+                return
+            deliver(k, *_attachment(sample), sample.payload.to_bytes())
 
         sub = self.session.declare_subscriber(key, on_sample)
         self._subscribers.append(sub)
         self._typed_exprs.append(zenoh.KeyExpr(key))
         self._sid_of[id(sub)] = sid
+        self._register(sid, key, deliver)
         return sub
 
     def handled_extra(self, key: str, publisher: str, n: int = 1) -> None:
@@ -198,6 +341,43 @@ class Node:
         with self._attach_lock:
             seen = self._extra_handled.setdefault(key, {})
             seen[publisher] = seen.get(publisher, 0) + n
+        self._progressed()
+
+    def _progressed(self) -> None:
+        if self._progress_waiters:
+            with self._progress:
+                self._progress.notify_all()
+
+    def _owes(self, expect: dict[str, dict[str, int]]) -> bool:
+        """Whether a message in `expect` (key -> publisher -> how many it has put) on a key this node subscribes
+        to is not yet handled. Only publishers already heard on that key count: what one put before this node
+        listened never comes (the clock master writes it off)."""
+        for key, pubs in expect.items():
+            extra = self._extra_handled.get(key)
+            if extra is not None:
+                if any(extra.get(p, n) < n for p, n in pubs.items()):
+                    return True
+                continue
+            for sid, expr in enumerate(self._typed_exprs):
+                seen = self._handled.get((sid, key))
+                if seen is not None and expr is not None and any(seen.get(p, n) < n for p, n in pubs.items()):
+                    return True
+        return False
+
+    def wait_handled(self, expect: dict[str, dict[str, int]], timeout_s: float) -> bool:
+        """Block until this node has handled `expect` (see _owes), at most `timeout_s`; False on time-out."""
+        end = time.monotonic() + timeout_s
+        with self._progress:
+            self._progress_waiters += 1
+            try:
+                while self._owes(expect):
+                    left = end - time.monotonic()
+                    if left <= 0:
+                        return False
+                    self._progress.wait(min(left, 0.005))
+                return True
+            finally:
+                self._progress_waiters -= 1
 
     def sent_extra(self, key: str, n: int = 1) -> None:
         """Count `n` items put on a ledger entry that is not a bus key (see handled_extra)."""
@@ -228,18 +408,27 @@ class Node:
         return handled, published, subscriptions
 
     def subscribe_raw(self, key: str, callback: Callable[[str, bytes], None]) -> Any:
-        """Call `callback(key, payload)` with undecoded payloads (the recorder keeps bytes as they came)."""
+        """Call `callback(key, payload)` with undecoded payloads (the recorder keeps bytes as they came); a batch's
+        messages come one by one, each on its own key."""
 
-        def on_sample(sample: zenoh.Sample) -> None:
+        def deliver(k: str, _inst: str, _publisher: str, _seq: int, payload: bytes) -> None:
             self.counters["msgs_in"] += 1
             try:
-                callback(str(sample.key_expr), sample.payload.to_bytes())
+                callback(k, payload)
             except Exception:
                 self.counters["callback_errors"] += 1
                 log.exception("%s: raw handler failed", self.name)
 
+        def on_sample(sample: zenoh.Sample) -> None:
+            k = str(sample.key_expr)
+            if not k.startswith(self._batch_prefix):
+                deliver(k, "", "", 0, sample.payload.to_bytes())
+
         sub = self.session.declare_subscriber(key, on_sample)
         self._subscribers.append(sub)
+        self._raw_sid -= 1
+        self._sid_of[id(sub)] = self._raw_sid
+        self._register(self._raw_sid, key, deliver)
         return sub
 
     def unsubscribe(self, sub: Any) -> None:
@@ -247,8 +436,12 @@ class Node:
         if sub in self._subscribers:
             self._subscribers.remove(sub)
             sid = self._sid_of.pop(id(sub), None)
-            if sid is not None:  # out of the delivery ledger: nothing more is owed to it
-                self._typed_exprs[sid] = None
+            if sid is not None:
+                if sid >= 0:  # out of the delivery ledger: nothing more is owed to it
+                    self._typed_exprs[sid] = None
+                with self._sub_lock:
+                    self._deliver.pop(sid, None)
+                    self._routes = {}
             sub.undeclare()
 
     def _refused(self, key: str, msg: m.Msg, exc: Exception) -> None:
@@ -263,6 +456,31 @@ class Node:
         second per counter and key."""
         self.counters[counter] += 1
         self._refusals.event("warning", kind or counter, text, per=counter + key, key=key, **data)
+
+    # --- peers ----------------------------------------------------------------------------------------------------
+
+    def watch_peers(self, callback: Callable[[str, bool], None] | None = None) -> Any:
+        """Follow the liveliness tokens of this rig (those already up included): `callback(name, alive)` for each
+        node of this testbed instance or a standalone tool. A token of another instance (a second testbed on this
+        bus, a node left over from a dead one) is refused: counted in `foreign_refused` and reported as an event,
+        never taken for one of this testbed's nodes. A node of no instance hears every token."""
+
+        def on_token(sample: zenoh.Sample) -> None:
+            name, inst = self.keys.alive_parts(str(sample.key_expr))
+            up = sample.kind != zenoh.SampleKind.DELETE
+            if self.instance and inst and inst != self.instance:
+                if up:
+                    self._refuse("foreign_refused", self.keys.alive(name, inst),
+                                 f"node {name} of testbed instance {inst} refused: this is instance {self.instance} "
+                                 "(a second testbed on this bus, or a node left over from a dead one)",
+                                 instance=inst, node_name=name)
+                return
+            if callback is not None:
+                callback(name, up)
+
+        sub = self.session.liveliness().declare_subscriber(self.keys.alive("*", "*"), on_token, history=True)
+        self._subscribers.append(sub)
+        return sub
 
     # --- health ---------------------------------------------------------------------------------------------------
 
@@ -301,7 +519,7 @@ class Node:
             return
         self._closed.set()
         self._hb.join(timeout=2)
-        for sub in list(self._subscribers):
+        for sub in list(self._subscribers) + ([self._batch_sub] if self._batch_sub is not None else []):
             sub.undeclare()
         with self._pub_lock:  # a callback thread may still be declaring one
             publishers = list(self._publishers.values())

@@ -15,9 +15,11 @@ JOIN_TIMEOUT_S = 5.0  # how long a replay waits for a listener before it replays
 
 
 def live_peers(node: Node, name: str = "*", timeout_s: float = 1.0) -> set[str]:
-    """Names of the other nodes of this rig whose liveliness token matches `name` now."""
+    """Names of the other nodes of this rig (of this testbed instance) whose liveliness token matches `name` now."""
     replies = node.session.liveliness().get(node.keys.alive(name), timeout=timeout_s)
-    names = {str(r.ok.key_expr).rsplit("/", 1)[-1] for r in replies if r.ok is not None}
+    parts = [node.keys.alive_parts(str(r.ok.key_expr)) for r in replies if r.ok is not None]
+    # a node of a testbed instance counts only its own instance's nodes (and standalone tools) as peers
+    names = {n for n, inst in parts if not (node.instance and inst and inst != node.instance)}
     return names - {node.name}
 
 

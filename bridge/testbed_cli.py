@@ -14,7 +14,7 @@ from dataclasses import replace
 from pathlib import Path
 
 from bridge import messages as m
-from bridge.clock import SimClock
+from bridge.clock import clock_factory
 from bridge.commands import PluginError, bus_options, node_options, testbed_hook
 from bridge.deployment import Deployment
 from bridge.em_model import EMConfig
@@ -43,9 +43,10 @@ def cmd_route(args: argparse.Namespace) -> int:
         print(f"hil route: {exc}", file=sys.stderr)
         return 2
     stop = stop_on_signals()
-    clock = (lambda n: SimClock(n, participant=False)) if args.fast else None
-    with Node(args.name, Deployment.from_args(args), rig=args.rig, clock=clock) as node:
+    with Node(args.name, Deployment.from_args(args), rig=args.rig,
+              clock=clock_factory(args.fast, participant=False)) as node:
         router = Router(node, config)
+        node.start()
         while not stop.wait(1.0):
             router.announce_all()
     return 0
@@ -72,8 +73,9 @@ def run_testbed(cfg: TestbedConfig, out: Path | None, procedure: str | None, par
     # One testbed per bus: this run's instance id goes to every node it starts; their messages carry it, and
     # whatever carries another (a second testbed, nodes left over from a dead one) is refused and counted.
     dep = replace(dep, instance=dep.instance or uuid.uuid4().hex[:12])
-    node = Node("supervisor", dep, rig=cfg.rig, clock=(lambda n: SimClock(n, participant=False)) if cfg.fast else None)
+    node = Node("supervisor", dep, rig=cfg.rig, clock=clock_factory(cfg.fast, participant=False))
     node.subscribe(node.keys.health("*"), lambda _msg, _k: None, m.NodeHealth)  # to see (and refuse) strangers
+    node.watch_peers()  # and their liveliness tokens
     statuses: list[m.ProcedureStatus] = []
     strangers = [0.0]  # refused messages of other instances already said
     done = threading.Event()
@@ -92,6 +94,7 @@ def run_testbed(cfg: TestbedConfig, out: Path | None, procedure: str | None, par
 
     node.subscribe(node.keys.session("procedure"), on_status, m.ProcedureStatus)
     node.subscribe(node.keys.session("event"), on_event, m.SessionEvent)
+    node.start()
     sup = Supervisor(node, log_dir or (session_file.parent if session_file else Path("recordings")) / "logs")
     specs = {s.name: s for s in cfg.specs(session_file)}
     # Fast mode with a procedure: the rig (the clock) starts only once the manager holds the start request, so

@@ -23,7 +23,7 @@ import numpy as np
 import viser
 
 from bridge import messages as m
-from bridge.clock import make_clock
+from bridge.clock import clock_factory
 from bridge.deployment import Deployment
 from bridge.node import Node
 from dashboard.access import Access, Commander
@@ -121,9 +121,9 @@ class Dashboard:
         self.status = Status(cfg.event_lines)
         self.glance = Glance(self.status, cfg.att_tol_deg, cfg.rate_tol_deg_s)
         self.specs = plot_specs(cfg.em.n_thrusters)
-        self.node = Node(name, deployment, rig)
         # Operator commands carry testbed time; an onlooker, the fast clock never waits for the dashboard.
-        self.clock = make_clock(self.node, fast, participant=False, ledger=False)
+        self.node = Node(name, deployment, rig, clock=clock_factory(fast, participant=False, ledger=False))
+        self.clock = self.node.clock
         self.commander = Commander(self.node, self.access, self.now)
         self._pages: dict[int, _Page] = {}
         self._pages_lock = threading.Lock()

@@ -48,19 +48,20 @@ def cmd_dashboard(args: argparse.Namespace) -> int:
 
 
 def cmd_foxglove(args: argparse.Namespace) -> int:
-    from bridge.clock import make_clock
+    from bridge.clock import clock_factory
     from bridge.node import Node
     from dashboard.foxglove_live import FoxgloveLive  # the Foxglove SDK only for this command
 
     stop = stop_on_signals()
-    with Node(args.name, Deployment.from_args(args), rig=args.rig) as node:
-        make_clock(node, args.fast, participant=False)  # its own events and heartbeats carry testbed time
+    with Node(args.name, Deployment.from_args(args), rig=args.rig,  # its events and heartbeats: testbed time
+              clock=clock_factory(args.fast, participant=False)) as node:
         try:
             live = FoxgloveLive(node, host=args.host, port=args.port)
         except RuntimeError as exc:  # the SDK's bind error (port taken, address not ours)
             print(f"hil foxglove: cannot serve on {args.host}:{args.port}: {exc}; choose another --port",
                   file=sys.stderr)
             return 2
+        node.start()
         print(f"foxglove: ws://{args.host}:{live.port}", flush=True)
         print(f"foxglove: open it in the app with Open connection > Foxglove WebSocket, or {live.server.app_url()}",
               flush=True)

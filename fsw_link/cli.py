@@ -41,7 +41,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def cmd_link(args: argparse.Namespace) -> int:
-    from bridge.clock import make_clock
+    from bridge.clock import clock_factory
     from bridge.deployment import Deployment
     from bridge.lifecycle import stop_on_signals
     from bridge.peers import JOIN_TIMEOUT_S, wait_for_subscribers
@@ -72,19 +72,20 @@ def cmd_link(args: argparse.Namespace) -> int:
         print(f"hil link: {exc}", file=sys.stderr)
         return 2
     source = args.source or ("replay" if args.replay else "hw")
-    with Node(args.name, Deployment.from_args(args), rig=args.rig) as node:
-        if isinstance(transport, ReplayBus):
-            clock = None
-            node.attach_clock(transport)  # testbed time follows the replay clock
+    replaying = isinstance(transport, ReplayBus)
+    # testbed time follows the replay's clock, or is the node's own (which the link stamps with)
+    own_clock = (lambda n: transport) if replaying else clock_factory(args.fast, participant=False)
+    with Node(args.name, Deployment.from_args(args), rig=args.rig, clock=own_clock) as node:
+        clock = None if replaying else node.clock
+        if replaying:
             telemetry = [node.keys.em_telemetry(tm.name) for tm in bridge_map.telemetry]
             if not wait_for_subscribers(node, telemetry, JOIN_TIMEOUT_S):  # flat out, the first would go unheard
                 print(f"hil link: nobody subscribed to the EM telemetry within {JOIN_TIMEOUT_S:g} s; replaying anyway",
                       file=sys.stderr)
-        else:
-            clock = make_clock(node, args.fast, participant=False)  # the node's clock, which the link stamps with
         link_node = LinkNode(node, transport, bridge_map, source, can_log=can_log,
                              session_logs=not args.no_session_logs,
                              reopen=None if args.replay else lambda stats: open_transport(spec, stats))
+        node.start()
         print(f"hil link: {spec} <-> {node.keys.em_telemetry('*')}, {node.keys.em_cmd}, {node.keys.em_injections}",
               flush=True)
         try:

@@ -56,7 +56,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     from bridge.lifecycle import stop_on_signals
     from bridge.node import Node
     from rig.config import ConfigError, RigConfig
-    from rig.node import RigNode
+    from rig.node import RigNode, rig_clock
 
     try:
         cfg = RigConfig.load(args.config)
@@ -69,7 +69,10 @@ def cmd_run(args: argparse.Namespace) -> int:
             camera["fps"] = args.camera_fps
         cfg = dataclasses.replace(cfg, camera=camera)
     stop = stop_on_signals()
-    with Node(args.name, Deployment.from_args(args), rig=args.rig) as node:
+    participants = tuple(p for p in args.participants.split(",") if p)
+    members = tuple(p for p in args.members.split(",") if p)
+    with Node(args.name, Deployment.from_args(args), rig=args.rig,
+              clock=rig_clock(args.fast, participants, members)) as node:
         try:
             rig = RigNode(node, cfg, seed=args.seed, fast=args.fast, camera=not args.no_camera,
                           emulate_em=args.emulate_em)
@@ -78,9 +81,7 @@ def cmd_run(args: argparse.Namespace) -> int:
             return 2
         mode = "fast" if args.fast else "real-time"
         log.info("rig %s running in %s mode, seed %d, config %s", args.rig, mode, rig.sim.seed, cfg.source)
-        participants = tuple(p for p in args.participants.split(",") if p)
-        members = tuple(p for p in args.members.split(",") if p)
-        stats = rig.run(args.duration, stop, participants, members)
+        stats = rig.run(args.duration, stop)
     log.info("rig stopped at t = %.2f s: %d steps, %d missed deadlines, %d ledger rounds", rig.sim.t, stats.steps,
              stats.missed, stats.ledger_rounds)
     return 0

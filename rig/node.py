@@ -47,6 +47,7 @@ _DEG = 180.0 / math.pi
 # publisher on its first publish. So in fast mode the rig lets its t = 0 messages (one per key) settle before it
 # first advances the clock, or a follower could wake at t = 0 without them.
 _FIRST_PUT_SETTLE_S = 0.2
+BATCH_STEPS = 10  # fast mode: at most this many steps (0.1 s) in one batch
 
 
 @dataclass
@@ -235,8 +236,10 @@ class RigNode:
                        f"fault {fault.kind} on {fault.target} {'begins' if phase == 'start' else 'ends'}",
                        target=fault.target, fault_kind=fault.kind, value=fault.value)
         if self.camera is not None and round(tick.t / self.sim.dt) % self.camera.every == 0:
+            node.flush()  # fast mode: the frame in a batch of its own, the encoder starts on it at once
             self.camera.offer(t0 + tick.t, tick.t, self.sim.body.angle, self.sim.body.w[2],
                               self.sim.faults.camera_blackout(tick.t))
+            node.flush()
 
     # --- loops ----------------------------------------------------------------------------------------------------
 
@@ -253,7 +256,9 @@ class RigNode:
     def _run_fast(self, duration_s: float | None, stop: threading.Event, participants: tuple[str, ...],
                   members: tuple[str, ...]) -> PaceStats:
         sim, stats = self.sim, PaceStats()
-        master = SimClockMaster(self.node, participants, t0=0.0, members=members)
+        master = self.node.clock or rig_clock(True, participants, members)(self.node)
+        assert isinstance(master, SimClockMaster), "a fast rig's node is constructed with rig_clock(True, ...)"
+        self.node.start()
         once, finished = threading.Lock(), threading.Event()
 
         def stop_master() -> None:
@@ -270,15 +275,22 @@ class RigNode:
         watcher.start()
         try:
             master.join()
-            while not stop.is_set() and (duration_s is None or sim.t < duration_s - 1e-9):
-                self.publish(sim.observe())
-                if stats.steps == 0:
-                    time.sleep(_FIRST_PUT_SETTLE_S)
-                if not master.wait_until(sim.t):
-                    break
-                self._apply_pending(sim.t)
-                sim.advance()
-                stats.steps += 1
+            # What the steps between two control instants publish goes out as one batch (bridge.node): the master
+            # puts it before it waits for the ledgers, or after BATCH_STEPS steps (well inside the receivers'
+            # time guard).
+            with self.node.batch():
+                while not stop.is_set() and (duration_s is None or sim.t < duration_s - 1e-9):
+                    self.publish(sim.observe())
+                    if stats.steps == 0:
+                        self.node.flush()
+                        time.sleep(_FIRST_PUT_SETTLE_S)
+                    elif stats.steps % BATCH_STEPS == 0:
+                        self.node.flush()
+                    if not master.wait_until(sim.t):
+                        break
+                    self._apply_pending(sim.t)
+                    sim.advance()
+                    stats.steps += 1
         finally:
             finished.set()
             watcher.join()
@@ -287,7 +299,10 @@ class RigNode:
         return stats
 
     def _run_realtime(self, duration_s: float | None, stop: threading.Event) -> PaceStats:
-        sim, stats, clock = self.sim, PaceStats(), WallClock(self.node)
+        sim, stats = self.sim, PaceStats()
+        clock = self.node.clock or rig_clock(False)(self.node)
+        assert isinstance(clock, WallClock), "a real-time rig's node is constructed with rig_clock(False)"
+        self.node.start()
         if self.cfg.sim.realtime_priority:
             _raise_priority(self.node)
         self.t0 = t0 = clock.now()
@@ -306,6 +321,15 @@ class RigNode:
                 stats.worst_late_s = max(stats.worst_late_s, late)
                 self.node.count("loop_overruns")
         return stats
+
+
+def rig_clock(fast: bool, participants: tuple[str, ...] = (), members: tuple[str, ...] = ()
+              ) -> Callable[[Node], SimClockMaster | WallClock]:
+    """The rig node's clock (`Node(..., clock=rig_clock(fast, ...))`): the fast-mode clock master, waiting for
+    `participants` and the ledgers of `members` (bridge/clock.py), or the wall clock."""
+    if fast:
+        return lambda node: SimClockMaster(node, participants, t0=0.0, members=members)
+    return WallClock
 
 
 def _raise_priority(node: Node) -> None:

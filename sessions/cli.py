@@ -32,7 +32,7 @@ def parse_meta(items: list[str] | None) -> dict[str, dict[str, str]]:
 def cmd_record(args: argparse.Namespace) -> int:
     import signal
 
-    from bridge.clock import make_clock
+    from bridge.clock import clock_factory
     from sessions.recorder import disk_fault, record
 
     meta = parse_meta(args.meta)
@@ -48,8 +48,10 @@ def cmd_record(args: argparse.Namespace) -> int:
     stop = stop_on_signals()
     if hasattr(signal, "SIGXFSZ"):  # a file-size limit is a write error (EFBIG) to handle, not a signal to die of
         signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
-    with Node(args.name, Deployment.from_args(args), rig=args.rig) as node:
-        clock = make_clock(node, args.fast, participant=False)  # testbed time: MCAP log_time, its own events
+    # testbed time: MCAP log_time, its own events
+    with Node(args.name, Deployment.from_args(args), rig=args.rig,
+              clock=clock_factory(args.fast, participant=False)) as node:
+        clock = node.clock
         _say(f"hil record: recording {node.keys.all} to {out}")
         try:
             result = record(node, out, meta, stop, duration_s=args.duration, flush_every_s=args.flush_every)
@@ -178,7 +180,7 @@ def _print_summary(s: dict) -> None:
 
 
 def cmd_replay(args: argparse.Namespace) -> int:
-    from bridge.clock import make_clock
+    from bridge.clock import clock_factory
     from bridge.peers import JOIN_TIMEOUT_S
     from sessions.replay import replay
     from sessions.session_file import SessionFile, SessionFileError
@@ -192,8 +194,10 @@ def cmd_replay(args: argparse.Namespace) -> int:
         print(f"hil replay: {exc}", file=sys.stderr)
         return 2
     stop = stop_on_signals()
-    with Node(args.name, Deployment.from_args(args), rig=args.rig) as node:
-        clock = make_clock(node, args.fast, participant=False)  # the replay's own events carry testbed time
+    with Node(args.name, Deployment.from_args(args), rig=args.rig,  # its own events carry testbed time
+              clock=clock_factory(args.fast, participant=False)) as node:
+        clock = node.clock
+        node.start()
         try:
             r = replay(args.session, node, args.speed, stop, wait_s=JOIN_TIMEOUT_S)
         except SessionFileError as exc:
@@ -224,7 +228,7 @@ def cmd_procedures(args: argparse.Namespace) -> int:
 
 
 def cmd_session_manager(args: argparse.Namespace) -> int:
-    from bridge.clock import make_clock
+    from bridge.clock import clock_factory
     from bridge.em_model import EMConfig
     from bridge.tables import ConfigError
     from sessions.manager import SessionManager
@@ -240,10 +244,12 @@ def cmd_session_manager(args: argparse.Namespace) -> int:
         raise InputError(f"--recordings {recordings}", "not writable", "choose a folder you may write")
     stop = stop_on_signals()
     dep = Deployment.from_args(args)
-    with Node(args.name, dep, rig=args.rig) as node:
-        clock = make_clock(node, args.fast, phase=0)  # a commander: it runs before the EM at a shared instant
+    # a commander: it runs before the EM at a shared instant
+    with Node(args.name, dep, rig=args.rig, clock=clock_factory(args.fast, phase=0)) as node:
+        clock = node.clock
         manager = SessionManager(node, clock, dep.to_args(), recordings,
                                  echo=lambda line: print(line, flush=True), em=em)
+        node.start()
         print(f"hil session-manager: listening on {node.keys.session('operator')}", flush=True)
         watcher = threading.Thread(target=lambda: (stop.wait(), clock.stop()), daemon=True)
         watcher.start()
@@ -294,8 +300,8 @@ def _run_live(args: argparse.Namespace, proc, params: dict[str, str]) -> int:
         print(f"hil run: {exc}", file=sys.stderr)
         return 2
     stop = stop_on_signals()
-    with Node(f"run-{proc.name}", Deployment.from_args(args), rig=args.rig) as node:
-        clock = WallClock(node)
+    with Node(f"run-{proc.name}", Deployment.from_args(args), rig=args.rig, clock=WallClock) as node:
+        clock = node.clock
         threading.Thread(target=lambda: (stop.wait(), clock.stop()), daemon=True).start()
         ctx = ProcedureContext(node, clock, proc, proc.resolve(params), operator=getpass.getuser(),
                                echo=lambda line: print(line, flush=True), em=em)

@@ -358,6 +358,7 @@ def record(node: Node, out: Path, meta: dict[str, dict[str, str]], stop: threadi
     rec = Recorder(writer, queue_max=queue_max, on_drop=on_drop, events=events, reopen=open_segment,
                    clock=node.now).start()
     node.subscribe_raw(node.keys.all, rec.offer)
+    node.start()
     log.info("recording %s to %s", node.keys.all, writer.path)
     end = None if duration_s is None else time.monotonic() + duration_s
     while not stop.wait(0.25):

@@ -21,7 +21,7 @@ from mcap.reader import make_reader
 
 import fsw_link
 from bridge import messages as m
-from bridge.clock import make_clock
+from bridge.clock import clock_factory
 from bridge.node import Node
 from bridge.testbed import TestbedConfig
 from conftest import ROOT, hil_argv, wait_for
@@ -64,22 +64,28 @@ def sim_testbed(tmp_path: Path, deployment, procedure: str, params: dict, seed: 
         procs.append(hil("route", "route", "--fast", *TestbedConfig().routing_args()))
 
         channel = f"can:virtual:tsat-{uuid.uuid4().hex[:8]}"
-        em_node, link_node, session_node = Node("em", deployment), Node("link", deployment), Node("session", deployment)
+        # Every node constructed with its clock, and started once its subscriptions are in (bridge/node.py)
+        em_node = Node("em", deployment, clock=clock_factory(True))
+        link_node = Node("link", deployment, clock=clock_factory(True, participant=False))
+        session_node = Node("session", deployment, clock=clock_factory(True))
         nodes += [em_node, link_node, session_node]
-        em_clock = make_clock(em_node, fast=True)
-        make_clock(link_node, fast=True, participant=False)
+        em_clock, session_clock = em_node.clock, session_node.clock
         em_link = fsw_link.Link(fsw_link.open_transport(channel), clock=em_clock.now)
         link = fsw_link.LinkNode(link_node, fsw_link.open_transport(channel), source="sim")
+        link_node.start()
         computer = EmComputer(load_fswparam(em_args[1]), RigConfig.load(rig_toml).em)
-        session_clock = make_clock(session_node, fast=True)
         manager = SessionManager(session_node, session_clock, bus, echo=print)
+        session_node.start()
         threads = [threading.Thread(target=run_em, args=(computer, em_node, em_link, em_clock, stop)),
                    threading.Thread(target=link.run, args=(stop,)),
                    threading.Thread(target=manager.loop, args=(stop,))]
         for th in threads:
             th.start()
         procs.append(hil("rig", "rig", "run", "--fast", "--seed", str(seed), "--config", str(rig_toml),
-                         "--participants", "em,session", "--no-camera"))
+                         "--participants", "em,session", "--no-camera",
+                         # The clock waits for the forwarders too: a router still starting (a loaded machine) must
+                         # not let testbed time run on without it, or a procedure's connect step times out in it.
+                         "--members", "route,link"))
         yield operator, statuses, out
     finally:
         stop.set()

@@ -119,7 +119,7 @@ def _track(args: argparse.Namespace) -> int:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from bridge.clock import make_clock
+    from bridge.clock import clock_factory
     from bridge.deployment import Deployment
     from bridge.lifecycle import stop_on_signals
     from bridge.node import Node
@@ -132,11 +132,13 @@ def _run(args: argparse.Namespace) -> int:
         print(f"hil vision run: {exc}", file=sys.stderr)
         return 2
     stop = stop_on_signals()
-    with Node(args.name, Deployment.from_args(args), rig=args.rig) as node:
-        clock = make_clock(node, fast=args.fast, participant=False)
+    with Node(args.name, Deployment.from_args(args), rig=args.rig,
+              clock=clock_factory(args.fast, participant=False)) as node:
+        clock = node.clock
         encoder = EncoderNode(node, cal, jpeg_hz=args.jpeg_hz)
         if args.fast and args.source == "bus":  # lockstep: each frame handled in its subscription (vision/node.py)
             encoder.track_bus_in_lockstep()
+            node.start()
             print("hil vision run: tracking bus camera/frame in lockstep", flush=True)
             stop.wait()
             clock.stop()
@@ -147,6 +149,7 @@ def _run(args: argparse.Namespace) -> int:
             node.event("error", "vision_source", str(exc))
             print(f"hil vision run: {exc}", file=sys.stderr)
             return 2
+        node.start()
         print(f"hil vision run: tracking {source.name}", flush=True)
         try:
             return encoder.run(source, stop)

@@ -20,7 +20,7 @@ log = logging.getLogger(__name__)
 
 def cmd_em(args: argparse.Namespace) -> int:
     import fsw_link
-    from bridge.clock import SimClock, make_clock
+    from bridge.clock import SimClock, clock_factory
     from bridge.deployment import Deployment
     from bridge.lifecycle import stop_on_signals
     from bridge.node import Node
@@ -67,8 +67,8 @@ def cmd_em(args: argparse.Namespace) -> int:
     computer = EmComputer(param, em_cfg, commands, EmClock(args.clock_offset, args.clock_drift_ppm * 1e-6),
                           flight=flight)
     dep = Deployment.from_args(args)
-    with Node(args.name, dep, rig=args.rig) as node:
-        clock = make_clock(node, args.fast)
+    with Node(args.name, dep, rig=args.rig, clock=clock_factory(args.fast)) as node:
+        clock = node.clock
         link = fsw_link.Link(transport, clock=clock.now)
         em_clock = clock if isinstance(clock, SimClock) else None
         link_thread = _start_link_node(ground, dep, args, stop, em_clock, can_log) if ground is not None else None
@@ -134,6 +134,7 @@ def _start_link_node(transport, dep: Deployment, args: argparse.Namespace, stop,
         clock = node.clock
         link_node = LinkNode(node, transport, source="sim", ledger_peer=args.name if em_clock else None,
                              can_log=can_log)
+        node.start()
         ready.set()
         try:
             link_node.run(stop)

@@ -134,6 +134,7 @@ class EmProcess:
 
     def run(self, stop: threading.Event, duration_s: float | None = None) -> int:
         """Cycle until ``stop`` (or ``duration_s`` of testbed time); returns the number of cycles run."""
+        self.node.start()  # its sensor subscription is in place
         if not self.clock.wait_until(0.0):  # fast mode: block until the clock master publishes testbed time
             return 0
         # Thrusters off at boot, once the bus is up (in fast mode: once every node has joined the clock, so the
