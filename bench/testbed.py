@@ -6,8 +6,8 @@ measured in the same run: the in-process closed loop of the same FSW and rig (`r
 
 Two figures per testbed run: "run" is the procedure's testbed seconds over the wall seconds between its start and
 its verdict (what lockstep costs per simulated second); "end to end" divides by the whole command's wall time,
-start-up and shutdown of the processes included. Also printed: the clock master's ledger rounds per simulated
-second, the quantity the round trips of the lockstep scale with.
+start-up and shutdown of the processes included. Also printed, per simulated second: the clock master's ledger
+rounds (the quantity the lockstep's round trips scale with) and the rig's Zenoh puts (batched: bridge/README.md).
 """
 from __future__ import annotations
 
@@ -41,8 +41,9 @@ def in_process(duration_s: float) -> float:
     return duration_s / (time.perf_counter() - t0)
 
 
-def testbed(duration_s: float, seed: int, camera: bool) -> tuple[float, float, float]:
-    """(run factor, end-to-end factor, ledger rounds per testbed second) of one `hil run --fast`."""
+def testbed(duration_s: float, seed: int, camera: bool) -> tuple[float, float, float, float]:
+    """(run factor, end-to-end factor, ledger rounds and the rig's Zenoh puts per testbed second) of one
+    `hil run --fast`."""
     with tempfile.TemporaryDirectory(prefix="bench-testbed-") as tmp:
         argv = [sys.executable, "-m", "bridge.cli", "run", "ad-static", "--fast", "--seed", str(seed),
                 "--param", f"duration_s={duration_s}", "--param", f"converge_by_s={duration_s}",
@@ -58,14 +59,15 @@ def testbed(duration_s: float, seed: int, camera: bool) -> tuple[float, float, f
                 last = now
         proc.wait()
         total = time.monotonic() - t0
-        rounds = 0.0
+        rounds = puts = 0.0
         log = Path(tmp, "logs", "rig.log").read_text()
-        if (hit := re.search(r"(\d+) ledger rounds", log)) is not None:
-            rounds = int(hit.group(1))
+        if (hit := re.search(r"at t = ([0-9.]+) s: .*?(\d+) ledger rounds, (\d+) puts", log)) is not None:
+            rig_t = max(float(hit.group(1)), 1e-9)  # the rig runs on after the verdict: its own span
+            rounds, puts = int(hit.group(2)) / rig_t, int(hit.group(3)) / rig_t
     if first is None or last is None or last[1] <= first[1]:
         raise SystemExit(f"bench: `hil run` printed no procedure progress (exit {proc.returncode})")
     span = last[1] - first[1]
-    return span / (last[0] - first[0]), span / total, rounds / max(span, 1e-9)
+    return span / (last[0] - first[0]), span / total, rounds, puts
 
 
 def main() -> None:
@@ -76,10 +78,10 @@ def main() -> None:
     peer = in_process(args.duration)
     print(f"in-process closed loop (rig.em.sim_loop.fly, no bus): {peer:8.1f}x real time")
     for camera in (True, False):
-        run, e2e, rounds = testbed(args.duration, args.seed, camera)
+        run, e2e, rounds, puts = testbed(args.duration, args.seed, camera)
         what = "with camera + vision (10 fps)" if camera else "without camera"
         print(f"hil run ad-static --fast, {what:<30}: run {run:6.2f}x real time, end to end {e2e:6.2f}x "
-              f"({run / peer:.3f} of the peer; {rounds:.0f} ledger rounds per testbed second)")
+              f"({run / peer:.3f} of the peer; per testbed second {rounds:.0f} ledger rounds, {puts:.0f} rig puts)")
 
 
 if __name__ == "__main__":

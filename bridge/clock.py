@@ -219,9 +219,12 @@ class SimClockMaster:
         self._owed_since: dict[tuple[str, str, str], float] = {}
         self._match: dict[tuple[tuple[str, ...], str], bool] = {}
         self._put_seen: dict[str, dict[str, int]] = {}  # key -> publisher -> what it had put, by the last round
+        self._subs_seen: dict[str, set[str]] = {}  # node -> its subscriptions in the last round
+        self._subs_new: dict[str, tuple[list[str], list[str]]] = {}  # node -> (before, new) at the last round
         self._cond = threading.Condition()
         self._stopped = False
         self._stall_warn_s = stall_warn_s
+        self._ran = False  # a participant was woken since the last settle
         self.rounds = 0
         node.attach_clock(self)
         node.subscribe(node.keys.clock_request, self._on_request, m.ClockRequest)
@@ -292,6 +295,11 @@ class SimClockMaster:
         out[node.name] = m.ClockReport(t=self._t, node=node.name, published=published, handled=handled,
                                        subscriptions=subs)
         self.rounds += 1
+        for report in out.values():  # subscriptions declared since the previous round (see _owed)
+            prev = self._subs_seen.get(report.node)
+            self._subs_new[report.node] = (sorted(prev or ()), [s for s in report.subscriptions
+                                                               if prev is not None and s not in prev])
+            self._subs_seen[report.node] = set(report.subscriptions)
         seen: dict[str, dict[str, int]] = {}
         for report in out.values():
             for key, n in report.published.items():
@@ -313,12 +321,17 @@ class SimClockMaster:
         owed = []
         now = time.monotonic()
         for sub in reports.values():
+            before, new = self._subs_new.get(sub.node, ((), []))
             for pub in reports.values():
                 for key, n in pub.published.items():
                     if any(u in key for u in UNCOUNTED) or not self._subscribes(sub.subscriptions, key):
                         continue
                     ck = (sub.node, pub.node, key)
                     got = sub.handled.get(key, {}).get(pub.node, 0)
+                    if got == 0 and new and self._subscribes(new, key) and not self._subscribes(before, key):
+                        # A subscription declared since the last round (a procedure's, as it starts): what was put
+                        # before it never comes. Nothing else runs while a participant does, so that is all of n.
+                        self._written_off[ck] = max(n, self._written_off.get(ck, 0))
                     if max(got, self._written_off.get(ck, 0)) >= n:
                         self._owed_since.pop(ck, None)
                         continue
@@ -388,7 +401,10 @@ class SimClockMaster:
     def wait_until(self, t: float) -> bool:
         waited = time.monotonic()
         with self._cond:
-            busy = bool(self._blocking(t))
+            # Someone ran since the last settle (woken by the last step): what it sent must be handled before the
+            # clock passes, even if its next request came in before this step looked (then nobody blocks it).
+            busy = bool(self._blocking(t)) or self._ran
+            self._ran = False
             while not self._stopped and self._blocking(t):
                 self._cond.wait(0.5)
                 if time.monotonic() - waited > self._stall_warn_s:
@@ -411,6 +427,8 @@ class SimClockMaster:
             self._publish()
             if waking:
                 self._node.flush()  # the clock message that wakes them, at once
+            if (first if phase == 0 else both):
+                self._ran = True
             if phase == 0:  # the commanders finish t (and ask for more) before the others run at t
                 with self._cond:
                     while not self._stopped and any(self._requests.get(n, -math.inf) <= t + EPS

@@ -191,6 +191,7 @@ class Node:
             seq = self.published[key] + 1
             pub.put(payload, attachment=f"{self.instance}|{self.name}|{seq}".encode())
             self.published[key] = seq
+        self.counters["puts"] += 1
 
     @contextmanager
     def batch(self) -> Iterator[None]:
@@ -223,6 +224,8 @@ class Node:
                 self.published[key] = seq
                 body.append((key, seq, msgspec.Raw(payload)))
             pub.put(msgspec.json.encode(body), attachment=f"{self.instance}|{self.name}|0".encode())
+        self.counters["batches_out"] += 1
+        self.counters["puts"] += 1
 
     def _refuse_foreign(self, key: str, inst: str, publisher: str) -> bool:
         if self.instance and inst and inst != self.instance:

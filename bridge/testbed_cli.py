@@ -73,7 +73,8 @@ def run_testbed(cfg: TestbedConfig, out: Path | None, procedure: str | None, par
     # One testbed per bus: this run's instance id goes to every node it starts; their messages carry it, and
     # whatever carries another (a second testbed, nodes left over from a dead one) is refused and counted.
     dep = replace(dep, instance=dep.instance or uuid.uuid4().hex[:12])
-    node = Node("supervisor", dep, rig=cfg.rig, clock=clock_factory(cfg.fast, participant=False))
+    # an onlooker: it follows the fast clock (its events carry testbed time), which never waits for it
+    node = Node("supervisor", dep, rig=cfg.rig, clock=clock_factory(cfg.fast, participant=False, ledger=False))
     node.subscribe(node.keys.health("*"), lambda _msg, _k: None, m.NodeHealth)  # to see (and refuse) strangers
     node.watch_peers()  # and their liveliness tokens
     statuses: list[m.ProcedureStatus] = []

@@ -82,6 +82,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         mode = "fast" if args.fast else "real-time"
         log.info("rig %s running in %s mode, seed %d, config %s", args.rig, mode, rig.sim.seed, cfg.source)
         stats = rig.run(args.duration, stop)
-    log.info("rig stopped at t = %.2f s: %d steps, %d missed deadlines, %d ledger rounds", rig.sim.t, stats.steps,
-             stats.missed, stats.ledger_rounds)
+    log.info("rig stopped at t = %.2f s: %d steps, %d missed deadlines, %d ledger rounds, %d puts (%d batches)",
+             rig.sim.t, stats.steps, stats.missed, stats.ledger_rounds, node.counters["puts"],
+             node.counters["batches_out"])
     return 0

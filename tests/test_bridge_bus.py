@@ -56,6 +56,43 @@ def test_malformed_payload_counted_and_next_delivered(make_node) -> None:
     wait_for(lambda: any(e.kind == "decode_error" and e.node == "victim" for e in events))
 
 
+def test_a_batch_arrives_as_its_messages_on_their_own_keys(make_node) -> None:
+    """One put carries a batch; typed and raw subscribers see each message on its key, in order, its sequence
+    counted in the ledger as if it had come alone; what a handler publishes answering a batch is one batch too;
+    a malformed batch, or a batched message on a key outside the rig, is refused and counted."""
+    pub, fwd, sub = make_node("pub"), make_node("fwd"), make_node("sub")
+    sun: list[float] = []
+    raw: list[str] = []
+    echoes: list[float] = []
+    sub.subscribe(sub.keys.sun(1), lambda msg, _k: sun.append(msg.t), m.SunSensor)
+    sub.subscribe_raw(sub.keys.all, lambda k, _p: raw.append(k))
+    sub.subscribe(sub.keys.truth(), lambda msg, _k: echoes.append(msg.t), m.TruthAttitude)
+    fwd.subscribe(fwd.keys.gyro(2), lambda msg, _k: fwd.publish(fwd.keys.truth(), m.TruthAttitude(
+        t=msg.t, q=(0, 0, 0, 1), w=(0, 0, 0), angle_deg=0.0, rate_deg_s=0.0)), m.Gyro)
+    time.sleep(0.5)
+    with pub.batch():
+        for i in range(5):
+            pub.publish(pub.keys.sun(1), m.SunSensor(t=float(i), face=1, voltage_mv=1.0))
+            pub.publish(pub.keys.gyro(2), m.Gyro(t=float(i), face=2, rate_rad_s=0.0))
+    wait_for(lambda: len(sun) == 5 and len(echoes) == 5)
+    assert sun == [0.0, 1.0, 2.0, 3.0, 4.0] and echoes == sun
+    assert [k for k in raw if "/batch/" in k] == []  # raw subscribers get the messages, never the envelope
+    assert raw.count(pub.keys.sun(1)) == 5 and raw.count(pub.keys.gyro(2)) == 5
+    assert pub.published[pub.keys.sun(1)] == 5 and fwd.published[fwd.keys.truth()] == 5
+    handled, _published, _subs = sub.ledger()
+    assert handled[sub.keys.sun(1)] == {"pub": 5} and handled[sub.keys.truth()] == {"fwd": 5}
+    assert fwd.counters["batches_out"] == 1  # the five answers went out as one put
+    session = zenoh.open(Deployment(connect=[sub.deployment.rendezvous], mode="peer").zenoh_config())
+    try:
+        time.sleep(0.3)
+        session.put(sub.keys.batch("evil"), b"[[1,2", attachment=b"|evil|0")
+        session.put(sub.keys.batch("evil"), b'[["elsewhere/sensor/sun/1", 1, {}]]', attachment=b"|evil|0")
+        wait_for(lambda: sub.counters["decode_errors"] >= 2)
+    finally:
+        session.close()
+    assert len(sun) == 5
+
+
 PUBLISHER = """
 import sys, time
 from bridge import Deployment, Node, messages as m

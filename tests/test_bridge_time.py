@@ -66,6 +66,37 @@ def test_messages_of_another_instance_refused_and_reported(endpoint: str) -> Non
             n.close()
 
 
+def test_liveliness_tokens_of_another_instance_refused_and_reported(endpoint: str) -> None:
+    """A token carries its testbed instance: a node of another one is refused and reported, and a stray of the same
+    name leaving does not make the fast clock stop waiting for this testbed's own participant."""
+    from bridge.clock import SimClockMaster
+
+    mine, stray = Deployment(rendezvous=endpoint, instance="mine"), Deployment(rendezvous=endpoint, instance="dead")
+    rig = Node("rig", mine)
+    em = Node("em", mine)
+    events: list[m.SessionEvent] = []
+    rig.subscribe(rig.keys.session("event"), lambda x, _k: events.append(x), m.SessionEvent)
+    master = SimClockMaster(rig, participants=("em",))
+    seen: list[tuple[str, bool]] = []
+    rig.watch_peers(lambda name, up: seen.append((name, up)))
+    try:
+        wait_for(lambda: ("em", True) in seen)
+        ghost = Node("em", stray)  # an orphan of a dead testbed, same name
+        wait_for(lambda: any(e.kind == "foreign_refused" and "dead" in e.text and e.data.get("node_name") == "em"
+                             for e in events))
+        assert rig.counters["foreign_refused"] >= 1
+        ghost.close()
+        time.sleep(1.0)
+        assert "em" in master._expected and not any(e.kind == "clock_participant_lost" for e in events)
+        assert seen.count(("em", True)) == 1 and ("em", False) not in seen
+        em.close()  # this testbed's own em leaving is seen
+        wait_for(lambda: ("em", False) in seen and "em" not in master._expected)
+    finally:
+        master.stop()
+        for n in (rig, em):
+            n.close()
+
+
 class _Ctx:
     """Just enough of a ProcedureContext for the common opening (sessions.procedures.base.prepare)."""
 
