@@ -62,12 +62,12 @@ def testbed(duration_s: float, seed: int, camera: bool) -> tuple[float, float, f
         rounds = puts = 0.0
         log = Path(tmp, "logs", "rig.log").read_text()
         if (hit := re.search(r"at t = ([0-9.]+) s: .*?(\d+) ledger rounds, (\d+) puts", log)) is not None:
-            rig_t = max(float(hit.group(1)), 1e-9)  # the rig runs on after the verdict: its own span
-            rounds, puts = int(hit.group(2)) / rig_t, int(hit.group(3)) / rig_t
+            rig_t = max(float(hit.group(1)), 1e-9)  # the rig steps on after the verdict: puts over its own span
+            rounds, puts = int(hit.group(2)), int(hit.group(3)) / rig_t
     if first is None or last is None or last[1] <= first[1]:
         raise SystemExit(f"bench: `hil run` printed no procedure progress (exit {proc.returncode})")
     span = last[1] - first[1]
-    return span / (last[0] - first[0]), span / total, rounds, puts
+    return span / (last[0] - first[0]), span / total, rounds / max(span, 1e-9), puts
 
 
 def main() -> None:
