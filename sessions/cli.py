@@ -231,11 +231,13 @@ def cmd_session_manager(args: argparse.Namespace) -> int:
     from bridge.clock import clock_factory
     from bridge.em_model import EMConfig
     from bridge.tables import ConfigError
+    from sessions.limits import Limits, LimitsError
     from sessions.manager import SessionManager
 
     try:
         em = EMConfig.load(args.rig_config)
-    except ConfigError as exc:
+        limits = Limits.load(args.limits)
+    except (ConfigError, LimitsError) as exc:
         print(f"hil session-manager: {exc}", file=sys.stderr)
         return 2
     recordings = Path(args.recordings)
@@ -248,7 +250,7 @@ def cmd_session_manager(args: argparse.Namespace) -> int:
     with Node(args.name, dep, rig=args.rig, clock=clock_factory(args.fast, phase=0)) as node:
         clock = node.clock
         manager = SessionManager(node, clock, dep.to_args(), recordings,
-                                 echo=lambda line: print(line, flush=True), em=em)
+                                 echo=lambda line: print(line, flush=True), em=em, limits=limits)
         node.start()
         print(f"hil session-manager: listening on {node.keys.session('operator')}", flush=True)
         watcher = threading.Thread(target=lambda: (stop.wait(), clock.stop()), daemon=True)
@@ -280,6 +282,14 @@ def cmd_run(args: argparse.Namespace) -> int:
         from bridge.em_model import EMConfig
 
         EMConfig.load(args.rig_config)
+    if args.limits:
+        from sessions.limits import Limits, LimitsError
+
+        try:
+            Limits.load(args.limits)
+        except LimitsError as exc:
+            print(f"hil run: {exc}", file=sys.stderr)
+            return 2
     if args.connect:
         return _run_live(args, proc, params)
     return _run_embedded(args, proc, params)
@@ -351,7 +361,8 @@ def _run_embedded(args: argparse.Namespace, proc, params: dict[str, str]) -> int
             rig_config = merge_rig_config(rig_config, Path(args.rig_config))
         cfg = TestbedConfig(rig=args.rig, deployment=Deployment.from_args(args), fast=args.fast, seed=args.seed,
                             nodes=nodes, rig_config=str(rig_config), em_args=em_args,
-                            recordings=Path(args.recordings), camera="synthetic" if args.camera else "none")
+                            recordings=Path(args.recordings), camera="synthetic" if args.camera else "none",
+                            limits=args.limits)
         return run_testbed(cfg, out, proc.name, params, None)
 
 
@@ -420,6 +431,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="no synthetic camera and no vision encoder (the truth is the simulation's)")
     p.add_argument("--rig-config", help="with --connect: the live rig's config, whose [em] table is the EM model; "
                                         "embedded: tables laid over the procedure's set-up (a campaign row)")
+    p.add_argument("--limits", metavar="TOML", help="embedded: the session manager's telemetry limits (default "
+                                                    "fsw_link/limits.toml; with --connect the live testbed's apply)")
     p.add_argument("--fsw", choices=("python", "c"), default="python",
                    help="the virtual EM's flight code (hil em --fsw; embedded testbed only)")
     p.add_argument("--fixes", metavar="all|NAME,...",
@@ -432,4 +445,5 @@ def register(sub: argparse._SubParsersAction) -> None:
     node_options(p, "session", fast_help="fast mode: follow the published sim clock as a participant")
     p.add_argument("--recordings", default="recordings", help="folder for recordings it starts")
     p.add_argument("--rig-config", help="rig config whose [em] table is the EM model (the thrusters an abort stops)")
+    p.add_argument("--limits", metavar="TOML", help="telemetry limits (default fsw_link/limits.toml; sessions/README.md)")
     p.set_defaults(func=cmd_session_manager)
