@@ -20,8 +20,12 @@ SessionEvent at most once a second per kind and key):
 The attachment's publisher and sequence number also let fast mode's clock master know what each node has handled
 (bridge/clock.py).
 
-Time: a node has one clock, given at construction or attached once by the clock that drives it (a SimClock or
-SimClockMaster in fast mode); `now()` reads it, and every message the node stamps takes its `t` from it.
+Time: a node has one clock, given at construction (`clock=`, e.g. bridge.clock.clock_factory), and every message
+the node stamps takes its `t` from it. Life: constructed with its clock, subscriptions declared, `start()` (a
+fast-mode ledger answers from then on), run until a stop event, `close()`.
+
+Fast mode batches: `batch()` / `flush()` put many messages as one (on `batch/<node>`); every Node unpacks a batch
+and delivers each message to its subscriptions as if it had come alone (same key, type, order, ledger entry).
 """
 
 from __future__ import annotations
