@@ -19,7 +19,7 @@ log = logging.getLogger(__name__)
 
 
 def cmd_em(args: argparse.Namespace) -> int:
-    from bridge.clock import SimClock, make_clock
+    from bridge.clock import SimClock, clock_factory
     from bridge.deployment import Deployment
     from bridge.lifecycle import stop_on_signals
     from bridge.node import Node
@@ -34,7 +34,7 @@ def cmd_em(args: argparse.Namespace) -> int:
     dep = Deployment.from_args(args)
     # On the bus first (with its clock, so the first heartbeat carries testbed time), then the flight software's
     # imports and set-up: a (re)started EM is seen within 2 s. A bad file still ends it with one line, exit 2.
-    with Node(args.name, dep, rig=args.rig, clock=lambda n: make_clock(n, args.fast)) as node:
+    with Node(args.name, dep, rig=args.rig, clock=clock_factory(args.fast)) as node:
         clock = node.clock
         ready = _prepare(args)
         if isinstance(ready, int):
@@ -165,6 +165,7 @@ def _start_link_node(transport, dep: Deployment, args: argparse.Namespace, stop,
         clock = node.clock
         link_node = LinkNode(node, transport, source="sim", ledger_peer=args.name if em_clock else None,
                              can_log=can_log)
+        node.start()
         ready.set()
         try:
             link_node.run(stop)
