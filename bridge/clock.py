@@ -180,6 +180,7 @@ class SimClockMaster:
         self._stopped = False
         self._stall_warn_s = stall_warn_s
         self.rounds = 0
+        self.settled_t = -math.inf  # the latest instant before which everything published has been handled
         node.attach_clock(self)
         node.subscribe(node.keys.clock_request, self._on_request, m.ClockRequest)
         self._live = node.session.liveliness().declare_subscriber(node.keys.alive("*"), self._on_liveliness)
@@ -347,6 +348,7 @@ class SimClockMaster:
                 return False
             if busy or first or both:
                 self._settle()  # what was sent before must be handled before anyone runs
+                self.settled_t = max(self.settled_t, t)
             with self._cond:
                 if (t, phase) > (self._t, self._phase):
                     self._t, self._phase = t, phase

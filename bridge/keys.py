@@ -71,15 +71,17 @@ class Keys:
         return self._k(*self._origin(origin), "sensor", "mag")
 
     def channel(self, channel: str, origin: Origin = None) -> str:
-        """The key of a routed channel by name: `truth`, `mag`, `sun/<face>` or `gyro/<face>`."""
+        """The key of a routed channel by name: `truth`, `mag`, `sun/<face>`, `gyro/<face>` or `chamber`."""
         if channel == "truth":
             return self.truth(origin)
+        if channel == "chamber":
+            return self.pressure(origin)
         if channel == "mag":
             return self.mag(origin)
         kind, _, face = channel.partition("/")
         if kind in ("sun", "gyro") and face.isdigit():
             return self._k(*self._origin(origin), "sensor", kind, face)
-        raise ValueError(f"unknown channel {channel!r}: expected truth, mag, sun/<face> or gyro/<face>")
+        raise ValueError(f"unknown channel {channel!r}: expected truth, mag, sun/<face>, gyro/<face> or chamber")
 
     @property
     def vision_angle(self) -> str:

@@ -269,9 +269,9 @@ class LampCommand(Msg, tag="lamp.cmd"):
 class FaultInjection(Msg, tag="fault.inject"):
     """A fault on a simulated part between `t_start` and `t_end` (None: until cleared).
 
-    `target` is `sun/<face>`, `gyro/<face>`, `mag`, `thruster/<i>` or `camera`; `kind` one of dead, stuck, bias,
-    noise, delay (sensors), failed, weak (thrusters), blackout (camera); `value` its size (bias, sigma, delay s,
-    efficiency)."""
+    `target` is `sun/<face>`, `gyro/<face>`, `mag`, `thruster/<i>`, `camera`, `chamber` or `gauge`; `kind` one of
+    dead, stuck, bias, noise, delay (sensors, and the gauge but delay), failed, weak (thrusters), blackout (camera),
+    leak, vent (chamber); `value` its size (bias, sigma, delay s, efficiency, leak Pa m^3/s, vent m^3/s)."""
 
     target: Annotated[str, Meta(max_length=32)]
     kind: Annotated[str, Meta(max_length=32)]

@@ -5,7 +5,10 @@ Each channel has two inputs and one output on the bus:
     hw/sensor/sun/<f>  (the EM's own sensor; on the embedded testbed, the rig emulating that hardware)
     sim/sensor/sun/<f> (the truth simulator's model of the same sensor)      -->  sensor/sun/<f>  (selected)
 
-and for the truth, `vision/angle` (the camera encoder, as hw) and `sim/truth/attitude` -> `truth/attitude`.
+and for the truth, `vision/angle` (the camera encoder, as hw) and `sim/truth/attitude` -> `truth/attitude`; for the
+chamber, `hw/chamber/pressure` (a gauge controller, chamber/) and `sim/chamber/pressure` (rig/chamber.py) ->
+`chamber/pressure`. The router also hosts the thrust interlock's authority (bridge/interlock.py), fed every chamber
+sample of either origin.
 The selected stream is what the dashboard and the recorder call the channel, each sample keeping its `source`.
 Whenever a channel's selected source is the simulation, every selected sample is also sent to the EM as a
 `SensorInjection` (`em/inject/<channel>`, through the link), so the EM flies on it in place of the sensor it lacks or lost;
@@ -40,11 +43,12 @@ from bridge import messages as m
 from bridge.attitude import quat_z
 from bridge.em_model import N_FACES, EMConfig
 from bridge.clock import SimClock
+from bridge.interlock import InterlockAuthority, InterlockConfig
 from bridge.node import Node
 
 Mode = Literal["hw", "sim", "auto"]
 SENSOR_CHANNELS = tuple([f"sun/{f}" for f in range(N_FACES)] + [f"gyro/{f}" for f in range(N_FACES)] + ["mag"])
-CHANNELS = ("truth",) + SENSOR_CHANNELS
+CHANNELS = ("truth",) + SENSOR_CHANNELS + ("chamber",)
 
 
 def within_limits(msg: m.Msg, em: EMConfig) -> str:
@@ -63,6 +67,8 @@ def within_limits(msg: m.Msg, em: EMConfig) -> str:
     if isinstance(msg, m.Magnetometer):
         ok = all(math.isfinite(b) for b in msg.b_tesla) and math.hypot(*msg.b_tesla) <= em.mag_range_uT * 1e-6
         return "" if ok else f"field {msg.b_tesla} T out of range"
+    if isinstance(msg, m.ChamberPressure):
+        return "" if msg.status == "ok" and msg.pressure_pa is not None else f"gauge {msg.gauge}: {msg.status}"
     return ""
 
 
@@ -113,12 +119,14 @@ class ChannelRoute:
 
 @dataclass(frozen=True)
 class RoutingConfig:
-    """Per-channel modes, the failover thresholds, and the EM model whose sensor ranges judge hardware samples."""
+    """Per-channel modes, the failover thresholds, the EM model whose sensor ranges judge hardware samples, and the
+    interlock the router's authority applies."""
 
     modes: dict[str, Mode]
     stale_s: float = 0.3
     recover_s: float = 1.0
     em: EMConfig = field(default_factory=EMConfig)
+    interlock: InterlockConfig = field(default_factory=InterlockConfig)
 
     def __post_init__(self) -> None:
         for ch, mode in self.modes.items():
@@ -153,12 +161,24 @@ class Router:
         for ch in SENSOR_CHANNELS:
             node.subscribe(k.channel(ch, "hw"), self._handler(ch, "hw"))
             node.subscribe(k.channel(ch, "sim"), self._handler(ch, "sim"))
+        # The interlock trusts the simulated chamber only on a testbed configured all-simulated for it: an operator's
+        # switch of the channel to sim (or `auto`'s fallback) changes what is shown, never what may fire.
+        trusted = "sim" if config.modes.get("chamber", "sim") == "sim" else "hw"
+        self.interlock = InterlockAuthority(node, config.interlock, lambda: trusted)
+        for origin in ("hw", "sim"):
+            node.subscribe(k.pressure(origin), self._chamber_handler(origin), m.ChamberPressure)
         node.subscribe(k.vision_angle, self._on_vision, m.VisionAngle)
         node.subscribe(k.truth("sim"), self._handler("truth", "sim"), m.TruthAttitude)
         node.subscribe(k.routing("set/**"), self._on_set, m.SourceSelection)
 
     def _handler(self, channel: str, origin: str) -> Callable[[m.Msg, str], None]:
         return lambda msg, _k: self.on_sample(channel, origin, msg)
+
+    def _chamber_handler(self, origin: str) -> Callable[[m.ChamberPressure, str], None]:
+        def handle(msg: m.ChamberPressure, _key: str) -> None:
+            self.on_sample("chamber", origin, msg)
+            self.interlock.on_pressure(origin, msg)
+        return handle
 
     def _on_vision(self, msg: m.VisionAngle, _key: str) -> None:
         problem = within_limits(msg, self.config.em)

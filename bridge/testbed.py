@@ -1,7 +1,8 @@
 """The testbed as a whole: its configuration (TESTBED.toml) and the set of nodes that make it up.
 
 One config describes a testbed on one machine or across several: the rig id, the Zenoh deployment, the EM link,
-the camera, the sensor-source map, where recordings go and the dashboard. `hil demo` builds the embedded,
+the camera, the chamber (its gauge and the thrust interlock), the sensor-source map, where recordings go and the
+dashboard. `hil demo` builds the embedded,
 all-simulated default in code; `hil up --config` reads a file (see `testbed.example.toml`); `hil node NAME` runs one
 node of it on this machine (multi-machine set-ups run `hil router` on one machine and nodes on the others).
 """
@@ -17,11 +18,12 @@ from typing import Any
 
 from bridge.deployment import Deployment
 from bridge.em_model import EMConfig
+from bridge.interlock import InterlockConfig
 from bridge.routing import CHANNELS, RoutingConfig
 from bridge.supervisor import NodeSpec
 from bridge.tables import ConfigError
 
-NODE_NAMES = ("rig", "em", "link", "vision", "route", "record", "session", "dashboard")
+NODE_NAMES = ("rig", "em", "link", "vision", "route", "record", "session", "dashboard", "gauge")  # gauge: if configured
 ALL_NODES = (*NODE_NAMES, "foxglove")  # the Foxglove live server only when asked (`hil demo --foxglove`, nodes.run)
 DASHBOARD_TOKEN_ENV = "HIL_DASHBOARD_TOKEN"  # read by dashboard.access (bridge imports nothing above it)
 
@@ -46,6 +48,8 @@ class TestbedConfig:
     dashboard_port: int = 8080
     dashboard_token: str | None = None
     foxglove_port: int = 8765
+    gauge: str | None = None  # the chamber's gauge controller: a serial port (chamber/README.md); None: simulated
+    gauge_args: list[str] = field(default_factory=list)  # more `hil chamber gauge` options (--baud, --channel, ...)
     nodes: tuple[str, ...] = NODE_NAMES
     fast: bool = False
     seed: int = 1
@@ -75,8 +79,8 @@ class TestbedConfig:
                 raise TestbedConfigError(f"{path}: {name} must be {getattr(kind, '__name__', kind)}, got {value!r}")
             return value
 
-        known = {"rig", "seed", "fast", "zenoh", "em", "camera", "sources", "routing", "recorder", "dashboard",
-                 "foxglove", "nodes"}
+        known = {"rig", "seed", "fast", "zenoh", "em", "camera", "chamber", "sources", "routing", "recorder",
+                 "dashboard", "foxglove", "nodes"}
         for key in doc:
             if key not in known:
                 raise TestbedConfigError(f"{path}: unknown key {key!r} (expected one of {', '.join(sorted(known))})")
@@ -96,10 +100,18 @@ class TestbedConfig:
         except ConfigError as exc:
             raise TestbedConfigError(str(exc)) from None
         base = RoutingConfig.for_em(em)
-        merged = {**base.modes, **modes}
+        gauge = get("chamber", "gauge", str, None)
+        # A real gauge: the interlock trusts it alone (bridge/interlock.py), unless [sources] says otherwise.
+        merged = {**base.modes, **({"chamber": "hw"} if gauge else {}), **modes}
+        try:
+            interlock = InterlockConfig(limit_pa=float(get("chamber", "limit_pa", (int, float), InterlockConfig.limit_pa)),
+                                        fresh_s=float(get("chamber", "fresh_s", (int, float), InterlockConfig.fresh_s)))
+        except ValueError as exc:
+            raise TestbedConfigError(f"{path}: [chamber] {exc}") from None
         try:
             routing = RoutingConfig(modes=merged, stale_s=float(get("routing", "stale_s", (int, float), 0.3)),
-                                    recover_s=float(get("routing", "recover_s", (int, float), 1.0)), em=em)
+                                    recover_s=float(get("routing", "recover_s", (int, float), 1.0)), em=em,
+                                    interlock=interlock)
         except ValueError as exc:
             raise TestbedConfigError(f"{path}: {exc}") from None
         nodes = tuple(get("nodes", "run", list, list(NODE_NAMES)))
@@ -115,7 +127,8 @@ class TestbedConfig:
                    dashboard_host=get("dashboard", "host", str, "127.0.0.1"),
                    dashboard_port=get("dashboard", "port", int, 8080),
                    dashboard_token=get("dashboard", "token", str, None),
-                   foxglove_port=get("foxglove", "port", int, 8765), nodes=nodes,
+                   foxglove_port=get("foxglove", "port", int, 8765), nodes=nodes, gauge=gauge,
+                   gauge_args=[str(a) for a in get("chamber", "gauge_args", list, [])],
                    fast=get("", "fast", bool, False), seed=get("", "seed", int, 1),
                    rig_config=rig_config, source=path)
 
@@ -123,7 +136,8 @@ class TestbedConfig:
         return self.recordings / time.strftime("session-%Y%m%d-%H%M%S.mcap")
 
     def routing_args(self) -> list[str]:
-        args = ["--stale-s", str(self.routing.stale_s), "--recover-s", str(self.routing.recover_s)]
+        args = ["--stale-s", str(self.routing.stale_s), "--recover-s", str(self.routing.recover_s),
+                *self.routing.interlock.to_args()]
         if self.rig_config:
             args += ["--rig-config", self.rig_config]
         for ch in CHANNELS:
@@ -134,6 +148,7 @@ class TestbedConfig:
         """The supervised nodes of this testbed (those named in `nodes`)."""
         fast = ["--fast"] if self.fast else []
         rig_cfg = ["--config", self.rig_config] if self.rig_config else []
+        gate = ["--fresh-s", repr(self.routing.interlock.fresh_s)]  # every gate of the thrust interlock
         out: dict[str, NodeSpec] = {}
         # Fast mode: the EM and the session manager ask the clock for time; the router, the link, the vision
         # encoder and the recorder only forward or record, and the clock checks their delivery ledgers.
@@ -145,17 +160,17 @@ class TestbedConfig:
         # The synthetic camera renders at 10 fps in fast mode: a 640x480 frame costs ~18 ms, and at 30 fps the
         # renderer alone would hold a rehearsal to under 2x real time.
         camera = ["--camera", "--camera-fps", "10" if self.fast else "30"] if self.camera == "synthetic" else ["--no-camera"]
-        out["rig"] = NodeSpec("rig", ["rig", "run", "--seed", str(self.seed), *fast, *rig_cfg, *camera,
+        out["rig"] = NodeSpec("rig", ["rig", "run", "--seed", str(self.seed), *fast, *rig_cfg, *camera, *gate,
                                       *(["--emulate-em"] if self.em_link == "virtual" else []),
                                       *(["--participants", ",".join(clocked), "--members", ",".join(members)]
                                         if self.fast else [])])
         beside = ["--session", str(session_file)] if self.record and session_file is not None else []
         if self.em_link == "virtual":  # the link runs in the EM's process: the raw link beside the session from there
-            out["em"] = NodeSpec("em", ["em", "--can", "virtual:tsat", "--with-link", *fast, *self.em_args,
+            out["em"] = NodeSpec("em", ["em", "--can", "virtual:tsat", "--with-link", *fast, *gate, *self.em_args,
                                         *(["--rig-config", self.rig_config] if self.rig_config else []), *beside])
         else:
             kind, _, rest = self.em_link.partition(":")
-            out["link"] = NodeSpec("link", ["link", f"--{kind}", rest, *beside])  # the raw link beside the session
+            out["link"] = NodeSpec("link", ["link", f"--{kind}", rest, *gate, *beside])  # raw link beside the session
         vision_src = "bus" if self.camera == "synthetic" else self.camera
         out["vision"] = NodeSpec("vision", ["vision", "run", "--source", vision_src,
                                             *fast,
@@ -173,7 +188,9 @@ class TestbedConfig:
                                                 *meta_args],
                                      stop_timeout_s=20)
         em_model = ["--rig-config", self.rig_config] if self.rig_config else []  # the EM every node must agree on
-        out["session"] = NodeSpec("session", ["session-manager", *fast, *em_model])
+        out["session"] = NodeSpec("session", ["session-manager", *fast, *em_model, *gate])
+        if self.gauge:
+            out["gauge"] = NodeSpec("gauge", ["chamber", "gauge", "--port", self.gauge, *self.gauge_args])
         dash = ["dashboard", "--host", self.dashboard_host, "--port", str(self.dashboard_port), *fast, *em_model]
         # The token goes through the child's environment, never its command line (which every local user can read).
         out["dashboard"] = NodeSpec("dashboard", dash, env={DASHBOARD_TOKEN_ENV: self.dashboard_token}

@@ -18,6 +18,8 @@ from bridge.clock import SimClock
 from bridge.commands import PluginError, bus_options, node_options, testbed_hook
 from bridge.deployment import Deployment
 from bridge.em_model import EMConfig
+from bridge.interlock import InterlockConfig
+from bridge.interlock import add_arguments as interlock_options
 from bridge.lifecycle import stop_on_signals
 from bridge.node import Node
 from bridge.peers import wait_for_peer
@@ -25,8 +27,8 @@ from bridge.routing import CHANNELS, Router, RoutingConfig
 from bridge.supervisor import Supervisor
 from bridge.testbed import ALL_NODES, NODE_NAMES, TestbedConfig, TestbedConfigError
 
-STOP_ORDER = ["session", "dashboard", "foxglove", "route", "vision", "em", "link", "rig", "record"]
-START_ORDER = ["record", "route", "dashboard", "foxglove", "session", "vision", "em", "link", "rig"]
+STOP_ORDER = ["session", "dashboard", "foxglove", "route", "vision", "em", "link", "gauge", "rig", "record"]
+START_ORDER = ["record", "route", "dashboard", "foxglove", "session", "vision", "gauge", "em", "link", "rig"]
 FINAL_STATES = ("passed", "failed", "aborted", "error")
 
 
@@ -38,7 +40,7 @@ def cmd_route(args: argparse.Namespace) -> int:
         modes[ch] = mode
     try:
         config = RoutingConfig(modes=modes, stale_s=args.stale_s, recover_s=args.recover_s,
-                               em=EMConfig.load(args.rig_config))
+                               em=EMConfig.load(args.rig_config), interlock=InterlockConfig.from_args(args))
     except ValueError as exc:  # ConfigError included
         print(f"hil route: {exc}", file=sys.stderr)
         return 2
@@ -46,8 +48,16 @@ def cmd_route(args: argparse.Namespace) -> int:
     clock = (lambda n: SimClock(n, participant=False)) if args.fast else None
     with Node(args.name, Deployment.from_args(args), rig=args.rig, clock=clock) as node:
         router = Router(node, config)
-        while not stop.wait(1.0):
-            router.announce_all()
+        judge_every, announced = min(1.0, config.interlock.fresh_s / 2), 0.0
+        while not stop.wait(judge_every):
+            if time.monotonic() - announced >= 1.0:
+                router.announce_all()
+                announced = time.monotonic()
+            # Real time: with no chamber sample at all (gauge and rig both silent) the verdict is still renewed, so
+            # the dashboard reads "silent" rather than an old permit (the gates close on their own anyway). Fast
+            # mode judges only on samples, so every run is the same.
+            if not args.fast and node.now() - router.interlock.judged_at >= judge_every:
+                router.interlock.evaluate(node.now())
     return 0
 
 
@@ -289,4 +299,5 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--recover-s", type=float, default=1.0,
                    help="hardware healthy this long (testbed seconds) before switching back (default 1)")
     p.add_argument("--rig-config", help="rig config whose [em] table is the EM model (sensor ranges)")
+    interlock_options(p)
     p.set_defaults(func=cmd_route)

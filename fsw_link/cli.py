@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 from bridge.commands import node_options
+from bridge.interlock import add_arguments as interlock_options
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -28,6 +29,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="also write the raw link to this CAN log (format by suffix: .log candump, .blf, .asc)")
     p.add_argument("--session", metavar="FILE.mcap", type=Path,
                    help="write the raw link beside this session recording, to FILE.can.log (the testbed passes it)")
+    interlock_options(p, judge=False)
     p.add_argument("--no-session-logs", action="store_true",
                    help="do not write <session>.can.log beside the sessions the session manager records")
     p.add_argument("--dbc", type=Path, help="link dictionary (default fsw_link/tsat.dbc)")
@@ -84,7 +86,8 @@ def cmd_link(args: argparse.Namespace) -> int:
             clock = make_clock(node, args.fast, participant=False)  # the node's clock, which the link stamps with
         link_node = LinkNode(node, transport, bridge_map, source, can_log=can_log,
                              session_logs=not args.no_session_logs,
-                             reopen=None if args.replay else lambda stats: open_transport(spec, stats))
+                             reopen=None if args.replay else lambda stats: open_transport(spec, stats),
+                             fresh_s=args.fresh_s)
         print(f"hil link: {spec} <-> {node.keys.em_telemetry('*')}, {node.keys.em_cmd}, {node.keys.em_injections}",
               flush=True)
         try:

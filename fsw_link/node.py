@@ -2,6 +2,12 @@
 
 `LinkNode(node, transport).run(stop)` works over any already-open transport, so the embedded testbed can run
 the virtual EM and the link in one process on a python-can virtual bus; `hil link` opens the transport itself.
+
+The link is where thrust leaves the testbed for the EM, so it is one of the thrust interlock's gates
+(bridge/interlock.py): a thrust-making command (THRUSTLEVEL above 0, CONTROL on, HV on) goes to the EM only while a
+permit stamped within `fresh_s` of the link's clock has been heard; otherwise it is refused, counted
+(`link_commands_interlocked`) and reported with the reason. Everything else (CONTROL off, THRUSTLEVEL 0, attitude
+commands, injections) always passes: making the EM safe never waits for a permit.
 """
 
 from __future__ import annotations
@@ -15,6 +21,7 @@ from collections.abc import Callable
 import can
 
 from bridge import messages as m
+from bridge.interlock import InterlockConfig, PermitGate, thrust_refusal
 from bridge.node import Node
 from bridge.throttle import EventThrottle
 from fsw_link.bridge_map import BridgeMap, MapError
@@ -46,7 +53,8 @@ class LinkNode:
 
     def __init__(self, node: Node, transport: can.BusABC, bridge_map: BridgeMap | None = None, source: str = "hw",
                  reopen: Callable[[LinkStats], can.BusABC] | None = None, can_log: CanLog | None = None,
-                 session_logs: bool = True, ledger_peer: str | None = None):
+                 session_logs: bool = True, ledger_peer: str | None = None,
+                 fresh_s: float = InterlockConfig.fresh_s):
         self.node = node
         self.map = bridge_map if bridge_map is not None else BridgeMap.load()
         self.link = Link(transport, self.map.dictionary, clock=lambda: node.now())
@@ -61,6 +69,7 @@ class LinkNode:
         self._events = EventThrottle(node, REPORT_S)  # a 100 Hz injection failing must not flood the log
         self.can_log = can_log
         self.session_log: CanLog | None = None
+        self.gate = PermitGate(fresh_s).listen(node)
         node.subscribe(node.keys.em_cmd, self._on_command, m.GroundCommand)
         node.subscribe(node.keys.em_injections, self._on_injection, m.SensorInjection)
         if session_logs:
@@ -94,7 +103,18 @@ class LinkNode:
     # --- testbed -> EM ---------------------------------------------------------------------------------------------
 
     def _on_command(self, msg: m.GroundCommand, _key: str) -> None:
-        self._send(lambda: self.map.ground_command(msg), f"ground command {msg.command}")
+        self._forward(msg, lambda: self.map.ground_command(msg), f"ground command {msg.command}")
+
+    def _forward(self, msg: m.Msg, build: Callable[[], tuple[str, dict[str, float]]], what: str) -> None:
+        """Send a command to the EM, unless it makes thrust and the interlock's gate is closed."""
+        thrust = thrust_refusal(msg)
+        why = self.gate.closed_because(self.node.now()) if thrust else ""
+        if why:
+            self.node.count("link_commands_interlocked")
+            self._events.event("critical", "interlock", f"{what} not sent ({thrust}): {why}", refused=thrust,
+                               reason=why)
+            return
+        self._send(build, what)
 
     def _on_injection(self, msg: m.SensorInjection, _key: str) -> None:
         self._send(lambda: self.map.injection(msg), f"{msg.channel} injection")

@@ -8,6 +8,7 @@ import dataclasses
 import logging
 
 from bridge.commands import node_options
+from bridge.interlock import add_arguments as interlock_options
 
 log = logging.getLogger(__name__)
 
@@ -31,6 +32,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     run.add_argument("--camera-fps", type=float, help="synthetic camera frame rate (overrides the config)")
     run.add_argument("--emulate-em", action="store_true",
                      help="also publish the EM's fitted sensors, with their faults, on the hw/ keys (virtual EM)")
+    interlock_options(run, judge=False)
     run.set_defaults(func=cmd_run)
 
     p = rig_sub.add_parser("render-clip", help="render a synthetic camera clip plus a ground-truth CSV (OUT.csv)")
@@ -53,6 +55,7 @@ def cmd_render_clip(args: argparse.Namespace) -> int:
 
 def cmd_run(args: argparse.Namespace) -> int:
     from bridge.deployment import Deployment
+    from bridge.interlock import InterlockConfig
     from bridge.lifecycle import stop_on_signals
     from bridge.node import Node
     from rig.config import ConfigError, RigConfig
@@ -60,7 +63,8 @@ def cmd_run(args: argparse.Namespace) -> int:
 
     try:
         cfg = RigConfig.load(args.config)
-    except ConfigError as e:
+        interlock = InterlockConfig.from_args(args)
+    except (ConfigError, ValueError) as e:
         print(f"hil rig run: {e}", file=sys.stderr)
         return 2
     if args.camera or args.camera_fps:
@@ -72,7 +76,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     with Node(args.name, Deployment.from_args(args), rig=args.rig) as node:
         try:
             rig = RigNode(node, cfg, seed=args.seed, fast=args.fast, camera=not args.no_camera,
-                          emulate_em=args.emulate_em)
+                          emulate_em=args.emulate_em, fresh_s=interlock.fresh_s)
         except ValueError as e:     # a bad [camera] table
             print(f"hil rig run: {e}", file=sys.stderr)
             return 2

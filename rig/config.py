@@ -136,6 +136,33 @@ class MagnetometerConfig:
 
 
 @dataclass(frozen=True)
+class ChamberConfig:
+    """The vacuum chamber and its gauge (rig/chamber.py has the model). The thesis gives no chamber figures
+    (5.1.4 names the SPL Astrovac); these are a stated choice for a small thermal-vacuum chamber."""
+
+    volume_m3: float = _p(0.5, gt=0.0, le=100.0)            # choice: a ~0.8 m bell jar
+    pump_speed_m3_s: float = _p(0.25, gt=0.0, le=100.0)     # a 250 L/s turbomolecular pump at the chamber port
+    roughing_speed_m3_s: float = _p(0.01, gt=0.0, le=100.0)  # a 36 m^3/h rotary-vane roughing pump
+    crossover_pa: float = _p(10.0, gt=0.0, le=1.0e5)        # the turbo takes over below this
+    base_pa: float = _p(1.0e-5, ge=0.0, le=1.0)             # the pumps' own ultimate pressure
+    outgassing_pa_m3_s: float = _p(1.0e-4, ge=0.0, le=10.0)  # walls, cables and the EM after a night of pumping
+    leak_pa_m3_s: float = _p(0.0, ge=0.0, le=1.0e3)         # a standing leak (a `leak` fault adds to it)
+    vent_conductance_m3_s: float = _p(1.0e-3, gt=0.0, le=10.0)  # an open 1 L/s vent valve: 1 atm in ~40 min
+    atmosphere_pa: float = _p(101325.0, gt=0.0, le=1.2e5)
+    # "pumped": at the equilibrium base_pa + outgassing / pump speed (4.1e-4 Pa: `hil demo` may fire at once);
+    # "vented": at atmosphere, pumping down from t = 0 (the roughing pump takes ~5 min to the crossover).
+    start: str = _p("pumped", choices=("pumped", "vented"))
+    rate_hz: float = _p(10.0, gt=0.0, le=100.0)              # gauge readings published per testbed second
+    gauge: str = "sim-gauge"                                  # the gauge's name in its ChamberPressure messages
+    gauge_noise: float = _p(0.02, ge=0.0, le=1.0)            # relative RMS noise of a reading
+    gauge_min_pa: float = _p(5.0e-7, ge=0.0)                 # a Pfeiffer full-range gauge: 5e-9 .. 1000 mbar
+    gauge_max_pa: float = _p(1.0e5, gt=0.0, le=2.0e5)
+
+    def problems(self) -> list[tuple[str, str]]:
+        return [("gauge_max_pa", "must be above gauge_min_pa")] if self.gauge_max_pa <= self.gauge_min_pa else []
+
+
+@dataclass(frozen=True)
 class RigConfig:
     sim: SimConfig = field(default_factory=SimConfig)
     body: BodyConfig = field(default_factory=BodyConfig)
@@ -146,6 +173,7 @@ class RigConfig:
     gyros: GyroConfig = field(default_factory=GyroConfig)
     magnetometer: MagnetometerConfig = field(default_factory=MagnetometerConfig)
     em: EMConfig = field(default_factory=EMConfig)     # the EM's build: panels, thrusters, sensor ranges
+    chamber: ChamberConfig = field(default_factory=ChamberConfig)
     faults: tuple[Fault, ...] = ()          # scheduled faults, as [[faults]] tables
     # A [camera] table (even empty) turns the synthetic camera on; its keys go to rig.camera.CameraConfig.from_dict.
     camera: dict[str, Any] | None = None
@@ -169,4 +197,4 @@ class RigConfig:
 
 
 __all__ = ["ConfigError", "RigConfig", "SimConfig", "BodyConfig", "InitialConfig", "DisturbanceConfig",
-           "LampConfig", "SunSensorConfig", "GyroConfig", "MagnetometerConfig"]
+           "LampConfig", "SunSensorConfig", "GyroConfig", "MagnetometerConfig", "ChamberConfig"]

@@ -8,7 +8,10 @@ a kind, a start and an end (testbed seconds; end may be inf) and one value whose
   holds the first reading taken after the start, ``bias`` adds ``value`` (the reading's unit: mV, rad/s, T per
   axis), ``noise`` adds white noise of RMS ``value``, ``delay`` adds ``value`` seconds of latency;
 * thrusters: ``failed`` gives no thrust, ``weak`` scales thrust by ``value`` (0..1);
-* camera: ``blackout`` renders black frames.
+* camera: ``blackout`` renders black frames;
+* the vacuum chamber (rig/chamber.py): ``chamber`` ``leak`` (a gas load, Pa m^3/s) and ``vent`` (a vent valve's
+  conductance, m^3/s; 0: the config's), and its gauge, ``gauge`` ``dead``, ``stuck``, ``bias`` (Pa) and ``noise``
+  (relative RMS).
 """
 from __future__ import annotations
 
@@ -21,6 +24,8 @@ import numpy as np
 SENSOR_KINDS = ("dead", "stuck", "bias", "noise", "delay")
 THRUSTER_KINDS = ("failed", "weak")
 CAMERA_KINDS = ("blackout",)
+CHAMBER_KINDS = ("leak", "vent")
+GAUGE_KINDS = ("dead", "stuck", "bias", "noise")
 _SENSOR_TARGET = re.compile(r"^((sun|gyro)/[0-5]|mag)$")
 _THRUSTER_TARGET = re.compile(r"^thruster/([0-9]+)$")
 
@@ -35,6 +40,8 @@ def gyro_target(face: int) -> str:
 
 MAG_TARGET = "mag"
 CAMERA_TARGET = "camera"
+CHAMBER_TARGET = "chamber"
+GAUGE_TARGET = "gauge"
 
 
 def thruster_target(index: int) -> str:
@@ -57,8 +64,13 @@ class Fault:
             kinds = THRUSTER_KINDS
         elif self.target == CAMERA_TARGET:
             kinds = CAMERA_KINDS
+        elif self.target == CHAMBER_TARGET:
+            kinds = CHAMBER_KINDS
+        elif self.target == GAUGE_TARGET:
+            kinds = GAUGE_KINDS
         else:
-            return [("target", f"unknown target {self.target!r} (sun/<face>, gyro/<face>, mag, thruster/<i>, camera)")]
+            return [("target", f"unknown target {self.target!r} (sun/<face>, gyro/<face>, mag, thruster/<i>, camera, "
+                               "chamber, gauge)")]
         out: list[tuple[str, str]] = []
         if self.kind not in kinds:
             out.append(("kind", f"{self.kind!r} does not apply to {self.target} (one of {', '.join(kinds)})"))
@@ -66,7 +78,7 @@ class Fault:
             out.append(("end_s", f"must be after start_s ({self.start_s}), got {self.end_s}"))
         if self.kind == "weak" and not 0.0 <= self.value <= 1.0:
             out.append(("value", f"weak thruster scale must be in 0..1, got {self.value}"))
-        if self.kind in ("noise", "delay") and not self.value >= 0.0:
+        if self.kind in ("noise", "delay", "leak", "vent") and not self.value >= 0.0:
             out.append(("value", f"{self.kind} must be >= 0, got {self.value}"))
         return out
 
@@ -155,6 +167,10 @@ class FaultBook:
     def dead(self, target: str, t: float) -> bool:
         """Whether a `dead` fault silences ``target`` at ``t``."""
         return any(self._faults[i].kind == "dead" and self._faults[i].active(t) for i in self._by_target.get(target, ()))
+
+    def active(self, target: str, t: float) -> list[Fault]:
+        """The faults on ``target`` in force at ``t`` (for models that apply their own kinds: the chamber)."""
+        return [self._faults[i] for i in self._by_target.get(target, ()) if self._faults[i].active(t)]
 
     def camera_blackout(self, t: float) -> bool:
         return any(self._faults[i].active(t) for i in self._by_target.get(CAMERA_TARGET, ()))

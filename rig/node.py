@@ -2,8 +2,14 @@
 
 Publishes (all ``source="sim"``, on the ``sim/`` keys that the bridge's source routing reads): truth attitude, every
 simulated sensor on all six faces (the EM's missing ones too), and on the plain keys the thruster state, the lamp,
-synthetic camera frames (when the config has a ``[camera]`` table) and fault start/end as SessionEvents. Subscribes
-to thruster commands, lamp commands and fault injections; a bad one is counted and reported, never raised.
+synthetic camera frames (when the config has a ``[camera]`` table), the simulated chamber's gauge reading on
+``sim/chamber/pressure`` and fault start/end as SessionEvents. Subscribes to thruster commands, lamp commands and
+fault injections; a bad one is counted and reported, never raised.
+
+The thrust interlock's gate (bridge/interlock.py): no simulated thruster runs above 0 without a fresh permit on
+``chamber/interlock``; while the gate is closed every command is held at 0 before each step is integrated. In fast
+mode a permit counts from the instant the clock has settled past its stamp (``SimClockMaster.settled_t``), when it
+has certainly arrived, so the step at which the gate acts is the same in every run.
 
 Emulating the EM's hardware (``emulate_em=True``, the embedded testbed, where the virtual EM has no sensors of its
 own): for the faces the EM has fitted, the rig also publishes on the ``hw/`` keys what those physical sensors read,
@@ -34,7 +40,8 @@ from typing import Any, Callable
 import numpy as np
 
 from bridge import messages as m
-from bridge.clock import SimClockMaster, WallClock
+from bridge.clock import EPS, SimClockMaster, WallClock
+from bridge.interlock import InterlockConfig, PermitGate
 from bridge.node import Node
 from rig.config import RigConfig
 from rig.faults import Fault, Reading
@@ -116,7 +123,7 @@ class RigNode:
     """One TruthSim behind one bridge Node."""
 
     def __init__(self, node: Node, cfg: RigConfig, seed: int | None = None, fast: bool = False,
-                 camera: bool = True, emulate_em: bool = False):
+                 camera: bool = True, emulate_em: bool = False, fresh_s: float = InterlockConfig.fresh_s):
         self.node, self.cfg, self.fast = node, cfg, fast
         self._hw_faces = frozenset(cfg.em.fitted_faces) if emulate_em else frozenset()
         self.sim = TruthSim(cfg, seed)
@@ -130,7 +137,11 @@ class RigNode:
         self._gyro = [keys.gyro(f, "sim") for f in range(6)]
         self._sun_hw = [keys.sun(f, "hw") for f in range(6)]
         self._gyro_hw = [keys.gyro(f, "hw") for f in range(6)]
-        self._mag, self._truth = keys.mag("sim"), keys.truth("sim")
+        self._mag, self._truth, self._pressure = keys.mag("sim"), keys.truth("sim"), keys.pressure("sim")
+        self.gate = PermitGate(fresh_s)
+        self._permits: list[m.Interlock] = []  # fast mode: heard, not yet certainly complete (see module doc)
+        self._held = False  # the gate is holding a command at 0 (said once per closure)
+        node.subscribe(keys.interlock, self._on_interlock, m.Interlock)
         node.subscribe(keys.thruster_cmd, self._on_thrusters, m.ThrusterCommand)
         node.subscribe(keys.lamp_cmd, self._on_lamp, m.LampCommand)
         node.subscribe(keys.fault, self._on_fault, m.FaultInjection)
@@ -165,6 +176,35 @@ class RigNode:
             except ValueError as e:
                 self._refuse("thruster command", e, levels=list(msg.levels))
         self._enqueue(msg.t, apply)
+
+    def _on_interlock(self, msg: m.Interlock, _key: str) -> None:
+        if not self.fast:
+            self.gate.update(msg)
+            return
+        with self._lock:
+            self._permits.append(msg)
+
+    def _take_permits(self, settled_t: float) -> None:
+        """Fast mode: the interlock verdicts stamped up to the last settled instant, in stamp order."""
+        with self._lock:
+            due = sorted((p for p in self._permits if p.t <= settled_t + EPS), key=lambda p: p.t)
+            self._permits = [p for p in self._permits if p.t > settled_t + EPS]
+        for p in due:
+            self.gate.update(p)
+
+    def _gate_thrusters(self, now: float) -> None:
+        """Hold every thruster at 0 while the interlock's gate is closed at testbed time `now`."""
+        why = self.gate.closed_because(now)
+        if not why:
+            self._held = False
+            return
+        commands = self.sim.thrusters.commands
+        if any(c > 0.0 for c in commands):
+            self.sim.command_thrusters([0.0] * len(commands))
+            self.node.count("thrust_interlocked")
+            if not self._held:
+                self._held = True
+                self.node.event("critical", "interlock", f"rig thrusters held at 0: {why}", reason=why, t=now)
 
     def _on_lamp(self, msg: m.LampCommand, _key: str) -> None:
         def apply() -> None:
@@ -230,6 +270,10 @@ class RigNode:
             la = tick.lamp
             node.publish(node.keys.lamp, m.Lamp(t=t0 + la.t, source="sim", position_m=la.position_m, on=la.on,
                                                 intensity=la.intensity, azimuth_deg=la.azimuth_deg))
+        if tick.gauge is not None:
+            g = tick.gauge
+            node.publish(self._pressure, m.ChamberPressure(t=t0 + g.t, source="sim", gauge=self.cfg.chamber.gauge,
+                                                           status=g.status, pressure_pa=g.pressure_pa))
         for fault, phase in tick.fault_events:
             node.event("warning" if phase == "start" else "info", f"fault_{phase}",
                        f"fault {fault.kind} on {fault.target} {'begins' if phase == 'start' else 'ends'}",
@@ -276,7 +320,9 @@ class RigNode:
                     time.sleep(_FIRST_PUT_SETTLE_S)
                 if not master.wait_until(sim.t):
                     break
+                self._take_permits(master.settled_t)
                 self._apply_pending(sim.t)
+                self._gate_thrusters(sim.t)
                 sim.advance()
                 stats.steps += 1
         finally:
@@ -297,6 +343,7 @@ class RigNode:
             if not clock.wait_until(slot):
                 break
             self._apply_pending(math.inf)
+            self._gate_thrusters(slot)
             self.publish(sim.observe())
             sim.advance()
             stats.steps += 1

@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from rig.chamber import Chamber, GaugeSample
 from rig.config import RigConfig
 from rig.disturbances import RigDisturbances
 from bridge.attitude import quat_z
@@ -49,6 +50,7 @@ class Tick:
     thrusters: ThrusterSample | None = None
     lamp: LampState | None = None
     fault_events: list[tuple[Fault, str]] = field(default_factory=list)
+    gauge: GaugeSample | None = None
 
 
 def _every(rate_hz: float, step_s: float) -> int:
@@ -59,8 +61,9 @@ class TruthSim:
     def __init__(self, cfg: RigConfig | None = None, seed: int | None = None):
         self.cfg = cfg = cfg or RigConfig()
         self.seed = cfg.sim.seed if seed is None else seed
-        dist_rng, sun_rng, gyro_rng, mag_rng, fault_rng = (
-            np.random.Generator(np.random.PCG64(s)) for s in np.random.SeedSequence(self.seed).spawn(5))
+        # spawn(n) children are keyed by index: the chamber's, added last, leaves the others' draws unchanged
+        dist_rng, sun_rng, gyro_rng, mag_rng, fault_rng, chamber_rng = (
+            np.random.Generator(np.random.PCG64(s)) for s in np.random.SeedSequence(self.seed).spawn(6))
         self.dt = cfg.sim.step_s
         testbed = cfg.sim.mode == "testbed"
         ini = cfg.initial
@@ -72,6 +75,8 @@ class TruthSim:
         self.lamp = Lamp(cfg.lamp)
         self.thrusters = ThrusterBank(cfg.em.thrusters, self.faults)
         self.sensors = SensorSuite(cfg, (sun_rng, gyro_rng, mag_rng), self.faults)
+        self.chamber = Chamber(cfg.chamber, self.faults, chamber_rng)
+        self._gauge_every = _every(cfg.chamber.rate_hz, self.dt)
         self._k = 0
         self._truth_every = _every(cfg.sim.truth_rate_hz, self.dt)
         self._state_every = _every(cfg.sim.state_rate_hz, self.dt)
@@ -105,6 +110,8 @@ class TruthSim:
             tick.thrusters = ThrusterSample(t, tuple(thr.commands), tuple(thr.actual()), tuple(thr.thrusts_N()),
                                             thr.torque)
             tick.lamp = lamp
+        if k % self._gauge_every == 0:
+            tick.gauge = self.chamber.read(t)
         return tick
 
     def advance(self) -> None:
@@ -113,6 +120,7 @@ class TruthSim:
         thr, dist = self.thrusters, self.disturbances
         thr.advance(t, self.dt)
         dist.advance(self.dt)
+        self.chamber.advance(t, self.dt)
         tt = thr.torque
 
         def torque(qs: Quat, ws: Vec3) -> Vec3:

@@ -13,6 +13,7 @@ from pathlib import Path
 from bridge.commands import bus_options, node_options
 from bridge.deployment import Deployment
 from bridge.errors import InputError
+from bridge.interlock import add_arguments as interlock_options
 from bridge.lifecycle import stop_on_signals
 from bridge.node import Node
 
@@ -243,7 +244,7 @@ def cmd_session_manager(args: argparse.Namespace) -> int:
     with Node(args.name, dep, rig=args.rig) as node:
         clock = make_clock(node, args.fast, phase=0)  # a commander: it runs before the EM at a shared instant
         manager = SessionManager(node, clock, dep.to_args(), recordings,
-                                 echo=lambda line: print(line, flush=True), em=em)
+                                 echo=lambda line: print(line, flush=True), em=em, fresh_s=args.fresh_s)
         print(f"hil session-manager: listening on {node.keys.session('operator')}", flush=True)
         watcher = threading.Thread(target=lambda: (stop.wait(), clock.stop()), daemon=True)
         watcher.start()
@@ -426,4 +427,5 @@ def register(sub: argparse._SubParsersAction) -> None:
     node_options(p, "session", fast_help="fast mode: follow the published sim clock as a participant")
     p.add_argument("--recordings", default="recordings", help="folder for recordings it starts")
     p.add_argument("--rig-config", help="rig config whose [em] table is the EM model (the thrusters an abort stops)")
+    interlock_options(p, judge=False)
     p.set_defaults(func=cmd_session_manager)

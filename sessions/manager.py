@@ -6,6 +6,10 @@ running procedure itself, see sessions/runner.py; with none running, the manager
 `hil replay` child process: the recorded session republished with `source=replay`). Procedures run one at a time on the
 manager's own thread, so in fast mode the manager is the single sim-clock participant of the sessions package:
 idle, it asks for the clock in TICK_S steps; running, the procedure's waits do.
+
+The thrust interlock (bridge/interlock.py): a procedure that fires thrusters is refused at once, with the reason,
+while the interlock is known closed (and waits for its permit at its opening otherwise); an interlock that closes
+while no procedure runs still commands the EM safe. The override actions are the interlock authority's (the router).
 """
 
 from __future__ import annotations
@@ -24,6 +28,7 @@ from typing import Any, Callable
 from bridge import messages as m
 from bridge.clock import Clock
 from bridge.em_model import EMConfig
+from bridge.interlock import OVERRIDE, OVERRIDE_CLEAR, InterlockConfig, PermitGate
 from bridge.lifecycle import die_with_parent
 from bridge.node import Node
 from sessions.procedures import PROCEDURES, ParamError, Procedure
@@ -37,7 +42,8 @@ REPLAY_SPEED_MAX = 1000.0
 
 class SessionManager:
     def __init__(self, node: Node, clock: Clock, recorder_args: list[str], recordings: Path = Path("recordings"),
-                 echo: Callable[[str], None] = print, em: EMConfig | None = None) -> None:
+                 echo: Callable[[str], None] = print, em: EMConfig | None = None,
+                 fresh_s: float = InterlockConfig.fresh_s) -> None:
         self.node, self.clock, self.echo = node, clock, echo
         self.em = em or EMConfig()  # the EM model whose thrusters an abort stops
         self.recorder_args = recorder_args  # bus options for a `hil record` child
@@ -48,6 +54,7 @@ class SessionManager:
         self.replayer: subprocess.Popen | None = None
         self.verdicts: list[tuple[str, str]] = []
         self.safing = Safing(node, clock, self.em)  # outlives each run: an abort is confirmed even after its run has ended
+        self.gate = PermitGate(fresh_s).listen(node, on_change=self._on_interlock_change)
         node.subscribe(node.keys.session("operator"), self._on_operator, m.OperatorCommand)
 
     def _on_operator(self, cmd: m.OperatorCommand, _key: str) -> None:
@@ -68,6 +75,8 @@ class SessionManager:
             self._stop_recording()
         elif cmd.action == "replay":
             self._replay(cmd.args)
+        elif cmd.action in (OVERRIDE, OVERRIDE_CLEAR):
+            pass  # the interlock authority's (bridge/interlock.py), in the router
         else:
             self.node.event("warning", "operator_command_unknown", f"unknown operator action {cmd.action!r}")
 
@@ -91,6 +100,15 @@ class SessionManager:
                 t=self.clock.now(), source="sim", procedure=name, step="start", state="aborted", verdict="aborted",
                 detail=str(exc)))
             return
+        why = self.gate.closed_because(self.clock.now()) if proc.needs_thrusters and self.gate.last else ""
+        if why:  # known closed (before any verdict is heard, the run's opening waits for one)
+            self.node.count("procedures_refused")
+            self.node.event("error", "procedure_refused", f"{cmd.operator or '?'}: {name} not started: {why}",
+                            procedure=name, reason=why)
+            self.node.publish(self.node.keys.session("procedure"), m.ProcedureStatus(
+                t=self.clock.now(), source="sim", procedure=name, step="interlock", state="aborted",
+                verdict="aborted", detail=f"refused to start: {why}"))
+            return
         if self.running is not None or not self._starts.empty():
             self.node.event("warning", "procedure_busy", f"{cmd.operator or '?'}: {name} not started: "
                             f"{self.running.procedure.name if self.running else 'another'} procedure comes first")
@@ -99,13 +117,18 @@ class SessionManager:
 
     def _run(self, proc: Procedure, params: dict[str, Any], operator: str) -> None:
         ctx = ProcedureContext(self.node, self.clock, proc, params, operator=operator, echo=self.echo, em=self.em,
-                               safing=self.safing)
+                               safing=self.safing, gate=self.gate)
         self.running = ctx
         try:
             self.verdicts.append((proc.name, ctx.execute()))
         finally:
             self.running = None
             ctx.close()
+
+    def _on_interlock_change(self, msg: m.Interlock) -> None:
+        """A closing interlock with no procedure running (a running one aborts itself): the EM made safe anyway."""
+        if not msg.permit and self.running is None:
+            self.safing.command_off(f"interlock closed: {msg.reason}")
 
     def loop(self, stop: threading.Event) -> None:
         """Run procedures as they are asked for until `stop`."""

@@ -8,6 +8,11 @@ telemetry reads every thruster at 0 (sessions/safing.py); then it records why (a
 ProcedureStatus). No parameter takes part in an abort: the thrusters and the gyro range are the EM model's, and the
 over-rate test is written `not rate <= limit`, so even a NaN limit aborts.
 
+A procedure that fires thrusters (`needs_thrusters`) is one of the thrust interlock's gates (bridge/interlock.py): it
+starts only with a fresh permit (its opening step waits at most PERMIT_WAIT_S for one, then refuses, saying why), and
+once it has one, an Interlock that closes aborts it from the callback that hears it, and a permit gone stale (the
+router or the gauge silent) aborts it at the next tick: both within one control cycle.
+
 Time is testbed time throughout: `wait` goes through the node's clock, so in fast mode the procedure is a lockstep
 participant of the sim clock and a 5-minute test takes as long as the machine needs, not 5 minutes.
 """
@@ -26,6 +31,7 @@ from bridge import messages as m
 from bridge.attitude import attitude_error, quat_z
 from bridge.clock import Clock
 from bridge.em_model import EMConfig
+from bridge.interlock import PermitGate
 from bridge.node import Node
 from sessions.procedures.base import Procedure
 from sessions.safing import Safing
@@ -34,6 +40,7 @@ log = logging.getLogger(__name__)
 TICK_S = 0.1  # the procedure's own cycle: the FSW's 10 Hz design rate, five times the EM's 2 Hz
 FINAL = {"pass": "passed", "fail": "failed", "aborted": "aborted"}
 SAFE_WAIT_S = 5.0  # testbed s a run waits at its end for the EM to confirm every thruster off (ten 2 Hz cycles)
+PERMIT_WAIT_S = 5.0  # testbed s a procedure that fires thrusters waits for the interlock's permit before refusing
 
 
 def ground_command(node: Node, t: float, command: str, int_arg: int = 0, args: tuple[float, ...] = ()) -> None:
@@ -52,7 +59,7 @@ class ProcedureContext:
 
     def __init__(self, node: Node, clock: Clock, procedure: Procedure, params: dict[str, Any],
                  operator: str = "", echo: Callable[[str], None] | None = None, em: EMConfig | None = None,
-                 safing: Safing | None = None) -> None:
+                 safing: Safing | None = None, gate: PermitGate | None = None) -> None:
         self.node, self.clock, self.procedure, self.p = node, clock, procedure, params
         self.em = em or EMConfig()  # the EM model: its thrusters go off on an abort, its gyro range bounds a run
         self._own_safing = safing is None
@@ -69,6 +76,8 @@ class ProcedureContext:
         self.errors: list[tuple[float, float, float]] = []  # (t, attitude error deg, rate error deg/s) per estimate
         self.checks: list[tuple[str, bool, str]] = []
         self.abort_reason: str | None = None
+        self.gate = gate
+        self._permitted = False  # the run has had its interlock permit: from now on losing it aborts
         self.step_name = "start"
         self.t_start = clock.now()
         keys = node.keys
@@ -78,7 +87,11 @@ class ProcedureContext:
             node.subscribe(keys.gyro("*"), self._on_gyro, m.Gyro),
             node.subscribe(keys.lamp, self._on_lamp, m.Lamp),
             node.subscribe(keys.session("operator"), self._on_operator, m.OperatorCommand),
+            node.subscribe(keys.interlock, self._on_interlock, m.Interlock),
         ]
+        if self.gate is None:
+            self.gate = PermitGate()
+            self._subs.append(node.subscribe(keys.interlock, lambda msg, _k: self.gate.update(msg), m.Interlock))
 
     # --- what the procedure sees --------------------------------------------------------------------------------
 
@@ -113,6 +126,19 @@ class ProcedureContext:
         if msg.action == "abort":
             self.abort(f"operator abort{' by ' + msg.operator if msg.operator else ''}"
                        f"{': ' + str(msg.args['reason']) if msg.args.get('reason') else ''}")
+
+    def _on_interlock(self, msg: m.Interlock, _key: str) -> None:
+        if self._permitted and not msg.permit:
+            self.abort(f"interlock closed: {msg.reason}")
+
+    def require_permit(self) -> None:
+        """Wait (at most PERMIT_WAIT_S) for a fresh interlock permit; without one, refuse to go on, saying why."""
+        if not self.wait_for(lambda: self.gate.open(self.now()), PERMIT_WAIT_S, "the thrust interlock's permit"):
+            self.abort(f"refused to start: {self.gate.closed_because(self.now())}")
+            self._raise_if_aborted()
+        self._permitted = True
+        last = self.gate.last
+        self.note(f"interlock permits: {last.reason if last else ''}")
 
     def now(self) -> float:
         return self.clock.now()
@@ -223,6 +249,8 @@ class ProcedureContext:
             self.abort(f"truth lost: no truth angle for {now[0] - truth_at[0]:.1f} s")
         elif self._silent(tlm_at, now, self.p["telemetry_timeout_s"]):
             self.abort(f"telemetry silent for {now[0] - tlm_at[0]:.1f} s")
+        elif self._permitted and (why := self.gate.closed_because(now[0])):
+            self.abort(why)
         elif now[0] - self.t_start > self.p["start_timeout_s"] and -math.inf in (truth_at[0], tlm_at[0]):
             self.abort(f"no {'truth' if truth_at[0] == -math.inf else 'EM telemetry'} after "
                        f"{self.p['start_timeout_s']:g} s")

@@ -16,7 +16,14 @@ def test_example_config_loads() -> None:
     names = [s.name for s in cfg.specs(Path("x.mcap"))]
     assert "link" in names and "em" not in names
     link = next(s for s in cfg.specs(Path("x.mcap")) if s.name == "link")
-    assert link.argv == ["link", "--can", "socketcan:can0", "--session", "x.mcap"]  # its CAN log beside the session
+    assert link.argv == ["link", "--can", "socketcan:can0", "--fresh-s", "1.0", "--session", "x.mcap"]  # CAN log beside
+    # The chamber: a real gauge as its own node, the chamber channel on hardware, the interlock's limit to the router
+    gauge = next(s for s in cfg.specs(Path("x.mcap")) if s.name == "gauge")
+    assert gauge.argv == ["chamber", "gauge", "--port", "/dev/ttyUSB1"]
+    assert cfg.routing.modes["chamber"] == "hw" and cfg.routing.interlock.limit_pa == 1.0e-2
+    route = next(s for s in cfg.specs(Path("x.mcap")) if s.name == "route")
+    assert route.argv[route.argv.index("--limit-pa") + 1] == "0.01" and "chamber=hw" in route.argv
+    assert "gauge" not in [s.name for s in TestbedConfig().specs(Path("x.mcap"))]  # simulated chamber: no gauge node
 
 
 @pytest.mark.parametrize("text, words", [
@@ -26,6 +33,8 @@ def test_example_config_loads() -> None:
     ('[nodes]\nrun = ["rig", "toaster"]', ["toaster"]),
     ('bogus = 1', ["bogus"]),
     ('rig = [', ["TOML"]),
+    ('[chamber]\nlimit_pa = -1.0', ["chamber", "limit_pa"]),
+    ('[chamber]\nfresh_s = "soon"', ["chamber.fresh_s"]),
 ])
 def test_malformed_config_names_key(tmp_path: Path, text: str, words: list[str]) -> None:
     f = tmp_path / "bad.toml"

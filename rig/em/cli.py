@@ -10,6 +10,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from bridge.commands import node_options
+from bridge.interlock import add_arguments as interlock_options
 
 if TYPE_CHECKING:
     from bridge.clock import SimClock
@@ -133,7 +134,7 @@ def _start_link_node(transport, dep: Deployment, args: argparse.Namespace, stop,
         node = Node(args.link_name, dep, rig=args.rig, clock=own_clock)
         clock = node.clock
         link_node = LinkNode(node, transport, source="sim", ledger_peer=args.name if em_clock else None,
-                             can_log=can_log)
+                             can_log=can_log, fresh_s=args.fresh_s)
         ready.set()
         try:
             link_node.run(stop)
@@ -177,4 +178,5 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--link-name", default="link", help="node name of the --with-link link node (default link)")
     p.add_argument("--session", metavar="FILE.mcap", help="with --with-link: the raw link to FILE.can.log beside this "
                                                            "session recording (the testbed passes it)")
+    interlock_options(p, judge=False)  # the --with-link link's gate
     p.set_defaults(func=cmd_em)

@@ -11,6 +11,7 @@ from sessions.procedures.control import close_loop, settle_and_hold
 
 class AngleSlew(Procedure):
     name = "angle-slew"
+    needs_thrusters = True
     summary = "slew through a commanded angle and hold it"
     thesis = "5.3.2, Table 6.1"
     params = (

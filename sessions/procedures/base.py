@@ -85,6 +85,8 @@ class Procedure(ABC):
     summary: ClassVar[str]
     thesis: ClassVar[str]  # where the thesis describes it
     params: ClassVar[tuple[Param, ...]]
+    # Fires thrusters: runs only with the thrust interlock's permit, and is aborted when it closes (bridge/interlock.py).
+    needs_thrusters: ClassVar[bool] = False
     COMMON: ClassVar[tuple[Param, ...]] = (
         Param("telemetry_timeout_s", 3.0, "s", "abort if no EM telemetry for this long (6 cycles at 2 Hz)",
               (0.5, 60.0)),
@@ -126,7 +128,11 @@ class Procedure(ABC):
         """The steps, commands, waits and checks of one run."""
 
     def prepare(self, ctx: "ProcedureContext", p: dict[str, Any]) -> None:
-        """The common opening of every procedure: wait for the rig, make it safe, confirm the initial condition."""
+        """The common opening of every procedure: the interlock's permit (if it fires thrusters), wait for the rig,
+        make it safe, confirm the initial condition."""
+        if self.needs_thrusters:
+            ctx.step("interlock", "waiting for the thrust interlock's permit")
+            ctx.require_permit()
         ctx.step("connect", "waiting for truth and EM telemetry")
         if not ctx.wait_for(lambda: ctx.truth is not None and ctx.attitude is not None, p["start_timeout_s"],
                             "truth and EM telemetry"):

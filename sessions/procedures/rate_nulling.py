@@ -12,6 +12,7 @@ from sessions.procedures.control import close_loop, settle_and_hold
 
 class RateNulling(Procedure):
     name = "rate-nulling"
+    needs_thrusters = True
     summary = "null an initial spin and hold the commanded attitude"
     thesis = "5.3.1, Table 6.1"
     params = (

@@ -15,6 +15,7 @@ from sessions.procedures.control import angle_error, close_loop, hold, track
 
 class RateSlew(Procedure):
     name = "rate-slew"
+    needs_thrusters = True
     summary = "slew at a commanded rate, the attitude command ramping with it"
     thesis = "5.3.3, Table 6.1"
     params = (

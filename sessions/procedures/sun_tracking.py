@@ -24,6 +24,7 @@ from sessions.procedures.control import angle_error, close_loop, hold, track
 
 class SunTracking(Procedure):
     name = "sun-tracking"
+    needs_thrusters = True
     summary = "keep face 3 toward a lamp moving on a circle"
     thesis = "5.3.4, Table 6.1"
     params = (
