@@ -200,7 +200,8 @@ class InterlockAuthority:
             changed, self._permit = permit != self._permit, permit
             self.judged_at = now
         active = ovr is not None and now < ovr.until
-        pressure = last.pressure_pa if last is not None and last.status == "ok" else None
+        fresh = last is not None and now - last.t <= self.config.fresh_s and last.status == "ok"
+        pressure = last.pressure_pa if fresh else None  # a stale reading is no pressure
         msg = m.Interlock(t=now, source="sim", permit=permit, reason=reason, limit_pa=self.config.limit_pa,
                           pressure_pa=pressure, override=active, override_by=ovr.operator if active else "")
         if ovr is not None and not active:

@@ -9,13 +9,10 @@ wire the EM sits on, or whether it sat there yesterday.
 from __future__ import annotations
 
 import collections
-import fcntl
 import os
 import select
-import termios
 import threading
 import time
-import tty
 from collections.abc import Callable
 from pathlib import Path
 from typing import Protocol
@@ -24,6 +21,7 @@ from urllib.parse import parse_qsl
 import can
 import serial
 
+from bridge.pty import PtyMaster
 from fsw_link.can_log import read_log
 from fsw_link.framing import Deframer, encode_frame
 from fsw_link.stats import LinkStats
@@ -173,39 +171,6 @@ class ReplayBus(can.BusABC):
     def shutdown(self) -> None:
         super().shutdown()
         self._frames.close()  # closes the log file
-
-
-class PtyMaster:
-    """The master end of a pty pair as a `Port`; it keeps the slave open so reads never hit EIO."""
-
-    def __init__(self) -> None:
-        self._fd, self._slave_fd = os.openpty()
-        tty.setraw(self._slave_fd, termios.TCSANOW)  # no echo, no line editing before the far side opens it
-        self.slave_path = os.ttyname(self._slave_fd)
-
-    def fileno(self) -> int:
-        return self._fd
-
-    def read(self, size: int) -> bytes:
-        return os.read(self._fd, size)
-
-    def write(self, data: bytes) -> int:
-        view = memoryview(data)
-        while view:
-            select.select([], [self._fd], [])
-            view = view[os.write(self._fd, view):]
-        return len(data)
-
-    @property
-    def in_waiting(self) -> int:
-        return int.from_bytes(fcntl.ioctl(self._fd, termios.FIONREAD, b"\0\0\0\0"), "little")
-
-    def close(self) -> None:
-        for fd in (self._fd, self._slave_fd):
-            try:
-                os.close(fd)
-            except OSError:
-                pass
 
 
 def open_pty(stats: LinkStats | None = None) -> tuple[SerialBus, str]:
