@@ -30,7 +30,7 @@ from dashboard.access import Access, Commander
 from dashboard.config import DashboardConfig
 from dashboard.controls import Controls
 from dashboard.glance import Glance
-from dashboard.plots import headings, plot_specs, uplot_options, window_data, x_scale
+from dashboard.plots import headings, plot_specs, scales, uplot_options, window_data
 from dashboard.scene import RigScene
 from dashboard.status import Status, block, esc
 from dashboard.telemetry import Telemetry
@@ -82,8 +82,8 @@ class _Page:
 
             def set_window(_e: viser.GuiEvent) -> None:
                 self.window_s = labels[self.window.value]
-                for handle in self.plots:
-                    handle.scales = x_scale(self.window_s)
+                for handle, spec in zip(self.plots, dash.specs):
+                    handle.scales = scales(spec, self.window_s)
 
             self.window.on_update(set_window)
             self._sent: list[tuple[np.ndarray, ...] | None] = [None] * len(dash.specs)
@@ -180,6 +180,8 @@ class Dashboard:
         sub(k.health("*"), st.on_health, m.NodeHealth)
         sub(k.health("*"), self.glance.on_health, m.NodeHealth)
         sub(k.chamber(), self.glance.on_chamber)  # any testbed message: see glance.py
+        sub(k.pressure(), tm.on_pressure, m.ChamberPressure)
+        sub(k.interlock, tm.on_interlock, m.Interlock)
         sub(k.routing("**"), st.on_source, m.SourceSelection)
         sub(k.session("procedure"), st.on_procedure, m.ProcedureStatus)
         sub(k.session("event"), st.on_event, m.SessionEvent)

@@ -3,9 +3,11 @@
 1. the procedure, its step and state, and its verdict;
 2. the attitude- and rate-determination errors now, against the tolerances of the procedure that runs (its
    `att_tol_deg` / `rate_tol_deg_s` parameters; `[glance]` in dashboard.toml when none runs or it has none);
-3. the chamber and its interlocks, only while a message arrives under `tsat/<rig>/chamber/**` (there is no
-   chamber message type yet: when `bridge/messages.py` gains one, it decodes here as it is, its fields shown by
-   name, and a false or "open"/"tripped"/"fault" field whose name says interlock turns the row red);
+3. the chamber and its interlocks, only while a message arrives under `tsat/<rig>/chamber/**`: the thrust
+   interlock (PERMITS in green, CLOSED in red with its reason, OVERRIDDEN in amber with who; a verdict older than
+   INTERLOCK_STALE_S of testbed time reads as closed, as every gate then is), the chamber pressure with its source
+   and the gauge's status, and any other chamber message by its fields (a false or "open"/"tripped"/"fault" field
+   whose name says interlock turns the row red);
 4. every node that is not healthy: silent (no heartbeat for `STALE_S`) or counting errors or overruns in the
    last `RECENT_S` of wall time (a count that stopped growing is history, on the Status tab);
 5. every channel meant for hardware (mode `hw` or `auto`) that runs on simulation now, with the router's reason.
@@ -36,6 +38,7 @@ ROW = ('<div data-glance="{key}" style="display:flex;gap:10px;align-items:baseli
 STATE_COLOR = {"running": "#1971c2", "passed": GREEN, "failed": RED, "aborted": RED, "error": RED}
 VERDICT_COLOR = {"pass": GREEN}
 BAD_WORDS = ("open", "tripped", "fault", "unsafe", "fail")
+INTERLOCK_STALE_S = 1.0  # bridge.interlock.InterlockConfig.fresh_s: a gate holding a verdict this old is closed
 
 
 def _row(key: str, label: str, body: str, color: str) -> str:
@@ -55,7 +58,7 @@ class Glance:
         self._clock = clock
         self._lock = threading.Lock()
         self._errors: dict[str, deque[tuple[float, float]]] = {}  # node -> (when, its error counters' sum)
-        self.chamber: m.Msg | None = None
+        self.chamber: dict[str, m.Msg] = {}  # the latest chamber message of each type
 
     def on_health(self, msg: m.NodeHealth, _key: str = "") -> None:
         total = sum(msg.counters.get(k, 0.0) for k in ERROR_COUNTERS)
@@ -68,7 +71,7 @@ class Glance:
 
     def on_chamber(self, msg: m.Msg, _key: str = "") -> None:
         with self._lock:
-            self.chamber = msg
+            self.chamber[type(msg).__name__] = msg
 
     def recent_errors(self, node: str) -> float:
         """How many errors and overruns `node` counted in about the last RECENT_S."""
@@ -115,22 +118,39 @@ class Glance:
                 f"{stale}<br>{limit}({origin})</span>")
         return _row("errors", "Errors now", body, GREEN if att_ok and rate_ok and not stale else RED)
 
-    def chamber_row(self) -> str:
-        """Only while a chamber message exists; every field by name, an interlock that is not made in red."""
+    def chamber_row(self, t_now: float = math.nan) -> str:
+        """Only while a chamber message exists: the interlock first, then the pressure, then anything else."""
         with self._lock:
-            msg = self.chamber
-        if msg is None:
+            msgs = dict(self.chamber)
+        if not msgs:
             return ""
-        bad = False
-        cells = []
-        for name, value in msgspec.structs.asdict(msg).items():
-            if name in ("t", "source"):
-                continue
-            alarm = "interlock" in name and (value is False or str(value).lower() in BAD_WORDS)
-            bad |= alarm
-            text = f"{esc(name)} {esc(value)}"
-            cells.append(_b(text, RED) if alarm else text)
-        return _row("chamber", "Chamber", " · ".join(cells), RED if bad else GREEN)
+        color, cells = GREEN, []
+        lock = msgs.pop("Interlock", None)
+        if isinstance(lock, m.Interlock):
+            age = t_now - lock.t
+            if age > INTERLOCK_STALE_S:
+                color, word = RED, f"CLOSED (no verdict for {age:.0f} s)"
+            elif not lock.permit:
+                color, word = RED, "CLOSED"
+            elif lock.override:
+                color, word = AMBER, f"OVERRIDDEN by {esc(lock.override_by)}"
+            else:
+                word = "PERMITS"
+            cells.append(f"interlock {_b(word, color)}: {esc(lock.reason)}")
+        pressure = msgs.pop("ChamberPressure", None)
+        if isinstance(pressure, m.ChamberPressure):
+            value = f"{pressure.pressure_pa:.3g} Pa" if pressure.pressure_pa is not None else "no reading"
+            cells.append(f"pressure <b>{value}</b> ({esc(pressure.source)}, {esc(pressure.gauge)} "
+                         f"{esc(pressure.status)})")
+        for msg in msgs.values():
+            for name, value in msgspec.structs.asdict(msg).items():
+                if name in ("t", "source"):
+                    continue
+                alarm = "interlock" in name and (value is False or str(value).lower() in BAD_WORDS)
+                color = RED if alarm else color
+                text = f"{esc(name)} {esc(value)}"
+                cells.append(_b(text, RED) if alarm else text)
+        return _row("chamber", "Chamber", " · ".join(cells), color)
 
     def nodes_row(self) -> str:
         now = self._clock()
@@ -159,7 +179,7 @@ class Glance:
                     RED)
 
     def html(self, latest_estimate: tuple[float, Any] | None, t_now: float, truth_since: float | None) -> str:
-        rows = (self.procedure_row(), self.errors_row(latest_estimate, t_now, truth_since), self.chamber_row(),
+        rows = (self.procedure_row(), self.errors_row(latest_estimate, t_now, truth_since), self.chamber_row(t_now),
                 self.nodes_row(), self.sources_row())
         return '<div style="padding:4px 8px 8px">' + "".join(rows) + "</div>"
 

@@ -16,6 +16,7 @@ from bridge.em_model import N_FACES
 from dashboard.telemetry import Telemetry, Trace
 
 STALE_S = 5.0
+LIMIT_UNKNOWN_PA = 1.0e-2  # drawn until an interlock verdict says the configured limit (bridge/interlock.py default)
 FACE_COLOURS = ("#d62728", "#2ca02c", "#1f77b4", "#ff7f0e", "#9467bd", "#17becf")
 Columns = list[np.ndarray]
 
@@ -37,6 +38,7 @@ class PlotSpec:
     series: tuple[dict, ...]
     columns: Callable[[Telemetry, np.ndarray], Columns]
     feed: Callable[[Telemetry], list[Trace | None]]  # the traces behind it, to say when they have gone quiet
+    log_y: bool = False  # a logarithmic y axis (the chamber pressure spans ten decades from vent to vacuum)
 
     def since(self, tm: Telemetry) -> float | None:
         """Testbed time of the first sample of any of its traces (None: no data yet)."""
@@ -65,6 +67,12 @@ def plot_specs(n_thrusters: int) -> tuple[PlotSpec, ...]:
 
     colour = [FACE_COLOURS[i % len(FACE_COLOURS)] for i in range(n_thrusters)]
 
+    def chamber(tm: Telemetry, g: np.ndarray) -> Columns:
+        """Pressure and the interlock's limit; before any reading both hold the limit (a log axis has no 0)."""
+        limit = np.full(len(g), tm.limit_pa or LIMIT_UNKNOWN_PA)
+        rows = tm.pressure.at(g)
+        return [limit if rows is None else rows[:, 0], limit]
+
     def estimate(tm: Telemetry) -> list[Trace | None]:
         return [tm.estimate]
 
@@ -88,6 +96,9 @@ def plot_specs(n_thrusters: int) -> tuple[PlotSpec, ...]:
                  lambda tm: [tm.thrusters]),
         PlotSpec("Filter covariance trace", (_series("trace P", "#8c564b"),),
                  lambda tm, g: [_col(tm.estimate, 4, g)], estimate),
+        PlotSpec("Chamber pressure (Pa, log)", (_series("pressure", "#222222"),
+                                                _series("interlock limit", "#c92a2a", dashed=True)),
+                 chamber, lambda tm: [tm.pressure], log_y=True),
     )
 
 
@@ -115,8 +126,13 @@ def x_scale(span_s: float) -> dict:
     return {"x": {"time": False, "auto": False, "range": [-span_s, 0.0]}}
 
 
+def scales(spec: PlotSpec, span_s: float) -> dict:
+    """The plot's uPlot scales: x fixed to the window; y logarithmic where the spec says so."""
+    return {**x_scale(span_s), **({"y": {"distr": 3, "log": 10}} if spec.log_y else {})}
+
+
 def uplot_options(spec: PlotSpec, span_s: float) -> dict:
     """Keyword arguments of GuiApi.add_uplot for one plot (its data is set on the first refresh)."""
-    return dict(series=({"label": "s"}, *spec.series), title=spec.title, scales=x_scale(span_s),
+    return dict(series=({"label": "s"}, *spec.series), title=spec.title, scales=scales(spec, span_s),
                 axes=({"label": "s before latest"}, {"size": 64}), aspect=2.2,
                 legend={"show": True, "live": False})

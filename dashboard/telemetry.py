@@ -111,6 +111,8 @@ class Telemetry:
         self.thrusters: Trace | None = None               # commanded..., actual...
         self.n_thrusters = 0
         self.vision = Trace(2, h)                         # angle deg, quality
+        self.pressure = Trace(1, h)                       # the selected chamber pressure, Pa (readings only)
+        self.limit_pa: float | None = None                # the interlock's limit, from its verdicts
         self.vision_latest: m.VisionAngle | None = None
         self.scene = Scene()
         self.t_latest = -math.inf
@@ -183,6 +185,16 @@ class Telemetry:
         with self.lock:
             self._seen(msg.t)
             self.scene.lamp = msg
+
+    def on_pressure(self, msg: m.ChamberPressure, _key: str = "") -> None:
+        if msg.pressure_pa is not None and msg.pressure_pa > 0.0:  # a log plot: no reading is a gap held over
+            with self.lock:
+                self._seen(msg.t)
+                self.pressure.append(msg.t, (msg.pressure_pa,))
+
+    def on_interlock(self, msg: m.Interlock, _key: str = "") -> None:
+        with self.lock:
+            self.limit_pa = msg.limit_pa
 
     def on_vision(self, msg: m.VisionAngle, _key: str = "") -> None:
         with self.lock:

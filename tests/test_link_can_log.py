@@ -104,7 +104,7 @@ def test_a_session_can_log_replayed_through_hil_link_records_the_same_telemetry(
         for k in range(CYCLES):
             for name, values in em_cycle(rng, 100.0 + 0.5 * k):
                 em.send(name, values)
-        pub.publish(pub.keys.em_cmd, m.GroundCommand(t=1.0, t_exec=0.0, command="CONTROL", int_arg=1))
+        pub.publish(pub.keys.em_cmd, m.GroundCommand(t=1.0, t_exec=0.0, command="ESTIMATOR", int_arg=1))  # not thrust-making: no interlock permit needed
         wait_for(lambda: all(len(listener.telemetry.get(k, [])) == CYCLES for k in EM_KEYS))
         wait_for(lambda: any(r.name == "CMD_GROUND" for r in em.records(timeout=0.05)))
         pub.publish(pub.keys.session("event"), m.SessionEvent(t=0.0, severity="info", node="session",

@@ -163,10 +163,10 @@ def test_hil_link_over_a_pty_from_its_own_process(make_node, deployment):
                  timeout=30, every=0.2)
         assert listener.telemetry["status"][-1].source == "hw"
         pub = listener.node
-        pub.publish(pub.keys.em_cmd, m.GroundCommand(t=1.0, t_exec=0.0, command="CONTROL", int_arg=1))
+        pub.publish(pub.keys.em_cmd, m.GroundCommand(t=1.0, t_exec=0.0, command="ESTIMATOR", int_arg=1))  # not thrust-making: no interlock permit needed
         got = []
         wait_for(lambda: got.extend(em.records(timeout=0.05)) or any(r.name == "CMD_GROUND" for r in got))
-        assert [r.values["ground_cmd_num"] for r in got if r.name == "CMD_GROUND"] == [4]
+        assert [r.values["ground_cmd_num"] for r in got if r.name == "CMD_GROUND"] == [5]
     finally:
         proc.send_signal(signal.SIGINT)
         proc.wait(timeout=10)

@@ -14,8 +14,9 @@ from rig.node import RigNode
 from conftest import wait_for
 
 
-def _fast_session(make_node, name_suffix: str, seed: int):
-    """Run the rig for 2 s in fast mode with a participant that fires a thruster at t = 0.5 and a fault at 1.0."""
+def _fast_session(make_node, name_suffix: str, seed: int, permit: bool = True):
+    """Run the rig for 2 s in fast mode with a participant that fires a thruster at t = 0.5 and a fault at 1.0,
+    and (`permit`) renews the thrust interlock's permit every 0.1 s, as the router does on each pressure sample."""
     rig_node, probe = make_node("rig", rig=f"r{name_suffix}"), make_node("probe", rig=f"r{name_suffix}")
     truth: list[m.TruthAttitude] = []
     gyro: list[m.Gyro] = []
@@ -31,6 +32,7 @@ def _fast_session(make_node, name_suffix: str, seed: int):
         for k in range(20):                     # a 10 Hz participant, like the FSW
             t = 0.1 * k
             clock.wait_until(t)
+            probe.publish(probe.keys.interlock, m.Interlock(t=t, permit=permit, reason="test", limit_pa=0.01))
             if k == 0:   # declare the publishers early, as the FSW does by commanding every cycle (see rig/node.py)
                 probe.publish(probe.keys.thruster_cmd, m.ThrusterCommand(t=t, levels=[0.0, 0.0]))
                 probe.publish(probe.keys.fault, m.FaultInjection(t=t, target="mag", kind="bias", t_start=99.0))
@@ -46,18 +48,18 @@ def _fast_session(make_node, name_suffix: str, seed: int):
     th.join(5)
     wait_for(lambda: len(truth) == 200)
     clock.stop()
-    return stats, truth, gyro, events
+    return stats, truth, gyro, events, rig_node
 
 
 def test_fast_mode_is_deterministic_and_commands_act_one_step_later(make_node):
-    stats, truth, gyro, events = _fast_session(make_node, "a", seed=3)
+    stats, truth, gyro, events, _ = _fast_session(make_node, "a", seed=3)
     assert stats.steps == 200
     rates = {round(msg.t, 6): msg.w[2] for msg in truth}
     # Stamped 0.5, applied from the step 0.51 -> 0.52: before it only the 1e-9 rad/s random-walk wander.
     assert rates[0.52] - rates[0.51] > 50 * abs(rates[0.51] - rates[0.5])
     assert all(g.rate_rad_s == 0.0 for g in gyro if g.t >= 1.2) and any(g.rate_rad_s != 0 for g in gyro)
     wait_for(lambda: any(e.kind == "fault_start" for e in events))
-    _, truth_b, gyro_b, _ = _fast_session(make_node, "b", seed=3)
+    _, truth_b, gyro_b, _, _ = _fast_session(make_node, "b", seed=3)
     assert [(x.t, x.q, x.w) for x in truth] == [(x.t, x.q, x.w) for x in truth_b]
     assert [(x.t, x.rate_rad_s) for x in gyro] == [(x.t, x.rate_rad_s) for x in gyro_b]
 
