@@ -1,5 +1,5 @@
 """The layer contract of pyproject.toml ([tool.importlinter]): the testbed keeps it, and the same contract catches an
-upward import (shown on a fixture tree of the six packages, where bridge imports sessions)."""
+upward import (shown on a fixture tree of the seven packages, where bridge imports sessions)."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ import tomllib
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-PACKAGES = ("bridge", "rig", "vision", "fsw_link", "sessions", "dashboard")
+PACKAGES = ("bridge", "rig", "vision", "fsw_link", "chamber", "sessions", "dashboard")
 
 
 def lint_imports(cwd: Path, pythonpath: Path) -> subprocess.CompletedProcess:
@@ -28,7 +28,7 @@ def test_the_testbed_keeps_its_layers() -> None:
 
 
 def _fixture(tmp_path: Path, upward: bool) -> Path:
-    """The six packages, each importing the one below it as the testbed does, and optionally bridge -> sessions."""
+    """The seven packages, each importing the one below it as the testbed does, and optionally bridge -> sessions."""
     tmp_path.mkdir()
     for pkg in PACKAGES:
         (tmp_path / pkg).mkdir()
@@ -36,6 +36,7 @@ def _fixture(tmp_path: Path, upward: bool) -> Path:
     (tmp_path / "bridge" / "node.py").write_text("")
     (tmp_path / "fsw_link" / "link.py").write_text("import bridge.node\n")
     (tmp_path / "vision" / "node.py").write_text("import bridge.node\n")
+    (tmp_path / "chamber" / "node.py").write_text("import bridge.node\n")
     (tmp_path / "rig" / "cli.py").write_text("import fsw_link.link\n")
     (tmp_path / "sessions" / "embedded.py").write_text("import rig.cli\nimport vision.node\n")
     (tmp_path / "dashboard" / "app.py").write_text("import rig.cli\n")
