@@ -105,8 +105,8 @@ def thrust_refusal(msg: m.Msg) -> str:
 
 class PermitGate:
     """A gate's view of the interlock: open only while the last Interlock heard was a permit stamped within
-    `fresh_s` of `now`. `listen` subscribes to the node's interlock key; `update` is for a caller that orders the
-    messages itself (the fast-mode rig)."""
+    `fresh_s` of `now`. `listen` subscribes to the node's interlock key (`on_change`: called when a verdict turns
+    from the one before); `update` is for a caller that orders the messages itself (the fast-mode rig)."""
 
     def __init__(self, fresh_s: float = InterlockConfig.fresh_s) -> None:
         self.fresh_s = fresh_s
@@ -117,7 +117,7 @@ class PermitGate:
         def handle(msg: m.Interlock, _key: str) -> None:
             before = self.last
             self.update(msg)
-            if on_change is not None and (before is None or before.permit != msg.permit):
+            if on_change is not None and before is not None and before.permit != msg.permit:
                 on_change(msg)
         node.subscribe(node.keys.interlock, handle, m.Interlock)
         return self
