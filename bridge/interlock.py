@@ -202,7 +202,7 @@ class InterlockAuthority:
         active = ovr is not None and now < ovr.until
         fresh = last is not None and now - last.t <= self.config.fresh_s and last.status == "ok"
         pressure = last.pressure_pa if fresh else None  # a stale reading is no pressure
-        msg = m.Interlock(t=now, source="sim", permit=permit, reason=reason, limit_pa=self.config.limit_pa,
+        msg = m.Interlock(t=now, source=self._trusted(), permit=permit, reason=reason, limit_pa=self.config.limit_pa,  # type: ignore[arg-type]
                           pressure_pa=pressure, override=active, override_by=ovr.operator if active else "")
         if ovr is not None and not active:
             self.node.event("warning", "interlock", f"interlock override by {ovr.operator} ended",

@@ -61,7 +61,7 @@ def test_the_authority_judges_the_trusted_pressure_and_takes_overrides(make_node
         assert not auth.judge(13.0)[0]
     finally:
         node.now = real_now  # type: ignore[method-assign]
-    wait_for(lambda: sum(e.kind == "interlock" for e in events) >= 10)
+    wait_for(lambda: any("cleared by bo" in e.text for e in events))  # the last one said: all are in
     said = [e for e in events if e.kind == "interlock"]
     assert any(e.severity == "critical" and e.data.get("operator") == "ana" and "OVERRIDDEN by ana" in e.text
                for e in said)

@@ -13,7 +13,9 @@ from bridge import messages as m
 from bridge.keys import Keys
 from conftest import run_hil
 from dashboard.glance import RED, Glance
+from dashboard.plots import plot_specs, uplot_options, window_data
 from dashboard.status import Status
+from dashboard.telemetry import Telemetry
 from rig.em.fswparam import load_fswparam
 
 pytestmark = pytest.mark.timeout(240)
@@ -49,6 +51,7 @@ def test_a_vent_halfway_aborts_the_run_within_one_cycle(tmp_path, endpoint):
     assert "interlock closed: chamber pressure" in aborted.text and aborted.severity == "critical"
     cycle = load_fswparam().cyc_period
     assert aborted.t - crossed.t <= cycle  # within one control cycle of the pressure rise
+    print(f"pressure crossed {LIMIT_PA:g} Pa at t = {crossed.t:.2f} s; aborted {aborted.t - crossed.t:.3f} s later")
     assert any(any(c.levels) for c in cmds if c.t < crossed.t)  # it was firing before
     after = [c for c in cmds if c.t > aborted.t + cycle + 1e-6]
     assert after and all(not any(c.levels) for c in after)  # every later thruster command 0
@@ -71,3 +74,15 @@ def test_a_vent_halfway_aborts_the_run_within_one_cycle(tmp_path, endpoint):
     assert "aborted" in glance.procedure_row() and f"solid {RED}" in row and "CLOSED" in row
     assert "at or above the limit" in row and "Pa" in row and 'data-glance="chamber"' in html
     assert math.isfinite(t_end)
+
+    # ... and its pressure plot: log scale, the vent's rise over four decades, the limit beside it.
+    tm = Telemetry(history_s=120.0)
+    for msg in topics[keys.pressure()]:
+        tm.on_pressure(msg)
+    for msg in topics[keys.interlock][-1:]:
+        tm.on_interlock(msg)
+    specs = plot_specs(2)
+    spec = next(sp for sp in specs if sp.log_y)
+    assert uplot_options(spec, 60.0)["scales"]["y"]["distr"] == 3
+    x, pressure, limit = window_data(tm, specs, 60.0, 600)[specs.index(spec)]
+    assert pressure.min() < 1e-3 and pressure.max() > 10.0 and set(limit) == {LIMIT_PA}
