@@ -6,6 +6,9 @@ one process, the testbed's key expressions and message types), and `LoopTestbed`
 rig's truth simulator and the virtual EM (rig.em.EmComputer) stepped together, the EM's telemetry turned into bus
 messages by the link's own bridge map, ground commands into link records by the same map, and the sensors the EM
 lacks fed to it as the source router does. Its clock is the simulation: a procedure that waits steps the rig.
+The thrust interlock works as on the bus: the router's authority (bridge/interlock.py) judges each of the simulated
+chamber's gauge readings and publishes its verdict to the procedure, and the rig's thrusters are held at 0 without a
+fresh permit.
 
 What the bus adds and this loop leaves out: the link's quantisation of commands and telemetry, the camera and the
 vision encoder (the truth is the simulator's), and delivery through Zenoh. `hil run` of the same row shows how
@@ -22,6 +25,7 @@ import msgspec
 import zenoh
 
 from bridge import messages as m
+from bridge.interlock import InterlockAuthority, InterlockConfig, PermitGate
 from bridge.keys import Keys
 from fsw_link.bridge_map import BridgeMap
 from fsw_link.dictionary import Record
@@ -90,6 +94,9 @@ class LoopTestbed:
         self._gyro_keys = [keys.gyro(face) for face in range(6)]
         self._tlm = {name: keys.em_telemetry(name) for name in ("status", "sensors", "attitude", "control")}
         bus.now = self.now
+        self.interlock = InterlockAuthority(bus, InterlockConfig(), lambda: "sim")  # type: ignore[arg-type]
+        self.gate = PermitGate(InterlockConfig.fresh_s)
+        bus.subscribe(keys.interlock, lambda msg, _k: self.gate.update(msg), m.Interlock)
         bus.subscribe(keys.em_cmd, self._on_ground_command, m.GroundCommand)
         bus.subscribe(keys.lamp_cmd, self._on_lamp, m.LampCommand)
         self.refused: list[str] = []
@@ -144,6 +151,10 @@ class LoopTestbed:
             self.bus.publish(self._truth_key, m.TruthAttitude(t=tr.t, q=tr.q, w=tr.w,
                                                               angle_deg=math.degrees(tr.angle_rad),
                                                               rate_deg_s=math.degrees(tr.w[2])))
+        if tick.gauge is not None:
+            g = tick.gauge
+            self.interlock.on_pressure("sim", m.ChamberPressure(t=g.t, gauge=self.sim.cfg.chamber.gauge,
+                                                                status=g.status, pressure_pa=g.pressure_pa))  # type: ignore[arg-type]
         if tick.lamp is not None:
             lp = tick.lamp
             self.bus.publish(self._lamp_key, m.Lamp(t=tick.t, position_m=lp.position_m, on=lp.on,
@@ -151,7 +162,7 @@ class LoopTestbed:
         if tick.t + 1e-9 < due:
             return
         self.em.cycle()
-        self.sim.command_thrusters(self.em.thr_cmd)
+        self.sim.command_thrusters(self.em.thr_cmd if self.gate.open(tick.t) else [0.0] * len(self.em.thr_cmd))
         seq = (self.em.fsw.time_cntr - 1) % 256          # the link's per-record sequence number
         for name, values in self.em.telemetry():
             try:

@@ -14,6 +14,7 @@ import pytest
 import fsw_link
 from bridge import Deployment, Node, SimClock, free_loopback_port
 from bridge import messages as m
+from bridge.interlock import InterlockAuthority, InterlockConfig
 from rig import RigConfig, TruthSim
 from rig.node import RigNode
 from rig.em import load_fswparam, quat_z
@@ -25,11 +26,16 @@ from rig.em.quat import angle_between
 
 class RigBench:
     """The real rig node (TruthSim, fast-mode clock master) and the testbed's side of the link: truth recorded
-    from the bus, the EM's missing channels forwarded to it as link injections when ``inject``."""
+    from the bus, the EM's missing channels forwarded to it as link injections when ``inject``, and the thrust
+    interlock's authority judging the simulated chamber, as the router does (its permits let the rig fire)."""
 
     def __init__(self, make_node, cfg: RigConfig, ground, inject: bool):
         self.node = make_node("rig")
         self.rig = RigNode(self.node, cfg, fast=True, camera=False)
+        route = make_node("route", clock=lambda n: SimClock(n, participant=False))
+        authority = InterlockAuthority(route, InterlockConfig(), lambda: "sim")
+        route.subscribe(route.keys.pressure("sim"), lambda msg, _k: authority.on_pressure("sim", msg),
+                        m.ChamberPressure)
         self.truth: list[m.TruthAttitude] = []
         self.node.subscribe(self.node.keys.truth("sim"), lambda msg, _k: self.truth.append(msg), m.TruthAttitude)
         if inject:
@@ -137,8 +143,11 @@ def _two_runs(cfg, p, flights, duration_s):
         wire = (fsw_link.Link(fsw_link.open_transport(f"can:virtual:{chan}")),
                 fsw_link.Link(fsw_link.open_transport(f"can:virtual:{chan}")))
         try:
-            computer, _, em_node, _ = fly_over_bus(lambda name: nodes.append(Node(name, dep)) or nodes[-1], wire,
-                                                   cfg, p, duration_s, flight=flight)
+            def make(name: str, **kw) -> Node:
+                nodes.append(Node(name, dep, **kw))
+                return nodes[-1]
+
+            computer, _, em_node, _ = fly_over_bus(make, wire, cfg, p, duration_s, flight=flight)
             tlm = [(r.name, dict(r.values)) for r in wire[1].records(timeout=0.2)]
             runs.append((computer.fsw.att_quat.copy(), computer.fsw.Q_kf.copy(), tlm))
             assert em_node.counters["sensor_wait_timeouts"] == 0
