@@ -128,7 +128,7 @@ class ProcedureContext:
                        f"{': ' + str(msg.args['reason']) if msg.args.get('reason') else ''}")
 
     def _on_interlock(self, msg: m.Interlock, _key: str) -> None:
-        if self._permitted and not msg.permit:
+        if self._permitted and not msg.permit and self.step_name != "done":  # done: already made safe
             self.abort(f"interlock closed: {msg.reason}")
 
     def require_permit(self) -> None:
