@@ -197,7 +197,8 @@ class InterlockAuthority:
             last, ovr = self._last, self._override
             if ovr is not None and now >= ovr.until:
                 self._override = None
-            changed, self._permit = permit != self._permit, permit
+            before, self._permit = self._permit, permit
+            changed = permit != before
             self.judged_at = now
         active = ovr is not None and now < ovr.until
         fresh = last is not None and now - last.t <= self.config.fresh_s and last.status == "ok"
@@ -209,7 +210,8 @@ class InterlockAuthority:
                             operator=ovr.operator, override=False)
         if changed:
             self.node.count("interlock_changes")
-            self.node.event("info" if permit else "critical", "interlock",
+            # critical when a permit is lost; a testbed that starts closed (nothing heard yet, vented) only warns
+            self.node.event("info" if permit else "critical" if before else "warning", "interlock",
                             f"interlock {'PERMITS' if permit else 'CLOSED'}: {reason}", permit=permit, reason=reason,
                             t=now)
         self.node.publish(self.node.keys.interlock, msg)
