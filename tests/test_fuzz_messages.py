@@ -219,6 +219,21 @@ def test_routing_commands(bus, sel, channel):
     no_new_errors(nodes, before)
 
 
+@HANDLERS
+@given(action=st.sampled_from(["interlock_override", "interlock_override_clear"]), operator=st.one_of(st.just(""),
+       st.text(max_size=8)), args=st.fixed_dictionaries({}, optional={"reason": junk, "duration_s": junk}),
+       pressure=decoded(m.ChamberPressure), origin=st.sampled_from(["hw", "sim"]))
+def test_interlock_commands(bus, action, operator, args, pressure, origin):
+    """The router's interlock authority: any override request and any chamber sample, judged or refused."""
+    nodes, parts = bus
+    router = parts["router"]
+    before = {n: node.counters["callback_errors"] for n, node in nodes.items()}
+    router.interlock._on_operator(m.OperatorCommand(t=1.0, action=action, args=args, operator=operator), "")
+    router._chamber_handler(origin)(pressure, "")
+    assert isinstance(router.interlock.evaluate(router.node.now()).permit, bool)
+    no_new_errors(nodes, before)
+
+
 numbers = st.one_of(st.floats(), st.sampled_from([math.nan, math.inf, -math.inf, 1e308, -1e-300]))
 
 
