@@ -43,7 +43,8 @@ class InterlockConfig:
     """`limit_pa`: the pressure at and above which nothing may fire. Choice (the thesis gives none): 1e-2 Pa
     (1e-4 mbar), an order of magnitude under where ionic-liquid electrosprays start to arc and two above the
     simulated chamber's ultimate pressure. `fresh_s`: a pressure sample, and a permit, older than this counts as none
-    (two EM cycles at 2 Hz; ten samples of a 10 Hz gauge). `override_max_s`: the longest an override may be asked for."""
+    (two EM cycles at 2 Hz; ten samples of a 10 Hz gauge). `override_max_s`: the longest an override may be asked
+    for."""
 
     limit_pa: float = 1.0e-2
     fresh_s: float = 1.0
@@ -88,7 +89,7 @@ def add_arguments(parser: argparse.ArgumentParser, judge: bool = True) -> None:
                             default=d.limit_pa, metavar="PA",
                             help=f"interlock: thrust only below this chamber pressure (default {d.limit_pa:g} Pa)")
     parser.add_argument("--fresh-s", type=_within(0.0, 60.0, "s"), default=d.fresh_s, metavar="S",
-                        help=f"interlock: a pressure or permit older than this counts as none (default {d.fresh_s:g} s)")
+                        help=f"interlock: a pressure or permit older than this is none (default {d.fresh_s:g} s)")
 
 
 def thrust_refusal(msg: m.Msg) -> str:
@@ -203,8 +204,9 @@ class InterlockAuthority:
         active = ovr is not None and now < ovr.until
         fresh = last is not None and now - last.t <= self.config.fresh_s and last.status == "ok"
         pressure = last.pressure_pa if fresh else None  # a stale reading is no pressure
-        msg = m.Interlock(t=now, source=self._trusted(), permit=permit, reason=reason, limit_pa=self.config.limit_pa,  # type: ignore[arg-type]
-                          pressure_pa=pressure, override=active, override_by=ovr.operator if active else "")
+        msg = m.Interlock(t=now, source=self._trusted(), permit=permit, reason=reason,  # type: ignore[arg-type]
+                          limit_pa=self.config.limit_pa, pressure_pa=pressure, override=active,
+                          override_by=ovr.operator if active else "")
         if ovr is not None and not active:
             self.node.event("warning", "interlock", f"interlock override by {ovr.operator} ended",
                             operator=ovr.operator, override=False)

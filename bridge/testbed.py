@@ -104,8 +104,9 @@ class TestbedConfig:
         # A real gauge: the interlock trusts it alone (bridge/interlock.py), unless [sources] says otherwise.
         merged = {**base.modes, **({"chamber": "hw"} if gauge else {}), **modes}
         try:
-            interlock = InterlockConfig(limit_pa=float(get("chamber", "limit_pa", (int, float), InterlockConfig.limit_pa)),
-                                        fresh_s=float(get("chamber", "fresh_s", (int, float), InterlockConfig.fresh_s)))
+            d = InterlockConfig()
+            interlock = InterlockConfig(limit_pa=float(get("chamber", "limit_pa", (int, float), d.limit_pa)),
+                                        fresh_s=float(get("chamber", "fresh_s", (int, float), d.fresh_s)))
         except ValueError as exc:
             raise TestbedConfigError(f"{path}: [chamber] {exc}") from None
         try:

@@ -88,7 +88,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
     s = cs.add_parser("sim-gauge", help="a simulated TPG 26x on a pty (prints its path), for `hil chamber gauge`")
     node_options(s, "sim-gauge")
-    s.add_argument("--pressure-pa", type=_within(0.0, 2.0e5), default=1.0e-3, help="the pressure it reads (default 1e-3 Pa)")
+    s.add_argument("--pressure-pa", type=_within(0.0, 2.0e5), default=1.0e-3,
+                   help="the pressure it reads (default 1e-3 Pa)")
     s.add_argument("--unit", type=int, default=0, choices=(0, 1, 2), help="its unit: 0 mbar (default), 1 Torr, 2 Pa")
     s.add_argument("--follow", action="store_true",
                    help="read the simulated chamber's pressure (sim/chamber/pressure) instead of --pressure-pa")

@@ -52,8 +52,8 @@ class GaugeNode:
             return None
         finally:
             self.node.counters.update(self.gauge.stats.counters())
-        msg = m.ChamberPressure(t=self.node.now(), source="hw", gauge=self.name, status=reading.status,  # type: ignore[arg-type]
-                                pressure_pa=reading.pressure_pa)
+        msg = m.ChamberPressure(t=self.node.now(), source="hw", gauge=self.name,
+                                status=reading.status, pressure_pa=reading.pressure_pa)  # type: ignore[arg-type]
         self.node.publish(self.node.keys.pressure("hw"), msg)
         self._last_good = time.monotonic()
         if self._silent:

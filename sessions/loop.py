@@ -153,8 +153,9 @@ class LoopTestbed:
                                                               rate_deg_s=math.degrees(tr.w[2])))
         if tick.gauge is not None:
             g = tick.gauge
-            self.interlock.on_pressure("sim", m.ChamberPressure(t=g.t, gauge=self.sim.cfg.chamber.gauge,
-                                                                status=g.status, pressure_pa=g.pressure_pa))  # type: ignore[arg-type]
+            reading = m.ChamberPressure(t=g.t, gauge=self.sim.cfg.chamber.gauge, status=g.status,  # type: ignore[arg-type]
+                                        pressure_pa=g.pressure_pa)
+            self.interlock.on_pressure("sim", reading)
         if tick.lamp is not None:
             lp = tick.lamp
             self.bus.publish(self._lamp_key, m.Lamp(t=tick.t, position_m=lp.position_m, on=lp.on,

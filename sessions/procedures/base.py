@@ -85,7 +85,7 @@ class Procedure(ABC):
     summary: ClassVar[str]
     thesis: ClassVar[str]  # where the thesis describes it
     params: ClassVar[tuple[Param, ...]]
-    # Fires thrusters: runs only with the thrust interlock's permit, and is aborted when it closes (bridge/interlock.py).
+    # Fires thrusters: runs only with the thrust interlock's permit, aborted when it closes (bridge/interlock.py).
     needs_thrusters: ClassVar[bool] = False
     COMMON: ClassVar[tuple[Param, ...]] = (
         Param("telemetry_timeout_s", 3.0, "s", "abort if no EM telemetry for this long (6 cycles at 2 Hz)",
