@@ -181,6 +181,9 @@ class SimClockMaster:
         self._stall_warn_s = stall_warn_s
         self.rounds = 0
         self.settled_t = -math.inf  # the latest instant before which everything published has been handled
+        # A participant was woken since the last settle: what it sent must be handled before the next step, even
+        # if its next request came in before this step's wait began (it then no longer blocks, yet may be unheard).
+        self._woke = False
         node.attach_clock(self)
         node.subscribe(node.keys.clock_request, self._on_request, m.ClockRequest)
         self._live = node.session.liveliness().declare_subscriber(node.keys.alive("*"), self._on_liveliness)
@@ -334,7 +337,7 @@ class SimClockMaster:
     def wait_until(self, t: float) -> bool:
         waited = time.monotonic()
         with self._cond:
-            busy = bool(self._blocking(t))
+            busy = bool(self._blocking(t)) or self._woke
             while not self._stopped and self._blocking(t):
                 self._cond.wait(0.5)
                 if time.monotonic() - waited > self._stall_warn_s:
@@ -353,6 +356,7 @@ class SimClockMaster:
                 if (t, phase) > (self._t, self._phase):
                     self._t, self._phase = t, phase
                     self._step += 1
+                self._woke = bool(first or both)
             self._publish()
             if phase == 0:  # the commanders finish t (and ask for more) before the others run at t
                 with self._cond:
