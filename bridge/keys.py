@@ -71,9 +71,11 @@ class Keys:
         return self._k(*self._origin(origin), "sensor", "mag")
 
     def channel(self, channel: str, origin: Origin = None) -> str:
-        """The key of a routed channel by name: `truth`, `mag`, `sun/<face>`, `gyro/<face>` or `chamber`."""
+        """The key of a routed channel by name: `truth`, `mag`, `sun/<face>`, `gyro/<face>`, `ppu` or `chamber`."""
         if channel == "truth":
             return self.truth(origin)
+        if channel == "ppu":
+            return self.ppu(origin)
         if channel == "chamber":
             return self.pressure(origin)
         if channel == "mag":
@@ -81,7 +83,7 @@ class Keys:
         kind, _, face = channel.partition("/")
         if kind in ("sun", "gyro") and face.isdigit():
             return self._k(*self._origin(origin), "sensor", kind, face)
-        raise ValueError(f"unknown channel {channel!r}: expected truth, mag, sun/<face>, gyro/<face> or chamber")
+        raise ValueError(f"unknown channel {channel!r}: expected truth, mag, sun/<face>, gyro/<face>, ppu or chamber")
 
     @property
     def vision_angle(self) -> str:
@@ -180,6 +182,10 @@ class Keys:
     def em_link_records(self) -> str:
         """Not a bus key: the ledger entry of the EM's link records (CAN or serial) in fast mode's accounting."""
         return self._k("em", "link", "records")
+
+    def at(self, relative: str) -> str:
+        """The absolute key of `relative` (a key written without `tsat/<rig>/`, as in a config file)."""
+        return self._k(relative)
 
     def relative(self, key: str) -> str:
         """`key` without the `tsat/<rig>/` prefix (a topic name for the recorder and dashboard)."""

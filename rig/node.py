@@ -3,13 +3,15 @@
 Publishes (all ``source="sim"``, on the ``sim/`` keys that the bridge's source routing reads): truth attitude, every
 simulated sensor on all six faces (the EM's missing ones too), and on the plain keys the thruster state, the lamp,
 synthetic camera frames (when the config has a ``[camera]`` table), the simulated chamber's gauge reading on
-``sim/chamber/pressure`` and fault start/end as SessionEvents. Subscribes to thruster commands, lamp commands and
-fault injections; a bad one is counted and reported, never raised.
+``sim/chamber/pressure`` and fault start/end as SessionEvents; the PPU model's telemetry on ``sim/actuator/ppu``.
+Subscribes to thruster commands, the PPU's HV command, lamp commands and fault injections; a bad one is counted and
+reported, never raised.
 
-The thrust interlock's gate (bridge/interlock.py): no simulated thruster runs above 0 without a fresh permit on
-``chamber/interlock``; while the gate is closed every command is held at 0 before each step is integrated. In fast
-mode a permit counts from the instant the clock has settled past its stamp (``SimClockMaster.settled_t``), when it
-has certainly arrived, so the step at which the gate acts is the same in every run.
+The thrust interlock's gate (bridge/interlock.py): no simulated thruster runs above 0, and no HV-on command is taken,
+without a fresh permit on ``chamber/interlock``; while the gate is closed every command is held at 0 before each
+step is integrated. In fast mode a permit counts from the instant the clock has settled past its stamp
+(``SimClockMaster.settled_t``), when it has certainly arrived, so the step at which the gate acts is the same in
+every run.
 
 Emulating the EM's hardware (``emulate_em=True``, the embedded testbed, where the virtual EM has no sensors of its
 own): for the faces the EM has fitted, the rig also publishes on the ``hw/`` keys what those physical sensors read,
@@ -138,11 +140,13 @@ class RigNode:
         self._sun_hw = [keys.sun(f, "hw") for f in range(6)]
         self._gyro_hw = [keys.gyro(f, "hw") for f in range(6)]
         self._mag, self._truth, self._pressure = keys.mag("sim"), keys.truth("sim"), keys.pressure("sim")
+        self._ppu = keys.ppu("sim")
         self.gate = PermitGate(fresh_s)
         self._permits: list[m.Interlock] = []  # fast mode: heard, not yet certainly complete (see module doc)
         self._held = False  # the gate is holding a command at 0 (said once per closure)
         node.subscribe(keys.interlock, self._on_interlock, m.Interlock)
         node.subscribe(keys.thruster_cmd, self._on_thrusters, m.ThrusterCommand)
+        node.subscribe(keys.ppu_cmd, self._on_hv, m.PpuCommand)
         node.subscribe(keys.lamp_cmd, self._on_lamp, m.LampCommand)
         node.subscribe(keys.fault, self._on_fault, m.FaultInjection)
 
@@ -206,6 +210,20 @@ class RigNode:
                 self._held = True
                 self.node.event("critical", "interlock", f"rig thrusters held at 0: {why}", reason=why, t=now)
 
+    def _on_hv(self, msg: m.PpuCommand, _key: str) -> None:
+        def apply() -> None:
+            why = self.gate.closed_because(self.t0 + self.sim.t) if msg.hv_on else ""
+            if why:  # HV on is thrust-making: only with the interlock's permit (HV off always passes)
+                self.node.count("thrust_interlocked")
+                self.node.event("critical", "interlock", f"rig PPU: HV on refused: {why}", reason=why,
+                                operator=msg.operator)
+                return
+            if msg.hv_on != self.sim.thrusters.hv_on:
+                self.node.event("info", "ppu_hv", f"rig PPU: HV {'on' if msg.hv_on else 'off'} "
+                                f"({msg.operator or 'no operator named'})", hv_on=msg.hv_on, operator=msg.operator)
+            self.sim.command_hv(msg.hv_on)
+        self._enqueue(msg.t, apply)
+
     def _on_lamp(self, msg: m.LampCommand, _key: str) -> None:
         def apply() -> None:
             try:
@@ -266,6 +284,8 @@ class RigNode:
             th = tick.thrusters
             node.publish(node.keys.thrusters, m.ThrusterState(t=t0 + th.t, source="sim", commanded=list(th.commands),
                                                               actual=list(th.actual), torque=th.torque_Nm))
+        if tick.ppu is not None:
+            node.publish(self._ppu, m.PpuTelemetry(t=t0 + tick.t, source="sim", **tick.ppu._asdict()))
         if tick.lamp is not None:
             la = tick.lamp
             node.publish(node.keys.lamp, m.Lamp(t=t0 + la.t, source="sim", position_m=la.position_m, on=la.on,
