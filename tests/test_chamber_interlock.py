@@ -5,6 +5,7 @@ manager refusing a procedure that needs thrusters."""
 from __future__ import annotations
 
 import itertools
+import math
 import threading
 
 import pytest
@@ -147,3 +148,18 @@ def test_the_session_manager_refuses_a_thrust_procedure_while_the_interlock_is_c
         assert manager._starts.empty() and node.counters["procedures_refused"] == 1
     finally:
         manager.close()
+
+
+def test_hv_on_passes_the_rig_only_with_a_permit(make_node):
+    from rig.config import RigConfig
+    from rig.node import RigNode
+
+    rig = RigNode(make_node("rig"), RigConfig(), seed=1)
+    rig.sim.command_hv(False)
+    rig._on_hv(m.PpuCommand(t=0.0, hv_on=True, operator="pytest"), "")
+    rig._apply_pending(math.inf)
+    assert not rig.sim.thrusters.hv_on and rig.node.counters["thrust_interlocked"] == 1  # no permit: refused
+    rig.gate.update(m.Interlock(t=0.0, permit=True, reason="test", limit_pa=0.01))
+    rig._on_hv(m.PpuCommand(t=0.0, hv_on=True, operator="pytest"), "")
+    rig._apply_pending(math.inf)
+    assert rig.sim.thrusters.hv_on
