@@ -228,6 +228,7 @@ class SimClockMaster:
         self._stall_warn_s = stall_warn_s
         self._ran = False  # a participant was woken since the last settle
         self.rounds = 0
+        self.settled_t = -math.inf  # the latest instant before which everything published has been handled
         node.attach_clock(self)
         if self._declared:
             node.expect_senders(node.keys.clock_request, tuple(sorted(self._declared)))
@@ -434,6 +435,7 @@ class SimClockMaster:
             if waking:
                 self._node.flush()  # the batch of the steps since the last instant (bridge.node)
                 self._settle()  # what was sent before must be handled before anyone runs
+                self.settled_t = max(self.settled_t, t)
             with self._cond:
                 if (t, phase) > (self._t, self._phase):
                     self._t, self._phase = t, phase

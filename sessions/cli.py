@@ -13,6 +13,7 @@ from pathlib import Path
 from bridge.commands import bus_options, node_options
 from bridge.deployment import Deployment
 from bridge.errors import InputError
+from bridge.interlock import add_arguments as interlock_options
 from bridge.lifecycle import stop_on_signals
 from bridge.node import Node
 
@@ -250,7 +251,8 @@ def cmd_session_manager(args: argparse.Namespace) -> int:
     with Node(args.name, dep, rig=args.rig, clock=clock_factory(args.fast, phase=0)) as node:
         clock = node.clock
         manager = SessionManager(node, clock, dep.to_args(), recordings,
-                                 echo=lambda line: print(line, flush=True), em=em, limits=limits)
+                                 echo=lambda line: print(line, flush=True), em=em, limits=limits,
+                                 fresh_s=args.fresh_s)
         node.start()
         print(f"hil session-manager: listening on {node.keys.session('operator')}", flush=True)
         watcher = threading.Thread(target=lambda: (stop.wait(), clock.stop()), daemon=True)
@@ -455,4 +457,5 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--recordings", default="recordings", help="folder for recordings it starts")
     p.add_argument("--rig-config", help="rig config whose [em] table is the EM model (the thrusters an abort stops)")
     p.add_argument("--limits", metavar="TOML", help="telemetry limits (default fsw_link/limits.toml; sessions/README.md)")
+    interlock_options(p, judge=False)
     p.set_defaults(func=cmd_session_manager)

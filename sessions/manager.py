@@ -10,6 +10,10 @@ idle, it asks for the clock in TICK_S steps; running, the procedure's waits do.
 It also runs the limit monitor (sessions/limits.py, the limits of fsw_link/limits.toml with the running
 procedure's overrides): an acting red limit aborts the running procedure, or with none running commands the EM
 safe (thrusters 0, HV off) all the same.
+
+The thrust interlock (bridge/interlock.py): a procedure that fires thrusters is refused at once, with the reason,
+while the interlock is known closed (and waits for its permit at its opening otherwise); an interlock that closes
+while no procedure runs still commands the EM safe. The override actions are the interlock authority's (the router).
 """
 
 from __future__ import annotations
@@ -28,6 +32,7 @@ from typing import Any, Callable
 from bridge import messages as m
 from bridge.clock import Clock
 from bridge.em_model import EMConfig
+from bridge.interlock import OVERRIDE, OVERRIDE_CLEAR, InterlockConfig, PermitGate
 from bridge.lifecycle import die_with_parent
 from bridge.node import Node
 from sessions.limits import LimitMonitor, Limits
@@ -43,7 +48,7 @@ REPLAY_SPEED_MAX = 1000.0
 class SessionManager:
     def __init__(self, node: Node, clock: Clock, recorder_args: list[str], recordings: Path = Path("recordings"),
                  echo: Callable[[str], None] = print, em: EMConfig | None = None,
-                 limits: Limits | None = None) -> None:
+                 limits: Limits | None = None, fresh_s: float = InterlockConfig.fresh_s) -> None:
         self.node, self.clock, self.echo = node, clock, echo
         self.em = em or EMConfig()  # the EM model whose thrusters an abort stops
         self.recorder_args = recorder_args  # bus options for a `hil record` child
@@ -54,6 +59,7 @@ class SessionManager:
         self.replayer: subprocess.Popen | None = None
         self.verdicts: list[tuple[str, str]] = []
         self.safing = Safing(node, clock, self.em)  # outlives each run: an abort is confirmed even after its run has ended
+        self.gate = PermitGate(fresh_s).listen(node, on_change=self._on_interlock_change)
         node.subscribe(node.keys.session("operator"), self._on_operator, m.OperatorCommand)
         self.limits = LimitMonitor(node, limits if limits is not None else Limits.load(), self._on_red_limit)
 
@@ -85,6 +91,8 @@ class SessionManager:
             self._stop_recording()
         elif cmd.action == "replay":
             self._replay(cmd.args)
+        elif cmd.action in (OVERRIDE, OVERRIDE_CLEAR):
+            pass  # the interlock authority's (bridge/interlock.py), in the router
         else:
             self.node.event("warning", "operator_command_unknown", f"unknown operator action {cmd.action!r}")
 
@@ -108,6 +116,15 @@ class SessionManager:
                 t=self.clock.now(), source="sim", procedure=name, step="start", state="aborted", verdict="aborted",
                 detail=str(exc)))
             return
+        why = self.gate.closed_because(self.clock.now()) if proc.needs_thrusters and self.gate.last else ""
+        if why:  # known closed (before any verdict is heard, the run's opening waits for one)
+            self.node.count("procedures_refused")
+            self.node.event("error", "procedure_refused", f"{cmd.operator or '?'}: {name} not started: {why}",
+                            procedure=name, reason=why)
+            self.node.publish(self.node.keys.session("procedure"), m.ProcedureStatus(
+                t=self.clock.now(), source="sim", procedure=name, step="interlock", state="aborted",
+                verdict="aborted", detail=f"refused to start: {why}"))
+            return
         if self.running is not None or not self._starts.empty():
             self.node.event("warning", "procedure_busy", f"{cmd.operator or '?'}: {name} not started: "
                             f"{self.running.procedure.name if self.running else 'another'} procedure comes first")
@@ -116,7 +133,7 @@ class SessionManager:
 
     def _run(self, proc: Procedure, params: dict[str, Any], operator: str) -> None:
         ctx = ProcedureContext(self.node, self.clock, proc, params, operator=operator, echo=self.echo, em=self.em,
-                               safing=self.safing)
+                               safing=self.safing, gate=self.gate)
         self.running = ctx
         self.limits.use_procedure(proc.name)
         try:
@@ -125,6 +142,11 @@ class SessionManager:
             self.running = None
             self.limits.use_procedure(None)
             ctx.close()
+
+    def _on_interlock_change(self, msg: m.Interlock) -> None:
+        """A closing interlock with no procedure running (a running one aborts itself): the EM made safe anyway."""
+        if not msg.permit and self.running is None:
+            self.safing.command_off(f"interlock closed: {msg.reason}")
 
     def loop(self, stop: threading.Event) -> None:
         """Run procedures as they are asked for until `stop`."""
