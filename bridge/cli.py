@@ -1,6 +1,6 @@
-"""`hil`: the testbed's one command. This module adds the bus tools (`router`, `echo`, `list`); every other
-subcommand comes from a package's `cli.register(sub)`, found through its entry point and loaded only when asked
-for (bridge/commands.py)."""
+"""`hil`: the testbed's one command. This module adds the bus tools (`router`, `echo`, `list`) and the operator's
+one-shot commands (`chamber`, `ppu`, `fault`: bridge/operator_cli.py); every other subcommand comes from a
+package's `cli.register(sub)`, found through its entry point and loaded only when asked for (bridge/commands.py)."""
 
 from __future__ import annotations
 
@@ -19,6 +19,7 @@ import msgspec
 import zenoh
 
 from bridge import messages as m
+from bridge import operator_cli
 from bridge.commands import PluginError, bus_options, registrars
 from bridge.deployment import Deployment
 from bridge.errors import InputError, explain, positional_names, zenoh_text
@@ -27,7 +28,7 @@ from bridge.lifecycle import setup_logging, stop_on_signals
 from bridge.node import Node
 from bridge.peers import live_peers
 
-BUILTIN = ("router", "echo", "list")
+BUILTIN = ("router", "echo", "list", "chamber", "ppu", "fault")
 
 
 def _absolute(key: str, rig: str) -> str:
@@ -221,6 +222,7 @@ def build_parser(argv: Sequence[str] | None = None) -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print JSON")
     p.set_defaults(func=cmd_list)
 
+    operator_cli.register(sub)
     command = _command(sys.argv[1:] if argv is None else argv)
     if command not in BUILTIN:
         for register in registrars(command):

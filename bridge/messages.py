@@ -217,6 +217,7 @@ class GroundCommand(Msg, tag="cmd.ground"):
     command: Annotated[str, Meta(max_length=32)]
     int_arg: Annotated[int, Meta(ge=-(1 << 31), le=(1 << 31) - 1)] = 0
     args: tuple[Finite, Finite, Finite, Finite] = (0.0, 0.0, 0.0, 0.0)
+    operator: Name = ""  # who sent it, when an operator did (a hazardous one is logged with it)
 
 
 class SensorInjection(Msg, tag="cmd.inject"):
@@ -278,6 +279,7 @@ class FaultInjection(Msg, tag="fault.inject"):
     value: Finite = 0.0
     t_start: Time = 0.0
     t_end: Time | None = None
+    operator: Name = ""  # who injected it, when an operator did
 
 
 class OperatorCommand(Msg, tag="operator.cmd"):

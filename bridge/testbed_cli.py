@@ -11,6 +11,8 @@ import threading
 import time
 import uuid
 from dataclasses import replace
+
+from msgspec.structs import replace as replace_struct
 from pathlib import Path
 
 from bridge import messages as m
@@ -18,6 +20,7 @@ from bridge.clock import SimClock
 from bridge.commands import PluginError, bus_options, node_options, testbed_hook
 from bridge.deployment import Deployment
 from bridge.em_model import EMConfig
+from bridge.hazards import Hazards, confirm, log_sent
 from bridge.lifecycle import stop_on_signals
 from bridge.node import Node
 from bridge.peers import wait_for_peer
@@ -58,8 +61,16 @@ def _port_free(endpoint: str) -> bool:
 
 
 def run_testbed(cfg: TestbedConfig, out: Path | None, procedure: str | None, params: dict[str, str],
-                duration: float | None, log_dir: Path | None = None) -> int:
-    """Start every node of `cfg` under a supervisor, run a procedure or wait, then stop them all in order."""
+                duration: float | None, log_dir: Path | None = None, *, yes: bool) -> int:
+    """Start every node of `cfg` under a supervisor, run a procedure or wait, then stop them all in order.
+
+    A procedure whose start is hazardous (bridge/hazards.toml: it fires thrusters) needs `yes`, asked before
+    anything starts; the embedded all-simulated testbed (`hil demo`, `hil run`) has no hardware to ask about and
+    passes True. Either way its start is logged as a hazardous command."""
+    start = m.OperatorCommand(t=0.0, source="sim", action="start_procedure", args={"name": procedure, "params": params},
+                              operator=getpass.getuser())
+    hazard = Hazards.load(em=EMConfig.load(cfg.rig_config)).hazard(start) if procedure else None
+    confirm(hazard, start, yes)
     dep = cfg.deployment
     if dep.embedded and not _port_free(dep.rendezvous):
         print(f"hil: {dep.rendezvous} is taken: another testbed is running on this machine. Stop it, or give "
@@ -126,9 +137,11 @@ def run_testbed(cfg: TestbedConfig, out: Path | None, procedure: str | None, par
                 if time.monotonic() > deadline:
                     print(f"hil: the session manager never started {procedure}", file=sys.stderr)
                     return 1
-                node.publish(node.keys.session("operator"), m.OperatorCommand(
-                    t=node.now(), source="sim", action="start_procedure",
-                    args={"name": procedure, "params": params}, operator=getpass.getuser()))
+                sent = replace_struct(start, t=node.now())
+                node.publish(node.keys.session("operator"), sent)
+                if hazard is not None:
+                    log_sent(node, hazard, sent, sent.operator, node.keys.session("operator"))
+                    hazard = None  # logged once, however often the request is repeated
                 acked.wait(2.0)
             if held:
                 sup.add(specs[held])
@@ -208,7 +221,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
             print(f"hil demo: {exc}", file=sys.stderr)
             return 2
         cfg.rig_config = str(rig_config)
-    return run_testbed(cfg, Path(args.out) if args.out else None, args.procedure, params, args.duration)
+    return run_testbed(cfg, Path(args.out) if args.out else None, args.procedure, params, args.duration,
+                       yes=True)  # all simulated: no hardware to ask about
 
 
 def cmd_up(args: argparse.Namespace) -> int:
@@ -220,7 +234,8 @@ def cmd_up(args: argparse.Namespace) -> int:
         return 2
     if args.connect or args.listen or args.mode:
         cfg.deployment = Deployment.from_args(args)
-    return run_testbed(cfg, Path(args.out) if args.out else None, args.procedure, _params(args.param), args.duration)
+    return run_testbed(cfg, Path(args.out) if args.out else None, args.procedure, _params(args.param), args.duration,
+                       yes=args.yes)
 
 
 def cmd_node(args: argparse.Namespace) -> int:
@@ -271,6 +286,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     bus_options(p)
     p.add_argument("--config", required=True, help="testbed config")
     _common_run(p)
+    p.add_argument("--yes", action="store_true", help="confirm a --procedure that fires thrusters (hazardous)")
     p.set_defaults(func=cmd_up)
 
     p = sub.add_parser("node", help="run one node of a testbed on this machine (multi-machine set-ups)")

@@ -12,7 +12,8 @@ The token never appears on a command line (any local user can read another's arg
 its dashboard), and a made-up one is written to a new 0600 file whose path, not the token, is printed.
 
 Every command, sent or refused, becomes a SessionEvent naming who sent it (the operator name the page gave and its
-viser client id), and so lands in the recording.
+viser client id), and so lands in the recording. A hazardous one (bridge/hazards.toml) is held until the page's
+operator confirms it (controls.py asks), and once sent is logged a second time as `hazardous_command`.
 """
 
 from __future__ import annotations
@@ -32,6 +33,7 @@ import msgspec
 
 from bridge import messages as m
 from bridge.errors import InputError
+from bridge.hazards import Hazard, Hazards, describe, log_sent
 from bridge.node import Node
 from bridge.routing import CHANNELS
 
@@ -105,25 +107,34 @@ class Access:
 
 @dataclass(frozen=True)
 class Outcome:
-    """Whether a command went out, and if not why (for the page's notice)."""
+    """Whether a command went out, and if not why (for the page's notice). A hazardous command is held back until
+    the operator confirms it: `hazard` names it, `command` is what was asked (the command and its arguments) and
+    `confirm()` sends that very message, stamped anew."""
 
     sent: bool
     reason: str = ""
+    hazard: Hazard | None = None
+    what: str = ""     # the command as the page labels it (`start_procedure rate-nulling`)
+    command: str = ""  # the message and its arguments (bridge.hazards.describe)
+    confirm: Callable[[], "Outcome"] | None = None
 
     def __bool__(self) -> bool:
         return self.sent
 
 
 class Commander:
-    """Publishes operator commands on the bus, each through Access and each logged as a SessionEvent."""
+    """Publishes operator commands on the bus, each through Access and each logged as a SessionEvent; a hazardous
+    one (bridge/hazards.toml) only once the operator has confirmed it, and then logged as `hazardous_command`."""
 
-    def __init__(self, node: Node, access: Access, now: Callable[[], float]) -> None:
+    def __init__(self, node: Node, access: Access, now: Callable[[], float], hazards: Hazards | None = None) -> None:
         self.node, self.access, self.now = node, access, now
+        self.hazards = hazards or Hazards.load()
 
     def send(self, client_id: int, name: str, what: str, key: str,
-             build: Callable[[float, str], m.Msg]) -> "Outcome":
+             build: Callable[[float, str], m.Msg], confirmed: bool = False) -> "Outcome":
         """Publish `build(t, operator)` on `key` if the client may command and every value is within its declared
-        range (bridge.messages); log it either way. The outcome is falsy, with the reason, when refused."""
+        range (bridge.messages); log it either way. The outcome is falsy, with the reason, when refused, and when
+        the command is hazardous and not `confirmed` (then nothing is sent and `confirm` sends it)."""
         who = self.access.operator(client_id, name)
         if who is None:
             self.node.count("commands_refused")
@@ -139,10 +150,17 @@ class Commander:
             self.node.event("warning", "command_refused", f"refused {what} from {who}: {exc}", client=client_id,
                             command=what)
             return Outcome(False, f"a value is out of range: {exc}")
+        hazard = self.hazards.hazard(msg)
+        if hazard is not None and not confirmed:
+            self.node.count("hazardous_asked")
+            return Outcome(False, "awaiting the operator's confirmation", hazard, what, describe(msg),
+                           lambda: self.send(client_id, name, what, key, build, confirmed=True))
         self.node.publish(key, msg)
         self.node.count("commands_sent")
         self.node.event("info", "operator_command", f"{who}: {what}", operator=who, command=what,
                         key=self.node.keys.relative(key), message=m.to_builtins(msg))
+        if hazard is not None:
+            log_sent(self.node, hazard, msg, who, key)
         return Outcome(True)
 
     def operator_command(self, client_id: int, name: str, action: str, args: dict[str, object]) -> Outcome:
@@ -158,9 +176,14 @@ class Commander:
     def fault(self, client_id: int, name: str, target: str, kind: str, value: float, duration_s: float) -> Outcome:
         """A fault from now on for `duration_s` of testbed time (0: until cleared with kind `clear`)."""
         what = f"fault {kind} on {target} ({value:g}" + (f", {duration_s:g} s)" if duration_s > 0 else ")")
-        return self.send(client_id, name, what, self.node.keys.fault, lambda t, _who: m.FaultInjection(
+        return self.send(client_id, name, what, self.node.keys.fault, lambda t, who: m.FaultInjection(
             t=t, source="sim", target=target, kind=kind, value=value, t_start=t,
-            t_end=t + duration_s if duration_s > 0 else None))
+            t_end=t + duration_s if duration_s > 0 else None, operator=who))
+
+    def hv(self, client_id: int, name: str, on: bool) -> Outcome:
+        """The PPU's high voltage on or off (every channel)."""
+        return self.send(client_id, name, f"PPU HV {'on' if on else 'off'}", self.node.keys.ppu_cmd,
+                         lambda t, who: m.PpuCommand(t=t, source="sim", hv_on=on, operator=who))
 
     def source(self, client_id: int, name: str, channel: str, mode: str) -> Outcome:
         if channel not in CHANNELS or mode not in ("hw", "sim", "auto"):

@@ -25,6 +25,7 @@ import viser
 from bridge import messages as m
 from bridge.clock import make_clock
 from bridge.deployment import Deployment
+from bridge.hazards import Hazards
 from bridge.node import Node
 from dashboard.access import Access, Commander
 from dashboard.config import DashboardConfig
@@ -124,7 +125,7 @@ class Dashboard:
         self.node = Node(name, deployment, rig)
         # Operator commands carry testbed time; an onlooker, the fast clock never waits for the dashboard.
         self.clock = make_clock(self.node, fast, participant=False, ledger=False)
-        self.commander = Commander(self.node, self.access, self.now)
+        self.commander = Commander(self.node, self.access, self.now, Hazards.load(em=cfg.em))
         self._pages: dict[int, _Page] = {}
         self._pages_lock = threading.Lock()
         self._frame: m.CameraFrame | None = None

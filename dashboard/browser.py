@@ -34,7 +34,7 @@ CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-backg
 _DRAW_PROBE = """
 (title) => {
   const probe = window.__drawProbe = {changes: 0, last: null, start: performance.now()};
-  setInterval(() => {
+  probe.timer = setInterval(() => {
     const plot = Array.from(document.querySelectorAll('.uplot'))
       .find(p => ((p.querySelector('.u-title') || {}).textContent || '').startsWith(title));
     const canvas = plot && plot.querySelector('canvas');
@@ -121,6 +121,10 @@ class PageProbe:
     def start_draw_probe(self, title: str) -> None:
         """Start counting the redraws of the plot whose title starts with `title` that change its pixels."""
         self.page.evaluate(_DRAW_PROBE, title)
+
+    def stop_draw_probe(self) -> None:
+        """Stop hashing the canvas (200 reads a second: on a starved machine it is the page's main thread's work)."""
+        self.page.evaluate("() => clearInterval(window.__drawProbe.timer)")
 
     def draw_count(self) -> tuple[int, float]:
         """(pixel-changing redraws so far, seconds since the draw probe started)."""

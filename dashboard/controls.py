@@ -1,8 +1,9 @@
-"""One page's controls: sign-in, session, procedure, abort, lamp, faults, sources, replay.
+"""One page's controls: sign-in, session, procedure, abort, lamp, faults, chamber and PPU, sources, replay.
 
 Built per viser client (client.gui), so one viewer's half-typed parameters are not another's, and a page can only
 reach the widgets it was given. Every button goes through the Commander, which checks the operator token on the
-server and logs the command with who sent it.
+server and logs the command with who sent it. A hazardous command (bridge/hazards.toml) the Commander holds back
+is shown in a dialog naming it, its arguments and who sends it; only its Confirm button sends it.
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ from bridge import messages as m
 from bridge.routing import CHANNELS
 from dashboard.access import Commander, Outcome
 from dashboard.config import DashboardConfig
+from dashboard.status import block, esc
 
 FAULT_KINDS = ("dead", "stuck", "bias", "noise", "delay", "failed", "weak", "blackout", "clear")
 MODES = ("auto", "hw", "sim")
@@ -70,6 +72,17 @@ class Controls:
             self.fault_value = gui.add_number("Value", 0.0, hint="bias, sigma, delay s or efficiency")
             self.fault_duration = gui.add_number("Duration (s, 0 = until cleared)", 0.0, min=0.0)
             gui.add_button("Inject fault").on_click(lambda _e: self._fault())
+        with gui.add_folder("Chamber and PPU", expand_by_default=False):
+            gui.add_markdown("The PPU's high voltage, and the thrust interlock's override (explicit, logged, "
+                             "for a limited time).")
+            gui.add_button("HV on").on_click(lambda _e: self._notify(
+                self.commander.hv(self._cid, self.name.value, True), "HV on"))
+            gui.add_button("HV off").on_click(lambda _e: self._notify(
+                self.commander.hv(self._cid, self.name.value, False), "HV off"))
+            self.override_reason = gui.add_text("Override reason", "", hint="logged with the override")
+            self.override_s = gui.add_number("Override for (s)", 60.0, min=1.0, step=10.0)
+            gui.add_button("Override interlock", color="orange").on_click(lambda _e: self._override())
+            gui.add_button("Clear override").on_click(lambda _e: self._op("interlock_override_clear"))
         with gui.add_folder("Sensor sources", expand_by_default=False):
             self.sources: dict[str, viser.GuiDropdownHandle] = {}
             self._shown: dict[str, str] = {}
@@ -100,8 +113,28 @@ class Controls:
         self.role.content = self._role_text()
 
     def _notify(self, sent: Outcome, what: str) -> None:
-        if not sent:
+        if sent.confirm is not None:
+            self._ask(sent)
+        elif not sent:
             self.client.add_notification("Refused", f"{what}: {sent.reason}", color="red", auto_close_seconds=5.0)
+
+    def _ask(self, held: Outcome) -> None:
+        """The confirmation of a hazardous command: a dialog naming it and its arguments; Cancel sends nothing."""
+        hazard, confirm, gui = held.hazard, held.confirm, self.client.gui
+        with gui.add_modal(f"Hazardous command: {hazard.name}") as modal:
+            gui.add_html(block(f"<b>{esc(held.what)}</b>: {esc(hazard.why)}.<br><code>{esc(held.command)}</code><br>"
+                               f"Sent as <b>{esc(self.name.value or 'operator')}</b> and logged."))
+
+            def send(_e: viser.GuiEvent) -> None:
+                modal.close()
+                self._notify(confirm(), held.what)
+
+            def cancel(_e: viser.GuiEvent) -> None:
+                modal.close()
+                self.commander.node.count("hazardous_cancelled")
+
+            gui.add_button(f"Confirm: {hazard.name}", color="red").on_click(send)
+            gui.add_button("Cancel").on_click(cancel)
 
     def _op(self, action: str, **args: object) -> None:
         self._notify(self.commander.operator_command(self._cid, self.name.value, action, args), action)
@@ -115,6 +148,9 @@ class Controls:
             self.client.add_notification("Bad parameters", f"{exc}", color="red", auto_close_seconds=5.0)
             return
         self._op("start_procedure", name=self.procedure.value, params=params)
+
+    def _override(self) -> None:
+        self._op("interlock_override", reason=self.override_reason.value, duration_s=float(self.override_s.value))
 
     def _lamp(self) -> None:
         cmd = m.LampCommand(t=0.0, source="sim", mode=self.lamp_mode.value, azimuth_deg=self.lamp_az.value,

@@ -18,7 +18,9 @@ from typing import Any
 import msgspec
 
 from bridge import messages as m
+from bridge.hazards import Hazard, parse
 from bridge.keys import EM_RECORDS, Keys, message_type_for
+from bridge.tables import ConfigError
 from fsw_link.dictionary import Dictionary, DictionaryError, Record
 
 DEFAULT_MAP = Path(__file__).with_name("bridge_map.toml")
@@ -89,6 +91,7 @@ class BridgeMap:
                        for channel, spec in _get(config, "inject", dict, path).items()}
         choices = dictionary.spec(self.command.record).message.get_signal_by_name(self.command.signals["num"]).choices
         self.command_numbers = {str(name): int(number) for number, name in (choices or {}).items()}
+        self.hazards = self._hazards(config.get("hazard", []))
         self._check_by_example()
 
     @classmethod
@@ -149,6 +152,20 @@ class BridgeMap:
                 if not isinstance(name, str) or not _expand(self.dictionary, record, name):
                     raise MapError(f"{where} {key}: record {record} has no signal {name!r}")
         return CommandRecord(record, signals)
+
+    def _hazards(self, entries: Any) -> list[Hazard]:
+        """The hazardous ground commands: the bridge's rule form, each naming a command the dictionary knows."""
+        try:
+            rules = parse(entries, str(self.path))
+        except ConfigError as exc:
+            raise MapError(str(exc)) from None
+        for i, rule in enumerate(rules):
+            named = [c.value for c in rule.when if c.path == ("command",)]
+            if rule.message is not m.GroundCommand or not named or any(
+                    v not in self.command_numbers for v in (named[0] if isinstance(named[0], list) else named)):
+                raise MapError(f"{self.path}: [hazard[{i}]] must be a GroundCommand rule whose `command` names the "
+                               f"dictionary's commands ({', '.join(self.command_numbers)})")
+        return rules
 
     def _check_by_example(self) -> None:
         """Build every message from sample records, so a shape mismatch (tuple of 4 from 3 signals) fails now."""

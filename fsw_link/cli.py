@@ -8,6 +8,8 @@ import sys
 from pathlib import Path
 
 from bridge.commands import node_options
+from bridge.errors import InputError
+from bridge.operator_cli import operator_options, send_once
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -38,6 +40,42 @@ def register(sub: argparse._SubParsersAction) -> None:
     node_options(p, "link", fast_help="stamp telemetry with the published fast-mode clock (follows it, never "
                                       "holds it back); a replay stamps with its own clock")
     p.set_defaults(func=cmd_link)
+
+    p = sub.add_parser("ground", help="send the EM one ground command, a row of the thesis's fswcmd table (A.7.2); "
+                                      "THRUSTLEVEL above 0 or CONTROL on is hazardous: needs --yes")
+    p.add_argument("ground_command", metavar="COMMAND",
+                   help="a command of the link dictionary (THRUSTLEVEL, ATT_QUAT, BODY_RATES, CONTROL, ESTIMATOR)")
+    p.add_argument("int_arg", nargs="?", type=int, default=0, help="its integer argument (thruster, switch; default 0)")
+    p.add_argument("args", nargs="*", type=float, metavar="ARG", help="up to 4 double arguments (level, quaternion, "
+                                                                      "rates; the rest 0)")
+    p.add_argument("--at", type=float, default=0.0, metavar="S", help="FSW time to execute at (default 0: at once)")
+    p.add_argument("--dbc", type=Path, help="link dictionary (default fsw_link/tsat.dbc)")
+    p.add_argument("--map", type=Path, help="dictionary-to-message map, with the hazardous commands "
+                                            "(default fsw_link/bridge_map.toml)")
+    operator_options(p, "operator")
+    p.set_defaults(func=cmd_ground)
+
+
+def cmd_ground(args: argparse.Namespace) -> int:
+    """One GroundCommand on em/cmd, checked against the dictionary, asked for when hazardous, logged."""
+    from bridge import messages as m
+    from bridge.hazards import Hazards
+    from fsw_link.bridge_map import DOUBLE_ARGS, BridgeMap
+    from fsw_link.dictionary import Dictionary
+
+    bridge_map = BridgeMap.load(args.map, Dictionary.load(args.dbc))  # a MapError or DictionaryError: one line
+    if args.ground_command not in bridge_map.command_numbers:
+        raise InputError(f"command {args.ground_command!r}", "not in the link dictionary",
+                         f"give one of {', '.join(bridge_map.command_numbers)}")
+    if len(args.args) > DOUBLE_ARGS or not -(1 << 15) <= args.int_arg < 1 << 15 or args.at < 0.0:
+        raise InputError(args.ground_command, f"takes an integer argument of 16 bits, at most {DOUBLE_ARGS} double "
+                         "arguments and --at >= 0", "see hil ground --help")
+    doubles = tuple([*args.args, *[0.0] * (DOUBLE_ARGS - len(args.args))])
+    def build(t: float, who: str) -> m.GroundCommand:
+        return m.GroundCommand(t=t, source="sim", t_exec=args.at, command=args.ground_command, int_arg=args.int_arg,
+                               args=doubles, operator=who)
+
+    return send_once(args, lambda k: k.em_cmd, build, Hazards.load(extra=bridge_map.hazards), "hil ground")
 
 
 def cmd_link(args: argparse.Namespace) -> int:

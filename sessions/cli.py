@@ -283,8 +283,13 @@ def _run_live(args: argparse.Namespace, proc, params: dict[str, str]) -> int:
     """The procedure in this process, on a live testbed's bus, in real time."""
     import getpass
 
+    import msgspec
+
+    from bridge import messages as m
     from bridge.clock import WallClock
     from bridge.em_model import EMConfig
+    from bridge.hazards import Hazards, confirm, log_sent
+    from bridge.peers import JOIN_TIMEOUT_S, wait_for_subscribers
     from bridge.tables import ConfigError
     from sessions.runner import ProcedureContext
 
@@ -293,8 +298,16 @@ def _run_live(args: argparse.Namespace, proc, params: dict[str, str]) -> int:
     except ConfigError as exc:
         print(f"hil run: {exc}", file=sys.stderr)
         return 2
+    # A live testbed may have hardware: a procedure that fires thrusters needs --yes (bridge/hazards.toml).
+    start = m.OperatorCommand(t=0.0, source="sim", action="start_procedure",
+                              args={"name": proc.name, "params": params}, operator=getpass.getuser())
+    hazard = Hazards.load(em=em).hazard(start)
+    confirm(hazard, start, args.yes)
     stop = stop_on_signals()
     with Node(f"run-{proc.name}", Deployment.from_args(args), rig=args.rig) as node:
+        if hazard is not None:  # logged where the recorder hears it, before the procedure commands anything
+            wait_for_subscribers(node, [node.keys.session("event")], JOIN_TIMEOUT_S)
+            log_sent(node, hazard, msgspec.structs.replace(start, t=node.now()), start.operator, node.keys.em_cmd)
         clock = WallClock(node)
         threading.Thread(target=lambda: (stop.wait(), clock.stop()), daemon=True).start()
         ctx = ProcedureContext(node, clock, proc, proc.resolve(params), operator=getpass.getuser(),
@@ -346,7 +359,7 @@ def _run_embedded(args: argparse.Namespace, proc, params: dict[str, str]) -> int
         cfg = TestbedConfig(rig=args.rig, deployment=Deployment.from_args(args), fast=args.fast, seed=args.seed,
                             nodes=nodes, rig_config=str(rig_config), em_args=em_args,
                             recordings=Path(args.recordings), camera="synthetic" if args.camera else "none")
-        return run_testbed(cfg, out, proc.name, params, None)
+        return run_testbed(cfg, out, proc.name, params, None, yes=True)  # all simulated: no hardware to ask about
 
 
 def _fixes(text: str | None, fsw: str) -> list[str]:
@@ -418,6 +431,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="the virtual EM's flight code (hil em --fsw; embedded testbed only)")
     p.add_argument("--fixes", metavar="all|NAME,...",
                    help="departures from the Appendix A listing to put in force (rig/em/fswparam.toml; python only)")
+    p.add_argument("--yes", action="store_true", help="with --connect: confirm a procedure that fires thrusters "
+                                                      "(hazardous; the embedded testbed is all simulated)")
     bus_options(p)
     p.set_defaults(func=cmd_run)
 

@@ -37,14 +37,22 @@ def wait_page(page, pred, timeout: float, what: str) -> None:
         page.wait_for_timeout(200)
 
 
+def near(q: m.Quat, wxyz: tuple[float, float, float, float], tol_deg: float = 0.5) -> bool:
+    """Whether the scene node's orientation (wxyz) is the bus quaternion `q` (scalar last) to `tol_deg`."""
+    w, x, y, z = wxyz
+    return abs(q[3] * w + q[0] * x + q[1] * y + q[2] * z) > math.cos(math.radians(tol_deg) / 2)
+
+
 @pytest.mark.timeout(240)
 def test_live_page_starts_and_aborts_a_procedure_on_the_bus(testbed, endpoint, artifacts):
     seen: list[m.OperatorCommand] = []
     events: list[m.SessionEvent] = []
     statuses: list[m.ProcedureStatus] = []
     truth: list[m.TruthAttitude] = []
+    estimates: list[m.EmAttitude] = []
     with Node("test-watch", Deployment(rendezvous=endpoint)) as watch, sync_api.sync_playwright() as pw:
         watch.subscribe(watch.keys.truth(), lambda msg, _k: truth.append(msg), m.TruthAttitude)
+        watch.subscribe(watch.keys.em_telemetry("attitude"), lambda msg, _k: estimates.append(msg), m.EmAttitude)
         watch.subscribe(watch.keys.session("operator"), lambda msg, _k: seen.append(msg), m.OperatorCommand)
         watch.subscribe(watch.keys.session("event"), lambda msg, _k: events.append(msg), m.SessionEvent)
         watch.subscribe(watch.keys.session("procedure"), lambda msg, _k: statuses.append(msg), m.ProcedureStatus)
@@ -54,18 +62,19 @@ def test_live_page_starts_and_aborts_a_procedure_on_the_bus(testbed, endpoint, a
         testbed.open(page)
         probe.start_draw_probe("Gyro rates (deg/s)")
 
-        # Live: the EM cube is at the truth attitude (to the scene's min_turn_deg; it is resent only for a visible
-        # turn), the ghost follows the estimate, and plot data keeps arriving at >= 10 Hz and is drawn.
+        # Live: the EM cube is at the truth attitude and the ghost at the FSW's latest estimate (to the scene's
+        # min_turn_deg: each is resent only for a visible turn, so a resting EM's converged estimate, which creeps
+        # by hundredths of a degree, leaves the ghost still), and plot data keeps arriving at >= 10 Hz and is drawn.
         wait_page(page, lambda: "/em" in probe.orientation and truth, 60, "the EM cube's attitude")
-        q = truth[-1].q
-        w, x, y, z = probe.orientation["/em"]
-        assert abs(q[3] * w + q[0] * x + q[1] * y + q[2] * z) > math.cos(math.radians(0.5) / 2)
-        wait_page(page, lambda: probe.pose_rate("/estimate", 3.0) > 0.5, 60, "the ghost following the estimate")
+        assert near(truth[-1].q, probe.orientation["/em"])
+        wait_page(page, lambda: "/estimate" in probe.orientation and estimates
+                  and near(estimates[-1].q_est, probe.orientation["/estimate"]), 60, "the ghost at the estimate")
         # (The gyro plot: its noise changes every update; a plot whose data did not change is not resent.)
         wait_page(page, lambda: probe.plot_rate("Gyro rates (deg/s)", 3.0) >= 10.0, 30, "plots at 10 Hz")
         redraws_before, _ = probe.draw_count()
         page.wait_for_timeout(2000)
         assert probe.draw_count()[0] - redraws_before >= 2, "the gyro plot is not being redrawn"
+        probe.stop_draw_probe()
 
         # This page pauses its own 3D view: no more poses reach it, its plots go on ...
         choose(page, "3D view", "paused")

@@ -17,10 +17,17 @@ def test_commands_carry_testbed_time_and_are_logged(make_node):
     wait_for(lambda: any(isinstance(msg, m.NodeHealth) and msg.node == "dashboard" for _k, msg in got))
 
     assert cmd.source(3, "ana", "sun/3", "hw")
-    assert cmd.fault(3, "ana", "thruster/1", "weak", 0.5, 10.0)
+    # A fault on a real thruster and a procedure that fires the thrusters are hazardous: held until confirmed.
+    asked = cmd.fault(3, "ana", "thruster/1", "weak", 0.5, 10.0)
+    assert not asked and asked.hazard.name == "fault injection on a hardware channel"
+    assert asked.command.startswith('FaultInjection target="thruster/1", kind="weak", value=0.5')
+    assert asked.confirm()
     assert cmd.lamp(3, "ana", m.LampCommand(t=0.0, mode="circle", rate_deg_s=0.2))
-    assert cmd.operator_command(3, "ana", "start_procedure", {"name": "rate-slew", "params": {"rate_deg_s": 1}})
+    asked = cmd.operator_command(3, "ana", "start_procedure", {"name": "rate-slew", "params": {"rate_deg_s": 1}})
+    assert not asked and asked.hazard.name == "thruster fire" and 'args={"name":"rate-slew"' in asked.command
+    assert asked.confirm()
     wait_for(lambda: sum(isinstance(msg, m.SessionEvent) and msg.kind == "operator_command" for _k, msg in got) == 4)
+    wait_for(lambda: sum(isinstance(msg, m.SessionEvent) and msg.kind == "hazardous_command" for _k, msg in got) == 2)
 
     by_key = {k: msg for k, msg in got if not isinstance(msg, (m.SessionEvent, m.NodeHealth))}
     sel = by_key["routing/set/sun/3"]
@@ -34,6 +41,10 @@ def test_commands_carry_testbed_time_and_are_logged(make_node):
     logged = [msg for _k, msg in got if isinstance(msg, m.SessionEvent)]
     assert {e.data["operator"] for e in logged} == {"ana (client 3)"}
     assert {e.data["key"] for e in logged} == {"routing/set/sun/3", "fault", "lamp/cmd", "session/operator"}
+    hazardous = {e.data["hazard"]: e for e in logged if e.kind == "hazardous_command"}
+    assert hazardous.keys() == {"fault injection on a hardware channel", "thruster fire"}
+    assert hazardous["thruster fire"].data["message"]["args"]["name"] == "rate-slew"
+    assert fault.operator == "ana (client 3)"
 
     assert cmd.fault(3, "ana", "camera", "clear", 0.0, 0.0)
     wait_for(lambda: any(isinstance(msg, m.FaultInjection) and msg.kind == "clear" for _k, msg in got))
