@@ -1,5 +1,6 @@
 """The dashboard on the embedded testbed (`hil demo`) in headless Chromium: the scene and the plots go live, a
-procedure is started and aborted from the page and the commands appear on the bus, and a screenshot is kept."""
+procedure is started and aborted from the page and the commands appear on the bus, a hazardous one only once its
+confirmation is accepted, and a screenshot is kept."""
 
 from __future__ import annotations
 
@@ -15,7 +16,8 @@ from bridge import messages as m
 from tests.conftest import wait_for
 
 sync_api = pytest.importorskip("playwright.sync_api")
-from dashboard.browser import CHROMIUM, DemoTestbed, PageProbe, choose, dismiss_notifications, launch  # noqa: E402
+from dashboard.browser import (CHROMIUM, DemoTestbed, PageProbe, choose, dismiss_notifications, field,  # noqa: E402
+                               launch)
 
 pytestmark = pytest.mark.skipif(not Path(CHROMIUM).exists(), reason="Debian chromium missing (.ci/setup installs it)")
 
@@ -104,6 +106,32 @@ def test_live_page_starts_and_aborts_a_procedure_on_the_bus(testbed, endpoint, a
         wait_for(lambda: any(s.procedure == "ad-static" and s.state == "aborted" for s in statuses), timeout=20)
         wait_for(lambda: sum(e.kind == "operator_command" and e.node == "dashboard" for e in events) >= 2,
                  timeout=10)
+
+        # A hazardous command asks first (bridge/hazards.toml): rate-nulling closes the loop and fires the
+        # thrusters. The dialog names it, its arguments and who sends it; Cancel sends nothing ...
+        field(page, "Operator name").fill("Ana Tester")
+        choose(page, "Procedure", "rate-nulling")
+        page.get_by_role("button", name="Start procedure").click()
+        dialog = page.get_by_role("dialog")
+        wait_page(page, lambda: "Sent as Ana Tester" in dialog.inner_text(), 30, "the confirmation naming the operator")
+        asked = dialog.inner_text()
+        assert "thruster fire" in asked and "start_procedure rate-nulling" in asked, asked
+        assert '"initial_rate_deg_s":2.0' in asked, asked
+        dialog.get_by_role("button", name="Cancel").click()
+        dialog.wait_for(state="detached", timeout=30_000)
+        page.wait_for_timeout(3000)  # time enough for a command to cross the bus, had one been sent
+        assert [c.action for c in seen] == ["start_procedure", "abort"]
+        assert not any(e.kind == "hazardous_command" for e in events)
+        # ... Confirm sends it, with the operator's name, and logs it as a hazardous command.
+        page.get_by_role("button", name="Start procedure").click()
+        page.get_by_role("dialog").get_by_role("button", name="Confirm: thruster fire").click()
+        wait_for(lambda: len(seen) == 3, timeout=10)
+        assert seen[2].action == "start_procedure" and seen[2].args["name"] == "rate-nulling"
+        assert re.fullmatch(r"Ana Tester \(client \d+\)", seen[2].operator), seen[2].operator
+        logged = wait_for(lambda: [e for e in events if e.kind == "hazardous_command"], timeout=10)
+        assert logged[0].data["operator"] == seen[2].operator and logged[0].data["hazard"] == "thruster fire"
+        page.get_by_role("button", name="ABORT (thrusters off)").click()
+        wait_for(lambda: [c.action for c in seen][-1] == "abort", timeout=10)
 
         # The command log is on the page too.
         page.get_by_role("tab", name="Status").click()
