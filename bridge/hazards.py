@@ -161,9 +161,6 @@ class Hazards:
         """The first rule `msg` matches, or None if it is not hazardous."""
         return next((h for h in self.rules if h.matches(msg, self.hardware)), None)
 
-    def names(self, message: type[m.Msg]) -> list[str]:
-        return [h.name for h in self.rules if h.message is message]
-
 
 def describe(msg: m.Msg) -> str:
     """The command and its arguments, as the operator is asked about them and the log names them: the message's

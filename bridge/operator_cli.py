@@ -87,9 +87,8 @@ def cmd_override(args: argparse.Namespace) -> int:
         print("hil chamber override: --reason is required: say why the interlock is overridden (it is logged)",
               file=sys.stderr)
         return 2
-    elif not 0.0 < args.duration_s <= 3600.0:
-        print(f"hil chamber override: --duration-s {args.duration_s:g}: give 0 < S <= 3600 (an override ends)",
-              file=sys.stderr)
+    elif not args.duration_s > 0.0:
+        print(f"hil chamber override: --duration-s {args.duration_s:g}: give S > 0 (an override ends)", file=sys.stderr)
         return 2
     else:
         action, extra = "interlock_override", {"reason": args.reason.strip(), "duration_s": args.duration_s}
@@ -124,7 +123,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     ch = p.add_subparsers(dest="chamber_command", required=True, metavar="ACTION")
     o = ch.add_parser("override", help="override the thrust interlock for a while (hazardous: needs --yes; logged)")
     o.add_argument("--reason", help="why (logged with the override)")
-    o.add_argument("--duration-s", type=float, default=60.0, help="how long it holds, s (default 60, at most 3600)")
+    o.add_argument("--duration-s", type=float, default=60.0, help="how long it holds, s (default 60)")
     o.add_argument("--clear", action="store_true", help="end an override in force instead")
     operator_options(o, "operator")
     o.set_defaults(func=cmd_override)

@@ -150,7 +150,12 @@ class Controls:
         self._op("start_procedure", name=self.procedure.value, params=params)
 
     def _override(self) -> None:
-        self._op("interlock_override", reason=self.override_reason.value, duration_s=float(self.override_s.value))
+        reason = self.override_reason.value.strip()
+        if not reason:
+            self.client.add_notification("Refused", "interlock override: give a reason (it is logged)", color="red",
+                                         auto_close_seconds=5.0)
+            return
+        self._op("interlock_override", reason=reason, duration_s=float(self.override_s.value))
 
     def _lamp(self) -> None:
         cmd = m.LampCommand(t=0.0, source="sim", mode=self.lamp_mode.value, azimuth_deg=self.lamp_az.value,

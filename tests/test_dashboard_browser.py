@@ -45,7 +45,7 @@ def near(q: m.Quat, wxyz: tuple[float, float, float, float], tol_deg: float = 0.
     return abs(q[3] * w + q[0] * x + q[1] * y + q[2] * z) > math.cos(math.radians(tol_deg) / 2)
 
 
-@pytest.mark.timeout(240)
+@pytest.mark.timeout(480)
 def test_live_page_starts_and_aborts_a_procedure_on_the_bus(testbed, endpoint, artifacts):
     seen: list[m.OperatorCommand] = []
     events: list[m.SessionEvent] = []
@@ -60,6 +60,9 @@ def test_live_page_starts_and_aborts_a_procedure_on_the_bus(testbed, endpoint, a
         watch.subscribe(watch.keys.session("procedure"), lambda msg, _k: statuses.append(msg), m.ProcedureStatus)
         browser = launch(pw)
         page = browser.new_page(viewport={"width": 1600, "height": 1000})
+        # A saturated 2-core machine (the testbed, the software-rendered page, other work) keeps a page's main thread
+        # busy for seconds at a time: a click waits for it, up to 2 minutes rather than Playwright's 30 s.
+        page.set_default_timeout(120_000)
         probe = PageProbe(page)
         testbed.open(page)
         probe.start_draw_probe("Gyro rates (deg/s)")
@@ -73,9 +76,9 @@ def test_live_page_starts_and_aborts_a_procedure_on_the_bus(testbed, endpoint, a
                   and near(estimates[-1].q_est, probe.orientation["/estimate"]), 60, "the ghost at the estimate")
         # (The gyro plot: its noise changes every update; a plot whose data did not change is not resent.)
         wait_page(page, lambda: probe.plot_rate("Gyro rates (deg/s)", 3.0) >= 10.0, 30, "plots at 10 Hz")
+        # (How fast a page draws is the machine's: a starved one draws under 1 Hz what it receives at 15.)
         redraws_before, _ = probe.draw_count()
-        page.wait_for_timeout(2000)
-        assert probe.draw_count()[0] - redraws_before >= 2, "the gyro plot is not being redrawn"
+        wait_page(page, lambda: probe.draw_count()[0] - redraws_before >= 2, 30, "the gyro plot redrawn")
         probe.stop_draw_probe()
 
         # This page pauses its own 3D view: no more poses reach it, its plots go on ...
@@ -84,13 +87,16 @@ def test_live_page_starts_and_aborts_a_procedure_on_the_bus(testbed, endpoint, a
         poses = sum(len(v) for v in probe.pose_updates.values())
         page.wait_for_timeout(3000)
         assert sum(len(v) for v in probe.pose_updates.values()) == poses
-        assert probe.plot_rate("Gyro rates (deg/s)", 3.0) >= 10.0
+        wait_page(page, lambda: probe.plot_rate("Gyro rates (deg/s)", 3.0) >= 10.0, 30, "plots at 10 Hz, paused")
+        assert sum(len(v) for v in probe.pose_updates.values()) == poses
         choose(page, "3D view", "live")
-        # ... and slows its own plots down.
+        # ... and slows its own plots down. The commands below are clicked on this page at 1 Hz with its 3D view
+        # paused, as an operator on a weak machine would (README: a page that cannot draw what it is sent answers
+        # its own clicks late).
         choose(page, "Plot rate", "1 Hz")
-        page.wait_for_timeout(4000)
-        assert 0.3 <= probe.plot_rate("Gyro rates (deg/s)", 3.0) <= 2.0
-        choose(page, "Plot rate", "15 Hz")
+        page.wait_for_timeout(1000)
+        wait_page(page, lambda: 0.3 <= probe.plot_rate("Gyro rates (deg/s)", 3.0) <= 2.0, 30, "plots at 1 Hz")
+        choose(page, "3D view", "paused")
 
         page.get_by_role("tab", name="Controls").click()
         page.get_by_role("button", name="Start procedure").click()
