@@ -45,7 +45,7 @@ def near(q: m.Quat, wxyz: tuple[float, float, float, float], tol_deg: float = 0.
     return abs(q[3] * w + q[0] * x + q[1] * y + q[2] * z) > math.cos(math.radians(tol_deg) / 2)
 
 
-@pytest.mark.timeout(480)
+@pytest.mark.timeout(600)
 def test_live_page_starts_and_aborts_a_procedure_on_the_bus(testbed, endpoint, artifacts):
     seen: list[m.OperatorCommand] = []
     events: list[m.SessionEvent] = []
@@ -64,7 +64,7 @@ def test_live_page_starts_and_aborts_a_procedure_on_the_bus(testbed, endpoint, a
         # busy for seconds at a time: a click waits for it, up to 2 minutes rather than Playwright's 30 s.
         page.set_default_timeout(120_000)
         probe = PageProbe(page)
-        testbed.open(page)
+        testbed.open(page, timeout=240)  # a starved page has taken over 2 minutes to draw its first plot
         probe.start_draw_probe("Gyro rates (deg/s)")
 
         # Live: the EM cube is at the truth attitude and the ghost at the FSW's latest estimate (to the scene's

@@ -26,7 +26,9 @@ def test_commands_carry_testbed_time_and_are_logged(make_node):
     asked = cmd.operator_command(3, "ana", "start_procedure", {"name": "rate-slew", "params": {"rate_deg_s": 1}})
     assert not asked and asked.hazard.name == "thruster fire" and 'args={"name":"rate-slew"' in asked.command
     assert asked.confirm()
-    wait_for(lambda: sum(isinstance(msg, m.SessionEvent) and msg.kind == "operator_command" for _k, msg in got) == 4)
+    assert not cmd.hv(3, "ana", True).sent  # held, never confirmed: nothing is sent
+    assert cmd.hv(3, "ana", False)          # HV off is not hazardous
+    wait_for(lambda: sum(isinstance(msg, m.SessionEvent) and msg.kind == "operator_command" for _k, msg in got) == 5)
     wait_for(lambda: sum(isinstance(msg, m.SessionEvent) and msg.kind == "hazardous_command" for _k, msg in got) == 2)
 
     by_key = {k: msg for k, msg in got if not isinstance(msg, (m.SessionEvent, m.NodeHealth))}
@@ -40,7 +42,9 @@ def test_commands_carry_testbed_time_and_are_logged(make_node):
     assert op.t == 42.0 and op.operator == "ana (client 3)" and op.args["params"] == {"rate_deg_s": 1}
     logged = [msg for _k, msg in got if isinstance(msg, m.SessionEvent)]
     assert {e.data["operator"] for e in logged} == {"ana (client 3)"}
-    assert {e.data["key"] for e in logged} == {"routing/set/sun/3", "fault", "lamp/cmd", "session/operator"}
+    assert {e.data["key"] for e in logged} == {"routing/set/sun/3", "fault", "lamp/cmd", "session/operator",
+                                               "actuator/ppu/cmd"}
+    assert [msg.hv_on for _k, msg in got if isinstance(msg, m.PpuCommand)] == [False]
     hazardous = {e.data["hazard"]: e for e in logged if e.kind == "hazardous_command"}
     assert hazardous.keys() == {"fault injection on a hardware channel", "thruster fire"}
     assert hazardous["thruster fire"].data["message"]["args"]["name"] == "rate-slew"
