@@ -123,6 +123,7 @@ def test_live_page_starts_and_aborts_a_procedure_on_the_bus(testbed, endpoint, a
         asked = dialog.inner_text()
         assert "thruster fire" in asked and "start_procedure rate-nulling" in asked, asked
         assert '"initial_rate_deg_s":2.0' in asked, asked
+        page.screenshot(path=str(artifacts / "dashboard-confirm.png"))
         dialog.get_by_role("button", name="Cancel").click()
         dialog.wait_for(state="detached", timeout=30_000)
         page.wait_for_timeout(3000)  # time enough for a command to cross the bus, had one been sent

@@ -136,3 +136,14 @@ def test_hil_wants_yes_and_logs_who_sent_it(tmp_path: Path, endpoint: str, make_
     assert [(e.data["operator"], e.data["hazard"], e.data["key"]) for e in logged] == [("ana", "HV on",
                                                                                          "actuator/ppu/cmd")]
     assert [x.operator for x in recorded if isinstance(x, m.FaultInjection)] == ["ana"]
+
+
+def test_a_live_testbed_run_asks_before_it_starts_anything(tmp_path: Path) -> None:
+    """`hil up --procedure` without --yes: refused before a node starts or a file is written."""
+    from bridge.errors import InputError
+    from bridge.testbed import TestbedConfig
+    from bridge.testbed_cli import run_testbed
+
+    with pytest.raises(InputError, match=r"thruster fire: hazardous .*angle-slew.*add --yes"):
+        run_testbed(TestbedConfig(recordings=tmp_path), None, "angle-slew", {}, None, yes=False)
+    assert not any(tmp_path.iterdir())
