@@ -140,9 +140,10 @@ def field(page: Any, label: str) -> Any:
 
 
 def choose(page: Any, label: str, option: str) -> None:
-    """Pick `option` in the viser dropdown that `label` names."""
-    field(page, label).click()
-    page.get_by_role("option", name=option, exact=True).click()
+    """Pick `option` in the viser dropdown that `label` names. (No wait for navigations after the clicks: on Chromium
+    that is one more round trip through a page's main thread, which a starved page answers minutes late.)"""
+    field(page, label).click(no_wait_after=True)
+    page.get_by_role("option", name=option, exact=True).click(no_wait_after=True)
 
 
 def dismiss_notifications(page: Any) -> None:

@@ -98,14 +98,14 @@ def test_live_page_starts_and_aborts_a_procedure_on_the_bus(testbed, endpoint, a
         wait_page(page, lambda: 0.3 <= probe.plot_rate("Gyro rates (deg/s)", 3.0) <= 2.0, 30, "plots at 1 Hz")
         choose(page, "3D view", "paused")
 
-        page.get_by_role("tab", name="Controls").click()
-        page.get_by_role("button", name="Start procedure").click()
+        page.get_by_role("tab", name="Controls").click(no_wait_after=True)
+        page.get_by_role("button", name="Start procedure").click(no_wait_after=True)
         wait_for(lambda: any(c.action == "start_procedure" for c in seen), timeout=10)
         start = next(c for c in seen if c.action == "start_procedure")
         assert start.args["name"] == "ad-static" and start.args["params"]["duration_s"] == 300.0
         assert re.fullmatch(r".+ \(client \d+\)", start.operator), start.operator
 
-        page.get_by_role("button", name="ABORT (thrusters off)").click()
+        page.get_by_role("button", name="ABORT (thrusters off)").click(no_wait_after=True)
         wait_for(lambda: any(c.action == "abort" for c in seen), timeout=10)
         assert [c.action for c in seen] == ["start_procedure", "abort"]
         # ... and the session manager acted on them: the procedure ran and was aborted.
@@ -117,31 +117,31 @@ def test_live_page_starts_and_aborts_a_procedure_on_the_bus(testbed, endpoint, a
         # thrusters. The dialog names it, its arguments and who sends it; Cancel sends nothing ...
         field(page, "Operator name").fill("Ana Tester")
         choose(page, "Procedure", "rate-nulling")
-        page.get_by_role("button", name="Start procedure").click()
+        page.get_by_role("button", name="Start procedure").click(no_wait_after=True)
         dialog = page.get_by_role("dialog")
         wait_page(page, lambda: "Sent as Ana Tester" in dialog.inner_text(), 30, "the confirmation naming the operator")
         asked = dialog.inner_text()
         assert "thruster fire" in asked and "start_procedure rate-nulling" in asked, asked
         assert '"initial_rate_deg_s":2.0' in asked, asked
         page.screenshot(path=str(artifacts / "dashboard-confirm.png"))
-        dialog.get_by_role("button", name="Cancel").click()
+        dialog.get_by_role("button", name="Cancel").click(no_wait_after=True)
         dialog.wait_for(state="detached", timeout=30_000)
         page.wait_for_timeout(3000)  # time enough for a command to cross the bus, had one been sent
         assert [c.action for c in seen] == ["start_procedure", "abort"]
         assert not any(e.kind == "hazardous_command" for e in events)
         # ... Confirm sends it, with the operator's name, and logs it as a hazardous command.
-        page.get_by_role("button", name="Start procedure").click()
-        page.get_by_role("dialog").get_by_role("button", name="Confirm: thruster fire").click()
+        page.get_by_role("button", name="Start procedure").click(no_wait_after=True)
+        page.get_by_role("dialog").get_by_role("button", name="Confirm: thruster fire").click(no_wait_after=True)
         wait_for(lambda: len(seen) == 3, timeout=10)
         assert seen[2].action == "start_procedure" and seen[2].args["name"] == "rate-nulling"
         assert re.fullmatch(r"Ana Tester \(client \d+\)", seen[2].operator), seen[2].operator
         logged = wait_for(lambda: [e for e in events if e.kind == "hazardous_command"], timeout=10)
         assert logged[0].data["operator"] == seen[2].operator and logged[0].data["hazard"] == "thruster fire"
-        page.get_by_role("button", name="ABORT (thrusters off)").click()
+        page.get_by_role("button", name="ABORT (thrusters off)").click(no_wait_after=True)
         wait_for(lambda: [c.action for c in seen][-1] == "abort", timeout=10)
 
         # The command log is on the page too.
-        page.get_by_role("tab", name="Status").click()
+        page.get_by_role("tab", name="Status").click(no_wait_after=True)
         wait_page(page, lambda: page.get_by_text("abort", exact=False).count() > 0, 10, "the abort in the event log")
         dismiss_notifications(page)
         page.wait_for_timeout(500)
