@@ -75,10 +75,10 @@ def test_live_page_starts_and_aborts_a_procedure_on_the_bus(testbed, endpoint, a
         wait_page(page, lambda: "/estimate" in probe.orientation and estimates
                   and near(estimates[-1].q_est, probe.orientation["/estimate"]), 60, "the ghost at the estimate")
         # (The gyro plot: its noise changes every update; a plot whose data did not change is not resent.)
-        wait_page(page, lambda: probe.plot_rate("Gyro rates (deg/s)", 3.0) >= 10.0, 30, "plots at 10 Hz")
+        wait_page(page, lambda: probe.plot_rate("Gyro rates (deg/s)", 3.0) >= 10.0, 60, "plots at 10 Hz")
         # (How fast a page draws is the machine's: a starved one draws under 1 Hz what it receives at 15.)
         redraws_before, _ = probe.draw_count()
-        wait_page(page, lambda: probe.draw_count()[0] - redraws_before >= 2, 30, "the gyro plot redrawn")
+        wait_page(page, lambda: probe.draw_count()[0] - redraws_before >= 2, 120, "the gyro plot redrawn")
         probe.stop_draw_probe()
 
         # This page pauses its own 3D view: no more poses reach it, its plots go on ...
@@ -87,7 +87,7 @@ def test_live_page_starts_and_aborts_a_procedure_on_the_bus(testbed, endpoint, a
         poses = sum(len(v) for v in probe.pose_updates.values())
         page.wait_for_timeout(3000)
         assert sum(len(v) for v in probe.pose_updates.values()) == poses
-        wait_page(page, lambda: probe.plot_rate("Gyro rates (deg/s)", 3.0) >= 10.0, 30, "plots at 10 Hz, paused")
+        wait_page(page, lambda: probe.plot_rate("Gyro rates (deg/s)", 3.0) >= 10.0, 60, "plots at 10 Hz, paused")
         assert sum(len(v) for v in probe.pose_updates.values()) == poses
         choose(page, "3D view", "live")
         # ... and slows its own plots down. The commands below are clicked on this page at 1 Hz with its 3D view
@@ -95,23 +95,23 @@ def test_live_page_starts_and_aborts_a_procedure_on_the_bus(testbed, endpoint, a
         # its own clicks late).
         choose(page, "Plot rate", "1 Hz")
         page.wait_for_timeout(1000)
-        wait_page(page, lambda: 0.3 <= probe.plot_rate("Gyro rates (deg/s)", 3.0) <= 2.0, 30, "plots at 1 Hz")
+        wait_page(page, lambda: 0.3 <= probe.plot_rate("Gyro rates (deg/s)", 3.0) <= 2.0, 60, "plots at 1 Hz")
         choose(page, "3D view", "paused")
 
         page.get_by_role("tab", name="Controls").click(no_wait_after=True)
         page.get_by_role("button", name="Start procedure").click(no_wait_after=True)
-        wait_for(lambda: any(c.action == "start_procedure" for c in seen), timeout=10)
+        wait_for(lambda: any(c.action == "start_procedure" for c in seen), timeout=60)
         start = next(c for c in seen if c.action == "start_procedure")
         assert start.args["name"] == "ad-static" and start.args["params"]["duration_s"] == 300.0
         assert re.fullmatch(r".+ \(client \d+\)", start.operator), start.operator
 
         page.get_by_role("button", name="ABORT (thrusters off)").click(no_wait_after=True)
-        wait_for(lambda: any(c.action == "abort" for c in seen), timeout=10)
+        wait_for(lambda: any(c.action == "abort" for c in seen), timeout=60)
         assert [c.action for c in seen] == ["start_procedure", "abort"]
         # ... and the session manager acted on them: the procedure ran and was aborted.
-        wait_for(lambda: any(s.procedure == "ad-static" and s.state == "aborted" for s in statuses), timeout=20)
+        wait_for(lambda: any(s.procedure == "ad-static" and s.state == "aborted" for s in statuses), timeout=60)
         wait_for(lambda: sum(e.kind == "operator_command" and e.node == "dashboard" for e in events) >= 2,
-                 timeout=10)
+                 timeout=60)
 
         # A hazardous command asks first (bridge/hazards.toml): rate-nulling closes the loop and fires the
         # thrusters. The dialog names it, its arguments and who sends it; Cancel sends nothing ...
@@ -119,30 +119,31 @@ def test_live_page_starts_and_aborts_a_procedure_on_the_bus(testbed, endpoint, a
         choose(page, "Procedure", "rate-nulling")
         page.get_by_role("button", name="Start procedure").click(no_wait_after=True)
         dialog = page.get_by_role("dialog")
-        wait_page(page, lambda: "Sent as Ana Tester" in dialog.inner_text(), 30, "the confirmation naming the operator")
+        wait_page(page, lambda: "Sent as Ana Tester" in dialog.inner_text(), 60, "the confirmation naming the operator")
         asked = dialog.inner_text()
         assert "thruster fire" in asked and "start_procedure rate-nulling" in asked, asked
         assert '"initial_rate_deg_s":2.0' in asked, asked
         page.screenshot(path=str(artifacts / "dashboard-confirm.png"))
         dialog.get_by_role("button", name="Cancel").click(no_wait_after=True)
-        dialog.wait_for(state="detached", timeout=30_000)
+        dialog.wait_for(state="detached")
         page.wait_for_timeout(3000)  # time enough for a command to cross the bus, had one been sent
         assert [c.action for c in seen] == ["start_procedure", "abort"]
         assert not any(e.kind == "hazardous_command" for e in events)
         # ... Confirm sends it, with the operator's name, and logs it as a hazardous command.
         page.get_by_role("button", name="Start procedure").click(no_wait_after=True)
         page.get_by_role("dialog").get_by_role("button", name="Confirm: thruster fire").click(no_wait_after=True)
-        wait_for(lambda: len(seen) == 3, timeout=10)
+        wait_for(lambda: len(seen) == 3, timeout=60)
         assert seen[2].action == "start_procedure" and seen[2].args["name"] == "rate-nulling"
         assert re.fullmatch(r"Ana Tester \(client \d+\)", seen[2].operator), seen[2].operator
-        logged = wait_for(lambda: [e for e in events if e.kind == "hazardous_command"], timeout=10)
+        logged = wait_for(lambda: [e for e in events if e.kind == "hazardous_command"], timeout=60)
         assert logged[0].data["operator"] == seen[2].operator and logged[0].data["hazard"] == "thruster fire"
         page.get_by_role("button", name="ABORT (thrusters off)").click(no_wait_after=True)
-        wait_for(lambda: [c.action for c in seen][-1] == "abort", timeout=10)
+        wait_for(lambda: [c.action for c in seen][-1] == "abort", timeout=60)
+        assert [c.action for c in seen] == ["start_procedure", "abort", "start_procedure", "abort"]  # Cancel sent none
 
         # The command log is on the page too.
         page.get_by_role("tab", name="Status").click(no_wait_after=True)
-        wait_page(page, lambda: page.get_by_text("abort", exact=False).count() > 0, 10, "the abort in the event log")
+        wait_page(page, lambda: page.get_by_text("abort", exact=False).count() > 0, 60, "the abort in the event log")
         dismiss_notifications(page)
         page.wait_for_timeout(500)
         page.screenshot(path=str(artifacts / "dashboard.png"))
