@@ -140,10 +140,11 @@ def field(page: Any, label: str) -> Any:
 
 
 def choose(page: Any, label: str, option: str) -> None:
-    """Pick `option` in the viser dropdown that `label` names. (No wait for navigations after the clicks: on Chromium
-    that is one more round trip through a page's main thread, which a starved page answers minutes late.)"""
+    """Pick `option` in the viser dropdown that `label` names. A starved page (software rendering on a busy machine)
+    answers each round trip through its main thread late, so the clicks wait for no navigation, and the option,
+    which the dropdown animates in, is clicked without waiting for two animation frames in which it stands still."""
     field(page, label).click(no_wait_after=True)
-    page.get_by_role("option", name=option, exact=True).click(no_wait_after=True)
+    page.get_by_role("option", name=option, exact=True).click(no_wait_after=True, force=True)
 
 
 def dismiss_notifications(page: Any) -> None:
