@@ -48,7 +48,7 @@ class TestbedConfig:
     dashboard_port: int = 8080
     dashboard_token: str | None = None
     foxglove_port: int = 8765
-    gauge: str | None = None  # the chamber's gauge controller: a serial port (chamber/README.md); None: simulated
+    gauge: str | None = None  # the chamber's gauge controller: a serial port (rig/gauge/README.md); None: simulated
     gauge_args: list[str] = field(default_factory=list)  # more `hil chamber gauge` options (--baud, --channel, ...)
     nodes: tuple[str, ...] = NODE_NAMES
     fast: bool = False

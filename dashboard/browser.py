@@ -34,7 +34,7 @@ CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-backg
 _DRAW_PROBE = """
 (title) => {
   const probe = window.__drawProbe = {changes: 0, last: null, start: performance.now()};
-  setInterval(() => {
+  probe.timer = setInterval(() => {
     const plot = Array.from(document.querySelectorAll('.uplot'))
       .find(p => ((p.querySelector('.u-title') || {}).textContent || '').startsWith(title));
     const canvas = plot && plot.querySelector('canvas');
@@ -122,6 +122,10 @@ class PageProbe:
         """Start counting the redraws of the plot whose title starts with `title` that change its pixels."""
         self.page.evaluate(_DRAW_PROBE, title)
 
+    def stop_draw_probe(self) -> None:
+        """Stop hashing the canvas (200 reads a second: on a starved machine it is the page's main thread's work)."""
+        self.page.evaluate("() => clearInterval(window.__drawProbe.timer)")
+
     def draw_count(self) -> tuple[int, float]:
         """(pixel-changing redraws so far, seconds since the draw probe started)."""
         got = self.page.evaluate("() => [window.__drawProbe.changes, "
@@ -136,9 +140,11 @@ def field(page: Any, label: str) -> Any:
 
 
 def choose(page: Any, label: str, option: str) -> None:
-    """Pick `option` in the viser dropdown that `label` names."""
-    field(page, label).click()
-    page.get_by_role("option", name=option, exact=True).click()
+    """Pick `option` in the viser dropdown that `label` names. A starved page (software rendering on a busy machine)
+    answers each round trip through its main thread late, so the clicks wait for no navigation, and the option,
+    which the dropdown animates in, is clicked without waiting for two animation frames in which it stands still."""
+    field(page, label).click(no_wait_after=True)
+    page.get_by_role("option", name=option, exact=True).click(no_wait_after=True, force=True)
 
 
 def dismiss_notifications(page: Any) -> None:

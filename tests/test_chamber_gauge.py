@@ -9,9 +9,9 @@ import pytest
 
 from bridge import messages as m
 from bridge.interlock import PermitGate
-from chamber.node import GaugeNode
-from chamber.sim_gauge import SimulatedGauge
-from chamber.tpg import GaugeError, TpgGauge, open_serial
+from rig.gauge.node import GaugeNode
+from rig.gauge.sim_gauge import SimulatedGauge
+from rig.gauge.tpg import GaugeError, TpgGauge, open_serial
 from conftest import spawn_hil, wait_for
 
 pytestmark = pytest.mark.timeout(120)

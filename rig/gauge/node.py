@@ -17,7 +17,7 @@ from typing import Callable
 from bridge import messages as m
 from bridge.node import Node
 from bridge.throttle import EventThrottle
-from chamber.tpg import GaugeError, Port, TpgGauge
+from rig.gauge.tpg import GaugeError, Port, TpgGauge
 
 log = logging.getLogger(__name__)
 POLL_S = 0.1  # the controller's own update interval (100 ms)

@@ -15,7 +15,7 @@ import threading
 from typing import Callable
 
 from bridge.pty import PtyMaster
-from chamber.tpg import ACK, ENQ, EOL, ETX, NAK, UNIT_TO_PA
+from rig.gauge.tpg import ACK, ENQ, EOL, ETX, NAK, UNIT_TO_PA
 
 
 class SimulatedGauge:

@@ -13,7 +13,7 @@ error word (0000 none, 1000 controller error, 0100 no hardware, 0010 inadmissibl
 cleared by reading it. <ETX> resets the controller's interface. Serial: 9600 baud, 8 data bits, no parity, 1 stop
 bit, no handshake (the factory setting).
 
-Where the manuals leave it open, the choices (also in chamber/README.md):
+Where the manuals leave it open, the choices (also in rig/gauge/README.md):
 - Reply timeout: none is given; 0.5 s per reply (a reply is ~15 bytes, 16 ms at 9600 baud; the controller updates
   its reading every 100 ms).
 - Mantissa sign: the manual writes `sx.xxxxEsxx` with s a sign; whether a positive mantissa carries `+` is not

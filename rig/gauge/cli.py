@@ -1,5 +1,6 @@
 """`hil chamber gauge`: the vacuum gauge controller as a node; `hil chamber sim-gauge`: a simulated controller on a
-pty, for running the hardware path without the hardware. Only argparse at import time."""
+pty, for running the hardware path without the hardware; `hil chamber override` (bridge/operator_cli.py). Only
+argparse at import time."""
 
 from __future__ import annotations
 
@@ -7,6 +8,7 @@ import argparse
 import sys
 
 from bridge.commands import node_options
+from bridge.operator_cli import add_override
 
 
 def _within(lo: float, hi: float):
@@ -28,8 +30,8 @@ def cmd_gauge(args: argparse.Namespace) -> int:
     from bridge.deployment import Deployment
     from bridge.lifecycle import stop_on_signals
     from bridge.node import Node
-    from chamber.node import GaugeNode
-    from chamber.tpg import TpgGauge, open_serial
+    from rig.gauge.node import GaugeNode
+    from rig.gauge.tpg import TpgGauge, open_serial
 
     try:
         port = open_serial(args.port, args.baud)
@@ -52,7 +54,7 @@ def cmd_sim_gauge(args: argparse.Namespace) -> int:
     from bridge.deployment import Deployment
     from bridge.lifecycle import stop_on_signals
     from bridge.node import Node
-    from chamber.sim_gauge import SimulatedGauge
+    from rig.gauge.sim_gauge import SimulatedGauge
 
     stop = stop_on_signals()
     latest = [args.pressure_pa]
@@ -94,3 +96,4 @@ def register(sub: argparse._SubParsersAction) -> None:
     s.add_argument("--follow", action="store_true",
                    help="read the simulated chamber's pressure (sim/chamber/pressure) instead of --pressure-pa")
     s.set_defaults(func=cmd_sim_gauge)
+    add_override(cs)
