@@ -87,3 +87,16 @@ def bus_options(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     """A command that joins the bus without being a testbed node (echo, list, router) or that starts a testbed."""
     add_arguments(parser)
     return parser
+
+
+def within(lo: float, hi: float, unit: str = "") -> Callable[[str], float]:
+    """An argparse type: a number in (lo, hi], said with its `unit` when refused (NaN is refused too)."""
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+        if not lo < value <= hi:
+            raise argparse.ArgumentTypeError(f"{text} is outside ({lo:g}, {hi:g}]{' ' + unit if unit else ''}")
+        return value
+    return parse

@@ -29,6 +29,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Callable
 
 from bridge import messages as m
+from bridge.commands import within
 
 if TYPE_CHECKING:
     from bridge.node import Node
@@ -68,27 +69,15 @@ class InterlockConfig:
         return cls(limit_pa=getattr(args, "limit_pa", cls.limit_pa), fresh_s=args.fresh_s)
 
 
-def _within(lo: float, hi: float, unit: str) -> Callable[[str], float]:
-    def parse(text: str) -> float:
-        try:
-            value = float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-        if not lo < value <= hi:  # NaN fails too
-            raise argparse.ArgumentTypeError(f"{text} is outside ({lo:g}, {hi:g}] {unit}")
-        return value
-    return parse
-
-
 def add_arguments(parser: argparse.ArgumentParser, judge: bool = True) -> None:
     """The interlock's options (the testbed passes its [chamber] values): the authority's limit (`judge`) and the
     freshness every gate applies."""
     d = InterlockConfig()
     if judge:
-        parser.add_argument("--limit-pa", type=_within(0.0, m.bounds(m.Interlock, "limit_pa")[1], "Pa"),
+        parser.add_argument("--limit-pa", type=within(0.0, m.bounds(m.Interlock, "limit_pa")[1], "Pa"),
                             default=d.limit_pa, metavar="PA",
                             help=f"interlock: thrust only below this chamber pressure (default {d.limit_pa:g} Pa)")
-    parser.add_argument("--fresh-s", type=_within(0.0, 60.0, "s"), default=d.fresh_s, metavar="S",
+    parser.add_argument("--fresh-s", type=within(0.0, 60.0, "s"), default=d.fresh_s, metavar="S",
                         help=f"interlock: a pressure or permit older than this is none (default {d.fresh_s:g} s)")
 
 

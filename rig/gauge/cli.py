@@ -7,23 +7,11 @@ from __future__ import annotations
 import argparse
 import sys
 
-from bridge.commands import node_options
+from bridge.commands import node_options, within
 from bridge.operator_cli import add_override
 
 
-def _within(lo: float, hi: float):
-    def parse(text: str) -> float:
-        try:
-            value = float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-        if not lo < value <= hi:  # NaN fails too
-            raise argparse.ArgumentTypeError(f"{text} is outside ({lo:g}, {hi:g}]")
-        return value
-    return parse
-
-
-_positive = _within(0.0, 3600.0)
+_positive = within(0.0, 3600.0, "s")
 
 
 def cmd_gauge(args: argparse.Namespace) -> int:
@@ -90,7 +78,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
     s = cs.add_parser("sim-gauge", help="a simulated TPG 26x on a pty (prints its path), for `hil chamber gauge`")
     node_options(s, "sim-gauge")
-    s.add_argument("--pressure-pa", type=_within(0.0, 2.0e5), default=1.0e-3,
+    s.add_argument("--pressure-pa", type=within(0.0, 2.0e5), default=1.0e-3,
                    help="the pressure it reads (default 1e-3 Pa)")
     s.add_argument("--unit", type=int, default=0, choices=(0, 1, 2), help="its unit: 0 mbar (default), 1 Torr, 2 Pa")
     s.add_argument("--follow", action="store_true",
