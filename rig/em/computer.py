@@ -212,7 +212,7 @@ class EmComputer:
 
     def telemetry(self) -> list[tuple[str, dict[str, float]]]:
         """This cycle's telemetry records in the link dictionary's names (fsw_link/tsat.dbc)."""
-        f, p = self.fsw, self.param
+        f = self.fsw
         thr = np.zeros(N_THR_TLM)
         thr[:len(f.thr_cmd)] = f.thr_cmd[:N_THR_TLM]
 
