@@ -1,4 +1,4 @@
-"""A simulated TPG 26x controller on a pty: the device side of chamber/tpg.py's protocol, for tests and for running
+"""A simulated TPG 26x controller on a pty: the device side of rig/gauge/tpg.py's protocol, for tests and for running
 the hardware path (`hil chamber gauge`) with no controller at hand.
 
 It answers PRx (x = 1..6, every channel reads the same pressure), UNI and UNI,x, ERR and <ENQ> as the controller

@@ -70,7 +70,7 @@ class GaugeError(Exception):
 
 @dataclass
 class GaugeStats:
-    """What the line has done, as node counters (chamber/node.py copies them to the heartbeat)."""
+    """What the line has done, as node counters (rig/gauge/node.py copies them to the heartbeat)."""
 
     readings: int = 0
     timeouts: int = 0
