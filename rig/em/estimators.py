@@ -30,7 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from bridge.em_model import FACE_NORMALS
+from bridge.em_model import FACE_NORMALS, N_FACES
 from rig.dynamics import dcm
 from rig.em.estimator_names import ESTIMATORS
 
@@ -112,8 +112,8 @@ class SunPhotodiodes:
     def __init__(self, lamp_lab_m: np.ndarray, face_offset_m: float, param: EstimatorParam):
         self.lamp_lab = np.asarray(lamp_lab_m, float)
         self.h, self.param = float(face_offset_m), param
-        self.ambient = np.full(6, param.ambient_mV)
-        self._dark_n = np.zeros(6)
+        self.ambient = np.full(N_FACES, param.ambient_mV)
+        self._dark_n = np.zeros(N_FACES)
 
     def signals(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Per face at attitude q: g_f (1/m^2, without C) and cos(beta_f)."""
@@ -294,7 +294,7 @@ class GyroDrivenFilter:
             if np.linalg.norm(mag) > 0.0:
                 self._mag_update(np.asarray(mag, float))
             if sun_mV is not None and self._sigma_att() <= p.first_fix_above_rad:
-                read, injected = np.zeros(6, bool), np.zeros(6, bool)
+                read, injected = np.zeros(N_FACES, bool), np.zeros(N_FACES, bool)
                 read[list(read_faces)] = True
                 injected[list(injected_faces)] = True
                 self._sun_update(np.asarray(sun_mV, float), read, injected & read, w)
