@@ -23,9 +23,11 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from bridge.em_model import PPU_MAX_CURRENT_A
+
 SENSOR_KINDS = ("dead", "stuck", "bias", "noise", "delay")
 THRUSTER_KINDS = ("failed", "weak", "arc")
-ARC_MAX_A = 5.0e-3  # bridge.em_model.PPU_MAX_CURRENT_A: an arc on top of full emission still fits PpuAmps
+ARC_MAX_A = PPU_MAX_CURRENT_A  # an arc on top of full emission still fits PpuAmps
 CAMERA_KINDS = ("blackout",)
 CHAMBER_KINDS = ("leak", "vent")
 GAUGE_KINDS = ("dead", "stuck", "bias", "noise")
