@@ -3,9 +3,9 @@ Only argparse at import time: the simulator and OpenCV are imported when their c
 from __future__ import annotations
 
 import argparse
-import sys
 import dataclasses
 import logging
+import sys
 
 from bridge.commands import node_options
 from bridge.interlock import add_arguments as interlock_options
