@@ -9,7 +9,6 @@ wire the EM sits on, or whether it sat there yesterday.
 from __future__ import annotations
 
 import collections
-import os
 import select
 import threading
 import time
