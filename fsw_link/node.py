@@ -152,7 +152,7 @@ class LinkNode:
                     done = self._cycle.push(record)
                 except m.DecodeError as exc:  # a value beyond what the message type declares: refused, counted
                     self.node.count("link_telemetry_refused")
-                    self._event("error", "link_telemetry_refused", f"EM telemetry {record.name} refused: {exc}")
+                    self._events.event("error", "link_telemetry_refused", f"EM telemetry {record.name} refused: {exc}")
                     continue
                 for name, msg in done:
                     self.node.publish(self._tlm_keys[name], msg)
