@@ -29,6 +29,7 @@ from typing import Any, Callable, Literal
 import msgspec
 
 from bridge import messages as m
+from bridge.em_model import N_FACES
 from bridge.keys import EM_RECORDS, Keys, message_type_for
 from bridge.node import Node
 from sessions.procedures import PROCEDURES
@@ -49,7 +50,7 @@ def plain_keys(keys: Keys) -> list[str]:
     """The selected (routed or only) stream of every telemetry message type in the key scheme (bridge/keys.py)."""
     out = [keys.truth(), keys.mag(), keys.vision_angle, keys.thrusters, keys.ppu(), keys.pressure(), keys.interlock,
            keys.lamp, *(keys.em_telemetry(r) for r in EM_RECORDS)]
-    out += [keys.sun(f) for f in range(6)] + [keys.gyro(f) for f in range(6)]
+    out += [keys.sun(f) for f in range(N_FACES)] + [keys.gyro(f) for f in range(N_FACES)]
     return out
 
 

@@ -25,8 +25,9 @@ import msgspec
 import zenoh
 
 from bridge import messages as m
+from bridge.em_model import N_FACES
 from bridge.interlock import InterlockAuthority, InterlockConfig, PermitGate
-from bridge.keys import Keys
+from bridge.keys import EM_RECORDS, Keys
 from fsw_link.bridge_map import BridgeMap
 from fsw_link.dictionary import Record
 from rig.config import RigConfig
@@ -91,8 +92,8 @@ class LoopTestbed:
         self._stopped = False
         keys = bus.keys
         self._truth_key, self._lamp_key = keys.truth(), keys.lamp
-        self._gyro_keys = [keys.gyro(face) for face in range(6)]
-        self._tlm = {name: keys.em_telemetry(name) for name in ("status", "sensors", "attitude", "control")}
+        self._gyro_keys = [keys.gyro(face) for face in range(N_FACES)]
+        self._tlm = {name: keys.em_telemetry(name) for name in EM_RECORDS}
         bus.now = self.now
         self.interlock = InterlockAuthority(bus, InterlockConfig(), lambda: "sim")  # type: ignore[arg-type]
         self.gate = PermitGate(InterlockConfig.fresh_s)
