@@ -82,10 +82,6 @@ class Scan:
     def message_count(self) -> int:
         return sum(sum(c.counts.values()) for c in self.chunks)
 
-    @property
-    def lost_bytes(self) -> int:
-        return sum(x.end - x.start for x in self.lost)
-
 
 def _string(buf, pos: int) -> tuple[str, int]:
     (n,) = struct.unpack_from("<I", buf, pos)
