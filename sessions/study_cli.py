@@ -205,10 +205,11 @@ def _rerun(args: argparse.Namespace, spec) -> int:
         if stored is None:
             print(f"hil campaign: {args.table} has no run {args.rerun}", file=sys.stderr)
             return 2
-        differ = [f for f in ("verdict", *FIGURES[:5]) if not (
-            stored[f] == str(row[f]) or (stored[f] not in ("", "verdict") and f != "verdict"
-                                         and math.isclose(float(stored[f]), float(row[f]), rel_tol=1e-12)))
-                  and not (stored[f] == "nan" and math.isnan(float(row[f])))]
+        def same(f: str) -> bool:  # the figures (not wall time) as the table wrote them: text, or a float, or NaN
+            s = stored[f]
+            return s == str(row[f]) or (f != "verdict" and s != "" and (
+                math.isclose(float(s), float(row[f]), rel_tol=1e-12) or (s == "nan" and math.isnan(float(row[f])))))
+        differ = [f for f in ("verdict", *FIGURES[:5]) if not same(f)]
         print("same figures as the campaign" if not differ else f"differs from the campaign in {', '.join(differ)}")
         return 0 if not differ else 1
     return 0
