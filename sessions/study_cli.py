@@ -130,6 +130,9 @@ def _plot_resim(out: dict, names: list[str], path: Path) -> None:
 def cmd_campaign(args: argparse.Namespace) -> int:
     from sessions.campaign import CampaignError, Spec, run_campaign, write_outputs
 
+    if args.workers is not None and args.workers < 0:
+        print(f"hil campaign: --workers {args.workers}: give 0 (run here) or more worker processes", file=sys.stderr)
+        return 2
     try:
         spec = Spec.load(args.spec)
     except CampaignError as exc:
