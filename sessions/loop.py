@@ -28,8 +28,7 @@ from bridge import messages as m
 from bridge.em_model import N_FACES
 from bridge.interlock import InterlockAuthority, InterlockConfig, PermitGate
 from bridge.keys import EM_RECORDS, Keys
-from fsw_link.bridge_map import BridgeMap
-from fsw_link.dictionary import Record
+from fsw_link import BridgeMap, Record
 from rig.config import RigConfig
 from rig.em.computer import EmComputer
 from rig.em.fswparam import FswParam
