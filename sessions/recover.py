@@ -30,10 +30,6 @@ class Recovered:
     complete: bool                  # the input was whole (nothing lost, data section finished)
     lost: list[Lost] = field(default_factory=list)
 
-    @property
-    def data_lost(self) -> bool:
-        return not self.complete
-
 
 def default_out(src: Path) -> Path:
     return src.with_name(f"{src.stem}.recovered.mcap")
