@@ -130,6 +130,9 @@ def _plot_resim(out: dict, names: list[str], path: Path) -> None:
 def cmd_campaign(args: argparse.Namespace) -> int:
     from sessions.campaign import CampaignError, Spec, run_campaign, write_outputs
 
+    if args.workers is not None and args.workers < 0:
+        print(f"hil campaign: --workers {args.workers}: give 0 (run here) or more worker processes", file=sys.stderr)
+        return 2
     try:
         spec = Spec.load(args.spec)
     except CampaignError as exc:
@@ -205,10 +208,11 @@ def _rerun(args: argparse.Namespace, spec) -> int:
         if stored is None:
             print(f"hil campaign: {args.table} has no run {args.rerun}", file=sys.stderr)
             return 2
-        differ = [f for f in ("verdict", *FIGURES[:5]) if not (
-            stored[f] == str(row[f]) or (stored[f] not in ("", "verdict") and f != "verdict"
-                                         and math.isclose(float(stored[f]), float(row[f]), rel_tol=1e-12)))
-                  and not (stored[f] == "nan" and math.isnan(float(row[f])))]
+        def same(f: str) -> bool:  # the figures (not wall time) as the table wrote them: text, or a float, or NaN
+            s = stored[f]
+            return s == str(row[f]) or (f != "verdict" and s != "" and (
+                math.isclose(float(s), float(row[f]), rel_tol=1e-12) or (s == "nan" and math.isnan(float(row[f])))))
+        differ = [f for f in ("verdict", *FIGURES[:5]) if not same(f)]
         print("same figures as the campaign" if not differ else f"differs from the campaign in {', '.join(differ)}")
         return 0 if not differ else 1
     return 0
