@@ -143,6 +143,19 @@ def test_a_cycle_missing_a_record_publishes_only_what_it_can(running):
     assert [a.fsw_time for a in listener.telemetry["attitude"]] == [2.0]
 
 
+def test_a_record_beyond_its_message_range_is_refused_and_the_link_carries_on(running):
+    em, link_node, listener = running
+    rng = random.Random(23)
+    for k in range(2):
+        for name, values in em_cycle(rng, 1.0 + k):
+            if k == 0 and name == "TLM_ESTIMATE":
+                values["Q_kf_trace"] = 1.0e20  # the dictionary carries it; EmAttitude declares at most 1e12
+            em.send(name, values)
+    wait_for(lambda: link_node.node.counters.get("link_telemetry_refused") == 1)
+    wait_for(lambda: any(e.kind == "link_telemetry_refused" and "TLM_ESTIMATE" in e.text for e in listener.events))
+    wait_for(lambda: [a.fsw_time for a in listener.telemetry.get("attitude", [])] == [2.0])  # the next cycle still comes
+
+
 def test_bus_commands_and_injections_reach_the_em_as_records(running):
     em, link_node, listener = running
     pub = listener.node
