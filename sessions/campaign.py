@@ -177,7 +177,7 @@ def setup(procedure: str, params: dict[str, Any], rig: dict[str, Any], dispersed
     procedures, from an initial estimate drawn from `seed`, as `hil run --seed` does), then the spec's rig overrides,
     then the run's dispersed rig values. Raises ValueError (ConfigError, ParamError) naming the key."""
     from rig.config import RigConfig
-    from rig.em.fswparam import load_fswparam
+    from rig.em import load_fswparam
     from sessions.embedded import write_setup
     from sessions.procedures import PROCEDURES
 

@@ -362,7 +362,7 @@ def _run_embedded(args: argparse.Namespace, proc, params: dict[str, str]) -> int
     from bridge.testbed_cli import run_testbed
     from sessions.embedded import write_setup
 
-    from rig.em.estimators import ESTIMATORS
+    from rig.em import ESTIMATORS
 
     try:
         fixes = _fixes(args.fixes, args.fsw)
@@ -390,7 +390,7 @@ def _run_embedded(args: argparse.Namespace, proc, params: dict[str, str]) -> int
 
 def _fixes(text: str | None, fsw: str) -> list[str]:
     """`--fixes all` or `--fixes a,b`: the virtual EM's departures from the listing (rig/em/fswparam.toml)."""
-    from rig.em.fswparam import DEPARTURES
+    from rig.em import DEPARTURES
 
     names = [] if not text else list(DEPARTURES) if text == "all" else text.split(",")
     bad = sorted(set(names) - set(DEPARTURES))

@@ -30,8 +30,7 @@ from bridge.interlock import InterlockAuthority, InterlockConfig, PermitGate
 from bridge.keys import EM_RECORDS, Keys
 from fsw_link import BridgeMap, Record
 from rig.config import RigConfig
-from rig.em.computer import EmComputer
-from rig.em.fswparam import FswParam
+from rig.em import EmComputer, FswParam
 from rig.truth import TruthSim
 
 Handler = Callable[[Any, str], None]

@@ -33,7 +33,7 @@ from pathlib import Path
 from typing import Any, Callable
 
 from bridge.node import Node
-from rig.em.cli import fsw_metadata
+from rig.em import fsw_metadata
 from sessions.scan import head_metadata
 from sessions.session_file import segment_indexes, segment_path
 from sessions.writer import SessionWriter, WriteStats, seal

@@ -35,11 +35,8 @@ from bridge import messages as m
 from bridge.attitude import attitude_error, converged_s
 from bridge.em_model import EMConfig
 from rig.config import RigConfig
-from rig.em.estimator_task import EstimatorTask
-from rig.em.estimators import ESTIMATORS
-from rig.em.fsw import gnc_attitude_determination, gnc_sensor_processing
-from rig.em.fswparam import FswParam, load_fswparam
-from rig.em.state import FswState
+from rig.em import (ESTIMATORS, EstimatorTask, FswParam, FswState, gnc_attitude_determination,
+                    gnc_sensor_processing, load_fswparam)
 from sessions.analysis import ATT_CONVERGED_DEG, RATE_CONVERGED_DEG_S, load, truth_at
 from sessions.session_file import SessionFile
 

@@ -60,7 +60,7 @@ def _print_identification(s: dict) -> None:
 
 
 def cmd_resim(args: argparse.Namespace) -> int:
-    from rig.em.fswparam import FswConfigError
+    from rig.em import FswConfigError
     from sessions.resim import ResimError, resim
     from sessions.session_file import SessionFileError
 

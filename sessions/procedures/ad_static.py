@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from bridge.attitude import converged_s
-from rig.em.quat import mult_quat, properize, quat_z
+from rig.em import mult_quat, properize, quat_z
 from sessions.procedures.base import ANGLE, ATT_TOL, DAY_S, DURATION, Initial, Param, Procedure, RATE_TOL
 
 ESTIMATE_ERROR_DRAW_DEG = (90.0, 180.0)  # attitude error of a drawn initial estimate: far from the truth
