@@ -28,7 +28,7 @@ from bridge.node import Node
 from bridge.peers import wait_for_peer
 from bridge.routing import CHANNELS, Router, RoutingConfig
 from bridge.supervisor import Supervisor
-from bridge.testbed import ALL_NODES, NODE_NAMES, TestbedConfig, TestbedConfigError
+from bridge.testbed import ALL_NODES, NODE_NAMES, TestbedConfig
 
 STOP_ORDER = ["session", "dashboard", "foxglove", "route", "vision", "em", "link", "gauge", "rig", "record"]
 START_ORDER = ["record", "route", "dashboard", "foxglove", "session", "vision", "gauge", "em", "link", "rig"]
@@ -41,12 +41,9 @@ def cmd_route(args: argparse.Namespace) -> int:
     for item in args.source or []:
         ch, _, mode = item.partition("=")
         modes[ch] = mode
-    try:
-        config = RoutingConfig(modes=modes, stale_s=args.stale_s, recover_s=args.recover_s,
-                               em=EMConfig.load(args.rig_config), interlock=InterlockConfig.from_args(args))
-    except ValueError as exc:  # ConfigError included
-        print(f"hil route: {exc}", file=sys.stderr)
-        return 2
+    # a bad config (ConfigError, any ValueError) is said by `hil`'s main, one line, exit 2 (bridge.errors.explain)
+    config = RoutingConfig(modes=modes, stale_s=args.stale_s, recover_s=args.recover_s,
+                           em=EMConfig.load(args.rig_config), interlock=InterlockConfig.from_args(args))
     stop = stop_on_signals()
     with Node(args.name, Deployment.from_args(args), rig=args.rig,
               clock=clock_factory(args.fast, participant=False)) as node:
@@ -241,11 +238,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
 def cmd_up(args: argparse.Namespace) -> int:
     """The testbed described by a config file (the real rig: hardware where it exists, simulation for the rest)."""
-    try:
-        cfg = TestbedConfig.load(args.config)
-    except TestbedConfigError as exc:
-        print(f"hil up: {exc}", file=sys.stderr)
-        return 2
+    cfg = TestbedConfig.load(args.config)  # TestbedConfigError: `hil`'s main says it, one line, exit 2
     if args.connect or args.listen or args.mode:
         cfg.deployment = Deployment.from_args(args)
     if args.tls:  # the multi-machine testbed: mutual TLS and the access control (bridge/trust.py)
@@ -256,11 +249,7 @@ def cmd_up(args: argparse.Namespace) -> int:
 
 def cmd_node(args: argparse.Namespace) -> int:
     """One node of a testbed config, in the foreground (multi-machine set-ups)."""
-    try:
-        cfg = TestbedConfig.load(args.config) if args.config else TestbedConfig()
-    except TestbedConfigError as exc:
-        print(f"hil node: {exc}", file=sys.stderr)
-        return 2
+    cfg = TestbedConfig.load(args.config) if args.config else TestbedConfig()  # errors: as in cmd_up
     cfg.deployment = Deployment.from_args(args)
     cfg.rig = args.rig
     cfg.nodes = (args.name,)
