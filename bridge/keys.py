@@ -57,6 +57,11 @@ class Keys:
         return (origin,) if origin else ()
 
     @property
+    def root(self) -> str:
+        """`tsat/<rig>/`: what every key of this rig starts with."""
+        return self._k("")
+
+    @property
     def all(self) -> str:
         return self._k("**")
 
@@ -201,8 +206,7 @@ class Keys:
 
     def relative(self, key: str) -> str:
         """`key` without the `tsat/<rig>/` prefix (a topic name for the recorder and dashboard)."""
-        head = f"{PREFIX}/{self.rig}/"
-        return key[len(head):] if key.startswith(head) else key
+        return key.removeprefix(self.root)
 
 
 def message_type_for(key: str) -> type[m.Msg] | None:

@@ -118,7 +118,7 @@ class Node:
         self._pub_lock = threading.RLock()  # reentrant: a local subscriber may publish from inside a put
         self._refusals = EventThrottle(self)  # one event per counter and key a second, the rest counted
         # key -> the node names whose messages this node takes there (only a testbed instance's nodes check)
-        self._senders = trust.senders(self.keys.all.removesuffix("/**")) if self.instance else {}
+        self._senders = trust.senders(self.keys.root) if self.instance else {}
         self._started = time.monotonic()
         self._closed = threading.Event()
         self._attach_lock = threading.Lock()
@@ -281,7 +281,7 @@ class Node:
     def _route(self, key: str) -> tuple[list[Callable[[str, str, str, int, bytes], None]], list[int]]:
         """Where a batch's message on `key` goes (cached per key): nowhere for a key outside this rig's space."""
         try:
-            if not key.startswith(self.keys.all[:-2]) or key.startswith(self._batch_prefix):
+            if not key.startswith(self.keys.root) or key.startswith(self._batch_prefix):
                 raise zenoh.ZError("not a key of this rig")
             ke = zenoh.KeyExpr(key)
         except zenoh.ZError as exc:

@@ -56,9 +56,10 @@ _EVERY_MESSAGE = ["put", "delete", "declare_subscriber", "query", "declare_query
                   "declare_liveliness_subscriber", "liveliness_query"]
 
 
-def senders(prefix: str) -> dict[str, tuple[str, ...]]:
-    """Absolute key -> the node names (fnmatch patterns) whose messages a testbed node accepts on it."""
-    return {f"{prefix}/{rel}": names for rel, (names, _roles) in TRUSTED.items()}
+def senders(root: str) -> dict[str, tuple[str, ...]]:
+    """Absolute key (`root`: the rig's `tsat/<rig>/`) -> the node names (fnmatch patterns) whose messages a testbed
+    node accepts on it."""
+    return {f"{root}{rel}": names for rel, (names, _roles) in TRUSTED.items()}
 
 
 def accepted(publisher: str, names: tuple[str, ...], msg: object) -> bool:
