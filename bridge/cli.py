@@ -7,7 +7,6 @@ from __future__ import annotations
 import argparse
 import json
 import logging
-import math
 import sys
 import threading
 import time
@@ -22,7 +21,7 @@ import zenoh
 from bridge import messages as m
 from bridge import trust
 from bridge import operator_cli
-from bridge.commands import PluginError, bus_options, registrars
+from bridge.commands import PluginError, bus_options, finite_float, registrars
 from bridge.deployment import Deployment
 from bridge.errors import InputError, explain, positional_names, zenoh_text
 from bridge.keys import Keys
@@ -169,17 +168,6 @@ def cmd_list(args: argparse.Namespace) -> int:
         counters = " ".join(f"{k}={v:g}" for k, v in sorted(h.counters.items()))
         print(f"{name:<16} pid={h.pid:<7} up={h.uptime_s:7.1f}s {counters}")
     return 0
-
-
-def finite_float(text: str) -> float:
-    """argparse's float, without NaN and the infinities (no option of any command means them)."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not math.isfinite(value):
-        raise argparse.ArgumentTypeError(f"{text!r} is not a finite number")
-    return value
 
 
 def _finite_floats(parser: argparse.ArgumentParser) -> None:

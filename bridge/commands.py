@@ -15,6 +15,7 @@ a node (`--name`, `--fast`, the bus options), a bus tool or a testbed launcher (
 from __future__ import annotations
 
 import argparse
+import math
 from collections.abc import Callable
 from importlib.metadata import EntryPoint, entry_points
 from typing import Any
@@ -89,13 +90,26 @@ def bus_options(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     return parser
 
 
+def _number(text: str) -> float:
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+
+
+def finite_float(text: str) -> float:
+    """argparse's float, without NaN and the infinities (no option of any command means them): `hil` gives it to
+    every float option (bridge/cli.py)."""
+    value = _number(text)
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"{text!r} is not a finite number")
+    return value
+
+
 def within(lo: float, hi: float, unit: str = "") -> Callable[[str], float]:
     """An argparse type: a number in (lo, hi], said with its `unit` when refused (NaN is refused too)."""
     def parse(text: str) -> float:
-        try:
-            value = float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+        value = _number(text)
         if not lo < value <= hi:
             raise argparse.ArgumentTypeError(f"{text} is outside ({lo:g}, {hi:g}]{' ' + unit if unit else ''}")
         return value
