@@ -38,6 +38,7 @@ log = logging.getLogger(__name__)
 
 Mode = Literal["peer", "client", "router"]
 EMBEDDED_ENDPOINT = "tcp/127.0.0.1:7447"
+MAX_SKEW_S = 1.0  # a testbed node refuses a message whose `t` is further than this from its clock
 _DEFAULT_LISTEN = zenoh.Config().get_json("listen/endpoints")
 
 
@@ -52,7 +53,7 @@ class Deployment:
     rendezvous: str = EMBEDDED_ENDPOINT
     may_host: bool = True  # False for onlookers (`hil echo`, `hil list`): they must never hold the meeting point
     instance: str = ""  # the testbed instance this node belongs to ("" for a standalone tool: it accepts any)
-    max_skew_s: float = 1.0  # a testbed node refuses a message whose `t` is further than this from its clock
+    max_skew_s: float = MAX_SKEW_S
     tls: Path | None = None  # mutual TLS and access control with the certificates in this folder (bridge/trust.py)
     tls_role: str = trust.OPERATOR  # whose certificate this process presents (a node's name; see trust.role_of)
 
@@ -155,7 +156,7 @@ class Deployment:
         tls = getattr(args, "tls", None)
         return cls(mode=mode, connect=connect, listen=listen, config_file=Path(cfg) if cfg else None,
                    rendezvous=rendezvous, instance=getattr(args, "instance", None) or "",
-                   max_skew_s=getattr(args, "max_skew_s", None) or 1.0, tls=Path(tls) if tls else None,
+                   max_skew_s=getattr(args, "max_skew_s", None) or MAX_SKEW_S, tls=Path(tls) if tls else None,
                    tls_role=trust.role_of(getattr(args, "name", None) or trust.OPERATOR))
 
     def to_args(self) -> list[str]:
@@ -171,7 +172,7 @@ class Deployment:
             out += ["--rendezvous", self.rendezvous]
         if self.instance:
             out += ["--instance", self.instance]
-        if self.max_skew_s != 1.0:
+        if self.max_skew_s != MAX_SKEW_S:
             out += ["--max-skew-s", str(self.max_skew_s)]
         if self.tls:  # each child presents the certificate of its own name (its --name)
             out += ["--tls", str(self.tls)]
@@ -194,7 +195,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--tls", metavar="DIR", help="mutual TLS and the testbed's access control, with DIR/ca.pem and "
                                                 "this node's DIR/<name>.pem, DIR/<name>-key.pem (multi-machine)")
     g.add_argument("--max-skew-s", type=float, metavar="S",
-                   help="a testbed node refuses a message stamped further than S from its clock (default 1)")
+                   help=f"a testbed node refuses a message stamped further than S from its clock "
+                        f"(default {MAX_SKEW_S:g})")
 
 
 def free_loopback_port() -> int:
