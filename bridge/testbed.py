@@ -112,8 +112,9 @@ class TestbedConfig:
         except ValueError as exc:
             raise TestbedConfigError(f"{path}: [chamber] {exc}") from None
         try:
-            routing = RoutingConfig(modes=merged, stale_s=float(get("routing", "stale_s", (int, float), 0.3)),
-                                    recover_s=float(get("routing", "recover_s", (int, float), 1.0)), em=em,
+            d = RoutingConfig
+            routing = RoutingConfig(modes=merged, stale_s=float(get("routing", "stale_s", (int, float), d.stale_s)),
+                                    recover_s=float(get("routing", "recover_s", (int, float), d.recover_s)), em=em,
                                     interlock=interlock)
         except ValueError as exc:
             raise TestbedConfigError(f"{path}: {exc}") from None

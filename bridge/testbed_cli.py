@@ -305,10 +305,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     node_options(p, "route")
     p.add_argument("--source", action="append", metavar="CHANNEL=MODE",
                    help=f"channel mode; channels: {', '.join(CHANNELS)}; modes hw, sim, auto (default sim)")
-    p.add_argument("--stale-s", type=float, default=0.3,
-                   help="hardware silent this long (testbed seconds) -> simulation (auto; default 0.3)")
-    p.add_argument("--recover-s", type=float, default=1.0,
-                   help="hardware healthy this long (testbed seconds) before switching back (default 1)")
+    p.add_argument("--stale-s", type=float, default=RoutingConfig.stale_s,
+                   help=f"hardware silent this long (testbed seconds) -> simulation (auto; default "
+                        f"{RoutingConfig.stale_s:g})")
+    p.add_argument("--recover-s", type=float, default=RoutingConfig.recover_s,
+                   help=f"hardware healthy this long (testbed seconds) before switching back (default "
+                        f"{RoutingConfig.recover_s:g})")
     p.add_argument("--rig-config", help="rig config whose [em] table is the EM model (sensor ranges)")
     interlock_options(p)
     p.set_defaults(func=cmd_route)
