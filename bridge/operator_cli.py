@@ -137,10 +137,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     h.set_defaults(func=cmd_hv)
 
     p = sub.add_parser("fault", help="inject a fault (on a channel with hardware: hazardous, needs --yes)")
-    p.add_argument("target", help="sun/<face>, gyro/<face>, mag, thruster/<i> or camera")
-    p.add_argument("kind", help="dead, stuck, bias, noise, delay (sensors), failed, weak (thrusters), blackout "
-                                "(camera), clear")
-    p.add_argument("--value", type=float, default=0.0, help="bias, sigma, delay s or efficiency (default 0)")
+    p.add_argument("target", help="sun/<face>, gyro/<face>, mag, thruster/<i>, camera, chamber or gauge")
+    p.add_argument("kind", help="dead, stuck, bias, noise, delay (sensors; the gauge all but delay), failed, weak, "
+                                "arc (thrusters), blackout (camera), leak, vent (chamber), clear")
+    p.add_argument("--value", type=float, default=0.0,
+                   help="bias, sigma, delay s, efficiency, arc A, leak Pa m^3/s or vent m^3/s (default 0)")
     p.add_argument("--duration-s", type=float, default=0.0, help="testbed seconds from now (default 0: until cleared)")
     p.add_argument("--rig-config", help="rig config whose [em] table is the EM model (which channels have hardware)")
     operator_options(p, "operator")
