@@ -272,7 +272,8 @@ class FaultInjection(Msg, tag="fault.inject"):
 
     `target` is `sun/<face>`, `gyro/<face>`, `mag`, `thruster/<i>`, `camera`, `chamber` or `gauge`; `kind` one of
     dead, stuck, bias, noise, delay (sensors, and the gauge but delay), failed, weak, arc (thrusters), blackout
-    (camera), leak, vent (chamber); `value` its size (bias, sigma, delay s, efficiency, leak Pa m^3/s, vent m^3/s)."""
+    (camera), leak, vent (chamber); `value` its size (bias, sigma, delay s, efficiency, arc A, leak Pa m^3/s,
+    vent m^3/s)."""
 
     target: Annotated[str, Meta(max_length=32)]
     kind: Annotated[str, Meta(max_length=32)]
