@@ -66,6 +66,8 @@ class TestbedConfig:
             raise TestbedConfigError(f"{path}: no such testbed config") from None
         except tomllib.TOMLDecodeError as exc:
             raise TestbedConfigError(f"{path}: not valid TOML: {exc}") from None
+        except UnicodeDecodeError:  # as bridge.tables.read_toml says it: the line names the file
+            raise TestbedConfigError(f"{path}: not a text file (TOML is UTF-8 text)") from None
         return cls.from_dict(doc, path)
 
     @classmethod
