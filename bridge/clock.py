@@ -46,6 +46,11 @@ EXPECT_MAX_BYTES = 1 << 16
 _expect_decoder = msgspec.json.Decoder(dict[str, dict[str, int]])
 
 
+def _counted(key: str) -> bool:
+    """Whether the ledgers balance the messages on `key` (it is none of UNCOUNTED)."""
+    return not any(u in key for u in UNCOUNTED)
+
+
 class Clock(Protocol):
     def now(self) -> float: ...
 
@@ -274,7 +279,7 @@ class SimClockMaster:
         node = self._node
         expect = dict(self._put_seen)
         for key, n in node.ledger()[1].items():
-            if not any(u in key for u in UNCOUNTED):
+            if _counted(key):
                 expect[key] = {**expect.get(key, {}), node.name: n}
         for reply in node.session.get(node.keys.clock_report("*"), timeout=self.QUERY_TIMEOUT_S,
                                       consolidation=zenoh.ConsolidationMode.NONE,
@@ -310,7 +315,7 @@ class SimClockMaster:
         seen: dict[str, dict[str, int]] = {}
         for report in out.values():
             for key, n in report.published.items():
-                if not any(u in key for u in UNCOUNTED):
+                if _counted(key):
                     seen.setdefault(key, {})[report.node] = n
         self._put_seen = seen
         return out
@@ -339,7 +344,7 @@ class SimClockMaster:
             before, new = self._subs_new.get(sub.node, ((), []))
             for pub in reports.values():
                 for key, n in pub.published.items():
-                    if any(u in key for u in UNCOUNTED) or not self._subscribes(sub.subscriptions, key):
+                    if not _counted(key) or not self._subscribes(sub.subscriptions, key):
                         continue
                     ck = (sub.node, pub.node, key)
                     got = sub.handled.get(key, {}).get(pub.node, 0)
