@@ -37,11 +37,6 @@ def _group(name: str) -> dict[str, EntryPoint]:
     return {ep.name: ep for ep in entry_points(group=name)}
 
 
-def command_names() -> list[str]:
-    """Every subcommand an installed package registers."""
-    return sorted(_group(COMMANDS_GROUP))
-
-
 def registrars(command: str | None) -> list[Registrar]:
     """The registrar of `command`, or every registrar if `command` is None or unknown (for help and the error
     listing the choices). One registrar may add several commands; each is loaded once. A package whose optional

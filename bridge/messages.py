@@ -556,13 +556,6 @@ def json_schema(msg_type: type[Msg]) -> dict[str, Any]:
     return out
 
 
-def by_tag(tag: str) -> type[Msg]:
-    for m in MESSAGE_TYPES:
-        if tag_of(m) == tag:
-            return m
-    raise KeyError(tag)
-
-
 def to_builtins(msg: Msg) -> dict[str, Any]:
     """A plain dict of the message (bytes as base64), as `hil echo --json` prints it."""
     return msgspec.to_builtins(msg)
