@@ -272,7 +272,8 @@ class FaultInjection(Msg, tag="fault.inject"):
 
     `target` is `sun/<face>`, `gyro/<face>`, `mag`, `thruster/<i>`, `camera`, `chamber` or `gauge`; `kind` one of
     dead, stuck, bias, noise, delay (sensors, and the gauge but delay), failed, weak, arc (thrusters), blackout
-    (camera), leak, vent (chamber); `value` its size (bias, sigma, delay s, efficiency, leak Pa m^3/s, vent m^3/s)."""
+    (camera), leak, vent (chamber); `value` its size (bias, sigma, delay s, efficiency, arc A, leak Pa m^3/s,
+    vent m^3/s)."""
 
     target: Annotated[str, Meta(max_length=32)]
     kind: Annotated[str, Meta(max_length=32)]
@@ -553,13 +554,6 @@ def json_schema(msg_type: type[Msg]) -> dict[str, Any]:
     out["title"] = type_name(msg_type)
     out["$schema"] = "https://json-schema.org/draft/2020-12/schema"
     return out
-
-
-def by_tag(tag: str) -> type[Msg]:
-    for m in MESSAGE_TYPES:
-        if tag_of(m) == tag:
-            return m
-    raise KeyError(tag)
 
 
 def to_builtins(msg: Msg) -> dict[str, Any]:

@@ -66,6 +66,8 @@ class TestbedConfig:
             raise TestbedConfigError(f"{path}: no such testbed config") from None
         except tomllib.TOMLDecodeError as exc:
             raise TestbedConfigError(f"{path}: not valid TOML: {exc}") from None
+        except UnicodeDecodeError:  # as bridge.tables.read_toml says it: the line names the file
+            raise TestbedConfigError(f"{path}: not a text file (TOML is UTF-8 text)") from None
         return cls.from_dict(doc, path)
 
     @classmethod
@@ -112,8 +114,9 @@ class TestbedConfig:
         except ValueError as exc:
             raise TestbedConfigError(f"{path}: [chamber] {exc}") from None
         try:
-            routing = RoutingConfig(modes=merged, stale_s=float(get("routing", "stale_s", (int, float), 0.3)),
-                                    recover_s=float(get("routing", "recover_s", (int, float), 1.0)), em=em,
+            d = RoutingConfig
+            routing = RoutingConfig(modes=merged, stale_s=float(get("routing", "stale_s", (int, float), d.stale_s)),
+                                    recover_s=float(get("routing", "recover_s", (int, float), d.recover_s)), em=em,
                                     interlock=interlock)
         except ValueError as exc:
             raise TestbedConfigError(f"{path}: {exc}") from None
