@@ -62,14 +62,7 @@ def through_codec(frames: list[np.ndarray], fps: float, codec: str, folder: Path
     """Write a video file with the codec and read it back (decoding is not timed)."""
     path = folder / f"clip_{codec}.avi"
     write_video(path, frames, fps, codec)
-    cap, out = cv2.VideoCapture(str(path)), []
-    while True:
-        ok, frame = cap.read()
-        if not ok:
-            break
-        out.append(frame)
-    cap.release()
-    return out
+    return read_back(path)
 
 
 def best_of(repeat: int, run, *args) -> tuple[list[float | None], float]:
@@ -126,6 +119,7 @@ def score(angles: list[float | None], truth: np.ndarray) -> tuple[float, float, 
 
 
 def read_back(path: Path) -> list[np.ndarray]:
+    """Every frame of a video file, decoded."""
     cap, out = cv2.VideoCapture(str(path)), []
     while True:
         ok, frame = cap.read()
