@@ -8,7 +8,6 @@ import itertools
 import math
 import threading
 
-import pytest
 
 from bridge import messages as m
 from bridge.interlock import InterlockAuthority, InterlockConfig, PermitGate, thrust_refusal

@@ -9,7 +9,6 @@ from functools import partial
 from pathlib import Path
 
 import numpy as np
-import pytest
 
 from bridge.attitude import attitude_error, quat_z
 from rig.config import RigConfig

@@ -7,7 +7,6 @@ import math
 import re
 import threading
 import time
-from pathlib import Path
 
 import msgspec
 import pytest

@@ -4,7 +4,6 @@ import math
 import threading
 import time
 
-import pytest
 
 from bridge import messages as m
 from bridge.clock import SimClock

@@ -15,7 +15,7 @@ from bridge import messages as m
 from conftest import run_hil, wait_for
 from sessions.analysis import analyze, errors
 from sessions.replay import replay
-from sessions.report import PLOTS, write_report
+from sessions.report import PLOTS
 from sessions.session_file import SessionFile
 from sessions.synthetic import estimate_error_deg, write_session
 

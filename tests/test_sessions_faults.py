@@ -30,7 +30,7 @@ from bridge.clock import WallClock
 from bridge.supervisor import _LogSink
 from conftest import ROOT, hil_argv, run_hil, spawn_hil, wait_for
 from sessions.manager import SessionManager
-from sessions.recorder import RESUME_FREE_BYTES, Recorder
+from sessions.recorder import Recorder
 from sessions.replay import replayable
 from sessions.session_file import SessionFile, segment_path
 from sessions.writer import SessionWriter
