@@ -27,6 +27,7 @@ from typing import Any
 import msgspec
 
 from bridge import messages as m
+from bridge.interlock import InterlockConfig
 from dashboard.status import ERROR_COUNTERS, STALE_S, Status, esc
 
 RECENT_S = 10.0
@@ -38,7 +39,7 @@ ROW = ('<div data-glance="{key}" style="display:flex;gap:10px;align-items:baseli
 STATE_COLOR = {"running": "#1971c2", "passed": GREEN, "failed": RED, "aborted": RED, "error": RED}
 VERDICT_COLOR = {"pass": GREEN}
 BAD_WORDS = ("open", "tripped", "fault", "unsafe", "fail")
-INTERLOCK_STALE_S = 1.0  # bridge.interlock.InterlockConfig.fresh_s: a gate holding a verdict this old is closed
+INTERLOCK_STALE_S = InterlockConfig.fresh_s  # a gate holding a verdict this old is closed
 
 
 def _row(key: str, label: str, body: str, color: str) -> str:
