@@ -146,6 +146,8 @@ def main(argv: list[str] | None = None) -> int:
         n, bare_missed, bare_worst = bare_pacing(args.rt_duration, 1.0 / args.rt_rate)
         print(f"  peer, the same pacing doing nothing: {bare_missed} of {n} missed ({100 * bare_missed / n:.3f} %), "
               f"worst lateness {1e3 * bare_worst:.2f} ms")
+        print(f"  ratio missed, rig node / peer: {frac / (bare_missed / n):.2f}" if bare_missed else
+              "  ratio missed, rig node / peer: the peer missed none")
         print(f"  target < 0.1 %: {'met' if frac < 1e-3 else 'NOT met'}")
     return 0
 
