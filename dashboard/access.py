@@ -38,6 +38,7 @@ from bridge.node import Node
 from bridge.routing import CHANNELS
 
 TOKEN_ENV = "HIL_DASHBOARD_TOKEN"
+MODES = ("auto", "hw", "sim")  # a channel's source selection (bridge.routing)
 
 
 def given_token(token_file: str | None) -> str | None:
@@ -186,7 +187,7 @@ class Commander:
                          lambda t, who: m.PpuCommand(t=t, source="sim", hv_on=on, operator=who))
 
     def source(self, client_id: int, name: str, channel: str, mode: str) -> Outcome:
-        if channel not in CHANNELS or mode not in ("hw", "sim", "auto"):
+        if channel not in CHANNELS or mode not in MODES:
             self.node.count("commands_refused")
             self.node.event("warning", "command_refused", f"refused source {channel!r:.40} -> {mode!r:.10} from "
                             f"client {client_id}: no such channel or mode", client=client_id)

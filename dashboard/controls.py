@@ -14,12 +14,11 @@ import viser
 
 from bridge import messages as m
 from bridge.routing import CHANNELS
-from dashboard.access import Commander, Outcome
+from dashboard.access import MODES, Commander, Outcome
 from dashboard.config import DashboardConfig
 from dashboard.status import block, esc
 
 FAULT_KINDS = ("dead", "stuck", "bias", "noise", "delay", "failed", "weak", "arc", "blackout", "clear")
-MODES = ("auto", "hw", "sim")
 
 
 def fault_targets(n_thrusters: int) -> tuple[str, ...]:
