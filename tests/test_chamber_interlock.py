@@ -8,7 +8,6 @@ import itertools
 import math
 import threading
 
-
 from bridge import messages as m
 from bridge.interlock import InterlockAuthority, InterlockConfig, PermitGate, thrust_refusal
 from conftest import wait_for

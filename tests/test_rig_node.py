@@ -4,7 +4,6 @@ import math
 import threading
 import time
 
-
 from bridge import messages as m
 from bridge.clock import SimClock
 from rig.config import RigConfig
