@@ -25,20 +25,26 @@ def _gyro(t: float) -> m.Gyro:
     return m.Gyro(t=t, face=2, rate_rad_s=0.0)
 
 
+def _hear(taker: Node, witness: Node) -> tuple[list[m.Gyro], list[m.SessionEvent]]:
+    """The gyro/2 samples `taker` accepts and the events `witness` hears, once both subscriptions are up."""
+    got: list[m.Gyro] = []
+    events: list[m.SessionEvent] = []
+    taker.subscribe(taker.keys.gyro(2), lambda x, _k: got.append(x), m.Gyro)
+    witness.subscribe(witness.keys.session("event"), lambda x, _k: events.append(x), m.SessionEvent)
+    time.sleep(0.5)
+    return got, events
+
+
 def test_stale_and_future_samples_refused_and_counted(endpoint: str) -> None:
     dep = Deployment(rendezvous=endpoint, instance="tb1")
     src, dst, probe = Node("src", dep), Node("dst", dep), Node("probe", dep, max_skew_s=None)
     try:
-        got: list[float] = []
-        events: list[m.SessionEvent] = []
-        dst.subscribe(dst.keys.gyro(2), lambda x, _k: got.append(x.t), m.Gyro)
-        probe.subscribe(probe.keys.session("event"), lambda x, _k: events.append(x), m.SessionEvent)
-        time.sleep(0.5)
+        got, events = _hear(dst, probe)
         now = time.time()
         for t in (now, now - 5.0, now + 5.0, now + 0.5):
             src.publish(src.keys.gyro(2), _gyro(t))
         wait_for(lambda: dst.counters["future_refused"] and dst.counters["stale_refused"] and len(got) == 2)
-        assert got == [now, now + 0.5]  # within the default 1 s: accepted
+        assert [x.t for x in got] == [now, now + 0.5]  # within the default 1 s: accepted
         assert (dst.counters["stale_refused"], dst.counters["future_refused"]) == (1, 1)
         wait_for(lambda: {"stale_refused", "future_refused"} <= {e.kind for e in events if e.node == "dst"})
     finally:
@@ -50,16 +56,13 @@ def test_messages_of_another_instance_refused_and_reported(endpoint: str) -> Non
     mine, stray = Deployment(rendezvous=endpoint, instance="mine"), Deployment(rendezvous=endpoint, instance="dead")
     node, other, tool = Node("route", mine), Node("rig", stray), Node("fault", Deployment(rendezvous=endpoint))
     try:
-        got: list[str] = []
-        events: list[m.SessionEvent] = []
-        node.subscribe(node.keys.gyro(2), lambda x, k: got.append(x.source), m.Gyro)
-        node.subscribe(node.keys.session("event"), lambda x, _k: events.append(x), m.SessionEvent)
-        time.sleep(0.5)
+        got, events = _hear(node, node)
         other.publish(other.keys.gyro(2), _gyro(time.time()))
         tool.publish(tool.keys.gyro(2), m.Gyro(t=time.time(), source="hw", face=2, rate_rad_s=0.0))
         wait_for(lambda: node.counters["foreign_refused"] == 1 and got)
         time.sleep(0.2)
-        assert got == ["hw"]  # the standalone tool (no instance) is heard, the dead testbed's node is not
+        # the standalone tool (no instance) is heard, the dead testbed's node is not
+        assert [x.source for x in got] == ["hw"]
         wait_for(lambda: any(e.kind == "foreign_refused" and "dead" in e.text for e in events))
     finally:
         for n in (node, other, tool):
