@@ -12,7 +12,7 @@ import pytest
 from bridge import Deployment, Node, free_loopback_port
 from bridge import messages as m
 from dashboard import Dashboard, load_config
-from dashboard.glance import GREEN, RED, Glance
+from dashboard.glance import AMBER, GREEN, INTERLOCK_STALE_S, RED, Glance
 from dashboard.status import Status
 from tests.conftest import wait_for
 
@@ -96,6 +96,28 @@ def test_glance_rows_from_the_bus():
     assert 'data-glance="chamber"' in g.html(None, 0.0, None) and "pressure_pa 0.002" in row and f"solid {GREEN}" in row
     g.on_chamber(ChamberState(t=1.0, pressure_pa=2e-3, door_interlock="open", hv_interlock_ok=True))
     assert f"solid {RED}" in g.chamber_row()
+
+
+def test_chamber_row_reads_the_interlock_verdict_and_the_pressure():
+    """PERMITS in green, OVERRIDDEN in amber naming who, CLOSED in red with its reason, and a verdict older than
+    INTERLOCK_STALE_S of testbed time read as closed; the pressure beside it with its gauge and status."""
+    g = Glance(Status(10), att_tol_deg=1.0, rate_tol_deg_s=0.05, clock=FakeClock())
+    g.on_chamber(m.ChamberPressure(t=10.0, source="hw", gauge="tpg", status="ok", pressure_pa=2.5e-3))
+    g.on_chamber(m.Interlock(t=10.0, permit=True, reason="2.5e-03 Pa below 0.01 Pa", limit_pa=1e-2))
+    row = g.chamber_row(10.5)
+    assert f"solid {GREEN}" in row and "PERMITS" in row and "2.5e-03 Pa below" in row
+    assert "pressure <b>0.0025 Pa</b> (hw, tpg ok)" in row
+    stale = g.chamber_row(10.0 + INTERLOCK_STALE_S + 1.0)
+    assert f"solid {RED}" in stale and "CLOSED (no verdict for 2 s)" in stale and "PERMITS" not in stale
+    g.on_chamber(m.Interlock(t=11.0, permit=True, reason="OVERRIDE", limit_pa=1e-2, override=True,
+                             override_by="<ana>"))
+    row = g.chamber_row(11.0)
+    assert f"solid {AMBER}" in row and "OVERRIDDEN by &lt;ana&gt;" in row
+    g.on_chamber(m.Interlock(t=12.0, permit=False, reason="gauge tpg silent", limit_pa=1e-2))
+    g.on_chamber(m.ChamberPressure(t=12.0, source="hw", gauge="tpg", status="sensor_error", pressure_pa=None))
+    row = g.chamber_row(12.0)
+    assert f"solid {RED}" in row and "CLOSED" in row and "gauge tpg silent" in row
+    assert "pressure <b>no reading</b> (hw, tpg sensor_error)" in row
 
 
 sync_api = pytest.importorskip("playwright.sync_api")
