@@ -13,10 +13,11 @@ from typing import Callable
 import numpy as np
 
 from bridge.em_model import N_FACES
+from bridge.interlock import InterlockConfig
 from dashboard.telemetry import Telemetry, Trace
 
 STALE_S = 5.0
-LIMIT_UNKNOWN_PA = 1.0e-2  # drawn until an interlock verdict says the configured limit (bridge/interlock.py default)
+LIMIT_UNKNOWN_PA = InterlockConfig.limit_pa  # drawn until an interlock verdict says the configured limit
 FACE_COLOURS = ("#d62728", "#2ca02c", "#1f77b4", "#ff7f0e", "#9467bd", "#17becf")
 Columns = list[np.ndarray]
 
