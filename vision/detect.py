@@ -26,6 +26,7 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
+from bridge.attitude import wrap
 from vision.plate import DotColour, hue_distance
 
 SQRT3_2 = math.sqrt(3.0) / 2.0
@@ -231,7 +232,7 @@ class DotDetector:
             hues = np.degrees(np.arctan2(py, px)) % 360.0
             ys, xs = np.nonzero(comp)
             for sector in range(0, 360, 60):
-                near = np.abs((hues - sector + 180.0) % 360.0 - 180.0) <= 40.0
+                near = np.abs(wrap(hues - sector, 360.0)) <= 40.0
                 if near.sum() < max(0.25 * len(hues), p.min_area_px / 8):
                     continue
                 hue = math.degrees(math.atan2(float(py[near].mean()), float(px[near].mean()))) % 360.0

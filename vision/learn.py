@@ -25,6 +25,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from bridge.attitude import wrap
 from vision.detect import Blob
 from vision.fit import rigid_fit, rotation
 from vision.plate import (STANDARD_DOTS, STANDARD_HUE_TOLERANCE_DEG, hue_distance, nominal_layout,
@@ -223,7 +224,7 @@ class PlateLearner:
         angles = np.unwrap([f.angle for f in fits])
         hues = [float(np.degrees(np.angle(np.mean(np.exp(1j * np.radians([t.blobs[k].hue_deg for k in frames]))))))
                 % 360.0 for t in plate]
-        spread = [float(np.std([(t.blobs[k].hue_deg - h + 180.0) % 360.0 - 180.0 for k in frames]))
+        spread = [float(np.std([wrap(t.blobs[k].hue_deg - h, 360.0) for k in frames]))
                   for t, h in zip(plate, hues)]
         areas = [float(np.median([t.blobs[k].area for k in frames])) for t in plate]
         plate_bgr = tuple(float(c) for c in np.median([t.blobs[frames[-1]].plate_bgr for t in plate], axis=0))
