@@ -65,7 +65,8 @@ def test_forged_clock_verdict_and_operator_command_are_refused(deployment: Deplo
 def test_only_declared_participants_take_part_in_the_fast_clock(make_node) -> None:
     """A ghost asking the clock to wait for it (the issue's frozen clock) is refused: the master steps on for the
     one participant the supervisor named, and says so."""
-    master = SimClockMaster(make_node("rig"), participants=["em"])
+    rig = make_node("rig")
+    master = SimClockMaster(rig, participants=["em"])
     ghost, em = make_node("ghost"), make_node("em")
     for _ in range(3):  # it asks to be waited for at t = 0.05, before the em's first instant
         ghost.publish(ghost.keys.clock_request, m.ClockRequest(t=0.0, source="sim", node="ghost", t_next=0.05))
@@ -85,7 +86,7 @@ def test_only_declared_participants_take_part_in_the_fast_clock(make_node) -> No
     th.join(10)
     master.stop()
     assert [round(x, 6) for x in seen] == [0.5, 1.0]
-    assert master._node.counters["sender_refused"] >= 3
+    assert rig.counters["sender_refused"] >= 3
 
 
 def test_the_access_control_names_every_trusted_key() -> None:
