@@ -7,9 +7,10 @@ from __future__ import annotations
 import threading
 
 from bridge import messages as m
+from dashboard.glance import AMBER, GREEN, RED
 from dashboard.status import HEAD, TABLE, _row, block, esc, testbed_time
 
-COLOUR = {"normal": "#2b8a3e", "yellow": "#e67700", "red": "#c92a2a"}
+COLOUR = {"normal": GREEN, "yellow": AMBER, "red": RED}
 
 
 class LimitBoard:
