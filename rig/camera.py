@@ -224,16 +224,35 @@ def _colour(value: Any) -> Colour:
     return (b, g, r)
 
 
-_BYTE_PAIR_SIGMA = math.sqrt(2 * (256**2 - 1) / 12)  # std of the sum of two uniform bytes
-
-
 def _rot(a: float) -> np.ndarray:
     c, s = math.cos(a), math.sin(a)
     return np.array([[c, -s], [s, c]])
 
 
+@dataclass(frozen=True)
+class _Light:
+    """The parts of a frame that do not move with the plate, per pixel (lighting, cables and glare applied):
+    the image over the bare plate and over the background (float32 BGR), the plate's lift over the background
+    in whole DN (split by sign, uint8), and the light a unit of plate-face colour delivers (`transmission`).
+
+    The background's level is kept within half a DN of its model so that its lift to the plate is a whole
+    number: a frame's plate is then its background's quantised frame plus an integer, which is exact through
+    the rounding (only the rim, where the plate covers a pixel in part, is rounded twice)."""
+
+    background: np.ndarray
+    plate: np.ndarray
+    lift_up: np.ndarray
+    lift_down: np.ndarray | None  # None: the plate is nowhere darker than the background
+    transmission: np.ndarray
+
+
 class SyntheticCamera:
-    """Renders frames for a given truth angle; deterministic for (config.seed, call sequence)."""
+    """Renders frames for a given truth angle; deterministic for (config.seed, call sequence).
+
+    The model is linear in light up to the 8-bit quantisation, so a frame is built from parts that do not move
+    (`_Light`, cached) and the few pixels that do: the plate's coverage (a 1-channel mask around the plate) and
+    the face's features (the dots, or the marker) in windows around them; the read noise is a slice at a random
+    offset of a pool drawn once from the seed.  Only the final add-and-quantise touches every pixel."""
 
     def __init__(self, cfg: CameraConfig | None = None) -> None:
         self.cfg = cfg = cfg or CameraConfig()
@@ -247,12 +266,14 @@ class SyntheticCamera:
         self._qy = (-yu * cfg.plate_distance_mm - cfg.axis_offset_mm[1]).astype(np.float32)
         r2 = ((u - self._cx) ** 2 + (v - self._cy) ** 2) / (self._cx**2 + self._cy**2)
         self._vignette = (1.0 - cfg.vignetting * r2).astype(np.float32)
-        self._shading_key: tuple[float, tuple[float, ...]] | None = None
-        self._shading_map = self._vignette[..., None]
-        self._background = np.empty((h, w, 3), np.uint8)
-        self._background[:] = np.asarray(cfg.background_bgr).round().astype(np.uint8)
         self._glare_maps = [self._glare_map(g, u, v) for g in cfg.glare]
         self._occluder_maps = [self._occluder_map(o, u, v) for o in cfg.occluders]
+        self._light_key: tuple[Any, ...] | None = None
+        self._light: _Light | None = None
+        # Read noise: Gaussian, drawn once for two frames' worth; each frame takes a fresh random window of it.
+        self._noise_pool = self._rng.standard_normal(2 * h * w * 3, np.float32)
+        self._noise_pool *= np.float32(cfg.noise_sigma)
+        self._noise_at = -1
         self._marker: np.ndarray | None = None
 
     # --- geometry -------------------------------------------------------------------------
@@ -324,41 +345,78 @@ class SyntheticCamera:
         noise = self._noise()
         if self.is_blackout(t):
             return cv2.add(noise, 3.0, dtype=cv2.CV_8U)
-        img, plate_box = self._plate_image(theta_rad)
-        if cfg.plate == "aruco":
-            self._draw_marker(img, theta_rad, omega_rad_s)
-        else:
-            self._draw_dots(img, theta_rad, omega_rad_s)
-        if cfg.defocus_px > 0:  # only around the plate: the background beyond the kernel's reach is uniform
-            reach = math.ceil(4 * cfg.defocus_px) + 2
-            x, y, w, h = plate_box
-            roi = img[max(0, y - reach):y + h + reach, max(0, x - reach):x + w + reach]
-            roi[:] = cv2.GaussianBlur(roi, (0, 0), cfg.defocus_px)
-        for occ, amap in zip(cfg.occluders, self._occluder_maps):
-            if occ.t0 <= t < occ.t1:
-                img *= 1.0 - amap[..., None]
-                img += amap[..., None] * np.asarray(cfg.cable_bgr, np.float32)
-        cv2.multiply(img, self._shading(*self._lighting(t)), dst=img)
-        for g, gmap in zip(cfg.glare, self._glare_maps):
-            if g.t0 <= t < g.t1:
-                img += gmap[..., None]
-        return cv2.add(img, noise, dtype=cv2.CV_8U)  # saturating, rounded: the 8-bit quantisation
+        light = self._lighting_state(t)
+        out = cv2.add(light.background, noise, dtype=cv2.CV_8U)  # saturating, rounded: the 8-bit quantisation
+        plate = self._plate_mask(theta_rad)
+        if plate is None:
+            return out
+        mask, (x0, y0) = plate
+        box = np.s_[y0:y0 + mask.shape[0], x0:x0 + mask.shape[1]]
+        cover = cv2.cvtColor(mask, cv2.COLOR_GRAY2BGR)
+        cv2.add(out[box], cv2.multiply(cover, light.lift_up[box], scale=1 / 255), dst=out[box])
+        if light.lift_down is not None:
+            cv2.subtract(out[box], cv2.multiply(cover, light.lift_down[box], scale=1 / 255), dst=out[box])
+        face = self._marker_face(theta_rad, omega_rad_s) if cfg.plate == "aruco" else self._dot_faces(
+            theta_rad, omega_rad_s)
+        for (u0, v0), delta in face:
+            self._composite(out, noise, light, mask, (x0, y0), (u0, v0), delta)
+        return out
+
+    def _composite(self, out: np.ndarray, noise: np.ndarray, light: _Light, mask: np.ndarray,
+                   mask_at: tuple[int, int], at: tuple[int, int], delta: np.ndarray) -> None:
+        """Re-expose a window where the plate's face differs from bare plate by `delta` (BGR, before lighting)."""
+        (x0, y0), (u0, v0) = mask_at, at
+        h, w = delta.shape[:2]
+        # The window, clipped to the plate's box (the face lies on the plate; its defocus stays within the box).
+        a0, b0 = max(u0, x0), max(v0, y0)
+        a1, b1 = min(u0 + w, x0 + mask.shape[1]), min(v0 + h, y0 + mask.shape[0])
+        if a0 >= a1 or b0 >= b1:
+            return
+        win = np.s_[b0:b1, a0:a1]
+        cover = mask[b0 - y0:b1 - y0, a0 - x0:a1 - x0, None] * np.float32(1 / 255)
+        f0 = light.background[win]
+        val = f0 + cover * (light.plate[win] - f0)
+        val += light.transmission[win] * delta[b0 - v0:b1 - v0, a0 - u0:a1 - u0]
+        cv2.add(val, noise[win], dst=out[win], dtype=cv2.CV_8U)
 
     def _noise(self) -> np.ndarray:
-        """Read noise with the configured sigma (float32): triangular, the sum of two uniform bytes, which is
-        indistinguishable from Gaussian to a centroid and several times cheaper to draw."""
+        """This frame's read noise (float32 view): a window of the pool at a random offset, never the last one
+        (a live sensor's noise never repeats; the encoder takes a repeated frame for a stuck pipeline)."""
         h, w = self.cfg.height, self.cfg.width
-        a, b = np.frombuffer(self._rng.bytes(2 * h * w * 3), np.uint8).reshape(2, h, w, 3)
-        s = self.cfg.noise_sigma / _BYTE_PAIR_SIGMA
-        return cv2.addWeighted(a, s, b, s, -255.0 * s, dtype=cv2.CV_32F)
+        n = h * w * 3
+        span = self._noise_pool.size - n + 1
+        at = int(self._rng.integers(0, span))
+        if at == self._noise_at:
+            at = (at + 1) % span
+        self._noise_at = at
+        return self._noise_pool[at:at + n].reshape(h, w, 3)
 
-    def _shading(self, gain: float, wb: Colour) -> np.ndarray:
-        """Vignetting times gain and white balance, per pixel and channel (cached: it changes only on a ramp)."""
-        key = (gain, tuple(wb))
-        if self._shading_key != key:
-            self._shading_map = self._vignette[..., None] * (gain * np.asarray(wb, np.float32)).astype(np.float32)
-            self._shading_key = key
-        return self._shading_map
+    def _lighting_state(self, t: float) -> _Light:
+        """The parts of the frame that do not move (cached: they change only on a ramp or a cable/glare edge).
+
+        A pixel's light is ``shade * (T * face + (1 - T) * cable) + glare`` with ``shade`` the vignetting times
+        gain and white balance and ``T`` the product of the active cables' transparencies."""
+        cfg = self.cfg
+        gain, wb = self._lighting(t)
+        glares = tuple(i for i, g in enumerate(cfg.glare) if g.t0 <= t < g.t1)
+        cables = tuple(i for i, o in enumerate(cfg.occluders) if o.t0 <= t < o.t1)
+        key = (gain, tuple(wb), glares, cables)
+        if self._light is None or key != self._light_key:
+            shade = self._vignette[..., None] * (gain * np.asarray(wb, np.float32)).astype(np.float32)
+            clear = np.ones(self._vignette.shape, np.float32)
+            for i in cables:
+                clear *= 1.0 - self._occluder_maps[i]
+            transmission = shade * clear[..., None]
+            lit = shade * ((1.0 - clear)[..., None] * np.asarray(cfg.cable_bgr, np.float32))
+            for i in glares:
+                lit += self._glare_maps[i][..., None]
+            plate = lit + transmission * np.asarray(cfg.plate_bgr, np.float32)
+            lift = np.rint(transmission * (np.asarray(cfg.plate_bgr, np.float32)
+                                           - np.asarray(cfg.background_bgr, np.float32)))
+            self._light = _Light(plate - lift, plate, np.clip(lift, 0, 255).astype(np.uint8),
+                                 np.clip(-lift, 0, 255).astype(np.uint8) if lift.min() < 0 else None, transmission)
+            self._light_key = key
+        return self._light
 
     def _lighting(self, t: float) -> tuple[float, Colour]:
         cfg, ramp = self.cfg, self.cfg.light_ramp
@@ -369,14 +427,20 @@ class SyntheticCamera:
         wb = tuple(a + s * (b - a) for a, b in zip(cfg.white_balance, ramp.white_balance_end))
         return gain, wb  # type: ignore[return-value]
 
-    def _plate_image(self, theta: float) -> tuple[np.ndarray, tuple[int, int, int, int]]:
-        """The plate square over the dark background (float32 BGR), edges anti-aliased, and its bounding box
-        (x, y, w, h) in pixels.
+    def _defocus_reach(self) -> int:
+        """How far (px) the optics' blur spreads an edge; 0 when in focus."""
+        return math.ceil(4 * self.cfg.defocus_px) + 2 if self.cfg.defocus_px > 0 else 0
+
+    def _defocus(self, img: np.ndarray) -> np.ndarray:
+        return cv2.GaussianBlur(img, (0, 0), self.cfg.defocus_px) if self.cfg.defocus_px > 0 else img
+
+    def _plate_mask(self, theta: float) -> tuple[np.ndarray, tuple[int, int]] | None:
+        """The plate square's coverage (uint8, 255 = plate) in a box around it, edges anti-aliased and defocused,
+        with the box's top-left pixel; None when the plate is out of view.
 
         Drawn as a polygon with each side sampled so lens distortion bends it; the edge's exact
         shape does not matter to the encoder, only the dots do, so this is the fast path."""
         cfg = self.cfg
-        base = self._background.copy()
         h = cfg.plate_half_mm
         s = np.linspace(-h, h, 17)[:-1] + h
         corners = [(h, -h, 0, 1), (h, h, -1, 0), (-h, h, 0, -1), (-h, -h, 1, 0)]
@@ -384,13 +448,18 @@ class SyntheticCamera:
         y = np.concatenate([y0 + dy * s for _, y0, _, dy in corners])
         q = self._plate_to_q(x, y, theta)
         poly = np.round(np.stack(self.project(q[0], q[1]), axis=1) * 16).astype(np.int32)
-        colour = tuple(float(c) for c in np.asarray(cfg.plate_bgr).round())
-        cv2.fillPoly(base, [poly], colour, cv2.LINE_AA, 4)
-        x, y, w, h = cv2.boundingRect(poly // 16)
-        return base.astype(np.float32), (x - 1, y - 1, w + 2, h + 2)
+        bx, by, bw, bh = cv2.boundingRect(poly // 16)
+        reach = self._defocus_reach() + 1
+        x0, y0 = max(0, bx - reach), max(0, by - reach)
+        x1, y1 = min(cfg.width, bx + bw + reach + 1), min(cfg.height, by + bh + reach + 1)
+        if x0 >= x1 or y0 >= y1:
+            return None
+        mask = np.zeros((y1 - y0, x1 - x0), np.uint8)
+        cv2.fillPoly(mask, [poly - np.array([x0 * 16, y0 * 16], np.int32)], 255, cv2.LINE_AA, 4)
+        return self._defocus(mask), (x0, y0)
 
-    def _draw_dots(self, img: np.ndarray, theta: float, omega: float) -> None:
-        """Composite each dot in a window around it, averaging coverage over the exposure."""
+    def _dot_faces(self, theta: float, omega: float) -> list[tuple[tuple[int, int], np.ndarray]]:
+        """Each dot as a window of colour delta over the plate: coverage averaged over the exposure, defocused."""
         cfg = self.cfg
         k = cfg.px_per_mm
         r_mm = cfg.dot_radius_mm
@@ -399,7 +468,9 @@ class SyntheticCamera:
         n = max(1, math.ceil(blur_px / 0.25))
         offsets = (np.arange(n) + 0.5) / n - 0.5 if n > 1 else np.zeros(1)
         thetas = theta + offsets * omega * cfg.exposure_s
-        margin = r_mm * k * 1.2 + blur_px + 4
+        margin = r_mm * k * 1.2 + blur_px + 4 + self._defocus_reach()
+        plate = np.asarray(cfg.plate_bgr, np.float32)
+        faces = []
         for dot in cfg.dots:
             centres = [self._dot_q(dot, th) for th in thetas]
             u, v = self.project(float(centres[n // 2][0]), float(centres[n // 2][1]))
@@ -412,9 +483,9 @@ class SyntheticCamera:
             for q in centres:
                 d = np.sqrt((qx - np.float32(q[0])) ** 2 + (qy - np.float32(q[1])) ** 2)
                 cov += np.clip(0.5 + (r_mm - d) * np.float32(k), 0, 1)
-            cov /= n
-            win = img[v0:v1, u0:u1]
-            win += cov[..., None] * (np.asarray(dot.bgr, np.float32) - win)
+            cov *= np.float32(1 / n)
+            faces.append(((u0, v0), self._defocus(cov)[..., None] * (np.asarray(dot.bgr, np.float32) - plate)))
+        return faces
 
     def marker_texture(self) -> np.ndarray:
         """The marker as printed (white quiet zone included is the plate), float32 0..1, 8 texels/mm."""
@@ -423,34 +494,40 @@ class SyntheticCamera:
         dictionary = cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, cfg.aruco_dictionary))
         return cv2.aruco.generateImageMarker(dictionary, cfg.aruco_id, side).astype(np.float32) / 255.0
 
-    def _draw_marker(self, img: np.ndarray, theta: float, omega: float) -> None:
-        """Texture-map the marker (as the camera sees it, un-mirrored), averaged over the exposure."""
+    def _marker_face(self, theta: float, omega: float) -> list[tuple[tuple[int, int], np.ndarray]]:
+        """The marker (as the camera sees it, un-mirrored) as a window of colour delta over the plate: the texture
+        mapped onto it, averaged over the exposure, defocused."""
         cfg = self.cfg
         if self._marker is None:
             self._marker = self.marker_texture()
         tex, size = self._marker, cfg.aruco_size_mm
         n = max(1, math.ceil(abs(omega) * cfg.exposure_s * size * cfg.px_per_mm / 0.5))
-        ink = np.zeros(self._qx.shape, np.float32)
-        inside = np.zeros(self._qx.shape, np.float32)
-        for k in range(n):
-            th = theta + (((k + 0.5) / n - 0.5) * omega * cfg.exposure_s if n > 1 else 0.0)
-            # Marker centre sits at the plate centre; camera angle of the marker's x axis = mount_yaw - theta.
+        thetas = [theta + (((k + 0.5) / n - 0.5) * omega * cfg.exposure_s if n > 1 else 0.0) for k in range(n)]
+        # Marker centre sits at the plate centre; camera angle of the marker's x axis = mount_yaw - theta.
+        corners = [self._plate_to_q(0.0, 0.0, th)[:, None] + _rot(math.radians(cfg.mount_yaw_deg) - th)
+                   @ (np.array([[1, -1, -1, 1], [1, 1, -1, -1]]) * size / 2) for th in thetas]
+        pu, pv = self.project(*np.concatenate(corners, axis=1))
+        margin = self._defocus_reach() + 2
+        u0, v0 = max(0, int(pu.min()) - margin), max(0, int(pv.min()) - margin)
+        u1, v1 = min(cfg.width, int(pu.max()) + margin + 2), min(cfg.height, int(pv.max()) + margin + 2)
+        if u0 >= u1 or v0 >= v1:
+            return []
+        qx, qy = self._qx[v0:v1, u0:u1], self._qy[v0:v1, u0:u1]
+        ink = np.zeros(qx.shape, np.float32)
+        scale = tex.shape[1] / size
+        for th in thetas:
             centre = self._plate_to_q(0.0, 0.0, th)
             phi = math.radians(cfg.mount_yaw_deg) - th
             c, s = math.cos(phi), math.sin(phi)
-            dx, dy = self._qx - np.float32(centre[0]), self._qy - np.float32(centre[1])
+            dx, dy = qx - np.float32(centre[0]), qy - np.float32(centre[1])
             mx, my = c * dx + s * dy, -s * dx + c * dy
-            scale = tex.shape[1] / size
             map_x = ((mx + size / 2) * scale - 0.5).astype(np.float32)
             map_y = ((size / 2 - my) * scale - 0.5).astype(np.float32)
             ink += cv2.remap(tex, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=1.0)
-            inside += 1.0
-        ink /= inside  # the texture is finer than the pixels; the optics' defocus smooths it in render()
-        plate = np.asarray(cfg.plate_bgr, np.float32)
+        ink *= np.float32(1 / n)  # the texture is finer than the pixels; the optics' defocus smooths it
         dark = np.float32(0.12)
-        shade = dark + (1.0 - dark) * ink
-        on_plate = img.sum(axis=2) > plate.sum() * 0.5
-        img[on_plate] *= shade[on_plate][:, None]
+        shade = self._defocus(dark + (1.0 - dark) * ink - 1.0)  # printed ink darkens the plate to 12 %
+        return [((u0, v0), shade[..., None] * np.asarray(cfg.plate_bgr, np.float32))]
 
     def _glare_map(self, g: Glare, u: np.ndarray, v: np.ndarray) -> np.ndarray:
         return (g.intensity * np.exp(-((u - g.u) ** 2 + (v - g.v) ** 2) / (2 * (g.radius_px / 2) ** 2))).astype(
