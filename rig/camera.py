@@ -38,6 +38,10 @@ import numpy as np
 
 Colour = tuple[float, float, float]
 
+# The JPEG quality of the frames the rig publishes on camera/frame (rig/node.py): 90 costs a quarter less to encode
+# and decode than OpenCV's default 95, and the encoder tracks the frames as well (bench/camera.py, rig/README.md).
+JPEG_QUALITY = 90
+
 
 @dataclass(frozen=True)
 class Dot:
@@ -231,16 +235,18 @@ def _rot(a: float) -> np.ndarray:
 
 @dataclass(frozen=True)
 class _Light:
-    """The parts of a frame that do not move with the plate, per pixel (lighting, cables and glare applied):
-    the image over the bare plate and over the background (float32 BGR), the plate's lift over the background
-    in whole DN (split by sign, uint8), and the light a unit of plate-face colour delivers (`transmission`).
+    """The parts of a frame that do not move with the plate, per pixel (lighting, cables and glare applied).
 
-    The background's level is kept within half a DN of its model so that its lift to the plate is a whole
-    number: a frame's plate is then its background's quantised frame plus an integer, which is exact through
-    the rounding (only the rim, where the plate covers a pixel in part, is rounded twice)."""
+    `plate` is the image over the bare plate (float32 BGR, exact); `background_dn` the image over the background
+    in whole DN (uint8: within half a DN of its model, which nothing measures) and `lift_up`/`lift_down` the plate's
+    rise over it, rounded (uint8, split by sign), so that most of a frame is made in integers: background plus
+    rounded noise plus, where the plate covers, its lift in proportion.  Where the face differs from bare plate
+    (the dots, the marker) the frame is made exactly in float32 from `plate`, `background` (consistent with the
+    integers: `plate` minus the lift) and `transmission` (the light a unit of plate-face colour delivers there)."""
 
     background: np.ndarray
     plate: np.ndarray
+    background_dn: np.ndarray
     lift_up: np.ndarray
     lift_down: np.ndarray | None  # None: the plate is nowhere darker than the background
     transmission: np.ndarray
@@ -250,9 +256,9 @@ class SyntheticCamera:
     """Renders frames for a given truth angle; deterministic for (config.seed, call sequence).
 
     The model is linear in light up to the 8-bit quantisation, so a frame is built from parts that do not move
-    (`_Light`, cached) and the few pixels that do: the plate's coverage (a 1-channel mask around the plate) and
-    the face's features (the dots, or the marker) in windows around them; the read noise is a slice at a random
-    offset of a pool drawn once from the seed.  Only the final add-and-quantise touches every pixel."""
+    (`_Light`, cached) and the few pixels that do: the plate's coverage (a 1-channel mask around the plate) and the
+    face's features (the dots, or the marker) in windows around them.  The read noise is a window at a random
+    offset of a pool drawn once from the seed.  The frame-wide work is a few uint8 passes."""
 
     def __init__(self, cfg: CameraConfig | None = None) -> None:
         self.cfg = cfg = cfg or CameraConfig()
@@ -270,9 +276,14 @@ class SyntheticCamera:
         self._occluder_maps = [self._occluder_map(o, u, v) for o in cfg.occluders]
         self._light_key: tuple[Any, ...] | None = None
         self._light: _Light | None = None
-        # Read noise: Gaussian, drawn once for two frames' worth; each frame takes a fresh random window of it.
+        # Read noise: Gaussian, drawn once for two frames' worth; each frame takes a fresh random window of it, in
+        # float32 where the frame is computed exactly (the dots, the marker) and rounded to whole DN, split by sign
+        # into uint8, everywhere else (added to a whole-DN level that is exact, and cheap).
         self._noise_pool = self._rng.standard_normal(2 * h * w * 3, np.float32)
         self._noise_pool *= np.float32(cfg.noise_sigma)
+        whole = np.rint(self._noise_pool)
+        self._noise_up = np.clip(whole, 0, 255).astype(np.uint8)
+        self._noise_down = np.clip(-whole, 0, 255).astype(np.uint8)
         self._noise_at = -1
         self._marker: np.ndarray | None = None
 
@@ -342,11 +353,12 @@ class SyntheticCamera:
     def render(self, theta_rad: float, omega_rad_s: float = 0.0, t: float = 0.0) -> np.ndarray:
         """One HxWx3 uint8 BGR frame; theta is the truth angle about SBF-Z at mid-exposure."""
         cfg = self.cfg
-        noise = self._noise()
-        if self.is_blackout(t):
-            return cv2.add(noise, 3.0, dtype=cv2.CV_8U)
+        noise, up, down = self._noise()
         light = self._lighting_state(t)
-        out = cv2.add(light.background, noise, dtype=cv2.CV_8U)  # saturating, rounded: the 8-bit quantisation
+        # The background's frame in whole DN, saturating: the 8-bit quantisation (a black frame: a black level).
+        out = cv2.subtract(cv2.add(up, 3) if self.is_blackout(t) else cv2.add(light.background_dn, up), down)
+        if self.is_blackout(t):
+            return out
         plate = self._plate_mask(theta_rad)
         if plate is None:
             return out
@@ -373,15 +385,19 @@ class SyntheticCamera:
         if a0 >= a1 or b0 >= b1:
             return
         win = np.s_[b0:b1, a0:a1]
-        cover = mask[b0 - y0:b1 - y0, a0 - x0:a1 - x0, None] * np.float32(1 / 255)
-        f0 = light.background[win]
-        val = f0 + cover * (light.plate[win] - f0)
-        val += light.transmission[win] * delta[b0 - v0:b1 - v0, a0 - u0:a1 - u0]
+        cover = mask[b0 - y0:b1 - y0, a0 - x0:a1 - x0]
+        val = light.transmission[win] * delta[b0 - v0:b1 - v0, a0 - u0:a1 - u0]
+        if cv2.minMaxLoc(cover)[0] == 255:  # wholly on the plate
+            val += light.plate[win]
+        else:
+            f0 = light.background[win]
+            val += f0 + cover[..., None] * np.float32(1 / 255) * (light.plate[win] - f0)
         cv2.add(val, noise[win], dst=out[win], dtype=cv2.CV_8U)
 
-    def _noise(self) -> np.ndarray:
-        """This frame's read noise (float32 view): a window of the pool at a random offset, never the last one
-        (a live sensor's noise never repeats; the encoder takes a repeated frame for a stuck pipeline)."""
+    def _noise(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """This frame's read noise (views: float32, and its whole DN up and down): a window of the pool at a random
+        offset, never the last one (a live sensor's noise never repeats; the encoder takes a repeated frame for a
+        stuck pipeline)."""
         h, w = self.cfg.height, self.cfg.width
         n = h * w * 3
         span = self._noise_pool.size - n + 1
@@ -389,7 +405,8 @@ class SyntheticCamera:
         if at == self._noise_at:
             at = (at + 1) % span
         self._noise_at = at
-        return self._noise_pool[at:at + n].reshape(h, w, 3)
+        return tuple(pool[at:at + n].reshape(h, w, 3)  # type: ignore[return-value]
+                     for pool in (self._noise_pool, self._noise_up, self._noise_down))
 
     def _lighting_state(self, t: float) -> _Light:
         """The parts of the frame that do not move (cached: they change only on a ramp or a cable/glare edge).
@@ -411,10 +428,10 @@ class SyntheticCamera:
             for i in glares:
                 lit += self._glare_maps[i][..., None]
             plate = lit + transmission * np.asarray(cfg.plate_bgr, np.float32)
-            lift = np.rint(transmission * (np.asarray(cfg.plate_bgr, np.float32)
-                                           - np.asarray(cfg.background_bgr, np.float32)))
-            self._light = _Light(plate - lift, plate, np.clip(lift, 0, 255).astype(np.uint8),
-                                 np.clip(-lift, 0, 255).astype(np.uint8) if lift.min() < 0 else None, transmission)
+            background = np.clip(np.rint(lit + transmission * np.asarray(cfg.background_bgr, np.float32)), 0, 255)
+            lift = np.rint(plate) - background
+            self._light = _Light(plate - lift, plate, background.astype(np.uint8), np.clip(lift, 0, 255).astype(
+                np.uint8), np.clip(-lift, 0, 255).astype(np.uint8) if lift.min() < 0 else None, transmission)
             self._light_key = key
         return self._light
 

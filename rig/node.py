@@ -103,11 +103,14 @@ class CameraFeed:
     def _publish(self, index: int, t_msg: float, t_sim: float, theta: float, omega: float, blackout: bool) -> None:
         import cv2
 
+        from rig.camera import JPEG_QUALITY
+
         img = np.zeros(self._shape, np.uint8) if blackout else self.camera.render(theta, omega, t_sim)
         if self._encoding == "raw-bgr8":
             data = img.tobytes()
         else:
-            ok, buf = cv2.imencode(".jpg" if self._encoding == "jpeg" else ".png", img)
+            jpeg = self._encoding == "jpeg"
+            ok, buf = cv2.imencode(".jpg" if jpeg else ".png", img, [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY] if jpeg else [])
             if not ok:
                 self._node.count("camera_encode_errors")
                 return

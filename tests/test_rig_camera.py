@@ -98,3 +98,20 @@ def test_aruco_plate_reads_correctly_from_below_at_the_camera_angle():
         top = c[1] - c[0]  # the marker's x axis: first to second corner
         angle = math.degrees(math.atan2(-top[1], top[0]))
         assert (angle - cam.camera_angle_deg(theta) + 180) % 360 - 180 == pytest.approx(0.0, abs=0.5)
+
+
+def test_read_noise_has_its_sigma_is_fresh_every_frame_and_fixed_by_the_seed():
+    cfg = CameraConfig(width=160, height=120, focal_px=190.0, noise_sigma=2.0, seed=3)
+    a, b = SyntheticCamera(cfg), SyntheticCamera(cfg)
+    frames = [a.render(0.2, 0.1, i / 10) for i in range(3)]
+    assert all(np.array_equal(f, b.render(0.2, 0.1, i / 10)) for i, f in enumerate(frames))  # the seed fixes it
+    still = SyntheticCamera(cfg.replace(noise_sigma=0.0)).render(0.2, 0.1, 0.0)
+    for f in frames:
+        diff = f.astype(float) - still
+        assert 1.9 < diff.std() < 2.2 and abs(diff.mean()) < 0.1  # rounded Gaussian of sigma 2 DN, unbiased
+    assert not np.array_equal(frames[0], frames[1])  # a live sensor's noise never repeats
+    d01 = (frames[0].astype(float) - still).ravel()
+    d12 = (frames[1].astype(float) - still).ravel()
+    assert abs(np.corrcoef(d01, d12)[0, 1]) < 0.05  # frame to frame, independent
+    other = SyntheticCamera(cfg.replace(seed=4)).render(0.2, 0.1, 0.0)
+    assert not np.array_equal(other, frames[0])

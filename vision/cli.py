@@ -50,7 +50,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     node_options(r, "vision")
     r.add_argument("--source", default="bus", help=f"'bus' (camera/frame topic, default) or {SOURCE_HELP}")
     r.add_argument("--calibration", help="calibration file (default: learn the plate from the first frames)")
-    r.add_argument("--jpeg-hz", type=float, default=5.0, help="annotated JPEG rate (default 5 Hz, 0: none)")
+    r.add_argument("--jpeg-hz", type=float, help="annotated JPEGs a second of testbed time (default 5, with --fast 1; "
+                   "0: none)")
     r.set_defaults(func=_run)
 
 
@@ -130,7 +131,7 @@ def _run(args: argparse.Namespace) -> int:
     with Node(args.name, Deployment.from_args(args), rig=args.rig,
               clock=clock_factory(args.fast, participant=False)) as node:
         clock = node.clock
-        from vision.node import EncoderNode, bus_source
+        from vision.node import JPEG_HZ_FAST, JPEG_HZ_REALTIME, EncoderNode, bus_source
         from vision.sources import SourceError, open_source
 
         try:
@@ -139,7 +140,8 @@ def _run(args: argparse.Namespace) -> int:
             clock.stop()
             print(f"hil vision run: {exc}", file=sys.stderr)
             return 2
-        encoder = EncoderNode(node, cal, jpeg_hz=args.jpeg_hz)
+        jpeg_hz = args.jpeg_hz if args.jpeg_hz is not None else JPEG_HZ_FAST if args.fast else JPEG_HZ_REALTIME
+        encoder = EncoderNode(node, cal, jpeg_hz=jpeg_hz)
         if args.fast and args.source == "bus":  # lockstep: each frame handled in its subscription (vision/node.py)
             encoder.track_bus_in_lockstep()
             node.start()

@@ -112,14 +112,13 @@ class DotDetector:
         plate = _median_bgr(win)
         d = cv2.subtract(win, (*plate.tolist(), 0.0), dtype=cv2.CV_32F)
         ux, uy = math.cos(math.radians(hue_deg)), math.sin(math.radians(hue_deg))
-        ib, ig, ir = (1.0 / plate).tolist()
         # (x, y) opponent coordinates of e = d / plate, and e's component along the dot's hue, in one pass.
-        m = OPPONENT * np.array([ib, ig, ir], np.float32)
-        m = np.vstack([m, ux * m[0] + uy * m[1]])
+        m = OPPONENT * (1.0 / plate)
+        m = np.concatenate((m, (ux * m[0] + uy * m[1])[None]))
         x, y, along = cv2.split(cv2.transform(d, m))
         chroma = cv2.magnitude(x, y)
-        db, dg, dr = cv2.split(d)
-        contrast = cv2.max(cv2.max(db, dg), dr) - cv2.min(cv2.min(db, dg), dr)  # chroma of d, DN
+        db, dg, dr = d[..., 0], d[..., 1], d[..., 2]
+        contrast = np.maximum(np.maximum(db, dg), dr) - np.minimum(np.minimum(db, dg), dr)  # chroma of d, DN
         tol = math.radians(p.hue_tolerance_deg if tolerance is None else tolerance)
         mask = ((along >= np.float32(math.cos(tol)) * chroma) & (chroma >= p.rel_chroma_floor)
                 & (contrast >= p.abs_chroma_floor))
@@ -130,7 +129,7 @@ class DotDetector:
         k = 1 + int(np.argmax(areas))
         if areas[k - 1] < p.min_area_px * 0.5:
             return None
-        twins = int(np.sum(areas >= p.twin_fraction * areas[k - 1])) - 1
+        twins = int(np.count_nonzero(areas >= p.twin_fraction * areas[k - 1])) - 1
         bx, by, bw, bh = (int(stats[k, i]) for i in range(4))
         comp_box = labels[by:by + bh, bx:bx + bw] == k
         region = _fill_holes(comp_box)
@@ -138,8 +137,7 @@ class DotDetector:
         margin = max(bw, bh) // 2 + 3
         ox, oy = max(0, bx - margin), max(0, by - margin)
         ox1, oy1 = min(u1 - u0, bx + bw + margin), min(v1 - v0, by + bh + margin)
-        level = cv2.absdiff(win[oy:oy1, ox:ox1], (*plate.tolist(), 0.0)).astype(np.float32)
-        level = cv2.transform(level, SUM3)  # L1 contrast against the plate, DN
+        level = cv2.transform(np.abs(d[oy:oy1, ox:ox1]), SUM3)  # L1 contrast against the plate, DN
         core = _quantile(level[by - oy:by - oy + bh, bx - ox:bx - ox + bw][region], 0.9)
         if core <= 0:
             return None
@@ -158,8 +156,6 @@ class DotDetector:
         wgt[lab2[sy:sy + sh, sx:sx + sw] != j] = 0
         x0, y0 = ox + sx, oy + sy  # window coordinates from here on
         x1, y1 = x0 + sw, y0 + sh
-        coloured = labels > 0
-        coloured[oy:oy1, ox:ox1] |= lab2 == j
         mom = cv2.moments(wgt)
         total = mom["m00"]
         if total <= 0:
@@ -169,15 +165,20 @@ class DotDetector:
         tr, det = mxx + myy, mxx * myy - mxy * mxy
         disc = max(tr * tr / 4 - det, 0.0) ** 0.5
         major, minor = tr / 2 + disc, max(tr / 2 - disc, 0.0)
-        comp = labels[y0:y1, x0:x1] == k
-        inner = comp & (wgt >= 0.5)
-        ex, ey = x[y0:y1, x0:x1][inner], y[y0:y1, x0:x1][inner]
-        if ex.size == 0:
-            ex, ey = x[by:by + bh, bx:bx + bw][comp_box], y[by:by + bh, bx:bx + bw][comp_box]
-        mx, my = float(ex.mean()), float(ey.mean())
+        inner = ((labels[y0:y1, x0:x1] == k) & (wgt >= 0.5)).view(np.uint8)
+        if cv2.countNonZero(inner):
+            mx, my = cv2.mean(x[y0:y1, x0:x1], inner)[0], cv2.mean(y[y0:y1, x0:x1], inner)[0]
+        else:
+            core_mask = comp_box.view(np.uint8)
+            mx = cv2.mean(x[by:by + bh, bx:bx + bw], core_mask)[0]
+            my = cv2.mean(y[by:by + bh, bx:bx + bw], core_mask)[0]
         uc, vc = x0 + cx, y0 + cy
         radius = math.sqrt(total / math.pi)
-        glare = self._highlight(win, coloured, uc, vc, radius)
+        glare = 0.0
+        if win.max() >= 250:  # something clips: is it a highlight around the dot?
+            coloured = labels > 0
+            coloured[oy:oy1, ox:ox1] |= lab2 == j
+            glare = self._highlight(win, coloured, uc, vc, radius)
         return Blob(name, u0 + uc, v0 + vc, total, (minor / major) ** 0.5 if major > 0 else 0.0, clipped,
                     math.degrees(math.atan2(my, mx)) % 360.0, math.hypot(mx, my), glare, twins,
                     (float(plate[0]), float(plate[1]), float(plate[2])), core)
@@ -188,8 +189,6 @@ class DotDetector:
         The chroma weight does not see light added evenly to all channels (a highlight, a reflection), until it
         clips: then the dot's side under it loses its colour and the centroid moves away.  A clipping highlight
         on the dot shows in the ring around it; a label, screw or bright edge further out does not count."""
-        if cv2.minMaxLoc(win.reshape(-1))[1] < 250:
-            return 0.0
         hh, ww = coloured.shape
         yy, xx = np.ogrid[0:hh, 0:ww]
         r2 = (xx - uc) ** 2 + (yy - vc) ** 2

@@ -29,6 +29,12 @@ from vision.tracker import Measurement, Tracker
 
 log = logging.getLogger(__name__)
 
+# Annotated JPEGs a second of testbed time on vision/frame.  In real time that is what the dashboard shows live; in
+# fast mode a testbed second passes in a fraction of one, nobody follows 5 pictures of it, and each costs an
+# encode: 1 Hz of testbed time is already several a wall second at the fast-mode pace (and deterministic).
+JPEG_HZ_REALTIME = 5.0
+JPEG_HZ_FAST = 1.0
+
 
 def frame_from_message(msg: m.CameraFrame) -> Frame:
     """Decode a bus camera frame; a bad one becomes a Frame with `error`, never an exception."""
@@ -59,7 +65,7 @@ def bus_source(node: Node) -> QueueSource:
 class EncoderNode:
     """One tracker publishing on one node."""
 
-    def __init__(self, node: Node, calibration: Calibration | None = None, jpeg_hz: float = 5.0,
+    def __init__(self, node: Node, calibration: Calibration | None = None, jpeg_hz: float = JPEG_HZ_REALTIME,
                  jpeg_quality: int = 80) -> None:
         self.node, self.calibration = node, calibration or Calibration({}, {})
         self.tracker = Tracker(calibration)
