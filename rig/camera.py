@@ -258,7 +258,7 @@ class SyntheticCamera:
     The model is linear in light up to the 8-bit quantisation, so a frame is built from parts that do not move
     (`_Light`, cached) and the few pixels that do: the plate's coverage (a 1-channel mask around the plate) and the
     face's features (the dots, or the marker) in windows around them.  The read noise is a window at a random
-    offset of a pool drawn once from the seed.  The frame-wide work is a few uint8 passes."""
+    offset of a field drawn once from the seed.  The frame-wide work is a few uint8 passes."""
 
     def __init__(self, cfg: CameraConfig | None = None) -> None:
         self.cfg = cfg = cfg or CameraConfig()
@@ -276,15 +276,16 @@ class SyntheticCamera:
         self._occluder_maps = [self._occluder_map(o, u, v) for o in cfg.occluders]
         self._light_key: tuple[Any, ...] | None = None
         self._light: _Light | None = None
-        # Read noise: Gaussian, drawn once for two frames' worth; each frame takes a fresh random window of it, in
-        # float32 where the frame is computed exactly (the dots, the marker) and rounded to whole DN, split by sign
-        # into uint8, everywhere else (added to a whole-DN level that is exact, and cheap).
-        self._noise_pool = self._rng.standard_normal(2 * h * w * 3, np.float32)
+        # Read noise: Gaussian, drawn once as a field twice the frame's width and height; each frame takes a window
+        # of it at a random (row, column) offset, so two frames share the noise of a dot only once in ~100.  Kept
+        # in float32 where the frame is computed exactly (the dots, the marker) and rounded to whole DN, split by
+        # sign into uint8, everywhere else (added to a whole-DN level that is exact, and cheap).
+        self._noise_pool = self._rng.standard_normal((2 * h, 2 * w, 3), np.float32)
         self._noise_pool *= np.float32(cfg.noise_sigma)
         whole = np.rint(self._noise_pool)
         self._noise_up = np.clip(whole, 0, 255).astype(np.uint8)
         self._noise_down = np.clip(-whole, 0, 255).astype(np.uint8)
-        self._noise_at = -1
+        self._noise_at = (-1, -1)
         self._marker: np.ndarray | None = None
 
     # --- geometry -------------------------------------------------------------------------
@@ -399,13 +400,11 @@ class SyntheticCamera:
         offset, never the last one (a live sensor's noise never repeats; the encoder takes a repeated frame for a
         stuck pipeline)."""
         h, w = self.cfg.height, self.cfg.width
-        n = h * w * 3
-        span = self._noise_pool.size - n + 1
-        at = int(self._rng.integers(0, span))
+        at = (int(self._rng.integers(0, h + 1)), int(self._rng.integers(0, w + 1)))
         if at == self._noise_at:
-            at = (at + 1) % span
-        self._noise_at = at
-        return tuple(pool[at:at + n].reshape(h, w, 3)  # type: ignore[return-value]
+            at = (at[0], (at[1] + 1) % (w + 1))
+        self._noise_at = y, x = at
+        return tuple(pool[y:y + h, x:x + w]  # type: ignore[return-value]
                      for pool in (self._noise_pool, self._noise_up, self._noise_down))
 
     def _lighting_state(self, t: float) -> _Light:
