@@ -495,11 +495,11 @@ class SyntheticCamera:
             if u0 >= u1 or v0 >= v1:
                 continue
             qx, qy = self._qx[v0:v1, u0:u1], self._qy[v0:v1, u0:u1]
-            cov = np.zeros(qx.shape, np.float32)
-            for q in centres:
-                d = np.sqrt((qx - np.float32(q[0])) ** 2 + (qy - np.float32(q[1])) ** 2)
-                cov += np.clip(0.5 + (r_mm - d) * np.float32(k), 0, 1)
-            cov *= np.float32(1 / n)
+            # Coverage: 1 inside the dot, 0 outside, a 1 px ramp across its edge (by plate-plane distance).
+            cov = sum(np.clip(0.5 + (r_mm - cv2.magnitude(qx - np.float32(q[0]), qy - np.float32(q[1])))
+                              * np.float32(k), 0, 1) for q in centres)
+            if n > 1:
+                cov *= np.float32(1 / n)
             faces.append(((u0, v0), self._defocus(cov)[..., None] * (np.asarray(dot.bgr, np.float32) - plate)))
         return faces
 

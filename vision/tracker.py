@@ -224,14 +224,14 @@ class Tracker:
             self._size = size
         elif size != self._size:
             return f"frame size {size[0]}x{size[1]} differs from {self._size[0]}x{self._size[1]}"
-        probe = image[::8, ::8]
+        probe = np.ascontiguousarray(image[::8, ::8])
         mean = float(probe.mean())
         if mean < self.p.black_level:
             return "black frame"
         if mean > self.p.white_level:
             return "overexposed (white) frame"
         frozen = self.p.detect_frozen and self._prev_probe is not None and np.array_equal(probe, self._prev_probe)
-        self._prev_probe = probe.copy()
+        self._prev_probe = probe
         if frozen:
             return "frozen frame (identical to the previous one)"
         return None
