@@ -46,9 +46,19 @@ EXPECT_MAX_BYTES = 1 << 16
 _expect_decoder = msgspec.json.Decoder(dict[str, dict[str, int]])
 
 
+_COUNTED: dict[str, bool] = {}
+CACHE_MAX = 1 << 14  # keys (or subscription sets) remembered; a cache this full starts again
+
+
 def _counted(key: str) -> bool:
-    """Whether the ledgers balance the messages on `key` (it is none of UNCOUNTED)."""
-    return not any(u in key for u in UNCOUNTED)
+    """Whether the ledgers balance the messages on `key` (it is none of UNCOUNTED); asked for every key of every
+    ledger in every round, so remembered."""
+    hit = _COUNTED.get(key)
+    if hit is None:
+        if len(_COUNTED) >= CACHE_MAX:
+            _COUNTED.clear()
+        hit = _COUNTED[key] = not any(u in key for u in UNCOUNTED)
+    return hit
 
 
 class Clock(Protocol):
@@ -224,7 +234,7 @@ class SimClockMaster:
         self._commanders: set[str] = set()
         self._written_off: dict[tuple[str, str, str], int] = {}
         self._owed_since: dict[tuple[str, str, str], float] = {}
-        self._match: dict[tuple[tuple[str, ...], str], bool] = {}
+        self._match: dict[tuple[str, ...], Callable[[str], bool]] = {}  # see _matcher
         self._put_seen: dict[str, dict[str, int]] = {}  # key -> publisher -> what it had put, by the last round
         self._subs_seen: dict[str, set[str]] = {}  # node -> its subscriptions in the last round
         self._subs_new: dict[str, tuple[list[str], list[str]]] = {}  # node -> (before, new) at the last round
@@ -328,27 +338,45 @@ class SimClockMaster:
                              f"named at start ({', '.join(sorted(self._declared))}); its time requests are ignored",
                              publisher=name)
 
-    def _subscribes(self, subs: list[str], key: str) -> bool:
-        ck = (tuple(subs), key)
-        hit = self._match.get(ck)
-        if hit is None:
-            ke = zenoh.KeyExpr(key)
-            hit = self._match[ck] = any(zenoh.KeyExpr(s).intersects(ke) for s in subs)
-        return hit
+    def _matcher(self, subs: list[str]) -> Callable[[str], bool]:
+        """Whether a key is in one of `subs` (a node's subscriptions), remembered per set of subscriptions and key:
+        a round asks it of every key of every ledger for every node."""
+        ident = tuple(subs)
+        match = self._match.get(ident)
+        if match is None:
+            if len(self._match) >= CACHE_MAX:
+                self._match.clear()
+            exprs = [zenoh.KeyExpr(s) for s in subs]
+            hits: dict[str, bool] = {}
+
+            def match(key: str) -> bool:
+                hit = hits.get(key)
+                if hit is None:
+                    if len(hits) >= CACHE_MAX:
+                        hits.clear()
+                    ke = zenoh.KeyExpr(key)
+                    hit = hits[key] = any(e.intersects(ke) for e in exprs)
+                return hit
+
+            self._match[ident] = match
+        return match
 
     def _owed(self, reports: dict[str, m.ClockReport]) -> list[tuple[str, str, str]]:
         """(subscriber, publisher, key) of every message some node has not yet finished handling."""
         owed = []
         now = time.monotonic()
-        for sub in reports.values():
-            before, new = self._subs_new.get(sub.node, ((), []))
-            for pub in reports.values():
-                for key, n in pub.published.items():
-                    if not _counted(key) or not self._subscribes(sub.subscriptions, key):
+        subscribers = [(sub, self._matcher(sub.subscriptions)) for sub in reports.values()]
+        for pub in reports.values():
+            for key, n in pub.published.items():
+                if not _counted(key):
+                    continue
+                for sub, subscribes in subscribers:
+                    if not subscribes(key):
                         continue
                     ck = (sub.node, pub.node, key)
                     got = sub.handled.get(key, {}).get(pub.node, 0)
-                    if got == 0 and new and self._subscribes(new, key) and not self._subscribes(before, key):
+                    before, new = self._subs_new.get(sub.node, ((), []))
+                    if got == 0 and new and self._matcher(new)(key) and not self._matcher(before)(key):
                         # A subscription declared since the last round (a procedure's, as it starts): what was put
                         # before it never comes. Nothing else runs while a participant does, so that is all of n.
                         self._written_off[ck] = max(n, self._written_off.get(ck, 0))

@@ -465,7 +465,14 @@ def _bare(t: Any) -> Any:
     return t.type if isinstance(t, msgspec.inspect.Metadata) else t
 
 
-_FREE: dict[type, tuple[str, ...]] = {}  # by type, on its first encode (not at import: a node's start pays it)
+_FREE: dict[type, tuple[str, ...]] = {}  # by type, on its first use (not at import: a node's start pays it)
+
+
+def _free(msg_type: type[Msg]) -> tuple[str, ...]:
+    free = _FREE.get(msg_type)
+    if free is None:
+        free = _FREE[msg_type] = _free_fields(msg_type)
+    return free
 
 
 def _check_tree(value: Any, where: str, depth: int = 1) -> None:
@@ -488,10 +495,7 @@ def encode(msg: Msg) -> bytes:
 
     Raises InvalidMessage for a message that would not decode (a number beyond its declared range, NaN or an
     infinity, which msgspec would write as `null`), so what a node publishes always passes every receiver's check."""
-    free = _FREE.get(type(msg))
-    if free is None:
-        free = _FREE[type(msg)] = _free_fields(type(msg))
-    for name in free:
+    for name in _free(type(msg)):
         _check_tree(getattr(msg, name), name)
     data = _encoder.encode(msg)
     try:
@@ -501,10 +505,12 @@ def encode(msg: Msg) -> bytes:
     return data
 
 
-def _check_bounds(data: bytes, limit: int) -> None:
+def _check_bounds(data: bytes, limit: int, free_form: bool) -> None:
+    """Size, and (only where free-form content can nest without bound) depth: a typed decode of a type with no
+    free-form field follows its schema, which refuses a deeper payload at its first extra bracket."""
     if len(data) > limit:
         raise msgspec.DecodeError(f"payload of {len(data)} bytes exceeds the {limit}-byte limit")
-    if data.count(b"[") + data.count(b"{") <= MAX_DEPTH:  # cheap: no payload this shallow can nest too deep
+    if not free_form or data.count(b"[") + data.count(b"{") <= MAX_DEPTH:  # cheap: no payload this shallow can nest too deep
         return
     depth = 0
     for bracket in _BRACKET.findall(_STRING.sub(b'""', data)):
@@ -518,7 +524,10 @@ def decode(data: bytes | memoryview, msg_type: type[Msg] | None = None) -> Msg:
     on a value beyond its declared range, on a payload nested deeper than MAX_DEPTH or larger than its type's
     `max_bytes`. With `msg_type` None any testbed message is accepted."""
     data = bytes(data)
-    _check_bounds(data, _ANY_MAX_BYTES if msg_type is None else msg_type.max_bytes)
+    if msg_type is None:
+        _check_bounds(data, _ANY_MAX_BYTES, True)
+    else:
+        _check_bounds(data, msg_type.max_bytes, bool(_free(msg_type)))
     msg = _decoder(msg_type).decode(data)
     if msg_type is None and len(data) > msg.max_bytes:
         raise msgspec.DecodeError(f"{type(msg).__name__} payload of {len(data)} bytes exceeds {msg.max_bytes}")

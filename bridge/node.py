@@ -105,6 +105,7 @@ class Node:
         self._publishers: dict[str, zenoh.Publisher] = {}
         self._subscribers: list[Any] = []
         self._typed_exprs: list[zenoh.KeyExpr | None] = []  # by subscription id; None once unsubscribed
+        self._sids_of_key: dict[str, list[int]] = {}  # key -> the typed subscriptions matching it (see _sids)
         self._sid_of: dict[int, int] = {}  # id(subscriber) -> subscription id
         # Batches (fast mode): every subscription, by id, as the batch unpacker delivers to it
         self._deliver: dict[int, tuple[zenoh.KeyExpr, Callable[[str, str, str, int, bytes], None]]] = {}
@@ -349,6 +350,7 @@ class Node:
         sub = self.session.declare_subscriber(key, on_sample)
         self._subscribers.append(sub)
         self._typed_exprs.append(zenoh.KeyExpr(key))
+        self._sids_of_key = {}
         self._sid_of[id(sub)] = sid
         self._register(sid, key, deliver)
         return sub
@@ -380,11 +382,23 @@ class Node:
                 if any(extra.get(p, n) < n for p, n in pubs.items()):
                     return True
                 continue
-            for sid, expr in enumerate(self._typed_exprs):
+            for sid in self._sids(key):
                 seen = self._handled.get((sid, key))
-                if seen is not None and expr is not None and any(seen.get(p, n) < n for p, n in pubs.items()):
+                if seen is not None and any(seen.get(p, n) < n for p, n in pubs.items()):
                     return True
         return False
+
+    def _sids(self, key: str) -> list[int]:
+        """The typed subscriptions (ledger ids) whose key expression matches `key`, remembered until one is
+        declared or undeclared: every ledger answer asks it for every key."""
+        cache = self._sids_of_key  # replaced, not cleared, when the subscriptions change
+        sids = cache.get(key)
+        if sids is None:
+            ke = zenoh.KeyExpr(key)
+            sids = [i for i, e in enumerate(self._typed_exprs) if e is not None and e.intersects(ke)]
+            if len(cache) < 1 << 14:
+                cache[key] = sids
+        return sids
 
     def wait_handled(self, expect: dict[str, dict[str, int]], timeout_s: float) -> bool:
         """Block until this node has handled `expect` (see _owes), at most `timeout_s`; False on time-out."""
@@ -419,8 +433,7 @@ class Node:
         for (_sid, key) in raw:
             if key in handled:
                 continue
-            ke = zenoh.KeyExpr(key)
-            subs = [i for i, expr in enumerate(self._typed_exprs) if expr is not None and expr.intersects(ke)]
+            subs = self._sids(key)
             if not subs:  # every subscription that heard it is gone (a procedure's run ended)
                 continue
             pubs = set().union(*(raw.get((i, key), {}).keys() for i in subs))
@@ -461,6 +474,7 @@ class Node:
             if sid is not None:
                 if sid >= 0:  # out of the delivery ledger: nothing more is owed to it
                     self._typed_exprs[sid] = None
+                    self._sids_of_key = {}
                 with self._sub_lock:
                     self._deliver.pop(sid, None)
                     self._routes = {}
