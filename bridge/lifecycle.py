@@ -9,7 +9,10 @@ import logging
 import os
 import signal
 import threading
-from typing import Callable
+from typing import TYPE_CHECKING, Callable
+
+if TYPE_CHECKING:
+    from bridge.clock import Clock
 
 PR_SET_PDEATHSIG = 1  # linux/prctl.h
 
@@ -25,6 +28,12 @@ def stop_on_signals() -> threading.Event:
     signal.signal(signal.SIGINT, handler)
     signal.signal(signal.SIGTERM, handler)
     return stop
+
+
+def stop_clock_with(stop: threading.Event, clock: "Clock") -> None:
+    """End `clock`'s waits once `stop` is set: a fast-mode participant blocked on a time its master will never give
+    (the master stopped first) must still stop."""
+    threading.Thread(target=lambda: (stop.wait(), clock.stop()), name="clock-stop", daemon=True).start()
 
 
 def setup_logging(verbose: bool = False) -> None:

@@ -353,7 +353,19 @@ class Node:
         self._sids_of_key = {}
         self._sid_of[id(sub)] = sid
         self._register(sid, key, deliver)
+        self._seed_handled(sid)
         return sub
+
+    def _seed_handled(self, sid: int) -> None:
+        """A subscription declared mid-run (a procedure's, as it starts) is owed nothing its node had already handled
+        on its keys before it existed: it starts from the node's handled marks, so the fast clock's master does not
+        wait for messages that can never come to it."""
+        expr = self._typed_exprs[sid]
+        for (other, k), seen in list(self._handled.items()):
+            if other != sid and expr is not None and expr.intersects(zenoh.KeyExpr(k)):
+                mine = self._handled.setdefault((sid, k), {})
+                for publisher, n in list(seen.items()):
+                    mine[publisher] = max(n, mine.get(publisher, 0))
 
     def expect_senders(self, key: str, names: tuple[str, ...]) -> None:
         """Take messages on `key` only from the nodes `names` (the fast clock's declared participants)."""

@@ -206,24 +206,25 @@ class Supervisor:
                 return None
         return None
 
-    def stop(self, order: list[str] | None = None) -> None:
-        """Stop every node with SIGTERM (SIGKILL after its timeout), in `order` first, then the rest."""
+    def stop(self, stages: list[list[str]] | None = None) -> None:
+        """Stop every node with SIGTERM (SIGKILL after its timeout): stage by stage, the nodes of one stage all at
+        once (each stage waits for the one before to be down), then the rest."""
         self._stop.set()
         with self._lock:  # no restart in progress from here on
             pass
-        names = list(order or []) + [n for n in self._children if n not in (order or [])]
-        for name in names:
-            child = self._children.get(name)
-            if not child or child.proc is None:
-                continue
-            if child.proc.poll() is None:
-                child.proc.send_signal(signal.SIGTERM)
+        named = {n for stage in stages or [] for n in stage}
+        for stage in [*(stages or []), [n for n in self._children if n not in named]]:
+            children = [c for n in stage if (c := self._children.get(n)) is not None and c.proc is not None]
+            for child in children:
+                if child.proc.poll() is None:
+                    child.proc.send_signal(signal.SIGTERM)
+            for child in children:
                 try:
                     child.proc.wait(child.spec.stop_timeout_s)
                 except subprocess.TimeoutExpired:
                     child.proc.kill()
                     child.proc.wait()
-            child.log.close()
+                child.log.close()
         self._children_down.set()
         if self._watch.is_alive():
             self._watch.join(2)

@@ -30,7 +30,9 @@ from bridge.routing import CHANNELS, Router, RoutingConfig
 from bridge.supervisor import Supervisor
 from bridge.testbed import ALL_NODES, NODE_NAMES, TestbedConfig
 
-STOP_ORDER = ["session", "dashboard", "foxglove", "route", "vision", "em", "link", "gauge", "rig", "record"]
+# The procedures and the operator's tools first, then every node on the simulation's path at once (the fast clock's
+# master among them, so the rig never runs on alone), the recorder last: it takes in everything they said.
+STOP_STAGES = [["session", "dashboard", "foxglove"], ["route", "vision", "em", "link", "gauge", "rig"], ["record"]]
 START_ORDER = ["record", "route", "dashboard", "foxglove", "session", "vision", "gauge", "em", "link", "rig"]
 FINAL_STATES = ("passed", "failed", "aborted", "error")
 
@@ -172,7 +174,7 @@ def run_testbed(cfg: TestbedConfig, out: Path | None, procedure: str | None, par
                 stop.wait(0.1)
                 _report_strangers(node, strangers)
     finally:
-        sup.stop(STOP_ORDER)
+        sup.stop(STOP_STAGES)
         _report_strangers(node, strangers)
         node.close()
         if session_file:

@@ -7,14 +7,13 @@ import argparse
 import json
 import os
 import sys
-import threading
 from pathlib import Path
 
 from bridge.commands import bus_options, node_options
 from bridge.deployment import Deployment
 from bridge.errors import InputError
 from bridge.interlock import add_arguments as interlock_options
-from bridge.lifecycle import stop_on_signals
+from bridge.lifecycle import stop_clock_with, stop_on_signals
 from bridge.node import Node
 
 
@@ -255,8 +254,7 @@ def cmd_session_manager(args: argparse.Namespace) -> int:
                                  fresh_s=args.fresh_s)
         node.start()
         print(f"hil session-manager: listening on {node.keys.session('operator')}", flush=True)
-        watcher = threading.Thread(target=lambda: (stop.wait(), clock.stop()), daemon=True)
-        watcher.start()
+        stop_clock_with(stop, clock)
         try:
             manager.loop(stop)
         finally:
@@ -327,7 +325,7 @@ def _run_live(args: argparse.Namespace, proc, params: dict[str, str]) -> int:
             wait_for_subscribers(node, [node.keys.session("event")], JOIN_TIMEOUT_S)
             log_sent(node, hazard, msgspec.structs.replace(start, t=node.now()), start.operator, node.keys.em_cmd)
         clock = node.clock
-        threading.Thread(target=lambda: (stop.wait(), clock.stop()), daemon=True).start()
+        stop_clock_with(stop, clock)
         ctx = ProcedureContext(node, clock, proc, proc.resolve(params), operator=getpass.getuser(),
                                echo=lambda line: print(line, flush=True), em=em)
         verdict = ctx.execute()

@@ -22,7 +22,7 @@ log = logging.getLogger(__name__)
 def cmd_em(args: argparse.Namespace) -> int:
     from bridge.clock import SimClock, clock_factory
     from bridge.deployment import Deployment
-    from bridge.lifecycle import stop_on_signals
+    from bridge.lifecycle import stop_clock_with, stop_on_signals
     from bridge.node import Node
 
     if args.session and not args.with_link:
@@ -37,6 +37,7 @@ def cmd_em(args: argparse.Namespace) -> int:
     # imports and set-up: a (re)started EM is seen within 2 s. A bad file still ends it with one line, exit 2.
     with Node(args.name, dep, rig=args.rig, clock=clock_factory(args.fast)) as node:
         clock = node.clock
+        stop_clock_with(stop, clock)
         ready = _prepare(args)
         if isinstance(ready, int):
             clock.stop()
