@@ -61,6 +61,11 @@ def _counted(key: str) -> bool:
     return hit
 
 
+def sent(published: dict[str, int]) -> int:
+    """How many messages the ledgers count in a node's per-key `published` counts."""
+    return sum(n for key, n in published.items() if _counted(key))
+
+
 class Clock(Protocol):
     def now(self) -> float: ...
 
@@ -175,7 +180,7 @@ class SimClock:
         self._t_next = t
         self._node.publish(self._node.keys.clock_request,
                            m.ClockRequest(t=self.now(), source="sim", node=self._node.name, t_next=t,
-                                          phase=self._phase))
+                                          phase=self._phase, sent=sent(self._node.published)))
 
     def _reached(self, t: float) -> bool:
         return self._t > t + EPS or (self._t >= t - EPS and self._t_phase >= self._phase)
@@ -241,7 +246,9 @@ class SimClockMaster:
         self._cond = threading.Condition()
         self._stopped = False
         self._stall_warn_s = stall_warn_s
-        self._ran = False  # a participant was woken since the last settle
+        self._ran: set[str] = set()  # the participants woken since the last settle
+        self._sent_asked: dict[str, int | None] = {}  # participant -> `sent` of its latest request
+        self._sent_settled: dict[str, int] = {}  # node -> what the ledgers count of its puts, at the last round
         self.rounds = 0
         self.settled_t = -math.inf  # the latest instant before which everything published has been handled
         node.attach_clock(self)
@@ -261,6 +268,7 @@ class SimClockMaster:
             if msg.phase == 0:
                 self._commanders.add(msg.node)
             self._requests[msg.node] = max(msg.t_next, self._requests.get(msg.node, -math.inf))
+            self._sent_asked[msg.node] = msg.sent
             behind = msg.t_next <= self._t + EPS
             self._cond.notify_all()
         if behind:  # a late joiner may have missed the clock message that already satisfies it
@@ -324,9 +332,12 @@ class SimClockMaster:
             self._subs_seen[report.node] = set(report.subscriptions)
         seen: dict[str, dict[str, int]] = {}
         for report in out.values():
+            total = 0
             for key, n in report.published.items():
                 if _counted(key):
                     seen.setdefault(key, {})[report.node] = n
+                    total += n
+            self._sent_settled[report.node] = total
         self._put_seen = seen
         return out
 
@@ -443,6 +454,317 @@ class SimClockMaster:
             (r := self._requests.get(n, math.inf)) < t - EPS
             or (r <= t + EPS and phase >= (0 if n in self._commanders else 1)))}
 
+    def _put_since_settled(self, ran: set[str]) -> bool:
+        """Whether a participant woken at the last instant put anything the ledgers count while it ran (then it must
+        be handled before the clock passes; a run that put nothing, a procedure's quiet tick, leaves the testbed
+        settled). Called with the condition held, once the woken have asked again."""
+        return any(self._sent_asked.get(n) is None or self._sent_asked[n] != self._sent_settled.get(n)
+                   for n in ran)
+
+    def now(self) -> float:
+        return self._t
+
+    def wait_until(self, t: float) -> bool:
+        waited = time.monotonic()
+        with self._cond:
+            # Someone ran since the last settle (woken by the last step): what it put must be handled before the
+            # clock passes, even if its next request came in before this step looked (then nobody blocks it); a
+            # run that put nothing the ledgers count (a procedure's quiet tick) leaves the testbed settled.
+            ran, self._ran = self._ran, set()
+            while not self._stopped and self._blocking(t):
+                self._cond.wait(0.5)
+                if time.monotonic() - waited > self._stall_warn_s:
+                    log.warning("fast clock held at t=%.3f s waiting for %s", self._t, ", ".join(self._blocking(t)))
+                    waited = time.monotonic()
+            busy = self._put_since_settled(ran)
+            first = self._waking(t, 0)
+            both = self._waking(t, 1)
+        two_phases = bool(first) and bool(both - first)
+        stepped = True  # the rig has stepped since the last settle (not so between an instant's two phases)
+        for phase in ((0, 1) if two_phases else (1,)):
+            if self._stopped:
+                return False
+            waking = first if phase == 0 else both
+            if busy or (waking and stepped):
+                self._node.flush()  # the batch of the steps since the last instant (bridge.node)
+                self._settle()  # what was sent before must be handled before anyone runs
+                self.settled_t = max(self.settled_t, t)
+            with self._cond:
+                if (t, phase) > (self._t, self._phase):
+                    self._t, self._phase = t, phase
+                    self._step += 1
+            self._publish()
+            if busy or waking:
+                self._node.flush()  # the clock message that wakes them, at once
+            self._ran |= waking
+            if phase == 0:  # the commanders finish t (and ask for more) before the others run at t
+                with self._cond:
+                    while not self._stopped and any(self._requests.get(n, -math.inf) <= t + EPS
+                                                    for n in first if n in self._expected):
+                        self._cond.wait(0.5)
+                    busy = self._put_since_settled(first)
+                stepped = False
+        return not self._stopped
+
+    def stop(self) -> None:
+        with self._cond:
+            self._stopped = True
+            self._cond.notify_all()
+        with self._start_lock:
+            queryable, self._queryable = self._queryable, None
+        if queryable is not None:
+            queryable.undeclare()
+            self._queries.put(None)
+
+
+class SimClockMaster:
+    """Fast mode, the one node that owns testbed time (the rig).
+
+    `participants`: nodes whose time-advance requests it waits for; `members`: nodes that only forward, whose
+    ledgers must be up before the first step. `join()` waits for all of them. `wait_until(t)` advances the clock to
+    `t` once no participant still needs an earlier time and, whenever a participant is about to run, every node's
+    ledger balances. A participant whose liveliness token vanishes stops being waited for (with an event)."""
+
+    WRITE_OFF_S = 2.0  # a node that has never had a single message of a publisher on a key: sent before it listened
+    LOST_S = 30.0  # a message owed this long was lost (a dropped link record): written off so the run goes on
+    QUERY_TIMEOUT_S = 2.0
+
+    def __init__(self, node: Node, participants: Iterable[str], t0: float = 0.0, stall_warn_s: float = 5.0,
+                 members: Iterable[str] = ()) -> None:
+        self._node = node
+        self._t = t0
+        self._phase = -1
+        self._step = 0
+        self._expected = set(participants)
+        self._declared = frozenset(self._expected)  # named at start: then no one else takes part (bridge/trust.py)
+        self._ghosts: set[str] = set()
+        self._members = set(members) | self._expected
+        self._requests: dict[str, float] = {}
+        self._commanders: set[str] = set()
+        self._written_off: dict[tuple[str, str, str], int] = {}
+        self._owed_since: dict[tuple[str, str, str], float] = {}
+        self._match: dict[tuple[str, ...], Callable[[str], bool]] = {}  # see _matcher
+        self._put_seen: dict[str, dict[str, int]] = {}  # key -> publisher -> what it had put, by the last round
+        self._subs_seen: dict[str, set[str]] = {}  # node -> its subscriptions in the last round
+        self._subs_new: dict[str, tuple[list[str], list[str]]] = {}  # node -> (before, new) at the last round
+        self._cond = threading.Condition()
+        self._stopped = False
+        self._stall_warn_s = stall_warn_s
+        self._ran: set[str] = set()  # the participants woken since the last settle
+        self._sent_asked: dict[str, int | None] = {}  # participant -> `sent` of its latest request
+        self._sent_settled: dict[str, int] = {}  # node -> what the ledgers count of its puts, at the last round
+        self.rounds = 0
+        self.settled_t = -math.inf  # the latest instant before which everything published has been handled
+        node.attach_clock(self)
+        if self._declared:
+            node.expect_senders(node.keys.clock_request, tuple(sorted(self._declared)))
+        node.subscribe(node.keys.clock_request, self._on_request, m.ClockRequest)
+        self._live = node.watch_peers(self._on_liveliness)  # another instance's tokens: refused there
+        self._publish()
+
+    def _publish(self) -> None:
+        self._node.publish(self._node.keys.clock, m.Clock(t=self._t, source="sim", step=self._step,
+                                                          phase=self._phase))
+
+    def _on_request(self, msg: m.ClockRequest, _key: str) -> None:
+        with self._cond:
+            self._expected.add(msg.node)
+            if msg.phase == 0:
+                self._commanders.add(msg.node)
+            self._requests[msg.node] = max(msg.t_next, self._requests.get(msg.node, -math.inf))
+            self._sent_asked[msg.node] = msg.sent
+            behind = msg.t_next <= self._t + EPS
+            self._cond.notify_all()
+        if behind:  # a late joiner may have missed the clock message that already satisfies it
+            self._publish()
+
+    def _on_liveliness(self, name: str, alive: bool) -> None:
+        if alive:
+            return
+        with self._cond:
+            if name not in self._expected and name not in self._members:
+                return
+            self._expected.discard(name)
+            self._members.discard(name)
+            self._requests.pop(name, None)
+            self._cond.notify_all()
+        self._node.event("warning", "clock_participant_lost",
+                         f"fast-mode clock no longer waits for {name}: its node left the bus", node_name=name)
+
+    # --- ledgers ----------------------------------------------------------------------------------------------
+
+    def _reports(self) -> dict[str, m.ClockReport]:
+        """Every fast-mode node's ledger, this one's included; reports of another testbed instance are refused.
+        The query carries what every node had put by the last round (and this one now): each node answers once it
+        has handled that much of it, so a round is seldom wasted on a node still working."""
+        out: dict[str, m.ClockReport] = {}
+        node = self._node
+        expect = dict(self._put_seen)
+        for key, n in node.ledger()[1].items():
+            if _counted(key):
+                expect[key] = {**expect.get(key, {}), node.name: n}
+        for reply in node.session.get(node.keys.clock_report("*"), timeout=self.QUERY_TIMEOUT_S,
+                                      consolidation=zenoh.ConsolidationMode.NONE,
+                                      payload=msgspec.json.encode(expect)):
+            try:
+                report = m.decode(reply.ok.payload.to_bytes(), m.ClockReport)
+            except (*m.DecodeError, AttributeError, TypeError):  # an error reply or a foreign payload
+                node.count("clock_reports_refused")
+                continue
+            if node.instance and report.instance and report.instance != node.instance:
+                node.count("foreign_refused")
+                continue
+            out[report.node] = report
+            self._members.add(report.node)  # from now on its ledger is required (until its token vanishes)
+            if report.participant and self._declared and report.node not in self._declared:
+                self._refuse_ghost(report.node)  # its ledger counts, its time requests do not
+            elif report.participant:
+                with self._cond:
+                    self._expected.add(report.node)
+                    if report.phase == 0:
+                        self._commanders.add(report.node)
+                    if report.t_next is not None:
+                        self._requests[report.node] = max(report.t_next, self._requests.get(report.node, -math.inf))
+        handled, published, subs = node.ledger()
+        out[node.name] = m.ClockReport(t=self._t, node=node.name, published=published, handled=handled,
+                                       subscriptions=subs)
+        self.rounds += 1
+        for report in out.values():  # subscriptions declared since the previous round (see _owed)
+            prev = self._subs_seen.get(report.node)
+            self._subs_new[report.node] = (sorted(prev or ()), [s for s in report.subscriptions
+                                                               if prev is not None and s not in prev])
+            self._subs_seen[report.node] = set(report.subscriptions)
+        seen: dict[str, dict[str, int]] = {}
+        for report in out.values():
+            total = 0
+            for key, n in report.published.items():
+                if _counted(key):
+                    seen.setdefault(key, {})[report.node] = n
+                    total += n
+            self._sent_settled[report.node] = total
+        self._put_seen = seen
+        return out
+
+    def _refuse_ghost(self, name: str) -> None:
+        self._node.count("sender_refused")
+        if name not in self._ghosts:
+            self._ghosts.add(name)
+            self._node.event("warning", "sender_refused", f"fast clock: {name} claims to take part but was not "
+                             f"named at start ({', '.join(sorted(self._declared))}); its time requests are ignored",
+                             publisher=name)
+
+    def _matcher(self, subs: list[str]) -> Callable[[str], bool]:
+        """Whether a key is in one of `subs` (a node's subscriptions), remembered per set of subscriptions and key:
+        a round asks it of every key of every ledger for every node."""
+        ident = tuple(subs)
+        match = self._match.get(ident)
+        if match is None:
+            if len(self._match) >= CACHE_MAX:
+                self._match.clear()
+            exprs = [zenoh.KeyExpr(s) for s in subs]
+            hits: dict[str, bool] = {}
+
+            def match(key: str) -> bool:
+                hit = hits.get(key)
+                if hit is None:
+                    if len(hits) >= CACHE_MAX:
+                        hits.clear()
+                    ke = zenoh.KeyExpr(key)
+                    hit = hits[key] = any(e.intersects(ke) for e in exprs)
+                return hit
+
+            self._match[ident] = match
+        return match
+
+    def _owed(self, reports: dict[str, m.ClockReport]) -> list[tuple[str, str, str]]:
+        """(subscriber, publisher, key) of every message some node has not yet finished handling."""
+        owed = []
+        now = time.monotonic()
+        subscribers = [(sub, self._matcher(sub.subscriptions)) for sub in reports.values()]
+        for pub in reports.values():
+            for key, n in pub.published.items():
+                if not _counted(key):
+                    continue
+                for sub, subscribes in subscribers:
+                    if not subscribes(key):
+                        continue
+                    ck = (sub.node, pub.node, key)
+                    got = sub.handled.get(key, {}).get(pub.node, 0)
+                    before, new = self._subs_new.get(sub.node, ((), []))
+                    if got == 0 and new and self._matcher(new)(key) and not self._matcher(before)(key):
+                        # A subscription declared since the last round (a procedure's, as it starts): what was put
+                        # before it never comes. Nothing else runs while a participant does, so that is all of n.
+                        self._written_off[ck] = max(n, self._written_off.get(ck, 0))
+                    if max(got, self._written_off.get(ck, 0)) >= n:
+                        self._owed_since.pop(ck, None)
+                        continue
+                    if now - self._owed_since.setdefault(ck, now) > (self.WRITE_OFF_S if got == 0 else self.LOST_S):
+                        # Never one message of this publisher on this key: they were put before the node listened.
+                        # (Or, after LOST_S, one was lost on the way.)
+                        self._written_off[ck] = n
+                        self._node.count("clock_undelivered_written_off", n)
+                        continue
+                    owed.append(ck)
+        return owed
+
+    def _settle(self) -> None:
+        """Block until every node has handled everything put so far (or the clock is stopped). A member whose
+        ledger did not come back this round (busy in a long handler) counts as owing."""
+        waited = time.monotonic()
+        pause = 0.0  # between rounds: none at first (the nodes hold their answers until caught up), then up to 8 ms
+        while not self._stopped and (owed := self._owed_or_silent(self._reports())):
+            if time.monotonic() - waited > self._stall_warn_s:
+                log.warning("fast clock held at t=%.3f s: not yet handled %s", self._t,
+                            ", ".join(f"{k} from {p} by {s}" for s, p, k in owed[:5]))
+                waited = time.monotonic()
+            time.sleep(pause)
+            pause = min(2 * pause or 0.0005, 0.008)
+
+    def _owed_or_silent(self, reports: dict[str, m.ClockReport]) -> list[tuple[str, str, str]]:
+        with self._cond:
+            silent = [(n, "", "(no ledger)") for n in sorted(self._members - set(reports))]
+        return silent or self._owed(reports)
+
+    def join(self, timeout_s: float = 60.0) -> bool:
+        """Wait until every expected participant and member answers the ledger query (before the first step)."""
+        end = time.monotonic() + timeout_s
+        missing: set[str] = set()
+        while not self._stopped and time.monotonic() < end:
+            reports = self._reports()
+            with self._cond:
+                missing = (self._members - set(reports)) | {n for n in self._expected if n not in self._requests}
+            if not missing:
+                return True
+            time.sleep(0.1)
+        log.warning("fast clock starts without %s", ", ".join(sorted(missing)))
+        return False
+
+    # --- stepping ---------------------------------------------------------------------------------------------
+    # Testbed time is (t, phase); the master starts at (t0, -1): time exists, nobody runs yet. A participant asks
+    # for (t_next, its phase) and runs once the clock reaches it ("woken"); it blocks the master from passing its
+    # instant until it asks again. (A drifting EM clock asks for off-grid times: it wakes at the first step at or
+    # after its request.)
+
+    def _woken(self, n: str) -> bool:
+        r = self._requests.get(n, -math.inf)
+        return r < self._t - EPS or (r <= self._t + EPS and self._phase >= (0 if n in self._commanders else 1))
+
+    def _blocking(self, t: float) -> list[str]:
+        return sorted(n for n in self._expected if self._woken(n) and self._requests.get(n, -math.inf) < t - EPS)
+
+    def _waking(self, t: float, phase: int) -> set[str]:
+        """Participants not yet woken that (t, phase) wakes."""
+        return {n for n in self._expected if not self._woken(n) and (
+            (r := self._requests.get(n, math.inf)) < t - EPS
+            or (r <= t + EPS and phase >= (0 if n in self._commanders else 1)))}
+
+    def _put_since_settled(self, ran: set[str]) -> bool:
+        """Whether a participant woken at the last instant put anything the ledgers count while it ran (then it must
+        be handled before the clock passes; a run that put nothing, a procedure's quiet tick, leaves the testbed
+        settled). Called with the condition held, once the woken have asked again."""
+        return any(self._sent_asked.get(n) is None or self._sent_asked[n] != self._sent_settled.get(n)
+                   for n in ran)
+
     def now(self) -> float:
         return self._t
 
@@ -451,8 +773,8 @@ class SimClockMaster:
         with self._cond:
             # Someone ran since the last settle (woken by the last step): what it sent must be handled before the
             # clock passes, even if its next request came in before this step looked (then nobody blocks it).
-            busy = bool(self._blocking(t)) or self._ran
-            self._ran = False
+            busy = bool(self._blocking(t)) or self._put_since_settled(self._ran)
+            self._ran = set()
             while not self._stopped and self._blocking(t):
                 self._cond.wait(0.5)
                 if time.monotonic() - waited > self._stall_warn_s:
@@ -476,8 +798,7 @@ class SimClockMaster:
             self._publish()
             if waking:
                 self._node.flush()  # the clock message that wakes them, at once
-            if (first if phase == 0 else both):
-                self._ran = True
+            self._ran |= first if phase == 0 else both
             if phase == 0:  # the commanders finish t (and ask for more) before the others run at t
                 with self._cond:
                     while not self._stopped and any(self._requests.get(n, -math.inf) <= t + EPS
