@@ -403,6 +403,12 @@ class SimClockMaster:
                     owed.append(ck)
         return owed
 
+    def settle(self) -> None:
+        """Put this node's open batch and block until every node has handled everything put so far (the rig before
+        it offers a camera frame)."""
+        self._node.flush()
+        self._settle()
+
     def _settle(self) -> None:
         """Block until every node has handled everything put so far (or the clock is stopped). A member whose
         ledger did not come back this round (busy in a long handler) counts as owing."""
@@ -486,8 +492,7 @@ class SimClockMaster:
                 return False
             waking = first if phase == 0 else both
             if busy or (waking and stepped):
-                self._node.flush()  # the batch of the steps since the last instant (bridge.node)
-                self._settle()  # what was sent before must be handled before anyone runs
+                self.settle()  # the steps since the last instant, and what was sent before, handled before anyone runs
                 self.settled_t = max(self.settled_t, t)
             with self._cond:
                 if (t, phase) > (self._t, self._phase):

@@ -300,6 +300,10 @@ class RigNode:
                        f"fault {fault.kind} on {fault.target} {'begins' if phase == 'start' else 'ends'}",
                        target=fault.target, fault_kind=fault.kind, value=fault.value)
         if self.camera is not None and round(tick.t / self.sim.dt) % self.camera.every == 0:
+            if isinstance(node.clock, SimClockMaster):
+                # The previous frame's angle handled before the next frame: the router's camera-vs-simulation
+                # staleness (0.3 s) then never depends on how fast the encoder ran (bridge/routing.py).
+                node.clock.settle()
             node.flush()  # fast mode: the frame in a batch of its own, the encoder starts on it at once
             self.camera.offer(t0 + tick.t, tick.t, self.sim.body.angle, self.sim.body.w[2],
                               self.sim.faults.camera_blackout(tick.t))

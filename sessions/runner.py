@@ -29,7 +29,7 @@ import numpy as np
 
 from bridge import messages as m
 from bridge.attitude import attitude_error, quat_z
-from bridge.clock import Clock
+from bridge.clock import Clock, SimClock
 from bridge.em_model import EMConfig
 from bridge.interlock import PermitGate
 from bridge.node import Node
@@ -38,6 +38,18 @@ from sessions.safing import Safing
 
 log = logging.getLogger(__name__)
 TICK_S = 0.1  # the procedure's own cycle: the FSW's 10 Hz design rate, five times the EM's 2 Hz
+
+
+def quiet_tick_s() -> float:
+    """Fast mode's tick in a plain `wait`: the EM's FSW cycle (the listing's cyc_period, 0.5 s), on its grid.
+
+    In a plain wait a tick only checks the aborts (silence, a stale permit) and repeats the safing commands, and
+    whatever it commands the EM reads at its next cycle. A fast-mode tick at the EM's own cycle instant runs first
+    (a commander: bridge/clock.py), so the EM reads the same commands at the same cycle as with 10 Hz ticks, while
+    the lockstep settles five times less often. Real time keeps TICK_S (its EM cycles are not on the grid)."""
+    from rig.em import load_fswparam  # the EM's parameters (a dependency of fast mode only)
+
+    return load_fswparam().cyc_period
 FINAL = {"pass": "passed", "fail": "failed", "aborted": "aborted"}
 SAFE_WAIT_S = 5.0  # testbed s a run waits at its end for the EM to confirm every thruster off (ten 2 Hz cycles)
 PERMIT_WAIT_S = 5.0  # testbed s a procedure that fires thrusters waits for the interlock's permit before refusing
@@ -78,6 +90,7 @@ class ProcedureContext:
         self.abort_reason: str | None = None
         self.gate = gate
         self._permitted = False  # the run has had its interlock permit: from now on losing it aborts
+        self._quiet_tick_s = quiet_tick_s() if isinstance(clock, SimClock) else None
         self.step_name = "start"
         self.t_start = clock.now()
         keys = node.keys
@@ -197,8 +210,9 @@ class ProcedureContext:
     def wait(self, seconds: float) -> None:
         """Let `seconds` of testbed time pass (aborts still apply)."""
         end = self.now() + seconds
-        while self.now() < end - 1e-9:
-            self._tick(min(TICK_S, end - self.now()))
+        while (now := self.now()) < end - 1e-9:
+            c = self._quiet_tick_s
+            self._tick(min(TICK_S if c is None else (math.floor(now / c + 1e-6) + 1) * c - now, end - now))
 
     def wait_for(self, condition: Callable[[], bool], timeout_s: float, what: str) -> bool:
         """Wait until `condition()` holds, at most `timeout_s` of testbed time; False (and logged) on timeout."""
