@@ -7,17 +7,21 @@ measured in the same run: the in-process closed loop of the same FSW and rig (`r
 Two figures per testbed run: "run" is the procedure's testbed seconds over the wall seconds between its start and
 its verdict (what lockstep costs per simulated second); "end to end" divides by the whole command's wall time,
 start-up and shutdown of the processes included. Also printed, per simulated second: the clock master's ledger
-rounds (the quantity the lockstep's round trips scale with) and the rig's Zenoh puts (batched: bridge/README.md).
+rounds (the quantity the lockstep's round trips scale with) and the rig's Zenoh puts (batched: bridge/README.md);
+and the CPU seconds each node process used over the whole command (start-up included), the load average beside.
 """
 from __future__ import annotations
 
 import argparse
+import os
 import re
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
+from typing import NamedTuple
 
 # Run as a script, bench/ is sys.path[0] and bench/rig.py would shadow the rig package: put the repo root there.
 ROOT = Path(__file__).resolve().parents[1]
@@ -30,6 +34,35 @@ from rig.em.computer import EmComputer  # noqa: E402
 from rig.em.sim_loop import fly  # noqa: E402
 
 STATUS = re.compile(r"^\[\s*([0-9.]+)\] ad-static: (\w+)")
+NODE = re.compile(r"bridge\.cli (\S+)")
+TICK = os.sysconf("SC_CLK_TCK")
+
+
+def _cpu_by_node(root: int, seen: dict[int, tuple[str, float]]) -> None:
+    """Note the CPU seconds (user + system) of every process under `root`, by node command (`rig`, `em`, ...)."""
+    parent: dict[int, int] = {}
+    for pid in filter(str.isdigit, os.listdir("/proc")):
+        try:
+            with open(f"/proc/{pid}/stat") as f:
+                parent[int(pid)] = int(f.read().rpartition(")")[2].split()[1])
+        except (OSError, ValueError, IndexError):
+            pass
+    tree, grew = {root}, True
+    while grew:
+        new = {p for p, pp in parent.items() if pp in tree} - tree
+        tree |= new
+        grew = bool(new)
+    for pid in tree:
+        try:
+            with open(f"/proc/{pid}/stat") as f:
+                fields = f.read().rpartition(")")[2].split()
+            with open(f"/proc/{pid}/cmdline", "rb") as f:
+                cmd = f.read().replace(b"\0", b" ").decode(errors="replace")
+        except OSError:
+            continue
+        hit = NODE.search(cmd)  # none before the exec, nor for a zombie (its command line is empty)
+        name = ("hil " if pid == root else "") + hit.group(1) if hit else seen.get(pid, ("?", 0.0))[0]
+        seen[pid] = (name, (int(fields[11]) + int(fields[12])) / TICK)
 
 
 def in_process(duration_s: float) -> float:
@@ -41,9 +74,16 @@ def in_process(duration_s: float) -> float:
     return duration_s / (time.perf_counter() - t0)
 
 
-def testbed(duration_s: float, seed: int, camera: bool) -> tuple[float, float, float, float]:
-    """(run factor, end-to-end factor, ledger rounds and the rig's Zenoh puts per testbed second) of one
-    `hil run --fast`."""
+class Run(NamedTuple):
+    run: float  # testbed s per wall s, the procedure's start to its verdict
+    end_to_end: float  # the same over the whole command
+    rounds: float  # the clock master's ledger rounds per testbed s
+    puts: float  # the rig's Zenoh puts per testbed s
+    cpu_s: dict[str, float]  # CPU seconds per node process over the whole command
+
+
+def testbed(duration_s: float, seed: int, camera: bool) -> Run:
+    """One `hil run ad-static --fast`, measured."""
     with tempfile.TemporaryDirectory(prefix="bench-testbed-") as tmp:
         argv = [sys.executable, "-m", "bridge.cli", "run", "ad-static", "--fast", "--seed", str(seed),
                 "--param", f"duration_s={duration_s}", "--param", f"converge_by_s={duration_s}",
@@ -51,12 +91,23 @@ def testbed(duration_s: float, seed: int, camera: bool) -> tuple[float, float, f
                 "--rendezvous", f"tcp/127.0.0.1:{free_loopback_port()}", *([] if camera else ["--no-camera"])]
         t0 = time.monotonic()
         proc = subprocess.Popen(argv, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        cpu: dict[int, tuple[str, float]] = {}
+        done = threading.Event()
+
+        def sample() -> None:
+            while not done.wait(0.2):
+                _cpu_by_node(proc.pid, cpu)
+
+        watch = threading.Thread(target=sample, daemon=True)
+        watch.start()
         first = last = None
         for line in proc.stdout:
             if (hit := STATUS.match(line)) is not None:
                 now = time.monotonic(), float(hit.group(1))
                 first = first or now
                 last = now
+        done.set()
+        watch.join()
         proc.wait()
         total = time.monotonic() - t0
         rounds = puts = 0.0
@@ -67,7 +118,10 @@ def testbed(duration_s: float, seed: int, camera: bool) -> tuple[float, float, f
     if first is None or last is None or last[1] <= first[1]:
         raise SystemExit(f"bench: `hil run` printed no procedure progress (exit {proc.returncode})")
     span = last[1] - first[1]
-    return span / (last[0] - first[0]), span / total, rounds / max(span, 1e-9), puts
+    by_node: dict[str, float] = {}
+    for name, seconds in cpu.values():
+        by_node[name] = by_node.get(name, 0.0) + seconds
+    return Run(span / (last[0] - first[0]), span / total, rounds / max(span, 1e-9), puts, by_node)
 
 
 def main() -> None:
@@ -78,10 +132,14 @@ def main() -> None:
     peer = in_process(args.duration)
     print(f"in-process closed loop (rig.em.sim_loop.fly, no bus): {peer:8.1f}x real time")
     for camera in (True, False):
-        run, e2e, rounds, puts = testbed(args.duration, args.seed, camera)
+        r = testbed(args.duration, args.seed, camera)
         what = "with camera + vision (10 fps)" if camera else "without camera"
-        print(f"hil run ad-static --fast, {what:<30}: run {run:6.2f}x real time, end to end {e2e:6.2f}x "
-              f"({run / peer:.3f} of the peer; per testbed second {rounds:.0f} ledger rounds, {puts:.0f} rig puts)")
+        print(f"hil run ad-static --fast, {what:<30}: run {r.run:6.2f}x real time, end to end {r.end_to_end:6.2f}x "
+              f"({r.run / peer:.3f} of the peer; per testbed second {r.rounds:.0f} ledger rounds, {r.puts:.0f} rig "
+              "puts)")
+        print("    CPU s per node, start-up included: " + ", ".join(
+            f"{n} {c:.1f}" for n, c in sorted(r.cpu_s.items(), key=lambda kv: -kv[1])) +
+            f"; {sum(r.cpu_s.values()):.1f} in all, load average {os.getloadavg()[0]:.1f}")
 
 
 if __name__ == "__main__":
