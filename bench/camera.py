@@ -6,7 +6,7 @@ peer: its code taken from git, with its settings), measured in the same run, alt
     .venv/bin/python bench/camera.py [--frames 100] [--repeat 2] [--peer REV|none]
 
 Process CPU time (every thread of OpenCV's pool counted; the machine is shared, so wall time would measure the
-neighbours), OpenCV's default threads as in the nodes; the fastest of `--repeat` passes per stage.  The default
+neighbours), OpenCV's threads as each side's nodes set them; the fastest of `--repeat` passes per stage.  The default
 peer is the revision before the camera path was made cheap: render 8.9 ms, JPEG 95 encode 1.0 ms, decode 1.4 ms,
 track 5.4 ms, an annotated JPEG every other frame (5 Hz)."""
 from __future__ import annotations
@@ -26,7 +26,9 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 FPS = 10.0
 PEER = "327864a"  # the camera path as it was before the per-frame work
-PEER_SETTINGS = {"jpeg_quality": 95, "jpeg_hz": 5.0}  # the rig's JPEG quality then (OpenCV's default), the encoder's
+# The peer's settings as it ran: the rig's JPEG quality (OpenCV's default), the encoder's JPEG rate in fast mode,
+# OpenCV's default threads (0: left alone).  This tree's: its own constants, and one thread as its nodes set.
+PEER_SETTINGS = {"jpeg_quality": 95, "jpeg_hz": 5.0, "threads": 0}
 STAGES = ("render", "jpeg encode", "jpeg decode", "track", "annotate")
 
 
@@ -68,9 +70,10 @@ def measure(frames: int, jpeg_quality: int, jpeg_hz: float) -> dict[str, float]:
     return {k: 1e3 * v / frames for k, v in cost.items()}
 
 
-def _child(tree: Path, frames: int, jpeg_quality: int, jpeg_hz: float) -> dict[str, float]:
+def _child(tree: Path, frames: int, settings: dict[str, float]) -> dict[str, float]:
     out = subprocess.run([sys.executable, __file__, "--measure", str(tree), "--frames", str(frames),
-                          "--jpeg-quality", str(jpeg_quality), "--jpeg-hz", str(jpeg_hz)],
+                          "--jpeg-quality", str(settings["jpeg_quality"]), "--jpeg-hz", str(settings["jpeg_hz"]),
+                          "--threads", str(settings["threads"])],
                          capture_output=True, text=True, env={**os.environ, "PYTHONPATH": str(tree)})
     if out.returncode != 0:
         raise RuntimeError(out.stderr.strip().splitlines()[-1] if out.stderr.strip() else "no output")
@@ -94,9 +97,14 @@ def main() -> int:
     ap.add_argument("--measure", metavar="TREE", help=argparse.SUPPRESS)  # a child: measure the code in TREE
     ap.add_argument("--jpeg-quality", type=int, help=argparse.SUPPRESS)
     ap.add_argument("--jpeg-hz", type=float, help=argparse.SUPPRESS)
+    ap.add_argument("--threads", type=int, default=0, help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.measure:
         sys.path.insert(0, args.measure)
+        if args.threads:
+            import cv2
+
+            cv2.setNumThreads(args.threads)
         print(json.dumps(measure(args.frames, args.jpeg_quality, args.jpeg_hz)))
         return 0
 
@@ -106,7 +114,7 @@ def main() -> int:
     from rig.camera import JPEG_QUALITY
     from vision.node import JPEG_HZ_FAST
 
-    sides = {"this tree": (ROOT, {"jpeg_quality": JPEG_QUALITY, "jpeg_hz": JPEG_HZ_FAST})}
+    sides = {"this tree": (ROOT, {"jpeg_quality": JPEG_QUALITY, "jpeg_hz": JPEG_HZ_FAST, "threads": 1})}
     with tempfile.TemporaryDirectory() as tmp:
         if args.peer != "none":
             try:
@@ -117,13 +125,14 @@ def main() -> int:
         best: dict[str, dict[str, float]] = {}
         for _ in range(args.repeat):
             for name, (tree, settings) in sides.items():
-                got = _child(tree, args.frames, settings["jpeg_quality"], settings["jpeg_hz"])
+                got = _child(tree, args.frames, settings)
                 best[name] = {k: min(v, best.get(name, got)[k]) for k, v in got.items()}
-    print(f"640x480 at {FPS:g} fps, {args.frames} frames, 5 deg/s, OpenCV {cv2.__version__} with "
-          f"{cv2.getNumThreads()} threads; CPU ms per frame, fastest of {args.repeat} passes")
+    print(f"640x480 at {FPS:g} fps, {args.frames} frames, 5 deg/s, OpenCV {cv2.__version__}; CPU ms per frame, "
+          f"fastest of {args.repeat} passes")
     for name, (_, settings) in sides.items():
+        threads = settings["threads"] or cv2.getNumThreads()
         print(f"  {name}: camera JPEG quality {settings['jpeg_quality']}, annotated JPEGs at "
-              f"{settings['jpeg_hz']:g} Hz of testbed time")
+              f"{settings['jpeg_hz']:g} Hz of testbed time, OpenCV threads {threads}")
     names = list(sides)
     print(f"{'stage':12s}" + "".join(f"{n:>18s}" for n in names) + ("     ratio" if len(names) > 1 else ""))
     totals = {n: sum(best[n].values()) for n in names}

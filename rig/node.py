@@ -72,7 +72,13 @@ class CameraFeed:
     rather than holding up the 100 Hz loop, in fast mode inline so the frames are part of the deterministic run."""
 
     def __init__(self, node: Node, cfg: RigConfig, threaded: bool):
+        import cv2
+
         from rig.camera import CameraConfig, SyntheticCamera   # cv2 only when a camera is configured
+
+        # One thread: a frame's operations are small, and on a shared 2-core machine OpenCV's pool costs more CPU
+        # (and time) than it saves (bench/camera.py: ~15 % of the camera path).
+        cv2.setNumThreads(1)
 
         ccfg = CameraConfig.from_dict(cfg.camera or {}, origin=f"{cfg.source} [camera]")
         self.camera = SyntheticCamera(ccfg)

@@ -140,6 +140,9 @@ def _run(args: argparse.Namespace) -> int:
             clock.stop()
             print(f"hil vision run: {exc}", file=sys.stderr)
             return 2
+        import cv2
+
+        cv2.setNumThreads(1)  # small per-frame operations: OpenCV's pool costs more than it saves (bench/camera.py)
         jpeg_hz = args.jpeg_hz if args.jpeg_hz is not None else JPEG_HZ_FAST if args.fast else JPEG_HZ_REALTIME
         encoder = EncoderNode(node, cal, jpeg_hz=jpeg_hz)
         if args.fast and args.source == "bus":  # lockstep: each frame handled in its subscription (vision/node.py)
