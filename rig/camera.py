@@ -419,18 +419,25 @@ class SyntheticCamera:
         key = (gain, tuple(wb), glares, cables)
         if self._light is None or key != self._light_key:
             shade = self._vignette[..., None] * (gain * np.asarray(wb, np.float32)).astype(np.float32)
-            clear = np.ones(self._vignette.shape, np.float32)
-            for i in cables:
-                clear *= 1.0 - self._occluder_maps[i]
-            transmission = shade * clear[..., None]
-            lit = shade * ((1.0 - clear)[..., None] * np.asarray(cfg.cable_bgr, np.float32))
+            transmission, lit = shade, None  # no cable: all of the face's light, and nothing else
+            if cables:
+                clear = np.prod([1.0 - self._occluder_maps[i] for i in cables], axis=0, dtype=np.float32)
+                transmission = shade * clear[..., None]
+                lit = (shade - transmission) * np.asarray(cfg.cable_bgr, np.float32)
             for i in glares:
-                lit += self._glare_maps[i][..., None]
-            plate = lit + transmission * np.asarray(cfg.plate_bgr, np.float32)
-            background = np.clip(np.rint(lit + transmission * np.asarray(cfg.background_bgr, np.float32)), 0, 255)
-            lift = np.rint(plate) - background
-            self._light = _Light(plate - lift, plate, background.astype(np.uint8), np.clip(lift, 0, 255).astype(
-                np.uint8), np.clip(-lift, 0, 255).astype(np.uint8) if lift.min() < 0 else None, transmission)
+                lit = self._glare_maps[i][..., None] + (0.0 if lit is None else lit)
+            plate = transmission * np.asarray(cfg.plate_bgr, np.float32)
+            background = transmission * np.asarray(cfg.background_bgr, np.float32)
+            if lit is not None:
+                plate += lit
+                background += lit
+            np.clip(np.rint(background, out=background), 0, 255, out=background)
+            lift = np.rint(plate)
+            lift -= background
+            down = lift.min() < 0
+            self._light = _Light(plate - lift, plate, background.astype(np.uint8),
+                                 np.clip(lift, 0, 255).astype(np.uint8),
+                                 np.clip(-lift, 0, 255).astype(np.uint8) if down else None, transmission)
             self._light_key = key
         return self._light
 
