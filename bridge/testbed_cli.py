@@ -25,7 +25,7 @@ from bridge.interlock import add_arguments as interlock_options
 from bridge.hazards import Hazards, confirm, log_sent
 from bridge.lifecycle import stop_on_signals
 from bridge.node import Node
-from bridge.peers import wait_for_peer
+from bridge.peers import wait_for_peer, wait_for_subscribers
 from bridge.routing import CHANNELS, Router, RoutingConfig
 from bridge.supervisor import Supervisor
 from bridge.testbed import ALL_NODES, NODE_NAMES, TestbedConfig
@@ -118,11 +118,13 @@ def run_testbed(cfg: TestbedConfig, out: Path | None, procedure: str | None, par
     node.start()
     sup = Supervisor(node, log_dir or (session_file.parent if session_file else Path("recordings")) / "logs")
     specs = {s.name: s for s in cfg.specs(session_file)}
-    # Fast mode with a procedure: the rig (the clock) starts only once the manager holds the start request, so
-    # the procedure begins at t = 0 whatever the machine's load, not whenever the request happens to arrive.
-    held = "rig" if cfg.fast and procedure and "rig" in specs else None
+    # Fast mode with a procedure: the manager takes part in the clock only once it holds the start request, so the
+    # procedure begins at t = 0 whatever the machine's load, while the rig starts beside the other nodes.
+    held = cfg.fast and procedure and "session" in specs
+    if held:
+        specs["session"] = replace(specs["session"], argv=[*specs["session"].argv, "--hold"])
     for name in START_ORDER:
-        if name in specs and name != held:
+        if name in specs:
             sup.add(specs[name])
             if name == "record":
                 wait_for_peer(node, "record", 20)
@@ -142,6 +144,8 @@ def run_testbed(cfg: TestbedConfig, out: Path | None, procedure: str | None, par
             if not wait_for_peer(node, "session", 60):
                 print("hil: the session manager did not come up", file=sys.stderr)
                 return 1
+            # its token is up before its subscription: a request put before that is lost (and asked again below)
+            wait_for_subscribers(node, [node.keys.session("operator")], 10)
             # The manager's token is up before its subscription is: ask until the procedure reports (a repeat
             # while it runs is refused as busy, never started twice).
             deadline = time.monotonic() + 60
@@ -156,8 +160,6 @@ def run_testbed(cfg: TestbedConfig, out: Path | None, procedure: str | None, par
                     log_sent(node, hazard, sent, sent.operator, node.keys.session("operator"))
                     hazard = None  # logged once, however often the request is repeated
                 acked.wait(2.0)
-            if held:
-                sup.add(specs[held])
             while not (done.is_set() or stop.is_set()):
                 done.wait(0.2)
                 _report_strangers(node, strangers)

@@ -256,7 +256,7 @@ def cmd_session_manager(args: argparse.Namespace) -> int:
         print(f"hil session-manager: listening on {node.keys.session('operator')}", flush=True)
         stop_clock_with(stop, clock)
         try:
-            manager.loop(stop)
+            manager.loop(stop, hold=args.hold)
         finally:
             manager.close()
     return 0
@@ -470,5 +470,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--recordings", default="recordings", help="folder for recordings it starts")
     p.add_argument("--rig-config", help="rig config whose [em] table is the EM model (the thrusters an abort stops)")
     p.add_argument("--limits", metavar="TOML", help="telemetry limits (default fsw_link/limits.toml; sessions/README.md)")
+    p.add_argument("--hold", action="store_true",
+                   help="fast mode: take no part in the clock until the first procedure is asked for (hil run)")
     interlock_options(p, judge=False)
     p.set_defaults(func=cmd_session_manager)

@@ -148,8 +148,13 @@ class SessionManager:
         if not msg.permit and self.running is None:
             self.safing.command_off(f"interlock closed: {msg.reason}")
 
-    def loop(self, stop: threading.Event) -> None:
-        """Run procedures as they are asked for until `stop`."""
+    def loop(self, stop: threading.Event, hold: bool = False) -> None:
+        """Run procedures as they are asked for until `stop`. `hold` (fast mode, `hil run`): take no part in the
+        clock until the first procedure is asked for, so the clock master cannot pass t = 0 before the procedure
+        starts there, however late the request comes (the rig starts beside the other nodes)."""
+        while hold and self._starts.empty():
+            if stop.wait(0.02):
+                return
         # Fast mode: first wait for the master's initial clock (t = 0); a time-advance request sent before the
         # master is up would be lost and hold the clock forever.
         if not self.clock.wait_until(0.0):
