@@ -15,8 +15,9 @@ knowing its key, and a payload whose type does not match what a subscriber expec
 
 Everything that arrives is untrusted, so every number's physical range is declared here, once, as msgspec `Meta`
 constraints (they show in the JSON Schema as minimum/maximum): NaN, infinities, 1e308 or a `t` in the year 2603
-fail to decode like any malformed payload. Decoding is bounded (`MAX_DEPTH` levels of JSON nesting, `max_bytes`
-per type), and `encode` refuses (InvalidMessage) a message that would not decode, so no node ever publishes a
+fail to decode like any malformed payload. Decoding is bounded (`max_bytes` per type; `MAX_DEPTH` levels of JSON
+nesting where free-form content can nest, elsewhere the type's own schema; anything nested past the decoder's
+recursion, an unknown field the schema would skip included, is a decode error too), and `encode` refuses (InvalidMessage) a message that would not decode, so no node ever publishes a
 `null` for a number (msgspec writes NaN and infinities as `null`) or a value beyond its range. The ranges are the
 rig's physical envelope with margin (a 10 rev/s spin, a 10 mT field), not the procedure limits, which are tighter.
 """
@@ -529,7 +530,10 @@ def decode(data: bytes | memoryview, msg_type: type[Msg] | None = None) -> Msg:
         _check_bounds(data, _ANY_MAX_BYTES, True)
     else:
         _check_bounds(data, msg_type.max_bytes, bool(_free(msg_type)))
-    msg = _decoder(msg_type).decode(data)
+    try:
+        msg = _decoder(msg_type).decode(data)
+    except RecursionError:  # an unknown field nested past the decoder's recursion limit (typed: not scanned above)
+        raise msgspec.DecodeError("JSON nested too deep to decode") from None
     if msg_type is None and len(data) > msg.max_bytes:
         raise msgspec.DecodeError(f"{type(msg).__name__} payload of {len(data)} bytes exceeds {msg.max_bytes}")
     return msg

@@ -255,7 +255,10 @@ class Node:
         try:
             if len(data) > BATCH_MAX_BYTES:
                 raise msgspec.DecodeError(f"batch of {len(data)} bytes (limit {BATCH_MAX_BYTES})")
-            body = _batch_decoder.decode(data)
+            try:
+                body = _batch_decoder.decode(data)
+            except RecursionError:  # a message in it nested past the decoder's recursion limit
+                raise msgspec.DecodeError("a batched message nested too deep to decode") from None
             if len(body) > BATCH_MAX_ENTRIES:
                 raise msgspec.DecodeError(f"batch of {len(body)} messages (limit {BATCH_MAX_ENTRIES})")
         except msgspec.DecodeError as exc:

@@ -87,10 +87,15 @@ def test_a_batch_arrives_as_its_messages_on_their_own_keys(make_node) -> None:
         time.sleep(0.3)
         session.put(sub.keys.batch("evil"), b"[[1,2", attachment=b"|evil|0")
         session.put(sub.keys.batch("evil"), b'[["elsewhere/sensor/sun/1", 1, {}]]', attachment=b"|evil|0")
-        wait_for(lambda: sub.counters["decode_errors"] >= 2)
+        deep = 20_000  # a batched message nested past the decoder's recursion: refused, the node carries on
+        session.put(sub.keys.batch("evil"), b'[["' + sub.keys.sun(1).encode() + b'", 9, ' + b"[" * deep
+                    + b"]" * deep + b"]]", attachment=b"|evil|0")
+        wait_for(lambda: sub.counters["decode_errors"] >= 3)
+        pub.publish(pub.keys.sun(1), m.SunSensor(t=5.0, face=1, voltage_mv=1.0))
+        wait_for(lambda: len(sun) == 6)
     finally:
         session.close()
-    assert len(sun) == 5
+    assert sun[-1] == 5.0
 
 
 PUBLISHER = """

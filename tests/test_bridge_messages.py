@@ -30,6 +30,17 @@ def test_wrong_type_and_garbage_rejected() -> None:
             m.decode(bad)
 
 
+@pytest.mark.parametrize("msg_type", [m.ClockReport, None])
+def test_a_field_nested_past_the_decoders_recursion_is_refused(msg_type) -> None:
+    """An unknown field the schema would skip, nested deeper than the decoder can recurse (in a payload within
+    the type's size), is a decode error like any malformed payload, never a RecursionError out of the node."""
+    depth = 20_000
+    data = (b'{"type":"clock.report","t":1.0,"source":"sim","node":"x","junk":' + b"[" * depth + b"]" * depth + b"}")
+    assert len(data) < m.ClockReport.max_bytes
+    with pytest.raises(m.DecodeError):
+        m.decode(data, msg_type)
+
+
 def test_schema_rejects_missing_field() -> None:
     schema = m.json_schema(m.TruthAttitude)
     doc = json.loads(m.encode(example(m.TruthAttitude)))
