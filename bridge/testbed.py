@@ -164,8 +164,9 @@ class TestbedConfig:
         members = [n for n, on in (("route", "route" in self.nodes), ("link", "em" in self.nodes),
                                    ("vision", "vision" in self.nodes and self.camera == "synthetic"),
                                    ("record", self.record and session_file is not None)) if on]
-        # The synthetic camera renders at 10 fps in fast mode: a 640x480 frame costs ~18 ms, and at 30 fps the
-        # renderer alone would hold a rehearsal to under 2x real time.
+        # The synthetic camera renders at 10 fps in fast mode: a frame costs ~8 ms of CPU on its way (render,
+        # JPEG, tracker: bench/camera.py), and the rig settles before each one (bridge/README.md), so 30 fps would
+        # cost a rehearsal three times the frames and the settles.
         camera = ["--camera", "--camera-fps", "10" if self.fast else "30"] if self.camera == "synthetic" else ["--no-camera"]
         out["rig"] = NodeSpec("rig", ["rig", "run", "--seed", str(self.seed), *fast, *rig_cfg, *camera, *gate,
                                       *(["--emulate-em"] if self.em_link == "virtual" else []),
