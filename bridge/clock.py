@@ -121,6 +121,7 @@ class SimClock:
         self._ledger = ledger
         self._queryable: zenoh.Queryable | None = None
         self._queries: queue.Queue[zenoh.Query | None] = queue.Queue()
+        self._answered: tuple[int, bytes] | None = None  # (ledger generation, the answer made at it)
         self._start_lock = threading.Lock()
         node.attach_clock(self)
         if source is None:
@@ -165,11 +166,15 @@ class SimClock:
             expect = {}
         if expect:
             self._node.wait_handled(expect, CATCH_UP_S)
-        handled, published, subs = self._node.ledger()
-        report = m.ClockReport(t=self.now(), source="sim", node=self._node.name, instance=self._node.instance,
-                               published=published, handled=handled, subscriptions=subs,
-                               participant=self._participant, phase=self._phase, t_next=self._t_next)
-        query.reply(self._node.keys.clock_report(self._node.name), m.encode(report))  # own key: one reply each
+        generation = self._node.ledger_generation()  # read before the ledger: a change meanwhile makes a new one
+        if self._answered is None or self._answered[0] != generation:
+            handled, published, subs = self._node.ledger()
+            report = m.ClockReport(t=self.now(), source="sim", node=self._node.name, instance=self._node.instance,
+                                   published=published, handled=handled, subscriptions=subs,
+                                   participant=self._participant, phase=self._phase, t_next=self._t_next)
+            self._answered = generation, m.encode(report)
+        # own key: one reply each; the same answer while nothing changed (a node off the chain in a second round)
+        query.reply(self._node.keys.clock_report(self._node.name), self._answered[1])
 
     def now(self) -> float:
         if self._source is not None:

@@ -32,6 +32,7 @@ and delivers each message to its subscriptions as if it had come alone (same key
 
 from __future__ import annotations
 
+import itertools
 import logging
 import os
 import socket
@@ -126,6 +127,8 @@ class Node:
         self._running = False
         self._progress = threading.Condition()  # notified when messages count as handled (wait_handled)
         self._progress_waiters = 0
+        self._changes = itertools.count(1)
+        self._generation = 0  # a new value whenever the ledger may have changed (see ledger_generation)
         self._raw_sid = 0  # raw subscriptions take ids below 0: they are in no ledger
         self.clock: Clock | None = None
         if clock is not None:
@@ -201,6 +204,7 @@ class Node:
             seq = self.published[key] + 1
             pub.put(payload, attachment=f"{self.instance}|{self.name}|{seq}".encode())
             self.published[key] = seq
+            self._changed()
         self.counters["puts"] += 1
 
     @contextmanager
@@ -234,6 +238,7 @@ class Node:
                 self.published[key] = seq
                 body.append((key, seq, msgspec.Raw(payload)))
             pub.put(msgspec.json.encode(body), attachment=f"{self.instance}|{self.name}|0".encode())
+            self._changed()
         self.counters["batches_out"] += 1
         self.counters["puts"] += 1
 
@@ -354,6 +359,7 @@ class Node:
         self._subscribers.append(sub)
         self._typed_exprs.append(zenoh.KeyExpr(key))
         self._sids_of_key = {}
+        self._changed()
         self._sid_of[id(sub)] = sid
         self._register(sid, key, deliver)
         self._seed_handled(sid)
@@ -369,6 +375,7 @@ class Node:
                 mine = self._handled.setdefault((sid, k), {})
                 for publisher, n in list(seen.items()):
                     mine[publisher] = max(n, mine.get(publisher, 0))
+        self._changed()
 
     def expect_senders(self, key: str, names: tuple[str, ...]) -> None:
         """Take messages on `key` only from the nodes `names` (the fast clock's declared participants)."""
@@ -382,7 +389,16 @@ class Node:
             seen[publisher] = seen.get(publisher, 0) + n
         self._progressed()
 
+    def _changed(self) -> None:
+        self._generation = next(self._changes)  # atomic: never a value a reader has already seen
+
+    def ledger_generation(self) -> int:
+        """A value that differs from every earlier one once this node's ledger may have changed (a message handled
+        or put, a subscription declared or undeclared): the fast clock's ledger answer is reused while it holds."""
+        return self._generation
+
     def _progressed(self) -> None:
+        self._changed()
         if self._progress_waiters:
             with self._progress:
                 self._progress.notify_all()
@@ -425,7 +441,7 @@ class Node:
                     left = end - time.monotonic()
                     if left <= 0:
                         return False
-                    self._progress.wait(min(left, 0.005))
+                    self._progress.wait(left)  # woken by each message handled (_progressed)
                 return True
             finally:
                 self._progress_waiters -= 1
@@ -434,6 +450,7 @@ class Node:
         """Count `n` items put on a ledger entry that is not a bus key (see handled_extra)."""
         with self._pub_lock:
             self.published[key] += n
+        self._changed()
 
     def ledger(self) -> tuple[dict[str, dict[str, int]], dict[str, int], list[str]]:
         """(handled, published, subscriptions) as fast mode's clock master needs them: handled per key and
@@ -490,6 +507,7 @@ class Node:
                 if sid >= 0:  # out of the delivery ledger: nothing more is owed to it
                     self._typed_exprs[sid] = None
                     self._sids_of_key = {}
+                    self._changed()
                 with self._sub_lock:
                     self._deliver.pop(sid, None)
                     self._routes = {}
