@@ -294,19 +294,21 @@ class SimClockMaster:
 
     # --- ledgers ----------------------------------------------------------------------------------------------
 
-    def _reports(self) -> dict[str, m.ClockReport]:
-        """Every fast-mode node's ledger, this one's included; reports of another testbed instance are refused.
-        The query carries what every node had put by the last round (and this one now): each node answers once it
-        has handled that much of it, so a round is seldom wasted on a node still working."""
+    def _reports(self, only: tuple[str, ...] = ()) -> dict[str, m.ClockReport]:
+        """Every fast-mode node's ledger (or those of `only`), this one's included; reports of another testbed
+        instance are refused. The query carries what every node had put by the last round (and this one now): each
+        node answers once it has handled that much of it, so a round is seldom wasted on a node still working."""
         out: dict[str, m.ClockReport] = {}
         node = self._node
         expect = dict(self._put_seen)
         for key, n in node.ledger()[1].items():
             if _counted(key):
                 expect[key] = {**expect.get(key, {}), node.name: n}
-        for reply in node.session.get(node.keys.clock_report("*"), timeout=self.QUERY_TIMEOUT_S,
-                                      consolidation=zenoh.ConsolidationMode.NONE,
-                                      payload=msgspec.json.encode(expect)):
+        payload = msgspec.json.encode(expect)
+        asked = [node.session.get(node.keys.clock_report(name), timeout=self.QUERY_TIMEOUT_S,
+                                  consolidation=zenoh.ConsolidationMode.NONE, payload=payload)
+                 for name in only or ("*",)]  # all asked before any answer is read
+        for reply in (r for replies in asked for r in replies):
             try:
                 report = m.decode(reply.ok.payload.to_bytes(), m.ClockReport)
             except (*m.DecodeError, AttributeError, TypeError):  # an error reply or a foreign payload
@@ -335,7 +337,8 @@ class SimClockMaster:
             self._subs_new[report.node] = (sorted(prev or ()), [s for s in report.subscriptions
                                                                if prev is not None and s not in prev])
             self._subs_seen[report.node] = set(report.subscriptions)
-        seen: dict[str, dict[str, int]] = {}
+        # what the nodes not asked this round had put stays as they last said
+        seen = {k: {p: n for p, n in by.items() if p not in out} for k, by in self._put_seen.items()} if only else {}
         for report in out.values():
             total = 0
             for key, n in report.published.items():
@@ -408,18 +411,20 @@ class SimClockMaster:
                     owed.append(ck)
         return owed
 
-    def settle(self) -> None:
-        """Put this node's open batch and block until every node has handled everything put so far (the rig before
-        it offers a camera frame)."""
+    def settle(self, only: tuple[str, ...] = ()) -> None:
+        """Put this node's open batch and block until every node (or every node of `only`, if each is a member)
+        has handled everything put so far (the rig before it offers a camera frame: the encoder and the router)."""
         self._node.flush()
-        self._settle()
+        with self._cond:
+            targeted = bool(only) and set(only) <= self._members
+        self._settle(only if targeted else ())
 
-    def _settle(self) -> None:
-        """Block until every node has handled everything put so far (or the clock is stopped). A member whose
-        ledger did not come back this round (busy in a long handler) counts as owing."""
+    def _settle(self, only: tuple[str, ...] = ()) -> None:
+        """Block until every node (or those of `only`) has handled everything put so far (or the clock is stopped).
+        A member whose ledger did not come back this round (busy in a long handler) counts as owing."""
         waited = time.monotonic()
         pause = 0.0  # between rounds: none at first (the nodes hold their answers until caught up), then up to 8 ms
-        while not self._stopped and (owed := self._owed_or_silent(self._reports())):
+        while not self._stopped and (owed := self._owed_or_silent(self._reports(only), only)):
             if time.monotonic() - waited > self._stall_warn_s:
                 log.warning("fast clock held at t=%.3f s: not yet handled %s", self._t,
                             ", ".join(f"{k} from {p} by {s}" for s, p, k in owed[:5]))
@@ -427,9 +432,11 @@ class SimClockMaster:
             time.sleep(pause)
             pause = min(2 * pause or 0.0005, 0.008)
 
-    def _owed_or_silent(self, reports: dict[str, m.ClockReport]) -> list[tuple[str, str, str]]:
+    def _owed_or_silent(self, reports: dict[str, m.ClockReport], only: tuple[str, ...] = ()
+                        ) -> list[tuple[str, str, str]]:
         with self._cond:
-            silent = [(n, "", "(no ledger)") for n in sorted(self._members - set(reports))]
+            asked = self._members & set(only) if only else self._members
+            silent = [(n, "", "(no ledger)") for n in sorted(asked - set(reports))]
         return silent or self._owed(reports)
 
     def join(self, timeout_s: float = 60.0) -> bool:

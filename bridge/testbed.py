@@ -170,7 +170,8 @@ class TestbedConfig:
         camera = ["--camera", "--camera-fps", "10" if self.fast else "30"] if self.camera == "synthetic" else ["--no-camera"]
         out["rig"] = NodeSpec("rig", ["rig", "run", "--seed", str(self.seed), *fast, *rig_cfg, *camera, *gate,
                                       *(["--emulate-em"] if self.em_link == "virtual" else []),
-                                      *(["--participants", ",".join(clocked), "--members", ",".join(members)]
+                                      *(["--participants", ",".join(clocked), "--members", ",".join(members),
+                                         "--frame-chain", ",".join(n for n in ("vision", "route") if n in members)]
                                         if self.fast else [])])
         beside = ["--session", str(session_file)] if self.record and session_file is not None else []
         if self.em_link == "virtual":  # the link runs in the EM's process: the raw link beside the session from there

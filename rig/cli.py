@@ -26,6 +26,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     run.add_argument("--members", default="",
                      help="fast mode: comma-separated forwarding nodes (router, link, vision) whose delivery "
                           "ledgers the clock checks; they must be up before t = 0")
+    run.add_argument("--frame-chain", default="",
+                     help="fast mode: comma-separated members that must have handled a camera frame before the "
+                          "next (the encoder and the router; default: every node)")
     run.add_argument("--no-camera", action="store_true", help="publish no camera frames even if configured")
     run.add_argument("--camera", action="store_true",
                      help="turn the synthetic camera on (the config's [camera] table, or its defaults)")
@@ -88,7 +91,8 @@ def cmd_run(args: argparse.Namespace) -> int:
             cfg = dataclasses.replace(cfg, camera=camera)
         try:
             rig = RigNode(node, cfg, seed=args.seed, fast=args.fast, camera=not args.no_camera,
-                          emulate_em=args.emulate_em, fresh_s=interlock.fresh_s)
+                          emulate_em=args.emulate_em, fresh_s=interlock.fresh_s,
+                          frame_chain=tuple(n for n in args.frame_chain.split(",") if n))
         except ValueError as e:     # a bad [camera] table
             print(f"hil rig run: {e}", file=sys.stderr)
             return 2

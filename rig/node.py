@@ -135,8 +135,12 @@ class RigNode:
     """One TruthSim behind one bridge Node."""
 
     def __init__(self, node: Node, cfg: RigConfig, seed: int | None = None, fast: bool = False,
-                 camera: bool = True, emulate_em: bool = False, fresh_s: float = InterlockConfig.fresh_s):
+                 camera: bool = True, emulate_em: bool = False, fresh_s: float = InterlockConfig.fresh_s,
+                 frame_chain: tuple[str, ...] = ()):
+        """`frame_chain` (fast mode): the nodes that must have handled a camera frame before the next one, the
+        encoder and the router (empty: every node)."""
         self.node, self.cfg, self.fast = node, cfg, fast
+        self.frame_chain = frame_chain
         self._hw_faces = frozenset(cfg.em.fitted_faces) if emulate_em else frozenset()
         self.sim = TruthSim(cfg, seed)
         self.t0 = 0.0                   # testbed time of sim time 0 (Unix time in real-time mode)
@@ -312,7 +316,7 @@ class RigNode:
             if isinstance(node.clock, SimClockMaster):
                 # The previous frame's angle handled before the next frame: the router's camera-vs-simulation
                 # staleness (0.3 s) then never depends on how fast the encoder ran (bridge/routing.py).
-                node.clock.settle()
+                node.clock.settle(self.frame_chain)
             node.flush()  # fast mode: the frame in a batch of its own, the encoder starts on it at once
             self.camera.offer(t0 + tick.t, tick.t, self.sim.body.angle, self.sim.body.w[2],
                               self.sim.faults.camera_blackout(tick.t))
