@@ -42,8 +42,10 @@ def session_path(output: str) -> Path:
 
 
 def test_demo_fast_ad_static_to_verdict(tmp_path: Path, endpoint: str) -> None:
+    # Seed 1 (the default) converges in attitude at 32 s and in rate at 42 s of testbed time: a minute shows it with
+    # margin, and every topic of the embedded testbed is on the record long before.
     demo = start_demo(tmp_path, endpoint, "--fast", "--procedure", "ad-static", "--no-dashboard",
-                      "--param", "duration_s=120", "--param", "converge_by_s=100")
+                      "--param", "duration_s=60", "--param", "converge_by_s=50")
     out, _ = demo.communicate(timeout=600)
     assert "verdict: pass" in out, out[-3000:]
     assert demo.returncode == 0
@@ -72,19 +74,40 @@ def max_gap(times: list[float]) -> float:
     return max((b - a for a, b in zip(times, times[1:])), default=float("inf"))
 
 
+def back_on_hardware(events: list[m.SessionEvent], channel: str, since: float) -> bool:
+    """Whether `channel` failed over to simulation after `since` and came back to hardware after that."""
+    sel = [e.data["selected"] for e in events
+           if e.kind == "source_switch" and e.t > since and e.data.get("channel") == channel]
+    return "sim" in sel and "hw" in sel[sel.index("sim"):]
+
+
+def stop_demo(demo: subprocess.Popen) -> str:
+    """Ctrl-C, as a user stops it: the testbed stops its nodes, the recorder last, and says where the session is."""
+    demo.send_signal(signal.SIGINT)
+    return demo.communicate(timeout=120)[0]
+
+
 def test_realtime_failover_camera_blackout_and_dead_sun_sensor(tmp_path: Path, endpoint: str) -> None:
-    demo = start_demo(tmp_path, endpoint, "--duration", "30", "--port", str(free_loopback_port()))
+    # --duration only bounds the run: it is stopped once what the recording is checked for below has been seen live
+    demo = start_demo(tmp_path, endpoint, "--duration", "90", "--port", str(free_loopback_port()))
     try:
         assert demo.stdout.readline().startswith("dashboard: http://127.0.0.1:")
         with Node("operator", Deployment(rendezvous=endpoint)) as op:
             got_truth: list[m.TruthAttitude] = []
+            events: list[m.SessionEvent] = []
             op.subscribe(op.keys.truth(), lambda x, _k: got_truth.append(x), m.TruthAttitude)
+            op.subscribe(op.keys.session("event"), lambda x, _k: events.append(x), m.SessionEvent)
             wait_for(lambda: any(x.source == "vision" for x in got_truth), timeout=25)
             t0 = time.time()
             for target, kind in (("camera", "blackout"), ("sun/3", "dead")):
                 op.publish(op.keys.fault, m.FaultInjection(t=t0, source="sim", target=target, kind=kind,
                                                            t_start=t0 + 2.0, t_end=t0 + 7.0))
-        out, _ = demo.communicate(timeout=120)
+            try:  # both channels back on hardware, and the camera's truth a second past what is checked below
+                wait_for(lambda: all(back_on_hardware(events, ch, t0) for ch in ("truth", "sun/3"))
+                         and any(x.source == "vision" and x.t > t0 + 9.5 for x in got_truth), timeout=60)
+            except AssertionError:
+                pass  # the recording says what is missing
+        out = stop_demo(demo)
     finally:
         if demo.poll() is None:
             demo.kill()
@@ -106,19 +129,30 @@ def test_realtime_failover_camera_blackout_and_dead_sun_sensor(tmp_path: Path, e
 
 
 def test_vision_killed_restarted_truth_falls_back(tmp_path: Path, endpoint: str) -> None:
-    demo = start_demo(tmp_path, endpoint, "--duration", "25", "--no-dashboard")
+    # --duration only bounds the run: it is stopped once the restart and two seconds of truth after the kill are in
+    demo = start_demo(tmp_path, endpoint, "--duration", "90", "--no-dashboard")
     try:
         assert "up in real time" in demo.stdout.readline() + demo.stdout.readline()
-        listing = lambda: json.loads(run_hil("list", "--json", "--wait", "1.2", "--rendezvous", endpoint).stdout)
-        nodes = wait_for(lambda: (lambda n: n if n.get("vision") else None)(listing()), timeout=60)
-        victim = nodes["vision"]["pid"]
-        time.sleep(3)
-        killed_at = time.time()
-        os.kill(victim, signal.SIGKILL)
-        back = wait_for(lambda: (lambda n: n if n.get("vision") and n["vision"]["pid"] != victim else None)(listing()),
-                        timeout=20)
-        assert time.time() - killed_at < 10 and back
-        out, _ = demo.communicate(timeout=120)
+        with Node("watch", Deployment(rendezvous=endpoint)) as watch:
+            truth: list[m.TruthAttitude] = []
+            events: list[m.SessionEvent] = []
+            watch.subscribe(watch.keys.truth(), lambda x, _k: truth.append(x), m.TruthAttitude)
+            watch.subscribe(watch.keys.session("event"), lambda x, _k: events.append(x), m.SessionEvent)
+            listing = lambda: json.loads(run_hil("list", "--json", "--wait", "1.2", "--rendezvous", endpoint).stdout)
+            nodes = wait_for(lambda: (lambda n: n if n.get("vision") else None)(listing()), timeout=60)
+            victim = nodes["vision"]["pid"]
+            wait_for(lambda: any(x.source == "vision" for x in truth), timeout=30)  # the camera's truth, to lose
+            killed_at = time.time()
+            os.kill(victim, signal.SIGKILL)
+            back = wait_for(lambda: (lambda n: n if n.get("vision") and n["vision"]["pid"] != victim else None)(
+                listing()), timeout=20)
+            assert time.time() - killed_at < 10 and back
+            try:  # the supervisor's account on the bus, and a second of truth past the window checked below
+                wait_for(lambda: any(e.kind == "node_restarted" for e in events)
+                         and any(x.t > killed_at + 3.0 for x in truth), timeout=30)
+            except AssertionError:
+                pass  # the recording says what is missing
+        out = stop_demo(demo)
     finally:
         if demo.poll() is None:
             demo.kill()
