@@ -123,13 +123,15 @@ def final(statuses: list[m.ProcedureStatus]) -> m.ProcedureStatus | None:
     return next((s for s in reversed(statuses) if s.state in FINAL), None)
 
 
+# A verdict, not a pass, is asked for: without the port's fixes the listing's allocation faults on the x/y torque
+# and never fires, so the driven procedures end on their timeouts, and short ones run every step just the same.
 SHORT = {
-    "ad-static": {"duration_s": 20, "converge_by_s": 15},
-    "ad-rotating": {"duration_s": 20, "converge_by_s": 15},
-    "rate-nulling": {"initial_rate_deg_s": 0.3, "null_timeout_s": 20, "settle_timeout_s": 10, "hold_s": 5},
-    "angle-slew": {"target_deg": 3, "settle_timeout_s": 20, "hold_s": 5},
-    "rate-slew": {"rate_deg_s": 0.1, "spinup_timeout_s": 15, "hold_s": 5},
-    "sun-tracking": {"lamp_rate_deg_s": 0.1, "acquire_timeout_s": 10, "track_s": 10},
+    "ad-static": {"duration_s": 10, "converge_by_s": 8},
+    "ad-rotating": {"duration_s": 10, "converge_by_s": 8},
+    "rate-nulling": {"initial_rate_deg_s": 0.3, "null_timeout_s": 8, "settle_timeout_s": 4, "hold_s": 3},
+    "angle-slew": {"target_deg": 3, "settle_timeout_s": 8, "hold_s": 3},
+    "rate-slew": {"rate_deg_s": 0.1, "spinup_timeout_s": 6, "hold_s": 3},
+    "sun-tracking": {"lamp_rate_deg_s": 0.1, "acquire_timeout_s": 10, "track_s": 5},
 }
 
 
