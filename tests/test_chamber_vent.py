@@ -19,7 +19,7 @@ from dashboard.telemetry import Telemetry
 from rig.em.fswparam import load_fswparam
 
 pytestmark = pytest.mark.timeout(240)
-VENT_S = 20.0
+VENT_S = 10.0  # the EM is still braking then (1 deg/s takes about 40 s to null)
 LIMIT_PA = 1.0e-2
 
 
@@ -27,7 +27,7 @@ def test_a_vent_halfway_aborts_the_run_within_one_cycle(tmp_path, endpoint):
     vent = tmp_path / "vent.toml"
     vent.write_text(f'[[faults]]\ntarget = "chamber"\nkind = "vent"\nstart_s = {VENT_S}\n')
     out = tmp_path / "vent.mcap"
-    params = ["initial_rate_deg_s=1.0", "null_timeout_s=40", "settle_timeout_s=10", "hold_s=5"]
+    params = ["initial_rate_deg_s=1.0", "null_timeout_s=20", "settle_timeout_s=10", "hold_s=5"]
     # the listing's allocation faults on the x/y torque and never fires on the rig: the fix lets it brake
     done = run_hil("run", "rate-nulling", "--fast", "--no-camera", "--rig-config", str(vent), "--fixes",
                    "testbed_mask_torque", *[a for kv in params for a in ("--param", kv)], "--out", str(out),
