@@ -351,7 +351,7 @@ def test_recover_refuses_what_is_no_recording(tmp_path, capsys, content):
 def test_demo_on_a_full_disk_keeps_running_and_resumes(tmpfs, endpoint, make_node):
     disk = tmpfs("demo", "size=40m")
     filler = disk / "filler"
-    filler.write_bytes(os.urandom(28 << 20))  # 12 MB to fill (about 6 s of the demo), 28 MB once it is freed
+    filler.write_bytes(os.urandom(32 << 20))  # 8 MB to fill (about 4 s of the demo), 32 MB once it is freed
     demo = subprocess.Popen(hil_argv("demo", "--rendezvous", endpoint, "--recordings", str(disk), "--no-dashboard",
                                      "--duration", "120"), cwd=ROOT, stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, text=True, env={**os.environ, "PYTHONUNBUFFERED": "1"})
