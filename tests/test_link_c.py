@@ -12,6 +12,7 @@ import random
 import shutil
 import struct
 import subprocess
+import time
 
 import pytest
 from cobs import cobs
@@ -37,6 +38,18 @@ def link_check(tmp_path_factory):
 def _bad_crc_frame(can_id: int) -> bytes:
     body = struct.pack("<IB", can_id, 8) + bytes(8)
     return cobs.encode(body + (crc16(body) ^ 0x0100).to_bytes(2, "little")) + b"\x00"
+
+
+def drain(port, until: bytes, timeout_s: float = 10.0) -> bytes:
+    """What the far end wrote, up to its last frame `until`: a pty hands the slave's bytes to the master through
+    the kernel's deferred work, so those of a writer that has just exited may still be on their way (a loaded
+    machine has read none of them yet)."""
+    wire = bytearray()
+    end = time.monotonic() + timeout_s
+    while not wire.endswith(until) and time.monotonic() < end:
+        wire += port.read(port.in_waiting) if port.in_waiting else b""
+        time.sleep(0.01)
+    return bytes(wire)
 
 
 def _lines(path) -> list[dict]:
@@ -108,7 +121,7 @@ def test_c_framing_is_byte_for_byte_the_python_framing(link_check, tmp_path):
     try:
         with out.open("w") as stdout:
             done = subprocess.run([str(link_check), slave, "1", "0", "1", "0"], stdout=stdout, timeout=30)
-        wire = bus.port.read(bus.port.in_waiting)
+        wire = drain(bus.port, until=encode_frame(UNKNOWN_ID, bytes(8)))  # the last frame the C end writes
     finally:
         bus.shutdown()
     assert done.returncode == 0
