@@ -46,9 +46,24 @@ EXPECT_MAX_BYTES = 1 << 16
 _expect_decoder = msgspec.json.Decoder(dict[str, dict[str, int]])
 
 
+_COUNTED: dict[str, bool] = {}
+CACHE_MAX = 1 << 14  # keys (or subscription sets) remembered; a cache this full starts again
+
+
 def _counted(key: str) -> bool:
-    """Whether the ledgers balance the messages on `key` (it is none of UNCOUNTED)."""
-    return not any(u in key for u in UNCOUNTED)
+    """Whether the ledgers balance the messages on `key` (it is none of UNCOUNTED); asked for every key of every
+    ledger in every round, so remembered."""
+    hit = _COUNTED.get(key)
+    if hit is None:
+        if len(_COUNTED) >= CACHE_MAX:
+            _COUNTED.clear()
+        hit = _COUNTED[key] = not any(u in key for u in UNCOUNTED)
+    return hit
+
+
+def sent(published: dict[str, int]) -> int:
+    """How many messages the ledgers count in a node's per-key `published` counts."""
+    return sum(n for key, n in published.items() if _counted(key))
 
 
 class Clock(Protocol):
@@ -165,7 +180,7 @@ class SimClock:
         self._t_next = t
         self._node.publish(self._node.keys.clock_request,
                            m.ClockRequest(t=self.now(), source="sim", node=self._node.name, t_next=t,
-                                          phase=self._phase))
+                                          phase=self._phase, sent=sent(self._node.published)))
 
     def _reached(self, t: float) -> bool:
         return self._t > t + EPS or (self._t >= t - EPS and self._t_phase >= self._phase)
@@ -224,14 +239,16 @@ class SimClockMaster:
         self._commanders: set[str] = set()
         self._written_off: dict[tuple[str, str, str], int] = {}
         self._owed_since: dict[tuple[str, str, str], float] = {}
-        self._match: dict[tuple[tuple[str, ...], str], bool] = {}
+        self._match: dict[tuple[str, ...], Callable[[str], bool]] = {}  # see _matcher
         self._put_seen: dict[str, dict[str, int]] = {}  # key -> publisher -> what it had put, by the last round
         self._subs_seen: dict[str, set[str]] = {}  # node -> its subscriptions in the last round
         self._subs_new: dict[str, tuple[list[str], list[str]]] = {}  # node -> (before, new) at the last round
         self._cond = threading.Condition()
         self._stopped = False
         self._stall_warn_s = stall_warn_s
-        self._ran = False  # a participant was woken since the last settle
+        self._ran: set[str] = set()  # the participants woken since the last settle
+        self._sent_asked: dict[str, int | None] = {}  # participant -> `sent` of its latest request
+        self._sent_settled: dict[str, int] = {}  # node -> what the ledgers count of its puts, at the last round
         self.rounds = 0
         self.settled_t = -math.inf  # the latest instant before which everything published has been handled
         node.attach_clock(self)
@@ -251,6 +268,7 @@ class SimClockMaster:
             if msg.phase == 0:
                 self._commanders.add(msg.node)
             self._requests[msg.node] = max(msg.t_next, self._requests.get(msg.node, -math.inf))
+            self._sent_asked[msg.node] = msg.sent
             behind = msg.t_next <= self._t + EPS
             self._cond.notify_all()
         if behind:  # a late joiner may have missed the clock message that already satisfies it
@@ -314,9 +332,12 @@ class SimClockMaster:
             self._subs_seen[report.node] = set(report.subscriptions)
         seen: dict[str, dict[str, int]] = {}
         for report in out.values():
+            total = 0
             for key, n in report.published.items():
                 if _counted(key):
                     seen.setdefault(key, {})[report.node] = n
+                    total += n
+            self._sent_settled[report.node] = total
         self._put_seen = seen
         return out
 
@@ -328,27 +349,45 @@ class SimClockMaster:
                              f"named at start ({', '.join(sorted(self._declared))}); its time requests are ignored",
                              publisher=name)
 
-    def _subscribes(self, subs: list[str], key: str) -> bool:
-        ck = (tuple(subs), key)
-        hit = self._match.get(ck)
-        if hit is None:
-            ke = zenoh.KeyExpr(key)
-            hit = self._match[ck] = any(zenoh.KeyExpr(s).intersects(ke) for s in subs)
-        return hit
+    def _matcher(self, subs: list[str]) -> Callable[[str], bool]:
+        """Whether a key is in one of `subs` (a node's subscriptions), remembered per set of subscriptions and key:
+        a round asks it of every key of every ledger for every node."""
+        ident = tuple(subs)
+        match = self._match.get(ident)
+        if match is None:
+            if len(self._match) >= CACHE_MAX:
+                self._match.clear()
+            exprs = [zenoh.KeyExpr(s) for s in subs]
+            hits: dict[str, bool] = {}
+
+            def match(key: str) -> bool:
+                hit = hits.get(key)
+                if hit is None:
+                    if len(hits) >= CACHE_MAX:
+                        hits.clear()
+                    ke = zenoh.KeyExpr(key)
+                    hit = hits[key] = any(e.intersects(ke) for e in exprs)
+                return hit
+
+            self._match[ident] = match
+        return match
 
     def _owed(self, reports: dict[str, m.ClockReport]) -> list[tuple[str, str, str]]:
         """(subscriber, publisher, key) of every message some node has not yet finished handling."""
         owed = []
         now = time.monotonic()
-        for sub in reports.values():
-            before, new = self._subs_new.get(sub.node, ((), []))
-            for pub in reports.values():
-                for key, n in pub.published.items():
-                    if not _counted(key) or not self._subscribes(sub.subscriptions, key):
+        subscribers = [(sub, self._matcher(sub.subscriptions)) for sub in reports.values()]
+        for pub in reports.values():
+            for key, n in pub.published.items():
+                if not _counted(key):
+                    continue
+                for sub, subscribes in subscribers:
+                    if not subscribes(key):
                         continue
                     ck = (sub.node, pub.node, key)
                     got = sub.handled.get(key, {}).get(pub.node, 0)
-                    if got == 0 and new and self._subscribes(new, key) and not self._subscribes(before, key):
+                    before, new = self._subs_new.get(sub.node, ((), []))
+                    if got == 0 and new and self._matcher(new)(key) and not self._matcher(before)(key):
                         # A subscription declared since the last round (a procedure's, as it starts): what was put
                         # before it never comes. Nothing else runs while a participant does, so that is all of n.
                         self._written_off[ck] = max(n, self._written_off.get(ck, 0))
@@ -363,6 +402,12 @@ class SimClockMaster:
                         continue
                     owed.append(ck)
         return owed
+
+    def settle(self) -> None:
+        """Put this node's open batch and block until every node has handled everything put so far (the rig before
+        it offers a camera frame)."""
+        self._node.flush()
+        self._settle()
 
     def _settle(self) -> None:
         """Block until every node has handled everything put so far (or the clock is stopped). A member whose
@@ -415,47 +460,55 @@ class SimClockMaster:
             (r := self._requests.get(n, math.inf)) < t - EPS
             or (r <= t + EPS and phase >= (0 if n in self._commanders else 1)))}
 
+    def _put_since_settled(self, ran: set[str]) -> bool:
+        """Whether a participant woken at the last instant put anything the ledgers count while it ran (then it must
+        be handled before the clock passes; a run that put nothing, a procedure's quiet tick, leaves the testbed
+        settled). Called with the condition held, once the woken have asked again."""
+        return any(self._sent_asked.get(n) is None or self._sent_asked[n] != self._sent_settled.get(n)
+                   for n in ran)
+
     def now(self) -> float:
         return self._t
 
     def wait_until(self, t: float) -> bool:
         waited = time.monotonic()
         with self._cond:
-            # Someone ran since the last settle (woken by the last step): what it sent must be handled before the
-            # clock passes, even if its next request came in before this step looked (then nobody blocks it).
-            busy = bool(self._blocking(t)) or self._ran
-            self._ran = False
+            # Someone ran since the last settle (woken by the last step): what it put must be handled before the
+            # clock passes, even if its next request came in before this step looked (then nobody blocks it); a
+            # run that put nothing the ledgers count (a procedure's quiet tick) leaves the testbed settled.
+            ran, self._ran = self._ran, set()
             while not self._stopped and self._blocking(t):
                 self._cond.wait(0.5)
                 if time.monotonic() - waited > self._stall_warn_s:
                     log.warning("fast clock held at t=%.3f s waiting for %s", self._t, ", ".join(self._blocking(t)))
                     waited = time.monotonic()
+            busy = self._put_since_settled(ran)
             first = self._waking(t, 0)
             both = self._waking(t, 1)
         two_phases = bool(first) and bool(both - first)
+        stepped = True  # the rig has stepped since the last settle (not so between an instant's two phases)
         for phase in ((0, 1) if two_phases else (1,)):
             if self._stopped:
                 return False
-            waking = busy or first or both
-            if waking:
-                self._node.flush()  # the batch of the steps since the last instant (bridge.node)
-                self._settle()  # what was sent before must be handled before anyone runs
+            waking = first if phase == 0 else both
+            if busy or (waking and stepped):
+                self.settle()  # the steps since the last instant, and what was sent before, handled before anyone runs
                 self.settled_t = max(self.settled_t, t)
             with self._cond:
                 if (t, phase) > (self._t, self._phase):
                     self._t, self._phase = t, phase
                     self._step += 1
             self._publish()
-            if waking:
+            if busy or waking:
                 self._node.flush()  # the clock message that wakes them, at once
-            if (first if phase == 0 else both):
-                self._ran = True
+            self._ran |= waking
             if phase == 0:  # the commanders finish t (and ask for more) before the others run at t
                 with self._cond:
                     while not self._stopped and any(self._requests.get(n, -math.inf) <= t + EPS
                                                     for n in first if n in self._expected):
                         self._cond.wait(0.5)
-                busy = True
+                    busy = self._put_since_settled(first)
+                stepped = False
         return not self._stopped
 
     def stop(self) -> None:
