@@ -117,6 +117,10 @@ def test_live_page_starts_and_aborts_a_procedure_on_the_bus(testbed, endpoint, a
         # thrusters. The dialog names it, its arguments and who sends it; Cancel sends nothing ...
         field(page, "Operator name").fill("Ana Tester")
         choose(page, "Procedure", "rate-nulling")
+        # the dashboard fills in the chosen procedure's parameters: started before they are in, it would send the
+        # last procedure's (an operator sees them change; a loaded machine has the page click first)
+        wait_page(page, lambda: "initial_rate_deg_s" in field(page, "Parameters (JSON)").input_value(), 60,
+                  "rate-nulling's parameters")
         page.get_by_role("button", name="Start procedure").click(no_wait_after=True)
         dialog = page.get_by_role("dialog")
         wait_page(page, lambda: "Sent as Ana Tester" in dialog.inner_text(), 60, "the confirmation naming the operator")
