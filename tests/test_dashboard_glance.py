@@ -4,7 +4,6 @@
 from __future__ import annotations
 
 import math
-import threading
 import time
 from pathlib import Path
 
@@ -134,9 +133,9 @@ ROWS_JS = """(keys) => Object.fromEntries(keys.map((k) => {
 }))"""
 
 
-def feed(node: Node, stop: threading.Event) -> None:
-    """A chamber run as the glance sees it, until `stop`: a procedure running, errors over tolerance, a node gone
-    silent, the truth on simulation while it is meant to come from the camera."""
+def feed(node: Node, stop_at: float) -> None:
+    """A chamber run as the glance sees it: a procedure running, errors over tolerance, a node gone silent, the
+    truth on simulation while it is meant to come from the camera."""
     k = node.keys
     node.publish(k.session("procedure"), m.ProcedureStatus(
         t=time.time(), procedure="ad-static", step="observe", state="running",
@@ -144,13 +143,13 @@ def feed(node: Node, stop: threading.Event) -> None:
     node.publish(k.routing("truth"), m.SourceSelection(t=time.time(), channel="truth", mode="auto", selected="sim",
                                                        reason="camera lost"))
     node.publish(k.routing("sun/2"), m.SourceSelection(t=time.time(), channel="sun/2", mode="auto", selected="hw"))
-    while not stop.is_set():
+    while time.time() < stop_at:
         t = time.time()
         node.publish(k.truth(), m.TruthAttitude(t=t, q=qz(10.0), w=(0.0, 0.0, 0.0), angle_deg=10.0, rate_deg_s=0.0))
         node.publish(k.em_telemetry("attitude"), m.EmAttitude(
             t=t, source="hw", fsw_time=t, q_meas=qz(12.5), q_meas_valid=True, q_est=qz(12.5),
             w_est=(0.0, 0.0, math.radians(0.02)), cov_trace=0.1))
-        stop.wait(0.25)
+        time.sleep(0.25)
 
 
 @pytest.mark.skipif(not Path(CHROMIUM).exists(), reason="Debian chromium missing (.ci/setup installs it)")
@@ -162,44 +161,34 @@ def test_the_page_opens_on_the_glance_above_the_fold_at_both_sizes(deployment: D
         with Node("vision", deployment, heartbeat_s=0.2):  # beats, then dies: silent on the glance
             wait_for(lambda: "vision" in dash.status.health, timeout=15)
         wait_for(lambda: "test-rig" in dash.status.health, timeout=15)
-        stop = threading.Event()  # fed all along (the estimate never stale); the rows are waited for below
-        feeder = threading.Thread(target=feed, args=(rig, stop))
-        feeder.start()
-        try:
-            look_at_the_glance(dash, pw, artifacts)
-        finally:
-            stop.set()
-            feeder.join(10)
+        feed(rig, time.time() + 5.0)
+        browser = launch(pw)
+        page = browser.new_page(viewport={"width": 1280, "height": 800})
+        page.goto(dash.url)
+        expect = {"procedure": ("ad-static", "observe", "running"), "errors": ("+2.50°", "±1°", "ad-static"),
+                  "nodes": ("vision", "silent"), "sources": ("truth", "auto→sim", "camera lost")}
+        for width, height in ((1280, 800), (1920, 1080)):
+            page.set_viewport_size({"width": width, "height": height})
+            feed(rig, time.time() + 2.0)  # fresh errors: the estimate is not stale
 
+            def shown() -> dict | None:
+                rows = page.evaluate(ROWS_JS, list(ROWS))  # one look at all rows: the fragment is re-rendered
+                done = all(r and all(w in r["text"] for w in expect[k]) for k, r in rows.items())
+                return rows if done else None
 
-def look_at_the_glance(dash: Dashboard, pw, artifacts: Path) -> None:
-    """The page at both sizes, every glance row above the fold; the node table one click away."""
-    browser = launch(pw)
-    page = browser.new_page(viewport={"width": 1280, "height": 800})
-    page.goto(dash.url)
-    expect = {"procedure": ("ad-static", "observe", "running"), "errors": ("+2.50°", "±1°", "ad-static"),
-              "nodes": ("vision", "silent"), "sources": ("truth", "auto→sim", "camera lost")}
-    for width, height in ((1280, 800), (1920, 1080)):
-        page.set_viewport_size({"width": width, "height": height})
-
-        def shown() -> dict | None:
-            rows = page.evaluate(ROWS_JS, list(ROWS))  # one look at all rows: the fragment is re-rendered
-            done = all(r and all(w in r["text"] for w in expect[k]) for k, r in rows.items())
-            return rows if done else None
-
-        end = time.monotonic() + 60
-        while (rows := shown()) is None:
-            assert time.monotonic() < end, page.evaluate(ROWS_JS, list(ROWS))
-            page.wait_for_timeout(300)
-        for key, r in rows.items():
-            assert r["visible"], key
-            assert 0 <= r["top"] and r["bottom"] <= height and 0 <= r["left"] and r["right"] <= width, \
-                (key, r, width, height)
-        assert page.evaluate("window.scrollY") == 0
-        assert page.locator('[data-glance="chamber"]').count() == 0  # no chamber on the bus: no row
-        dismiss_notifications(page)
-        page.screenshot(path=str(artifacts / f"glance-{width}x{height}.png"))
-    # Everything else is one click away: the whole node table on Status.
-    page.get_by_role("tab", name="Status").click()
-    page.get_by_text("errors, overruns").wait_for(timeout=10_000)
-    browser.close()
+            end = time.monotonic() + 60
+            while (rows := shown()) is None:
+                assert time.monotonic() < end, page.evaluate(ROWS_JS, list(ROWS))
+                page.wait_for_timeout(300)
+            for key, r in rows.items():
+                assert r["visible"], key
+                assert 0 <= r["top"] and r["bottom"] <= height and 0 <= r["left"] and r["right"] <= width, \
+                    (key, r, width, height)
+            assert page.evaluate("window.scrollY") == 0
+            assert page.locator('[data-glance="chamber"]').count() == 0  # no chamber on the bus: no row
+            dismiss_notifications(page)
+            page.screenshot(path=str(artifacts / f"glance-{width}x{height}.png"))
+        # Everything else is one click away: the whole node table on Status.
+        page.get_by_role("tab", name="Status").click()
+        page.get_by_text("errors, overruns").wait_for(timeout=10_000)
+        browser.close()
