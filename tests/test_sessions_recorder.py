@@ -89,7 +89,10 @@ def test_recording_reads_back_through_foxglove_mcap_core(tmp_path, make_node, de
     wait_for(lambda: health, timeout=20)
     assert wait_for_subscribers(node, [node.keys.sun(2)], 20)  # the recorder hears us (its heartbeat may come first)
     sent = bus_traffic(node)
-    wait_for(lambda: all(health.get("recorded", 0) >= sum(sent.values()) for _ in [0]), timeout=20)
+    wait_for(lambda: health.get("recorded", 0) >= sum(sent.values()), timeout=20)
+    # That count has heartbeats in it too: one more of the recorder's (a second on) finds whatever was in flight in.
+    seen = health["recorded"]
+    wait_for(lambda: health.get("recorded", 0) > seen, timeout=20)
     said = stop_recorder(proc)
 
     js = check_with_mcap_core(out)
