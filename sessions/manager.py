@@ -55,6 +55,10 @@ class SessionManager:
         self.recordings = recordings
         self._starts: queue.Queue[tuple[Procedure, dict[str, Any], str]] = queue.Queue()
         self.running: ProcedureContext | None = None
+        # A start taken (queued, or being set up) against an abort heard before it runs: `_abort_first`
+        self._lock = threading.Lock()
+        self._starting = False
+        self._abort_first: str | None = None
         self.recorder: subprocess.Popen | None = None
         self.replayer: subprocess.Popen | None = None
         self.verdicts: list[tuple[str, str]] = []
@@ -69,6 +73,7 @@ class SessionManager:
         if running is not None:
             running.abort(reason)
             return
+        self._abort_before_start(reason)
         self.safing.command_off(reason)
         self.node.event("critical", "limit_abort", f"{reason}: no procedure running; control law off, all "
                         f"{self.safing.thrusters} thrusters and the HV commanded off until telemetry confirms")
@@ -81,6 +86,7 @@ class SessionManager:
             self._request(cmd)
         elif cmd.action == "abort":
             if self.running is None:  # the running procedure hears the abort itself; none running: safe anyway
+                self._abort_before_start(f"operator abort by {who}")
                 self.safing.command_off(f"operator abort by {who}")
                 self.node.event("critical", "operator_abort",
                                 f"operator abort by {who} with no procedure running: control law off, all "
@@ -131,10 +137,21 @@ class SessionManager:
             return
         self._starts.put((proc, params, cmd.operator))
 
+    def _abort_before_start(self, reason: str) -> None:
+        """An abort heard while no procedure runs also aborts one already asked for (queued, or being set up): it
+        starts aborted, so an operator's abort right after a start is never lost between the two."""
+        with self._lock:
+            if self.running is None and (self._starting or not self._starts.empty()):
+                self._abort_first = reason
+
     def _run(self, proc: Procedure, params: dict[str, Any], operator: str) -> None:
         ctx = ProcedureContext(self.node, self.clock, proc, params, operator=operator, echo=self.echo, em=self.em,
                                safing=self.safing, gate=self.gate)
-        self.running = ctx
+        with self._lock:
+            self.running, self._starting = ctx, False
+            first, self._abort_first = self._abort_first, None
+        if first is not None:
+            ctx.abort(first)
         self.limits.use_procedure(proc.name)
         try:
             self.verdicts.append((proc.name, ctx.execute()))
@@ -161,7 +178,9 @@ class SessionManager:
             return
         while not stop.is_set():
             try:
-                request = self._starts.get_nowait()
+                with self._lock:
+                    request = self._starts.get_nowait()
+                    self._starting = True
             except queue.Empty:
                 if not self.clock.wait_until(self.clock.now() + TICK_S):
                     return

@@ -72,3 +72,30 @@ def test_operator_commands(tmp_path, make_node, deployment):
         topics = {ch.topic for _s, ch, _m in reader.iter_messages()}
     assert md["session"]["operator"] == "bob" and md["session"]["notes"] == "leak check"
     assert operator.keys.em_cmd in topics  # the abort's thruster commands are on the record
+
+
+def test_an_abort_heard_before_the_asked_procedure_starts_aborts_it(make_node, deployment, tmp_path):
+    """The operator clicks Start then ABORT at once: the abort comes while the start is still queued (here the
+    manager's loop is not yet running), and the procedure starts aborted instead of running on."""
+    manager_node, operator = make_node("session"), make_node("operator")
+    statuses: list[m.ProcedureStatus] = []
+    events: list[m.SessionEvent] = []
+    operator.subscribe(operator.keys.session("procedure"), lambda s, _k: statuses.append(s), m.ProcedureStatus)
+    operator.subscribe(operator.keys.session("event"), lambda e, _k: events.append(e), m.SessionEvent)
+    manager = SessionManager(manager_node, WallClock(), deployment.to_args(), tmp_path)
+    wait_for(lambda: (operator_command(operator, "no-such-action"), events)[1], timeout=10)  # linked up
+    operator_command(operator, "start_procedure", name="ad-static")
+    operator_command(operator, "abort")
+    wait_for(lambda: any(e.kind == "operator_abort" for e in events), timeout=10)
+    stop = threading.Event()
+    loop = threading.Thread(target=manager.loop, args=(stop,))
+    loop.start()
+    try:
+        final = wait_for(lambda: [s for s in statuses if s.state in ("passed", "failed", "aborted")], timeout=30)
+        assert final[0].procedure == "ad-static" and final[0].verdict == "aborted"
+        assert "operator abort by ci" in final[0].detail
+        assert not any(s.state == "running" and s.step == "observe" for s in statuses)
+    finally:
+        stop.set()
+        loop.join(timeout=30)
+        manager.close()
