@@ -168,12 +168,16 @@ def test_a_simulated_arc_aborts_a_fast_run_on_its_red_limit(tmp_path: Path):
     assert safe.data["hv_off"] is True
     hv_cmds = [msg for _t, msg in sf.messages({sf.key("actuator/ppu/cmd")})]
     assert hv_cmds and not hv_cmds[0].hv_on and hv_cmds[0].t - red.t < 0.5
-    after = red.t + 0.5 + 1e-6  # one EM cycle for its commands to take effect
-    cmds = [msg for _t, msg in sf.messages({sf.key("actuator/thrusters/cmd")}) if msg.t >= after]
-    ppu = [msg for _t, msg in sf.messages({sf.key("actuator/ppu")}) if msg.t >= after]
+    # The EM's reports after the red limit: off from one EM cycle on (its commands take effect then), and off at the
+    # end. (The run ends once the EM confirms, so there may be no cycle after that one: the stop leaves no tail.)
+    after = red.t + 0.5 + 1e-6
+    cmds = [msg for _t, msg in sf.messages({sf.key("actuator/thrusters/cmd")}) if msg.t > red.t]
+    ppu = [msg for _t, msg in sf.messages({sf.key("actuator/ppu")}) if msg.t > red.t]
     sim = [msg for _t, msg in sf.messages({sf.key("sim/actuator/ppu")}) if msg.t >= red.t + 0.05]
-    assert cmds and all(not any(c.levels) for c in cmds)
-    assert ppu and all(not any(p.hv_enabled) and not any(p.thrust_est_n) for p in ppu)
+    thrusting = lambda c: any(c.levels)  # noqa: E731
+    powered = lambda p: any(p.hv_enabled) or any(p.thrust_est_n)  # noqa: E731
+    assert cmds and not thrusting(cmds[-1]) and not any(thrusting(c) for c in cmds if c.t >= after)
+    assert ppu and not powered(ppu[-1]) and not any(powered(p) for p in ppu if p.t >= after)
     assert sim and all(not any(p.hv_enabled) and not any(p.current_a) for p in sim)
 
 
