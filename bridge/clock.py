@@ -36,7 +36,7 @@ import msgspec
 import zenoh
 
 from bridge import messages as m
-from bridge.node import Node
+from bridge.node import CACHE_MAX, Node
 
 log = logging.getLogger(__name__)
 EPS = 1e-9
@@ -47,7 +47,6 @@ _expect_decoder = msgspec.json.Decoder(dict[str, dict[str, int]])
 
 
 _COUNTED: dict[str, bool] = {}
-CACHE_MAX = 1 << 14  # keys (or subscription sets) remembered; a cache this full starts again
 
 
 def _counted(key: str) -> bool:

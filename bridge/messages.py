@@ -17,8 +17,8 @@ Everything that arrives is untrusted, so every number's physical range is declar
 constraints (they show in the JSON Schema as minimum/maximum): NaN, infinities, 1e308 or a `t` in the year 2603
 fail to decode like any malformed payload. Decoding is bounded (`max_bytes` per type; `MAX_DEPTH` levels of JSON
 nesting where free-form content can nest, elsewhere the type's own schema; anything nested past the decoder's
-recursion, an unknown field the schema would skip included, is a decode error too), and `encode` refuses (InvalidMessage) a message that would not decode, so no node ever publishes a
-`null` for a number (msgspec writes NaN and infinities as `null`) or a value beyond its range. The ranges are the
+recursion, an unknown field the schema would skip included, is a decode error too), and `encode` refuses
+(InvalidMessage) a message that would not decode, so no node ever publishes a `null` for a number (msgspec writes NaN and infinities as `null`) or a value beyond its range. The ranges are the
 rig's physical envelope with margin (a 10 rev/s spin, a 10 mT field), not the procedure limits, which are tighter.
 """
 
@@ -512,7 +512,7 @@ def _check_bounds(data: bytes, limit: int, free_form: bool) -> None:
     free-form field follows its schema, which refuses a deeper payload at its first extra bracket."""
     if len(data) > limit:
         raise msgspec.DecodeError(f"payload of {len(data)} bytes exceeds the {limit}-byte limit")
-    if not free_form or data.count(b"[") + data.count(b"{") <= MAX_DEPTH:  # cheap: no payload this shallow can nest too deep
+    if not free_form or data.count(b"[") + data.count(b"{") <= MAX_DEPTH:  # cheap: this shallow cannot nest too deep
         return
     depth = 0
     for bracket in _BRACKET.findall(_STRING.sub(b'""', data)):

@@ -61,6 +61,7 @@ Callback = Callable[[Any, str], None]
 _DEPLOYMENT: Any = object()  # max_skew_s default: the deployment's, for a node of a testbed instance
 UNGUARDED = (m.Clock, m.ClockRequest)  # the clock's own protocol: a jump in time is what a clock message is for
 BATCH_MAX_ENTRIES = 4096  # messages in one batch (a put flushes at this many); more in a received one: refused
+CACHE_MAX = 1 << 14  # entries a per-key lookup cache keeps (keys of this rig, or subscription sets) before it restarts
 BATCH_MAX_BYTES = 16 << 20  # a received batch's size limit (each message in it is bounded by its own type too)
 _batch_decoder = msgspec.json.Decoder(list[tuple[str, int, msgspec.Raw]])
 
@@ -427,7 +428,7 @@ class Node:
         if sids is None:
             ke = zenoh.KeyExpr(key)
             sids = [i for i, e in enumerate(self._typed_exprs) if e is not None and e.intersects(ke)]
-            if len(cache) < 1 << 14:
+            if len(cache) < CACHE_MAX:
                 cache[key] = sids
         return sids
 

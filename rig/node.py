@@ -116,7 +116,8 @@ class CameraFeed:
             data = img.tobytes()
         else:
             jpeg = self._encoding == "jpeg"
-            ok, buf = cv2.imencode(".jpg" if jpeg else ".png", img, [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY] if jpeg else [])
+            params = [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY] if jpeg else []
+            ok, buf = cv2.imencode(".jpg" if jpeg else ".png", img, params)
             if not ok:
                 self._node.count("camera_encode_errors")
                 return
