@@ -12,7 +12,8 @@ import sys
 import threading
 from typing import Callable
 
-from bridge.commands import node_options
+from bridge.commands import node_options, within
+from bridge.interlock import InterlockConfig
 
 WAIT_S = 10.0  # for the bus's subscribers (and, in fast mode, its clock) before sending
 
@@ -87,9 +88,6 @@ def cmd_override(args: argparse.Namespace) -> int:
         print("hil chamber override: --reason is required: say why the interlock is overridden (it is logged)",
               file=sys.stderr)
         return 2
-    elif not args.duration_s > 0.0:
-        print(f"hil chamber override: --duration-s {args.duration_s:g}: give S > 0 (an override ends)", file=sys.stderr)
-        return 2
     else:
         action, extra = "interlock_override", {"reason": args.reason.strip(), "duration_s": args.duration_s}
     return send_once(args, lambda k: k.session("operator"), lambda t, who: m.OperatorCommand(
@@ -122,7 +120,8 @@ def add_override(chamber: argparse._SubParsersAction) -> None:
     """`hil chamber override`: joined to the chamber command that rig/gauge/cli.py registers."""
     o = chamber.add_parser("override", help="override the thrust interlock for a while (hazardous: needs --yes; logged)")
     o.add_argument("--reason", help="why (logged with the override)")
-    o.add_argument("--duration-s", type=float, default=60.0, help="how long it holds, s (default 60)")
+    o.add_argument("--duration-s", type=within(0.0, InterlockConfig.override_max_s, "s"), default=60.0,
+                   help=f"how long it holds, s (default 60, at most {InterlockConfig.override_max_s:g}: an override ends)")
     o.add_argument("--clear", action="store_true", help="end an override in force instead")
     operator_options(o, "operator")
     o.set_defaults(func=cmd_override)
