@@ -13,17 +13,22 @@ import json
 import viser
 
 from bridge import messages as m
+from bridge.em_model import N_FACES
+from bridge.interlock import InterlockConfig
 from bridge.routing import CHANNELS
 from dashboard.access import MODES, Commander, Outcome
 from dashboard.config import DashboardConfig
 from dashboard.status import block, esc
+from rig.faults import (CAMERA_KINDS, CAMERA_TARGET, CHAMBER_KINDS, CHAMBER_TARGET, GAUGE_KINDS, GAUGE_TARGET,
+                        MAG_TARGET, SENSOR_KINDS, THRUSTER_KINDS, gyro_target, sun_target, thruster_target)
 
-FAULT_KINDS = ("dead", "stuck", "bias", "noise", "delay", "failed", "weak", "arc", "blackout", "clear")
+# The rig's fault kinds and targets (rig/faults.py, bridge.em_model): one list, so the page offers every one there is
+FAULT_KINDS = (*dict.fromkeys((*SENSOR_KINDS, *THRUSTER_KINDS, *CAMERA_KINDS, *CHAMBER_KINDS, *GAUGE_KINDS)), "clear")
 
 
 def fault_targets(n_thrusters: int) -> tuple[str, ...]:
-    return (tuple(f"sun/{f}" for f in range(6)) + tuple(f"gyro/{f}" for f in range(6)) + ("mag",)
-            + tuple(f"thruster/{i}" for i in range(n_thrusters)) + ("camera",))
+    return (tuple(map(sun_target, range(N_FACES))) + tuple(map(gyro_target, range(N_FACES))) + (MAG_TARGET,)
+            + tuple(map(thruster_target, range(n_thrusters))) + (CAMERA_TARGET, CHAMBER_TARGET, GAUGE_TARGET))
 
 
 class Controls:
@@ -64,11 +69,11 @@ class Controls:
             self.lamp_intensity = gui.add_slider("Intensity", min=0.0, max=1.0, step=0.05, initial_value=1.0)
             gui.add_button("Send lamp command").on_click(lambda _e: self._lamp())
         with gui.add_folder("Fault injection", expand_by_default=False):
-            gui.add_markdown("Faults act on the simulated parts (rig sensors, thrusters, camera).")
+            gui.add_markdown("Faults act on the simulated parts (rig sensors, thrusters, camera, chamber, gauge).")
             targets = fault_targets(cfg.em.n_thrusters)
             self.fault_target = gui.add_dropdown("Target", targets, initial_value=targets[0])
             self.fault_kind = gui.add_dropdown("Kind", FAULT_KINDS, initial_value=FAULT_KINDS[0])
-            self.fault_value = gui.add_number("Value", 0.0, hint="bias, sigma, delay s or efficiency")
+            self.fault_value = gui.add_number("Value", 0.0, hint="bias, sigma, delay s, efficiency, arc A, leak Pa m^3/s or vent m^3/s")
             self.fault_duration = gui.add_number("Duration (s, 0 = until cleared)", 0.0, min=0.0)
             gui.add_button("Inject fault").on_click(lambda _e: self._fault())
         with gui.add_folder("Chamber and PPU", expand_by_default=False):
@@ -79,7 +84,8 @@ class Controls:
             gui.add_button("HV off").on_click(lambda _e: self._notify(
                 self.commander.hv(self._cid, self.name.value, False), "HV off"))
             self.override_reason = gui.add_text("Override reason", "", hint="logged with the override")
-            self.override_s = gui.add_number("Override for (s)", 60.0, min=1.0, step=10.0)
+            self.override_s = gui.add_number("Override for (s)", 60.0, min=1.0, max=InterlockConfig.override_max_s,
+                                             step=10.0)
             gui.add_button("Override interlock", color="orange").on_click(lambda _e: self._override())
             gui.add_button("Clear override").on_click(lambda _e: self._op("interlock_override_clear"))
         with gui.add_folder("Sensor sources", expand_by_default=False):

@@ -10,6 +10,7 @@ import pytest
 from bridge import messages as m
 from bridge.attitude import quat_z
 from dashboard.access import Access, is_loopback
+from dashboard.controls import FAULT_KINDS, fault_targets
 from dashboard.config import ConfigError, load_config
 from dashboard.plots import plot_specs, window_data
 from dashboard.telemetry import Telemetry, Trace
@@ -171,3 +172,18 @@ def test_the_3d_view_moves_only_for_a_visible_turn_at_most_at_its_rate_and_not_w
         assert turn() == pytest.approx(40.0)
     finally:
         server.stop()
+
+
+def test_the_fault_form_offers_every_target_and_kind_the_rig_takes():
+    """The page's fault dropdowns are the rig's own lists (rig/faults.py): each target offered has a kind the rig
+    takes for it, and each kind offered (but `clear`) a target."""
+    from rig.faults import Fault
+
+    def takes(target: str, kind: str) -> bool:
+        return not any(key in ("target", "kind") for key, _ in Fault(target=target, kind=kind).problems())
+
+    targets = fault_targets(4)
+    assert {"chamber", "gauge", "sun/5", "thruster/3"} <= set(targets) and FAULT_KINDS[-1] == "clear"
+    assert all(any(takes(t, k) for k in FAULT_KINDS) for t in targets)
+    assert all(any(takes(t, k) for t in targets) for k in FAULT_KINDS[:-1])
+    assert {"leak", "vent", "arc", "blackout"} <= set(FAULT_KINDS)
