@@ -79,6 +79,12 @@ def node_options(parser: argparse.ArgumentParser, name: str, fast_help: str = FA
     return parser
 
 
+def camera_option(p: argparse.ArgumentParser) -> None:
+    """`--no-camera` (args.camera False) of the embedded testbed's commands, `hil demo` and `hil run`."""
+    p.add_argument("--no-camera", dest="camera", action="store_false",
+                   help="no synthetic camera and no vision encoder (the truth is the simulation's)")
+
+
 def bus_options(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     """A command that joins the bus without being a testbed node (echo, list, router) or that starts a testbed."""
     add_arguments(parser)

@@ -45,6 +45,15 @@ def read_toml(path: str | Path) -> dict[str, Any]:
         raise ConfigError(str(p), "", "not a text file (TOML is UTF-8 text)") from None
 
 
+def merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
+    """`over` laid on `base`, key by key: a table in both is merged the same way, anything else replaced (a user's
+    file over the defaults, a campaign's overrides over a procedure's set-up)."""
+    out = dict(base)
+    for key, val in over.items():
+        out[key] = merge(out[key], val) if isinstance(val, dict) and isinstance(out.get(key), dict) else val
+    return out
+
+
 def build(cls: type, table: Any, prefix: str, source: str) -> Any:
     """An instance of the frozen dataclass `cls` from a TOML table: unknown keys, wrong types and values out of
     the fields' bounds raise ConfigError naming `source` and the dotted key under `prefix`; then its `problems()`."""

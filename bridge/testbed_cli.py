@@ -17,7 +17,7 @@ from pathlib import Path
 
 from bridge import messages as m
 from bridge.clock import clock_factory
-from bridge.commands import PluginError, bus_options, node_options, testbed_hook
+from bridge.commands import PluginError, bus_options, camera_option, node_options, testbed_hook
 from bridge.deployment import Deployment
 from bridge.em_model import EMConfig
 from bridge.interlock import InterlockConfig
@@ -219,10 +219,12 @@ def _params(items: list[str] | None) -> dict[str, str]:
 
 def cmd_demo(args: argparse.Namespace) -> int:
     """The whole embedded, all-simulated testbed on this machine."""
-    nodes = tuple(n for n in NODE_NAMES if n != "link" and not (args.no_dashboard and n == "dashboard"))
+    nodes = tuple(n for n in NODE_NAMES if n != "link" and not (args.no_dashboard and n == "dashboard")
+                  and (args.camera or n != "vision"))
     cfg = TestbedConfig(rig=args.rig, deployment=Deployment.from_args(args), fast=args.fast, seed=args.seed,
                         dashboard_port=args.port, nodes=nodes + (("foxglove",) if args.foxglove else ()),
-                        foxglove_port=args.foxglove_port, recordings=Path(args.recordings))
+                        foxglove_port=args.foxglove_port, recordings=Path(args.recordings),
+                        camera="synthetic" if args.camera else "none")
     params = _params(args.param)
     if args.procedure:
         if not preflight(cfg.recordings, args.duration):  # the set-up is written there
@@ -285,6 +287,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--fast", action="store_true", help="fast mode: lockstep sim clock, as fast as the machine allows")
     p.add_argument("--seed", type=int, default=1, help="random seed of the simulation (default 1)")
     p.add_argument("--no-dashboard", action="store_true", help="run without the web dashboard")
+    camera_option(p)
     p.add_argument("--port", type=int, default=8080, help="dashboard port (default 8080)")
     p.add_argument("--foxglove", action="store_true", help="also serve the live bus to Foxglove (`hil foxglove`)")
     p.add_argument("--foxglove-port", type=int, default=8765, help="its port (default 8765)")

@@ -139,12 +139,21 @@ def field(page: Any, label: str) -> Any:
     return row.locator("input, textarea").first
 
 
-def choose(page: Any, label: str, option: str) -> None:
-    """Pick `option` in the viser dropdown that `label` names. A starved page (software rendering on a busy machine)
-    answers each round trip through its main thread late, so the clicks wait for no navigation, and the option,
-    which the dropdown animates in, is clicked without waiting for two animation frames in which it stands still."""
-    field(page, label).click(no_wait_after=True)
-    page.get_by_role("option", name=option, exact=True).click(no_wait_after=True, force=True)
+def choose(page: Any, label: str, option: str, timeout_s: float = 120.0) -> None:
+    """Pick `option` in the viser dropdown that `label` names, until the dropdown shows it. A starved page (software
+    rendering on a busy machine) answers each round trip through its main thread late: the clicks wait for no
+    navigation, the option (which the dropdown animates in) gets its click as a DOM event, since a pointer click
+    waits for animation frames in which it stands still, and a click the page lost is made again."""
+    deadline = time.monotonic() + timeout_s
+    box, item = field(page, label), page.get_by_role("option", name=option, exact=True)
+    while box.input_value() != option:
+        if time.monotonic() > deadline:
+            raise AssertionError(f"dropdown {label!r}: {option!r} not chosen within {timeout_s:g} s")
+        if not item.count():  # the list is closed
+            box.click(no_wait_after=True)
+            item.wait_for(state="attached")
+        item.dispatch_event("click")
+        page.wait_for_timeout(300)
 
 
 def dismiss_notifications(page: Any) -> None:

@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from bridge.em_model import EMConfig
+from bridge.tables import merge
 
 DEFAULT_FILE = Path(__file__).with_name("dashboard.toml")
 
@@ -44,13 +45,6 @@ class DashboardConfig:
     rate_tol_deg_s: float
     em: EMConfig = field(default_factory=EMConfig)  # the EM drawn: its thrusters
     source: str = str(DEFAULT_FILE)
-
-
-def _merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
-    out = dict(base)
-    for k, v in over.items():
-        out[k] = _merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
-    return out
 
 
 class _Reader:
@@ -97,7 +91,7 @@ def load_config(path: str | Path | None = None, em: EMConfig | None = None) -> D
             raise ConfigError(f"{source}: cannot read: {exc.strerror}") from exc
         except tomllib.TOMLDecodeError as exc:
             raise ConfigError(f"{source}: not valid TOML: {exc}") from exc
-        data = _merge(data, user)
+        data = merge(data, user)
     r = _Reader(data, source)
 
     host = r.get("server.host")

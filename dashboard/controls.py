@@ -56,8 +56,14 @@ class Controls:
             self.procedure = gui.add_dropdown("Procedure", names, initial_value=names[0])
             self.params = gui.add_text("Parameters (JSON)", json.dumps(cfg.procedures.get(names[0], {})),
                                        multiline=True)
-            self.procedure.on_update(lambda _e: setattr(
-                self.params, "value", json.dumps(cfg.procedures.get(self.procedure.value, {}))))
+
+            async def load_params(_e: object) -> None:
+                # A coroutine, not a function: viser runs a plain callback on a thread pool, so a Start clicked
+                # right after a new choice could read the last procedure's parameters first; a coroutine runs on
+                # the event loop before the click's message is handled.
+                self.params.value = json.dumps(cfg.procedures.get(self.procedure.value, {}))
+
+            self.procedure.on_update(load_params)
             gui.add_button("Start procedure", color="green").on_click(lambda _e: self._start_procedure())
         with gui.add_folder("Lamp", expand_by_default=False):
             gui.add_markdown("Moves the simulated rig's lamp (the real one is moved by hand).")

@@ -34,6 +34,7 @@ from typing import Any
 import numpy as np
 
 from bridge.attitude import converged_s
+from bridge.tables import merge
 from sessions.files import unused_path
 
 FIGURES = ("attitude_error_deg_final", "attitude_error_deg_rms", "rate_error_deg_s_final", "attitude_converged_s",
@@ -163,13 +164,6 @@ def _set(table: Any, path: list[str], value: Any, key: str) -> None:
 # --- one run ---------------------------------------------------------------------------------------------------
 
 
-def merge_tables(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
-    out = dict(base)
-    for k, v in over.items():
-        out[k] = merge_tables(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
-    return out
-
-
 def setup(procedure: str, params: dict[str, Any], rig: dict[str, Any], dispersed: dict[str, Any], seed: int
           ) -> tuple[Any, Any, dict[str, Any]]:
     """The rig config, FSW parameters and resolved procedure parameters of one run: the embedded testbed's set-up
@@ -188,7 +182,7 @@ def setup(procedure: str, params: dict[str, Any], rig: dict[str, Any], dispersed
         initial = tomllib.loads(rig_file.read_text())
         param = load_fswparam(em_args[em_args.index("--fswparam") + 1])
     initial.pop("camera", None)                       # the loop has no camera: the truth is the simulator's
-    table = _tables(RigConfig.from_dict(merge_tables(initial, rig), "campaign [rig]"))
+    table = _tables(RigConfig.from_dict(merge(initial, rig), "campaign [rig]"))
     for key, v in dispersed.items():
         _set(table, key.split("."), v, f"rig.{key}")
     return RigConfig.from_dict(table, "campaign [disperse]"), param, p

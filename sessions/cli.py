@@ -9,7 +9,7 @@ import os
 import sys
 from pathlib import Path
 
-from bridge.commands import bus_options, node_options
+from bridge.commands import bus_options, camera_option, node_options
 from bridge.deployment import Deployment
 from bridge.errors import InputError
 from bridge.interlock import add_arguments as interlock_options
@@ -340,14 +340,14 @@ def merge_rig_config(setup: Path, given: Path) -> Path:
 
     import tomli_w
 
-    from sessions.campaign import merge_tables
+    from bridge.tables import merge
 
     try:
         table = tomllib.loads(given.read_text())
     except (OSError, tomllib.TOMLDecodeError) as exc:
         raise SystemExit(f"hil run: --rig-config {given}: {exc}") from None
     merged = setup.with_name(f"{setup.stem}.merged.toml")
-    merged.write_text(tomli_w.dumps(merge_tables(tomllib.loads(setup.read_text()), table)))
+    merged.write_text(tomli_w.dumps(merge(tomllib.loads(setup.read_text()), table)))
     return merged
 
 
@@ -447,8 +447,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", metavar="FILE.mcap", help="session recording (default recordings/session-<time>.mcap)")
     p.add_argument("--recordings", default="recordings", help="folder for recordings and node logs")
     p.add_argument("--dashboard", action="store_true", help="also start the dashboard")
-    p.add_argument("--no-camera", dest="camera", action="store_false",
-                   help="no synthetic camera and no vision encoder (the truth is the simulation's)")
+    camera_option(p)
     p.add_argument("--rig-config", help="with --connect: the live rig's config, whose [em] table is the EM model; "
                                         "embedded: tables laid over the procedure's set-up (a campaign row)")
     p.add_argument("--limits", metavar="TOML", help="embedded: the session manager's telemetry limits (default "

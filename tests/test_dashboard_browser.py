@@ -83,12 +83,21 @@ def test_live_page_starts_and_aborts_a_procedure_on_the_bus(testbed, endpoint, a
 
         # This page pauses its own 3D view: no more poses reach it, its plots go on ...
         choose(page, "3D view", "paused")
-        page.wait_for_timeout(500)
-        poses = sum(len(v) for v in probe.pose_updates.values())
+
+        def poses_now() -> int:
+            return sum(len(v) for v in probe.pose_updates.values())
+
+        def quiet_for_1_s() -> bool:  # what was in flight when the pause took effect has been drawn (a starved page
+            before = poses_now()      # drains its backlog late)
+            page.wait_for_timeout(1000)
+            return poses_now() == before
+
+        wait_page(page, quiet_for_1_s, 60, "the 3D view paused")
+        poses = poses_now()
         page.wait_for_timeout(3000)
-        assert sum(len(v) for v in probe.pose_updates.values()) == poses
+        assert poses_now() == poses
         wait_page(page, lambda: probe.plot_rate("Gyro rates (deg/s)", 3.0) >= 10.0, 60, "plots at 10 Hz, paused")
-        assert sum(len(v) for v in probe.pose_updates.values()) == poses
+        assert poses_now() == poses
         choose(page, "3D view", "live")
         # ... and slows its own plots down. The commands below are clicked on this page at 1 Hz with its 3D view
         # paused, as an operator on a weak machine would (README: a page that cannot draw what it is sent answers
@@ -117,10 +126,8 @@ def test_live_page_starts_and_aborts_a_procedure_on_the_bus(testbed, endpoint, a
         # thrusters. The dialog names it, its arguments and who sends it; Cancel sends nothing ...
         field(page, "Operator name").fill("Ana Tester")
         choose(page, "Procedure", "rate-nulling")
-        # the dashboard fills in the chosen procedure's parameters: started before they are in, it would send the
-        # last procedure's (an operator sees them change; a loaded machine has the page click first)
-        wait_page(page, lambda: "initial_rate_deg_s" in field(page, "Parameters (JSON)").input_value(), 60,
-                  "rate-nulling's parameters")
+        # Start pressed at once: the chosen procedure's parameters go, not the last one's (viser would run a plain
+        # on_update callback on a thread pool, beside the click's)
         page.get_by_role("button", name="Start procedure").click(no_wait_after=True)
         dialog = page.get_by_role("dialog")
         wait_page(page, lambda: "Sent as Ana Tester" in dialog.inner_text(), 60, "the confirmation naming the operator")

@@ -87,6 +87,20 @@ def stop_demo(demo: subprocess.Popen) -> str:
     return demo.communicate(timeout=120)[0]
 
 
+def test_demo_without_camera(tmp_path: Path, endpoint: str) -> None:
+    # `hil demo --no-camera`, as `hil run --no-camera`: no frames, no encoder, the truth the simulation's
+    demo = start_demo(tmp_path, endpoint, "--fast", "--no-camera", "--no-dashboard", "--duration", "10")
+    out, _ = demo.communicate(timeout=300)
+    assert demo.returncode == 0, out[-3000:]
+    up = next(x for x in out.splitlines() if " up in fast " in x)
+    assert "rig, em, route, record, session" in up and "vision" not in up, up
+    topics = read_session(session_path(out))
+    prefix = "tsat/rig1/"
+    assert not [t for t in topics if t.startswith((prefix + "camera", prefix + "vision"))]
+    truth = topics[prefix + "truth/attitude"]
+    assert len(truth) > 500 and {x["source"] for x in truth} == {"sim"}
+
+
 def test_realtime_failover_camera_blackout_and_dead_sun_sensor(tmp_path: Path, endpoint: str) -> None:
     # --duration only bounds the run: it is stopped once what the recording is checked for below has been seen live
     demo = start_demo(tmp_path, endpoint, "--duration", "90", "--port", str(free_loopback_port()))

@@ -12,6 +12,8 @@ from typing import Any
 
 import numpy as np
 
+from bridge.tables import merge
+
 DEFAULT_FSWPARAM = Path(__file__).with_name("fswparam.toml")
 
 
@@ -167,13 +169,6 @@ def _value(raw: Any, kind: str, shape: tuple[int, ...] | None, where: str) -> An
     return arr
 
 
-def _merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
-    out = dict(base)
-    for key, val in over.items():
-        out[key] = _merge(out[key], val) if isinstance(val, dict) and isinstance(out.get(key), dict) else val
-    return out
-
-
 def _check(p: FswParam, name: str) -> None:
     """Cross-field checks whose failure would otherwise surface as NaNs in flight."""
     def bad(key: str, why: str) -> FswConfigError:
@@ -212,7 +207,7 @@ def load_fswparam(path: str | Path | None = None, base: str | Path | None = DEFA
         names.append(str(p))
         try:
             with open(p, "rb") as f:
-                raw = _merge(raw, tomllib.load(f))
+                raw = merge(raw, tomllib.load(f))
         except OSError as exc:
             raise FswConfigError(f"{p}: cannot read: {exc.strerror}") from None
         except tomllib.TOMLDecodeError as exc:
