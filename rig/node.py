@@ -45,13 +45,13 @@ from bridge import messages as m
 from bridge.clock import EPS, SimClockMaster, WallClock
 from bridge.interlock import InterlockConfig, PermitGate
 from bridge.node import Node
+from rig import bus_messages
 from rig.config import RigConfig
 from rig.faults import Fault, Reading
 from rig.sensors import SensorReading
 from rig.truth import Tick, TruthSim
 
 log = logging.getLogger(__name__)
-_DEG = 180.0 / math.pi
 # Zenoh may deliver the first put of a just-declared publisher after later puts of older ones; Node declares a
 # publisher on its first publish. So in fast mode the rig lets its t = 0 messages (one per key) settle before it
 # first advances the clock, or a follower could wake at t = 0 without them.
@@ -272,15 +272,14 @@ class RigNode:
     # --- publishing -----------------------------------------------------------------------------------------------
 
     def _publish_reading(self, r: SensorReading, t: float, value: Reading, origin: str) -> None:
-        src = "hw" if origin == "hw" else "sim"
+        hw = origin == "hw"
         if r.kind == "sun":
-            key = (self._sun_hw if src == "hw" else self._sun)[r.face]
-            self.node.publish(key, m.SunSensor(t=t, source=src, face=r.face, voltage_mv=value))
+            key = (self._sun_hw if hw else self._sun)[r.face]
         elif r.kind == "gyro":
-            key = (self._gyro_hw if src == "hw" else self._gyro)[r.face]
-            self.node.publish(key, m.Gyro(t=t, source=src, face=r.face, rate_rad_s=value, saturated=r.saturated))
+            key = (self._gyro_hw if hw else self._gyro)[r.face]
         else:
-            self.node.publish(self._mag, m.Magnetometer(t=t, source="sim", b_tesla=value))
+            key = self._mag
+        self.node.publish(key, bus_messages.reading(r, t, value, "hw" if hw else "sim"))
 
     def publish(self, tick: Tick) -> None:
         node, t0 = self.node, self.t0
@@ -292,9 +291,7 @@ class RigNode:
             if not (r.dead and not hw):
                 self._publish_reading(r, t, r.clean if hw else r.value, "sim")
         if tick.truth is not None:
-            s = tick.truth
-            node.publish(self._truth, m.TruthAttitude(t=t0 + s.t, source="sim", q=s.q, w=s.w,
-                                                      angle_deg=s.angle_rad * _DEG, rate_deg_s=s.w[2] * _DEG))
+            node.publish(self._truth, bus_messages.truth(tick.truth, t0))
         if tick.thrusters is not None:
             th = tick.thrusters
             node.publish(node.keys.thrusters, m.ThrusterState(t=t0 + th.t, source="sim", commanded=list(th.commands),
@@ -302,13 +299,9 @@ class RigNode:
         if tick.ppu is not None:
             node.publish(self._ppu, m.PpuTelemetry(t=t0 + tick.t, source="sim", **tick.ppu._asdict()))
         if tick.lamp is not None:
-            la = tick.lamp
-            node.publish(node.keys.lamp, m.Lamp(t=t0 + la.t, source="sim", position_m=la.position_m, on=la.on,
-                                                intensity=la.intensity, azimuth_deg=la.azimuth_deg))
+            node.publish(node.keys.lamp, bus_messages.lamp(tick.lamp, t0))
         if tick.gauge is not None:
-            g = tick.gauge
-            node.publish(self._pressure, m.ChamberPressure(t=t0 + g.t, source="sim", gauge=self.cfg.chamber.gauge,
-                                                           status=g.status, pressure_pa=g.pressure_pa))
+            node.publish(self._pressure, bus_messages.pressure(tick.gauge, self.cfg.chamber.gauge, t0))
         for fault, phase in tick.fault_events:
             node.event("warning" if phase == "start" else "info", f"fault_{phase}",
                        f"fault {fault.kind} on {fault.target} {'begins' if phase == 'start' else 'ends'}",

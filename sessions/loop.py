@@ -17,7 +17,6 @@ much that changes the figures (sessions/campaign.py).
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 from typing import Any
 
@@ -29,6 +28,7 @@ from bridge.em_model import N_FACES
 from bridge.interlock import InterlockAuthority, InterlockConfig, PermitGate
 from bridge.keys import EM_RECORDS, Keys
 from fsw_link import BridgeMap, Record
+from rig import bus_messages
 from rig.config import RigConfig
 from rig.em import EmComputer, FswParam
 from rig.truth import TruthSim
@@ -143,22 +143,13 @@ class LoopTestbed:
             else:
                 latch.hardware(r.kind, r.face, r.value, r.t)
             if r.kind == "gyro":
-                self.bus.publish(self._gyro_keys[r.face], m.Gyro(t=r.t, face=r.face, rate_rad_s=float(r.value),
-                                                                 saturated=r.saturated))
+                self.bus.publish(self._gyro_keys[r.face], bus_messages.reading(r, r.t, float(r.value)))
         if tick.truth is not None:
-            tr = tick.truth
-            self.bus.publish(self._truth_key, m.TruthAttitude(t=tr.t, q=tr.q, w=tr.w,
-                                                              angle_deg=math.degrees(tr.angle_rad),
-                                                              rate_deg_s=math.degrees(tr.w[2])))
+            self.bus.publish(self._truth_key, bus_messages.truth(tick.truth))
         if tick.gauge is not None:
-            g = tick.gauge
-            reading = m.ChamberPressure(t=g.t, gauge=self.sim.cfg.chamber.gauge, status=g.status,  # type: ignore[arg-type]
-                                        pressure_pa=g.pressure_pa)
-            self.interlock.on_pressure("sim", reading)
+            self.interlock.on_pressure("sim", bus_messages.pressure(tick.gauge, self.sim.cfg.chamber.gauge))
         if tick.lamp is not None:
-            lp = tick.lamp
-            self.bus.publish(self._lamp_key, m.Lamp(t=tick.t, position_m=lp.position_m, on=lp.on,
-                                                    intensity=lp.intensity, azimuth_deg=lp.azimuth_deg))
+            self.bus.publish(self._lamp_key, bus_messages.lamp(tick.lamp))
         if tick.t + 1e-9 < due:
             return
         self.em.cycle()
