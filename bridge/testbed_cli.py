@@ -35,6 +35,10 @@ from bridge.testbed import ALL_NODES, NODE_NAMES, TestbedConfig
 STOP_STAGES = [["session", "dashboard", "foxglove"], ["route", "vision", "em", "link", "gauge", "rig"], ["record"]]
 START_ORDER = ["record", "route", "dashboard", "foxglove", "session", "vision", "gauge", "em", "link", "rig"]
 FINAL_STATES = ("passed", "failed", "aborted", "error")
+# Testbed seconds the testbed runs on after a procedure's verdict before it stops: the recording then shows what the
+# verdict caused (after an abort, the EM's next two 2 Hz cycles commanding every thruster off), the same in every
+# run, however fast the machine stops the nodes.
+VERDICT_TAIL_S = 1.0
 
 
 def cmd_route(args: argparse.Namespace) -> int:
@@ -62,6 +66,14 @@ def cmd_route(args: argparse.Namespace) -> int:
             if not args.fast and node.now() - router.interlock.judged_at >= judge_every:
                 router.interlock.evaluate(node.now())
     return 0
+
+
+def _run_on(node: Node, until: float, stop: threading.Event, wall_limit_s: float = 10.0) -> None:
+    """Let the testbed run to testbed time `until` (for at most `wall_limit_s` of wall time: a clock that no longer
+    moves, its rig gone, does not hold the stop up)."""
+    deadline = time.monotonic() + wall_limit_s
+    while node.now() < until and not stop.is_set() and time.monotonic() < deadline:
+        stop.wait(0.05)
 
 
 def _port_free(endpoint: str) -> bool:
@@ -166,6 +178,8 @@ def run_testbed(cfg: TestbedConfig, out: Path | None, procedure: str | None, par
             final = next((s for s in reversed(statuses) if s.state in FINAL_STATES), None)
             print(f"verdict: {final.verdict if final else 'none (stopped)'}", flush=True)
             code = 0 if final and final.verdict == "pass" else 1
+            if final is not None:
+                _run_on(node, final.t + VERDICT_TAIL_S, stop)
         else:
             start = None
             while not stop.is_set():
