@@ -7,8 +7,8 @@ peer: its code taken from git, with its settings), measured in the same run, alt
 
 Process CPU time (every thread of OpenCV's pool counted; the machine is shared, so wall time would measure the
 neighbours), OpenCV's threads as each side's nodes set them; the fastest of `--repeat` passes per stage.  The default
-peer is the revision before the camera path was made cheap: render 8.9 ms, JPEG 95 encode 1.0 ms, decode 1.4 ms,
-track 5.4 ms, an annotated JPEG every other frame (5 Hz)."""
+peer is the revision before the camera path was made cheap (JPEG quality 95, an annotated JPEG every other frame,
+OpenCV's default threads: PEER_SETTINGS)."""
 from __future__ import annotations
 
 import argparse

@@ -121,7 +121,8 @@ def add_override(chamber: argparse._SubParsersAction) -> None:
     o = chamber.add_parser("override", help="override the thrust interlock for a while (hazardous: needs --yes; logged)")
     o.add_argument("--reason", help="why (logged with the override)")
     o.add_argument("--duration-s", type=within(0.0, InterlockConfig.override_max_s, "s"), default=60.0,
-                   help=f"how long it holds, s (default 60, at most {InterlockConfig.override_max_s:g}: an override ends)")
+                   help=f"how long it holds, s (default 60, at most {InterlockConfig.override_max_s:g}: "
+                        "an override ends)")
     o.add_argument("--clear", action="store_true", help="end an override in force instead")
     operator_options(o, "operator")
     o.set_defaults(func=cmd_override)

@@ -79,7 +79,8 @@ class Controls:
             targets = fault_targets(cfg.em.n_thrusters)
             self.fault_target = gui.add_dropdown("Target", targets, initial_value=targets[0])
             self.fault_kind = gui.add_dropdown("Kind", FAULT_KINDS, initial_value=FAULT_KINDS[0])
-            self.fault_value = gui.add_number("Value", 0.0, hint="bias, sigma, delay s, efficiency, arc A, leak Pa m^3/s or vent m^3/s")
+            self.fault_value = gui.add_number("Value", 0.0, hint="bias, sigma, delay s, efficiency, arc A, "
+                                                                 "leak Pa m^3/s or vent m^3/s")
             self.fault_duration = gui.add_number("Duration (s, 0 = until cleared)", 0.0, min=0.0)
             gui.add_button("Inject fault").on_click(lambda _e: self._fault())
         with gui.add_folder("Chamber and PPU", expand_by_default=False):

@@ -271,15 +271,16 @@ class RigNode:
 
     # --- publishing -----------------------------------------------------------------------------------------------
 
-    def _publish_reading(self, r: SensorReading, t: float, value: Reading, origin: str) -> None:
-        hw = origin == "hw"
+    def _publish_reading(self, r: SensorReading, t: float, value: Reading, source: str) -> None:
+        """`source` "hw" (a fitted face's own reading, on its hw/ key) or "sim"."""
+        hw = source == "hw"
         if r.kind == "sun":
             key = (self._sun_hw if hw else self._sun)[r.face]
         elif r.kind == "gyro":
             key = (self._gyro_hw if hw else self._gyro)[r.face]
         else:
             key = self._mag
-        self.node.publish(key, bus_messages.reading(r, t, value, "hw" if hw else "sim"))
+        self.node.publish(key, bus_messages.reading(r, t, value, source))
 
     def publish(self, tick: Tick) -> None:
         node, t0 = self.node, self.t0

@@ -38,6 +38,9 @@ from sessions.safing import Safing
 
 log = logging.getLogger(__name__)
 TICK_S = 0.1  # the procedure's own cycle: the FSW's 10 Hz design rate, five times the EM's 2 Hz
+FINAL = {"pass": "passed", "fail": "failed", "aborted": "aborted"}
+SAFE_WAIT_S = 5.0  # testbed s a run waits at its end for the EM to confirm every thruster off (ten 2 Hz cycles)
+PERMIT_WAIT_S = 5.0  # testbed s a procedure that fires thrusters waits for the interlock's permit before refusing
 
 
 def quiet_tick_s() -> float:
@@ -50,9 +53,6 @@ def quiet_tick_s() -> float:
     from rig.em import load_fswparam  # the EM's parameters (a dependency of fast mode only)
 
     return load_fswparam().cyc_period
-FINAL = {"pass": "passed", "fail": "failed", "aborted": "aborted"}
-SAFE_WAIT_S = 5.0  # testbed s a run waits at its end for the EM to confirm every thruster off (ten 2 Hz cycles)
-PERMIT_WAIT_S = 5.0  # testbed s a procedure that fires thrusters waits for the interlock's permit before refusing
 
 
 def ground_command(node: Node, t: float, command: str, int_arg: int = 0, args: tuple[float, ...] = ()) -> None:

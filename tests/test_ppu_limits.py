@@ -169,7 +169,7 @@ def test_a_simulated_arc_aborts_a_fast_run_on_its_red_limit(tmp_path: Path):
     hv_cmds = [msg for _t, msg in sf.messages({sf.key("actuator/ppu/cmd")})]
     assert hv_cmds and not hv_cmds[0].hv_on and hv_cmds[0].t - red.t < 0.5
     # The EM's reports after the red limit: off from one EM cycle on (its commands take effect then), and off at the
-    # end. (The run ends once the EM confirms, so there may be no cycle after that one: the stop leaves no tail.)
+    # end (the run ends once the EM confirms; the testbed's 1 s after the verdict, VERDICT_TAIL_S, keeps them off).
     after = red.t + 0.5 + 1e-6
     cmds = [msg for _t, msg in sf.messages({sf.key("actuator/thrusters/cmd")}) if msg.t > red.t]
     ppu = [msg for _t, msg in sf.messages({sf.key("actuator/ppu")}) if msg.t > red.t]

@@ -83,7 +83,7 @@ def test_intervals_cover_the_truth_at_their_stated_rate_over_seeds(tmp_path: Pat
     fewer, were the intervals honest, is under 1 %); honest intervals are also not much wider than the spread."""
     cfg = rig()
     want = true_torques(cfg, [1.0, 1.0])
-    covered, errors, widths = 0, [], []
+    covered, errors = 0, []
     for seed in range(16):
         path = tmp_path / f"s{seed}.mcap"
         write_identify_session(path, 200, seed=100 + seed, cfg=cfg, schedule=pulse_schedule(200, on_s=4.0))

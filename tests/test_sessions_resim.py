@@ -19,8 +19,9 @@ def rotating_session(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("resim")
     session = out / "rot.mcap"
     # no camera: the re-run reads the EM's registers and judges against the simulator's own truth (sim/truth)
-    r = subprocess.run(hil_argv("run", "ad-rotating", "--fast", "--no-camera", "--seed", "3", "--param", "duration_s=40",
-                                "--param", "converge_by_s=40", "--out", str(session), "--recordings", str(out),
+    r = subprocess.run(hil_argv("run", "ad-rotating", "--fast", "--no-camera", "--seed", "3",
+                                "--param", "duration_s=40", "--param", "converge_by_s=40",
+                                "--out", str(session), "--recordings", str(out),
                                 "--rendezvous", f"tcp/127.0.0.1:{free_loopback_port()}"),
                        capture_output=True, text=True, cwd=ROOT, timeout=400)
     assert session.exists(), r.stdout[-2000:] + r.stderr[-2000:]
