@@ -9,6 +9,7 @@ import logging
 import os
 import signal
 import threading
+import time
 from typing import TYPE_CHECKING, Callable
 
 if TYPE_CHECKING:
@@ -17,9 +18,25 @@ if TYPE_CHECKING:
 PR_SET_PDEATHSIG = 1  # linux/prctl.h
 
 
-def stop_on_signals() -> threading.Event:
+class StopEvent(threading.Event):
+    """A node process's stop request, whose `wait` wakes every `POLL_S` even when nothing has set it. Python runs a
+    signal handler only in the main thread, and the kernel may hand a SIGTERM to any thread of the process (one of
+    Zenoh's): the main thread, blocked in a plain `Event.wait()`, would then sleep through it, and the supervisor
+    would SIGKILL a node (a recorder mid-chunk) that was asked to stop cleanly."""
+
+    POLL_S = 0.2
+
+    def wait(self, timeout: float | None = None) -> bool:
+        end = None if timeout is None else time.monotonic() + timeout
+        while not super().wait(self.POLL_S if end is None else max(0.0, min(self.POLL_S, end - time.monotonic()))):
+            if end is not None and time.monotonic() >= end:
+                return False
+        return True
+
+
+def stop_on_signals() -> StopEvent:
     """An event set on SIGINT or SIGTERM (call from the main thread)."""
-    stop = threading.Event()
+    stop = StopEvent()
 
     def handler(signum: int, _frame: object) -> None:
         logging.getLogger(__name__).info("signal %s: stopping", signal.Signals(signum).name)

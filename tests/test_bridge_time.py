@@ -4,6 +4,7 @@ nodes die with its supervisor, SIGKILL included, and a second testbed on the sam
 
 from __future__ import annotations
 
+import ctypes
 import os
 import signal
 import subprocess
@@ -197,3 +198,18 @@ def test_second_testbed_refused_and_nodes_die_with_a_killed_supervisor(tmp_path,
             os.kill(p, signal.SIGKILL)
         sup.kill()
         sup.wait()
+
+
+def test_a_sigterm_any_thread_takes_stops_the_node_at_once(endpoint: str) -> None:
+    """The kernel may hand a node's SIGTERM to any of its threads (one of Zenoh's), while Python runs the handler
+    only in the main thread: the node still stops cleanly at once, not when the supervisor's SIGKILL comes."""
+    router = spawn_hil("router", "--listen", endpoint)
+    assert "listening" in router.stdout.readline(), router.stderr.read()
+    others = sorted(int(t) for t in os.listdir(f"/proc/{router.pid}/task") if int(t) != router.pid)
+    assert others, "a node has threads besides its main one"
+    assert ctypes.CDLL(None, use_errno=True).tgkill(router.pid, others[-1], signal.SIGTERM) == 0
+    try:
+        assert router.wait(5) == 0
+    except subprocess.TimeoutExpired:
+        raise AssertionError("a SIGTERM taken by another thread than the main one left the node running") from None
+    assert "signal SIGTERM: stopping" in router.stderr.read()

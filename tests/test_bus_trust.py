@@ -6,6 +6,7 @@ tests/test_bus_trust_netns.py.)"""
 from __future__ import annotations
 
 import argparse
+import subprocess
 import threading
 import time
 from dataclasses import replace
@@ -112,6 +113,8 @@ def test_hil_up_with_tls_joins_every_node_by_its_role_certificate(tmp_path, endp
                                        '[nodes]\nrun = ["session"]\n[recorder]\nenabled = false\ndir = "rec"\n')
     router = spawn_hil("router", "--listen", tls, "--tls", str(certs))
     assert "listening" in router.stdout.readline(), router.stderr.read()
+    said: list[str] = []  # drained, so a router that logs a lot never blocks on a full pipe
+    threading.Thread(target=lambda: said.extend(router.stderr), daemon=True).start()
     seen: set[str] = set()
     with Node("watch", Deployment(mode="client", connect=[tls], tls=certs)) as watch:  # the operator's certificate
         watch.subscribe(watch.keys.health("*"), lambda h, _k: seen.add(h.node), m.NodeHealth)
@@ -120,7 +123,11 @@ def test_hil_up_with_tls_joins_every_node_by_its_role_certificate(tmp_path, endp
         up.terminate()
         assert up.wait(30) == 0, up.stderr.read()[-2000:]
     router.terminate()
-    router.wait(10)
+    try:
+        router.wait(10)
+    except subprocess.TimeoutExpired:
+        raise AssertionError("hil router still running 10 s after SIGTERM; it said:\n" + "".join(said[-40:])) from None
+    assert router.returncode == 0, "".join(said[-40:])
 
 
 def test_tls_inputs_are_checked_in_one_line(tmp_path) -> None:
