@@ -224,6 +224,10 @@ class Supervisor:
                 except subprocess.TimeoutExpired:
                     child.proc.kill()
                     child.proc.wait()
+                    self.node.count("nodes_killed_at_stop")
+                    self.node.event("error", "node_killed", f"node {child.spec.name} did not stop within "
+                                    f"{child.spec.stop_timeout_s:g} s of SIGTERM: killed (SIGKILL), so it did not "
+                                    "close cleanly", node_name=child.spec.name)
                 child.log.close()
         self._children_down.set()
         if self._watch.is_alive():

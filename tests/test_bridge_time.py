@@ -8,6 +8,7 @@ import ctypes
 import os
 import signal
 import subprocess
+import sys
 import threading
 import time
 
@@ -213,3 +214,25 @@ def test_a_sigterm_any_thread_takes_stops_the_node_at_once(endpoint: str) -> Non
     except subprocess.TimeoutExpired:
         raise AssertionError("a SIGTERM taken by another thread than the main one left the node running") from None
     assert "signal SIGTERM: stopping" in router.stderr.read()
+
+
+def test_a_node_that_ignores_sigterm_is_killed_and_reported(make_node, tmp_path, monkeypatch) -> None:
+    """The staged stop SIGKILLs a node still running after its stop timeout, and says so: counted, and an error
+    event on the bus (so a recording that ends without the node's clean close shows why)."""
+    from bridge.supervisor import NodeSpec, Supervisor
+
+    events: list[m.SessionEvent] = []
+    watch = make_node("watch")
+    watch.subscribe(watch.keys.session("event"), lambda e, _k: events.append(e), m.SessionEvent)
+    sup = Supervisor(make_node("supervisor"), tmp_path)
+    stubborn = "import signal, time; signal.signal(signal.SIGTERM, signal.SIG_IGN); print('up', flush=True); " \
+               "time.sleep(60)"
+    monkeypatch.setattr(sup, "argv", lambda spec: [sys.executable, "-c", stubborn])
+    sup.add(NodeSpec("stubborn", [], restart=False, stop_timeout_s=0.5))
+    sup.start()
+    wait_for(lambda: "up" in (tmp_path / "stubborn.log").read_text())
+    t0 = time.monotonic()
+    sup.stop()
+    assert time.monotonic() - t0 < 5
+    assert sup.node.counters["nodes_killed_at_stop"] == 1
+    wait_for(lambda: any(e.kind == "node_killed" and e.data["node_name"] == "stubborn" for e in events))
