@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import ctypes
 import logging
+import math
 import os
 import signal
 import threading
@@ -27,10 +28,12 @@ class StopEvent(threading.Event):
     POLL_S = 0.2
 
     def wait(self, timeout: float | None = None) -> bool:
-        end = None if timeout is None else time.monotonic() + timeout
-        while not super().wait(self.POLL_S if end is None else max(0.0, min(self.POLL_S, end - time.monotonic()))):
-            if end is not None and time.monotonic() >= end:
+        end = math.inf if timeout is None else time.monotonic() + timeout
+        while not self.is_set():
+            left = end - time.monotonic()
+            if left <= 0:
                 return False
+            super().wait(min(self.POLL_S, left))
         return True
 
 

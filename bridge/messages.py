@@ -19,7 +19,8 @@ fail to decode like any malformed payload. Decoding is bounded (`max_bytes` per 
 nesting where free-form content can nest, elsewhere the type's own schema; anything nested past the decoder's
 recursion, an unknown field the schema would skip included, is a decode error too), and `encode` refuses
 (InvalidMessage) a message that would not decode, so no node ever publishes a `null` for a number (msgspec writes
-NaN and infinities as `null`) or a value beyond its range. The ranges are the rig's physical envelope with margin (a 10 rev/s spin, a 10 mT field), not the procedure limits, which are tighter.
+NaN and infinities as `null`) or a value beyond its range. The ranges are the rig's physical envelope with margin
+(a 10 rev/s spin, a 10 mT field), not the procedure limits, which are tighter.
 """
 
 from __future__ import annotations

@@ -17,6 +17,7 @@ import pytest
 from bridge import Deployment, Node
 from bridge import messages as m
 from bridge.routing import Router, RoutingConfig
+from bridge.supervisor import NodeSpec, Supervisor
 from conftest import run_hil, spawn_hil, wait_for
 from test_bridge_routing import StampClock
 from sessions.procedures import PROCEDURES
@@ -219,8 +220,6 @@ def test_a_sigterm_any_thread_takes_stops_the_node_at_once(endpoint: str) -> Non
 def test_a_node_that_ignores_sigterm_is_killed_and_reported(make_node, tmp_path, monkeypatch) -> None:
     """The staged stop SIGKILLs a node still running after its stop timeout, and says so: counted, and an error
     event on the bus (so a recording that ends without the node's clean close shows why)."""
-    from bridge.supervisor import NodeSpec, Supervisor
-
     events: list[m.SessionEvent] = []
     watch = make_node("watch")
     watch.subscribe(watch.keys.session("event"), lambda e, _k: events.append(e), m.SessionEvent)
