@@ -7,6 +7,7 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import os
 import sys
 import threading
 import time
@@ -224,6 +225,10 @@ def build_parser(argv: Sequence[str] | None = None) -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run one `hil` command. Every error ends as one line on stderr naming the input and the fix (bridge.errors):
     exit 2 for bad input, 1 for anything unexpected (traceback only with -v), 130 on Ctrl-C."""
+    # Before anything imports numpy (no command does at import): the nodes' linear algebra is 3x3 to 7x7, and
+    # OpenBLAS's idle worker threads spin for a while after each call, so one node's BLAS pool takes CPU from the
+    # others; the nodes a supervisor starts inherit it. An operator's own value is kept.
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     try:
         parser = build_parser(argv)
     except PluginError as exc:
