@@ -26,7 +26,7 @@ from bridge.commands import PluginError, bus_options, finite_float, registrars
 from bridge.deployment import Deployment
 from bridge.errors import InputError, explain, positional_names, zenoh_text
 from bridge.keys import Keys
-from bridge.lifecycle import setup_logging, stop_on_signals
+from bridge.lifecycle import closable_stdout, setup_logging, stop_on_signals
 from bridge.node import Node
 from bridge.peers import live_peers
 
@@ -93,6 +93,7 @@ def cmd_echo(args: argparse.Namespace) -> int:
     bad_field: list[str] = []
     windows: dict[str, deque[float]] = {}
     stop = stop_on_signals()
+    out = closable_stdout()  # its reader gone (`hil echo ... | head`), echo has nothing left to do
 
     def show(msg: m.Msg, k: str) -> None:
         nonlocal seen
@@ -124,7 +125,7 @@ def cmd_echo(args: argparse.Namespace) -> int:
         node.subscribe(key, show)
         deadline = time.monotonic() + args.timeout if args.timeout else None
         report_at = time.monotonic() + 1.0
-        while not (done.is_set() or stop.is_set()):
+        while not (done.is_set() or stop.is_set() or out.closed.is_set()):
             if deadline and time.monotonic() > deadline:
                 break
             done.wait(0.1)
@@ -229,6 +230,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     # OpenBLAS's idle worker threads spin for a while after each call, so one node's BLAS pool takes CPU from the
     # others; the nodes a supervisor starts inherit it. An operator's own value is kept.
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+    closable_stdout()  # a reader that goes away (`| head`) ends the output, not the command
     try:
         parser = build_parser(argv)
     except PluginError as exc:

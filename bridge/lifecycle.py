@@ -1,6 +1,7 @@
 """Process lifetime for node commands: one stop event set by SIGINT/SIGTERM, so every node shuts down the same
 clean way (close the recording, undeclare the liveliness token) whether stopped by Ctrl-C or by the supervisor;
-and children that die with the process that started them, however it dies."""
+children that die with the process that started them, however it dies; and a standard output whose reader may
+go away (`hil echo ... | head`) without taking the command, or a testbed's recording, down with it."""
 
 from __future__ import annotations
 
@@ -9,9 +10,10 @@ import logging
 import math
 import os
 import signal
+import sys
 import threading
 import time
-from typing import TYPE_CHECKING, Callable
+from typing import TYPE_CHECKING, Any, Callable, TextIO
 
 if TYPE_CHECKING:
     from bridge.clock import Clock
@@ -54,6 +56,51 @@ def stop_clock_with(stop: threading.Event, clock: "Clock") -> None:
     """End `clock`'s waits once `stop` is set: a fast-mode participant blocked on a time its master will never give
     (the master stopped first) must still stop."""
     threading.Thread(target=lambda: (stop.wait(), clock.stop()), name="clock-stop", daemon=True).start()
+
+
+class ClosableStdout:
+    """`sys.stdout` for a command whose reader may go away. Python ignores SIGPIPE, so a write to a closed pipe raises
+    BrokenPipeError wherever it happens: in a subscription's handler (a procedure's progress line) that would skip
+    the rest of the handler, a `hil run` would never see its verdict and its fast testbed would step on for ever.
+    Here the first such write points file descriptor 1 at /dev/null (what is still buffered goes there too, so
+    the interpreter's last flush cannot fail either) and sets `closed`: the output ends, the command goes on
+    (`hil run` to its verdict and a complete recording), and a command that exists only to print (`hil echo`)
+    watches `closed` to stop."""
+
+    def __init__(self, stream: TextIO) -> None:
+        self._stream = stream
+        self.closed = threading.Event()
+
+    def _lost(self) -> None:
+        if not self.closed.is_set():
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, self._stream.fileno())
+            os.close(devnull)
+            self.closed.set()
+
+    def write(self, text: str) -> int:
+        try:
+            return self._stream.write(text)
+        except BrokenPipeError:
+            self._lost()
+            return len(text)
+
+    def flush(self) -> None:
+        try:
+            self._stream.flush()
+        except BrokenPipeError:
+            self._lost()
+            self._stream.flush()  # now into /dev/null: the buffer empties
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._stream, name)
+
+
+def closable_stdout() -> ClosableStdout:
+    """Put a ClosableStdout in place of `sys.stdout` (once per process; `hil` does it for every command)."""
+    if not isinstance(sys.stdout, ClosableStdout):
+        sys.stdout = ClosableStdout(sys.stdout)
+    return sys.stdout
 
 
 def setup_logging(verbose: bool = False) -> None:

@@ -219,3 +219,24 @@ def test_zenoh_json5_config_passes_through(tmp_path, endpoint: str) -> None:
         assert "host" in json.loads(out.stdout)
     finally:
         host.close()
+
+
+def test_echo_whose_reader_goes_away_ends_quietly(endpoint: str) -> None:
+    # `hil echo ... | head -1`: once nothing reads its output, echo has nothing left to do. It used to go on for
+    # ever, a traceback per message on stderr (BrokenPipeError in the subscription's handler).
+    router = spawn_hil("router", "--listen", endpoint)
+    talker = echo = None
+    try:
+        assert "listening" in router.stdout.readline()
+        talker = subprocess.Popen([sys.executable, "-c", PUBLISHER, endpoint], cwd=ROOT)
+        echo = spawn_hil("echo", "sim/truth/attitude", "--json", "--connect", endpoint, "--timeout", "60")
+        assert json.loads(echo.stdout.readline())["type"] == "truth.attitude"
+        echo.stdout.close()
+        assert echo.wait(timeout=20) == 0
+        err = echo.stderr.read()
+        assert "Traceback" not in err and "BrokenPipe" not in err, err
+    finally:
+        for p in (echo, talker, router):
+            if p:
+                p.kill()
+                p.wait()

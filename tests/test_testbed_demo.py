@@ -180,3 +180,27 @@ def test_vision_killed_restarted_truth_falls_back(tmp_path: Path, endpoint: str)
     sim_t = sorted(x["t"] for x in topics["tsat/rig1/sim/truth/attitude"])
     assert max_gap(sim_t) < 0.05
     assert len(sim_t) >= 0.95 * (sim_t[-1] - sim_t[0]) * 100
+
+
+def test_run_whose_reader_goes_away_still_reaches_its_verdict(tmp_path: Path, endpoint: str) -> None:
+    # `hil run ... | head -2`: the output's reader leaves after two lines. A progress line written after that
+    # raised BrokenPipeError inside the status handler, so the verdict was never seen and the fast testbed
+    # stepped on for ever. Now the output ends there and the run goes on to its verdict and a whole recording.
+    out = tmp_path / "s.mcap"
+    run = subprocess.Popen(hil_argv("run", "ad-static", "--fast", "--no-camera", "--param", "duration_s=3",
+                                    "--param", "converge_by_s=3", "--rendezvous", endpoint,
+                                    "--recordings", str(tmp_path), "--out", str(out)),
+                           cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    for _ in range(2):
+        run.stdout.readline()
+    run.stdout.close()
+    try:
+        run.wait(timeout=120)
+    finally:
+        run.kill()
+    err = run.stderr.read()
+    run.stderr.close()
+    assert "Traceback" not in err and "BrokenPipe" not in err, err
+    statuses = [x for x in read_session(out)["tsat/rig1/session/procedure"] if x["procedure"] == "ad-static"]
+    assert statuses[-1]["state"] in ("passed", "failed") and statuses[-1]["verdict"] in ("pass", "fail"), statuses[-1]
+    assert run.returncode == (0 if statuses[-1]["verdict"] == "pass" else 1)
