@@ -6,6 +6,7 @@ go away (`hil echo ... | head`) without taking the command, or a testbed's recor
 from __future__ import annotations
 
 import ctypes
+import errno
 import logging
 import math
 import os
@@ -40,15 +41,18 @@ class StopEvent(threading.Event):
 
 
 def stop_on_signals() -> StopEvent:
-    """An event set on SIGINT or SIGTERM (call from the main thread)."""
+    """An event set on SIGINT, SIGTERM or SIGHUP (call from the main thread). SIGHUP is a terminal or an SSH
+    session that went away: by default it kills at once, and a supervisor killed so takes its nodes with it
+    (their death signal), the recording cut short mid-chunk; the staged stop, an abort's thrusters off first and
+    the recording closed whole last, is the safe answer to an operator who is no longer there."""
     stop = StopEvent()
 
     def handler(signum: int, _frame: object) -> None:
         logging.getLogger(__name__).info("signal %s: stopping", signal.Signals(signum).name)
         stop.set()
 
-    signal.signal(signal.SIGINT, handler)
-    signal.signal(signal.SIGTERM, handler)
+    for signum in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+        signal.signal(signum, handler)
     return stop
 
 
@@ -59,19 +63,21 @@ def stop_clock_with(stop: threading.Event, clock: "Clock") -> None:
 
 
 class ClosableStdout:
-    """`sys.stdout` for a command whose reader may go away. Python ignores SIGPIPE, so a write to a closed pipe raises
-    BrokenPipeError wherever it happens: in a subscription's handler (a procedure's progress line) that would skip
-    the rest of the handler, a `hil run` would never see its verdict and its fast testbed would step on for ever.
-    Here the first such write points file descriptor 1 at /dev/null (what is still buffered goes there too, so
-    the interpreter's last flush cannot fail either) and sets `closed`: the output ends, the command goes on
-    (`hil run` to its verdict and a complete recording), and a command that exists only to print (`hil echo`)
-    watches `closed` to stop."""
+    """`sys.stdout` for a command whose reader may go away. Python ignores SIGPIPE, so a write to a closed pipe
+    raises BrokenPipeError (to a terminal that hung up, EIO) wherever it happens: in a subscription's handler (a
+    procedure's progress line) it skipped the rest of the handler, so a `hil run` never saw its verdict and its
+    fast testbed stepped on for ever. Here the first such write points file descriptor 1 at /dev/null (what is
+    still buffered goes there too, so the interpreter's last flush cannot fail either) and sets `closed`: the
+    output ends, the command goes on (`hil run` to its verdict and a complete recording), and a command that
+    exists only to print (`hil echo`) watches `closed` to stop."""
 
     def __init__(self, stream: TextIO) -> None:
         self._stream = stream
         self.closed = threading.Event()
 
-    def _lost(self) -> None:
+    def _lost(self, exc: OSError) -> None:
+        if exc.errno not in (errno.EPIPE, errno.EIO):
+            raise exc
         if not self.closed.is_set():
             devnull = os.open(os.devnull, os.O_WRONLY)
             os.dup2(devnull, self._stream.fileno())
@@ -81,15 +87,15 @@ class ClosableStdout:
     def write(self, text: str) -> int:
         try:
             return self._stream.write(text)
-        except BrokenPipeError:
-            self._lost()
+        except OSError as exc:
+            self._lost(exc)
             return len(text)
 
     def flush(self) -> None:
         try:
             self._stream.flush()
-        except BrokenPipeError:
-            self._lost()
+        except OSError as exc:
+            self._lost(exc)
             self._stream.flush()  # now into /dev/null: the buffer empties
 
     def __getattr__(self, name: str) -> Any:

@@ -204,3 +204,30 @@ def test_run_whose_reader_goes_away_still_reaches_its_verdict(tmp_path: Path, en
     statuses = [x for x in read_session(out)["tsat/rig1/session/procedure"] if x["procedure"] == "ad-static"]
     assert statuses[-1]["state"] in ("passed", "failed") and statuses[-1]["verdict"] in ("pass", "fail"), statuses[-1]
     assert run.returncode == (0 if statuses[-1]["verdict"] == "pass" else 1)
+
+
+def test_a_hangup_stops_the_testbed_cleanly(tmp_path: Path, endpoint: str) -> None:
+    # The operator's terminal or SSH session goes away mid-run: SIGHUP. By default it killed the supervisor at
+    # once, its nodes with it (their death signal), and the recording ended mid-chunk without its summary. Now a
+    # hangup is a stop like Ctrl-C: the procedure's node first, the recorder last, the recording whole.
+    out = tmp_path / "s.mcap"
+    run = subprocess.Popen(hil_argv("run", "ad-static", "--fast", "--no-camera", "--param", "duration_s=300",
+                                    "--rendezvous", endpoint, "--recordings", str(tmp_path), "--out", str(out)),
+                           cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        while "observe" not in (line := run.stdout.readline()):
+            assert line, run.stderr.read()
+        nodes = [int(p) for p in subprocess.run(["ps", "-o", "pid=", "--ppid", str(run.pid)], capture_output=True,
+                                                text=True).stdout.split()]
+        assert len(nodes) >= 5
+        run.send_signal(signal.SIGHUP)
+        said, err = run.communicate(timeout=120)
+    finally:
+        run.kill()
+        run.wait()
+    assert "verdict: none (stopped)" in said and run.returncode == 1, said[-2000:]
+    assert "Traceback" not in err, err
+    assert not [p for p in nodes if os.path.exists(f"/proc/{p}")]  # each stopped, and reaped by the supervisor
+    with out.open("rb") as f:
+        summary = make_reader(f).get_summary()
+    assert summary is not None and summary.statistics.message_count > 1000  # closed whole: summary and index
