@@ -6,7 +6,8 @@ because the GIL would otherwise make the truth simulator's deadline hostage to t
 `<log_dir>/<name>.log`. Each child runs in its own session (a Ctrl-C in the terminal reaches the supervisor, which
 stops the nodes in order) and dies with the supervisor however the supervisor dies (PR_SET_PDEATHSIG). A child that
 exits while the testbed runs is restarted after a back-off that doubles per crash (0.5 s up to 10 s) and resets
-once it has stayed up for 30 s; each death and restart is a SessionEvent, so it is in the recording. A child writes
+once it has stayed up for 30 s, unless its spec says `restart=False` (a node the run cannot outlive: `ended` then
+says how it ended); each death and restart is a SessionEvent, so it is in the recording. A child writes
 its output into a pipe, copied into its log by the supervisor (`_LogSink`): a log on a full disk never fails the
 node, and its lines then go to the supervisor's stderr, which a `log_fault` event says.
 """
@@ -103,6 +104,7 @@ class _Child:
     started: float = 0.0
     backoff_s: float = 0.5
     restarts: int = 0
+    ended: str | None = None  # how a child that is not restarted ended ("signal SIGKILL", "exit code 1")
     next_start: float = 0.0
     log: object = None
 
@@ -176,6 +178,7 @@ class Supervisor:
             child.proc = None
             how = f"signal {signal.Signals(-code).name}" if code < 0 else f"exit code {code}"
             if not child.spec.restart:
+                child.ended = how
                 self.node.event("info" if code == 0 else "error", "node_exited",
                                 f"node {child.spec.name} ended ({how})", node_name=child.spec.name, code=code)
                 return
@@ -192,19 +195,10 @@ class Supervisor:
             self.node.event("warning", "node_restarted", f"node {child.spec.name} restarted "
                             f"(restart {child.restarts})", node_name=child.spec.name, restarts=child.restarts)
 
-    def wait(self, name: str, timeout: float | None = None) -> int | None:
-        """Wait for one non-restarting node to finish; its exit code (None on timeout)."""
-        end = None if timeout is None else time.monotonic() + timeout
-        while end is None or time.monotonic() < end:
-            child = self._children[name]
-            with self._lock:
-                if child.proc is None and not child.spec.restart:
-                    return 0
-                if child.proc is not None and child.proc.poll() is not None and not child.spec.restart:
-                    return child.proc.returncode
-            if self._stop.wait(0.1):
-                return None
-        return None
+    def ended(self, name: str) -> str | None:
+        """How a node that is not restarted ended ("signal SIGKILL", "exit code 1"); None while it runs."""
+        with self._lock:
+            return self._children[name].ended
 
     def stop(self, stages: list[list[str]] | None = None) -> None:
         """Stop every node with SIGTERM (SIGKILL after its timeout): stage by stage, the nodes of one stage all at

@@ -135,6 +135,16 @@ def run_testbed(cfg: TestbedConfig, out: Path | None, procedure: str | None, par
     held = cfg.fast and procedure and "session" in specs
     if held:
         specs["session"] = replace(specs["session"], argv=[*specs["session"].argv, "--hold"])
+    # Nodes the run cannot outlive, so never restarted: the session manager holds the procedure (a new one knows
+    # nothing of it, and the verdict would never come), and in fast mode the rig owns testbed time (a new one starts
+    # the simulation again at t = 0, under nodes already past it). Their death ends the run, said and recorded.
+    vital: dict[str, str] = {}
+    if procedure and "session" in specs:
+        vital["session"] = "its procedure is lost"
+    if cfg.fast and "rig" in specs:
+        vital["rig"] = "the fast clock's master: its simulation and testbed time are lost"
+    for name in vital:
+        specs[name] = replace(specs[name], restart=False)
     for name in START_ORDER:
         if name in specs:
             sup.add(specs[name])
@@ -172,17 +182,18 @@ def run_testbed(cfg: TestbedConfig, out: Path | None, procedure: str | None, par
                     log_sent(node, hazard, sent, sent.operator, node.keys.session("operator"))
                     hazard = None  # logged once, however often the request is repeated
                 acked.wait(2.0)
-            while not (done.is_set() or stop.is_set()):
+            lost = None
+            while not (done.is_set() or stop.is_set() or (lost := _vital_lost(sup, vital))):
                 done.wait(0.2)
                 _report_strangers(node, strangers)
             final = next((s for s in reversed(statuses) if s.state in FINAL_STATES), None)
-            print(f"verdict: {final.verdict if final else 'none (stopped)'}", flush=True)
+            print(f"verdict: {final.verdict if final else 'none (' + (lost or 'stopped') + ')'}", flush=True)
             code = 0 if final and final.verdict == "pass" else 1
             if final is not None:
                 _run_on(node, final.t + VERDICT_TAIL_S, stop)
         else:
             start = None
-            while not stop.is_set():
+            while not (stop.is_set() or _vital_lost(sup, vital)):
                 now = node.now()
                 start = now if start is None else start
                 if duration is not None and now - start >= duration:
@@ -196,6 +207,16 @@ def run_testbed(cfg: TestbedConfig, out: Path | None, procedure: str | None, par
         if session_file:
             print(f"session recorded: {session_file}", flush=True)
     return code
+
+
+def _vital_lost(sup: Supervisor, vital: dict[str, str]) -> str | None:
+    """Whether a node the run cannot outlive has ended: then said on stderr (its event is already recorded)."""
+    for name, why in vital.items():
+        if (how := sup.ended(name)) is not None:
+            lost = f"node {name} ended ({how}) mid-run, {why}"
+            print(f"hil: {lost}; the testbed stops", file=sys.stderr, flush=True)
+            return lost
+    return None
 
 
 def _report_strangers(node: Node, said: list[float]) -> None:

@@ -11,6 +11,7 @@ import time
 from collections import defaultdict
 from pathlib import Path
 
+import pytest
 from mcap.reader import make_reader
 
 from bridge import Deployment, Node, free_loopback_port
@@ -182,15 +183,28 @@ def test_vision_killed_restarted_truth_falls_back(tmp_path: Path, endpoint: str)
     assert len(sim_t) >= 0.95 * (sim_t[-1] - sim_t[0]) * 100
 
 
+def start_run(tmp_path: Path, endpoint: str, duration_s: float) -> tuple[subprocess.Popen, Path]:
+    """`hil run ad-static --fast --no-camera` for `duration_s` of testbed time, its output and errors piped, and
+    where it records."""
+    out = tmp_path / "s.mcap"
+    run = subprocess.Popen(hil_argv("run", "ad-static", "--fast", "--no-camera", "--param", f"duration_s={duration_s}",
+                                    "--param", f"converge_by_s={duration_s}", "--rendezvous", endpoint,
+                                    "--recordings", str(tmp_path), "--out", str(out)),
+                           cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    return run, out
+
+
+def observing(run: subprocess.Popen) -> None:
+    """Read the run's output until its procedure observes (its nodes all up, the procedure under way)."""
+    while "observe" not in (line := run.stdout.readline()):
+        assert line, run.stderr.read()
+
+
 def test_run_whose_reader_goes_away_still_reaches_its_verdict(tmp_path: Path, endpoint: str) -> None:
     # `hil run ... | head -2`: the output's reader leaves after two lines. A progress line written after that
     # raised BrokenPipeError inside the status handler, so the verdict was never seen and the fast testbed
     # stepped on for ever. Now the output ends there and the run goes on to its verdict and a whole recording.
-    out = tmp_path / "s.mcap"
-    run = subprocess.Popen(hil_argv("run", "ad-static", "--fast", "--no-camera", "--param", "duration_s=3",
-                                    "--param", "converge_by_s=3", "--rendezvous", endpoint,
-                                    "--recordings", str(tmp_path), "--out", str(out)),
-                           cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    run, out = start_run(tmp_path, endpoint, 3)
     for _ in range(2):
         run.stdout.readline()
     run.stdout.close()
@@ -210,13 +224,9 @@ def test_a_hangup_stops_the_testbed_cleanly(tmp_path: Path, endpoint: str) -> No
     # The operator's terminal or SSH session goes away mid-run: SIGHUP. By default it killed the supervisor at
     # once, its nodes with it (their death signal), and the recording ended mid-chunk without its summary. Now a
     # hangup is a stop like Ctrl-C: the procedure's node first, the recorder last, the recording whole.
-    out = tmp_path / "s.mcap"
-    run = subprocess.Popen(hil_argv("run", "ad-static", "--fast", "--no-camera", "--param", "duration_s=300",
-                                    "--rendezvous", endpoint, "--recordings", str(tmp_path), "--out", str(out)),
-                           cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    run, out = start_run(tmp_path, endpoint, 300)
     try:
-        while "observe" not in (line := run.stdout.readline()):
-            assert line, run.stderr.read()
+        observing(run)
         nodes = [int(p) for p in subprocess.run(["ps", "-o", "pid=", "--ppid", str(run.pid)], capture_output=True,
                                                 text=True).stdout.split()]
         assert len(nodes) >= 5
@@ -231,3 +241,26 @@ def test_a_hangup_stops_the_testbed_cleanly(tmp_path: Path, endpoint: str) -> No
     with out.open("rb") as f:
         summary = make_reader(f).get_summary()
     assert summary is not None and summary.statistics.message_count > 1000  # closed whole: summary and index
+
+
+@pytest.mark.parametrize("node, command", [("session", "session-manager"), ("rig", "rig run")])
+def test_a_node_the_run_cannot_outlive_ends_it(tmp_path: Path, endpoint: str, node: str, command: str) -> None:
+    # The session manager holds the procedure and, in fast mode, the rig owns testbed time: restarted, the first
+    # knew nothing of the procedure (the run waited for ever for its verdict) and the second started the
+    # simulation again at t = 0 under nodes already past it. Now either's death ends the run, said and recorded.
+    run, out = start_run(tmp_path, endpoint, 300)
+    try:
+        observing(run)
+        children = subprocess.run(["ps", "-o", "pid=,args=", "--ppid", str(run.pid)], capture_output=True,
+                                  text=True).stdout.splitlines()
+        victim = next(int(c.split()[0]) for c in children if f"bridge.cli {command} " in c)
+        os.kill(victim, signal.SIGKILL)
+        said, err = run.communicate(timeout=120)
+    finally:
+        run.kill()
+        run.wait()
+    assert run.returncode == 1 and f"verdict: none (node {node} ended (signal SIGKILL) mid-run" in said, said
+    assert f"hil: node {node} ended (signal SIGKILL)" in err and "Traceback" not in err, err
+    events = read_session(out)["tsat/rig1/session/event"]
+    assert [e for e in events if e["kind"] == "node_exited" and e["data"]["node_name"] == node]
+    assert not [e for e in events if e["kind"] == "node_restarted"]
