@@ -200,13 +200,25 @@ class Node:
             if len(entries) >= BATCH_MAX_ENTRIES:
                 self.flush()
             return
-        pub = self.publisher(key)
-        with self._pub_lock:  # the sequence number and the put in one order, whichever thread publishes
-            seq = self.published[key] + 1
-            pub.put(payload, attachment=f"{self.instance}|{self.name}|{seq}".encode())
-            self.published[key] = seq
-            self._changed()
+        try:
+            pub = self.publisher(key)
+            with self._pub_lock:  # the sequence number and the put in one order, whichever thread publishes
+                seq = self.published[key] + 1
+                pub.put(payload, attachment=f"{self.instance}|{self.name}|{seq}".encode())
+                self.published[key] = seq
+                self._changed()
+        except zenoh.ZError:
+            self._dropped_at_close()
+            return
         self.counters["puts"] += 1
+
+    def _dropped_at_close(self) -> None:
+        """In an `except zenoh.ZError` around a put: one that failed because `close()` is undeclaring this node's
+        publishers (a handler still running as the node stops: the encoder finishing its frame) loses only what it
+        put, counted as `dropped_at_close`; any other failure is raised."""
+        if not self._closed.is_set():
+            raise
+        self.counters["dropped_at_close"] += 1
 
     @contextmanager
     def batch(self) -> Iterator[None]:
@@ -231,15 +243,19 @@ class Node:
         if not entries:
             return
         self._local.batch = []
-        pub = self.publisher(self.keys.batch(self.name))
-        with self._pub_lock:  # sequence numbers in put order, as for a single put
-            body = []
-            for key, payload in entries:
-                seq = self.published[key] + 1
-                self.published[key] = seq
-                body.append((key, seq, msgspec.Raw(payload)))
-            pub.put(msgspec.json.encode(body), attachment=f"{self.instance}|{self.name}|0".encode())
-            self._changed()
+        try:
+            pub = self.publisher(self.keys.batch(self.name))
+            with self._pub_lock:  # sequence numbers in put order, as for a single put
+                body = []
+                for key, payload in entries:
+                    seq = self.published[key] + 1
+                    self.published[key] = seq
+                    body.append((key, seq, msgspec.Raw(payload)))
+                pub.put(msgspec.json.encode(body), attachment=f"{self.instance}|{self.name}|0".encode())
+                self._changed()
+        except zenoh.ZError:
+            self._dropped_at_close()
+            return
         self.counters["batches_out"] += 1
         self.counters["puts"] += 1
 

@@ -240,3 +240,37 @@ def test_echo_whose_reader_goes_away_ends_quietly(endpoint: str) -> None:
             if p:
                 p.kill()
                 p.wait()
+
+
+def test_a_handler_still_running_as_its_node_closes_loses_only_its_put(endpoint: str) -> None:
+    # The vision encoder stopped mid-frame: close() undeclared the publishers while the frame's handler ran on, and
+    # its batch's put raised "Undeclared publisher" out of the subscription (a traceback in the node's log). Now
+    # that put is lost, counted, and nothing raises.
+    talker = Node("talker", Deployment(rendezvous=endpoint))
+    node = Node("slow", Deployment(rendezvous=endpoint))
+    running, closing = threading.Event(), threading.Event()
+    done: list[str] = []
+
+    def slow(msg: m.SunSensor, _key: str) -> None:
+        running.set()
+        closing.wait(10)
+        time.sleep(0.3)  # close() is past its subscribers by now, undeclaring the publishers
+        node.publish(node.keys.sun(2), m.SunSensor(t=msg.t, face=2, voltage_mv=1.0))
+        done.append("published")
+
+    try:
+        node.subscribe(node.keys.sun(1), slow, m.SunSensor)
+        node.publisher(node.keys.sun(2))
+        deadline = time.monotonic() + 10
+        while not running.is_set() and time.monotonic() < deadline:  # until the two have linked up
+            with talker.batch():  # the encoder's frames come batched: the handler's put is its batch's flush
+                talker.publish(talker.keys.sun(1), m.SunSensor(t=1.0, face=1, voltage_mv=1.0))
+            running.wait(0.2)
+        assert running.is_set()
+        closing.set()
+        node.close()
+        wait_for(lambda: done)
+    finally:
+        node.close()
+        talker.close()
+    assert node.counters["dropped_at_close"] >= 1 and node.counters["callback_errors"] == 0

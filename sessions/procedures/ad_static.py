@@ -102,7 +102,8 @@ def observe_attitude_determination(ctx, p: dict[str, Any]) -> None:
     ctx.check("estimates to the end", last >= t0 + p["duration_s"] - p["telemetry_timeout_s"],
               f"{t.size} estimates, the last at {last - t0:.1f} s of {p['duration_s']:g} s"
               + ("" if last >= t0 + p["duration_s"] - p["telemetry_timeout_s"] else
-                 ": the estimate stopped (a NaN filter state is not sent, EM event tlm_send_error)"))
+                 ": the estimate stopped (the events say why: an EM that died or restarted, or a NaN filter state,"
+                 " which the link does not send: tlm_send_error)"))
     for what, err, tol, unit in (("attitude", att, p["att_tol_deg"], "deg"),
                                  ("rate", rate, p["rate_tol_deg_s"], "deg/s")):
         conv = converged_s(t, np.abs(err) < tol, t0)
