@@ -196,9 +196,11 @@ class Supervisor:
                             f"(restart {child.restarts})", node_name=child.spec.name, restarts=child.restarts)
 
     def ended(self, name: str) -> str | None:
-        """How a node that is not restarted ended ("signal SIGKILL", "exit code 1"); None while it runs."""
+        """How a node that is not restarted ended ("signal SIGKILL", "exit code 1"); None while it runs (or if
+        this supervisor has no such node)."""
         with self._lock:
-            return self._children[name].ended
+            child = self._children.get(name)
+            return child.ended if child is not None else None
 
     def stop(self, stages: list[list[str]] | None = None) -> None:
         """Stop every node with SIGTERM (SIGKILL after its timeout): stage by stage, the nodes of one stage all at

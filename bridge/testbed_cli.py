@@ -27,6 +27,7 @@ from bridge.lifecycle import stop_on_signals
 from bridge.node import Node
 from bridge.peers import wait_for_peer, wait_for_subscribers
 from bridge.routing import CHANNELS, Router, RoutingConfig
+from bridge.safing import Safing
 from bridge.supervisor import Supervisor
 from bridge.testbed import ALL_NODES, NODE_NAMES, TestbedConfig
 
@@ -39,6 +40,9 @@ FINAL_STATES = ("passed", "failed", "aborted", "error")
 # verdict caused (after an abort, the EM's next two 2 Hz cycles commanding every thruster off), the same in every
 # run, however fast the machine stops the nodes.
 VERDICT_TAIL_S = 1.0
+# Testbed seconds the supervisor keeps making the EM safe, when the session manager ended mid-procedure, before it
+# stops the nodes unconfirmed: five sends (bridge.safing.RESEND_S), ten of the EM's 2 Hz cycles.
+SAFE_WAIT_S = 5.0
 
 
 def cmd_route(args: argparse.Namespace) -> int:
@@ -91,7 +95,8 @@ def run_testbed(cfg: TestbedConfig, out: Path | None, procedure: str | None, par
     passes True. Either way its start is logged as a hazardous command."""
     start = m.OperatorCommand(t=0.0, source="sim", action="start_procedure", args={"name": procedure, "params": params},
                               operator=getpass.getuser())
-    hazard = Hazards.load(em=EMConfig.load(cfg.rig_config)).hazard(start) if procedure else None
+    em = EMConfig.load(cfg.rig_config)
+    hazard = Hazards.load(em=em).hazard(start) if procedure else None
     confirm(hazard, start, yes)
     dep = cfg.deployment
     if dep.embedded and not _port_free(dep.rendezvous):
@@ -187,6 +192,8 @@ def run_testbed(cfg: TestbedConfig, out: Path | None, procedure: str | None, par
                 done.wait(0.2)
                 _report_strangers(node, strangers)
             final = next((s for s in reversed(statuses) if s.state in FINAL_STATES), None)
+            if final is None and sup.ended("session") is not None:
+                _make_safe(node, em, stop)
             print(f"verdict: {final.verdict if final else 'none (' + (lost or 'stopped') + ')'}", flush=True)
             code = 0 if final and final.verdict == "pass" else 1
             if final is not None:
@@ -207,6 +214,22 @@ def run_testbed(cfg: TestbedConfig, out: Path | None, procedure: str | None, par
         if session_file:
             print(f"session recorded: {session_file}", flush=True)
     return code
+
+
+def _make_safe(node: Node, em: EMConfig, stop: threading.Event) -> None:
+    """The session manager ended mid-procedure, and with it the abort that would have made the EM safe: make it
+    here, as it would (control law off, every thruster of the model to 0, HV off, again until the EM's telemetry
+    reads them off), for at most SAFE_WAIT_S of testbed time, then VERDICT_TAIL_S more before the nodes stop."""
+    node.event("critical", "procedure_lost", "the session manager ended mid-procedure: the supervisor commands the "
+               "EM safe (control law off, every thruster to 0, HV off) until its telemetry reads so")
+    safing = Safing(node, node.clock, em)
+    safing.command_off("the session manager ended mid-procedure")
+    until, wall_until = node.now() + SAFE_WAIT_S, time.monotonic() + SAFE_WAIT_S + 5.0
+    while not (safing.confirmed.is_set() or stop.is_set()) and node.now() < until and time.monotonic() < wall_until:
+        stop.wait(0.05)
+        safing.tick()
+    safing.close()
+    _run_on(node, node.now() + VERDICT_TAIL_S, stop)  # as after a verdict: the recording shows the thrusters off
 
 
 def _vital_lost(sup: Supervisor, vital: dict[str, str]) -> str | None:

@@ -38,7 +38,7 @@ from bridge.node import Node
 from sessions.limits import LimitMonitor, Limits
 from sessions.procedures import PROCEDURES, ParamError, Procedure
 from sessions.runner import TICK_S, ProcedureContext
-from sessions.safing import Safing
+from bridge.safing import Safing
 
 log = logging.getLogger(__name__)
 _META_KEY = re.compile(r"[A-Za-z0-9_.-]{1,64}")

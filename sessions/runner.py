@@ -4,7 +4,7 @@ The context follows the truth, the EM's telemetry, the gyros, the lamp and the o
 global aborts on every procedure alike. An abort commands the control law off, every thruster of the EM model to 0
 and the PPU's HV off at once -- from the callback that saw it (operator abort, over-rate) or from the next tick
 (silence) -- as ground commands the FSW executes at its next cycle, so within one control cycle, and repeats them
-until the EM's telemetry reads every thruster at 0 (sessions/safing.py); then it records why (a critical
+until the EM's telemetry reads every thruster at 0 (bridge/safing.py); then it records why (a critical
 SessionEvent, the final ProcedureStatus). No parameter takes part in an abort: the thrusters and the gyro range are
 the EM model's, and the over-rate test is written `not rate <= limit`, so even a NaN limit aborts.
 
@@ -34,7 +34,7 @@ from bridge.em_model import EMConfig
 from bridge.interlock import PermitGate
 from bridge.node import Node
 from sessions.procedures.base import Procedure
-from sessions.safing import Safing
+from bridge.safing import Safing
 
 log = logging.getLogger(__name__)
 TICK_S = 0.1  # the procedure's own cycle: the FSW's 10 Hz design rate, five times the EM's 2 Hz

@@ -22,7 +22,7 @@ from rig.node import RigNode
 from sessions.manager import SessionManager
 from sessions.procedures import PROCEDURES, ParamError
 from sessions.runner import ProcedureContext
-from sessions.safing import RESEND_S
+from bridge.safing import RESEND_S
 
 DEEP = b'{"type":"session.event","t":1,"severity":"info","node":"x","kind":"k","text":"","data":{"a":' \
        + b"[" * 20000 + b"]" * 20000 + b"}}"

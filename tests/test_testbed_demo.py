@@ -264,3 +264,35 @@ def test_a_node_the_run_cannot_outlive_ends_it(tmp_path: Path, endpoint: str, no
     events = read_session(out)["tsat/rig1/session/event"]
     assert [e for e in events if e["kind"] == "node_exited" and e["data"]["node_name"] == node]
     assert not [e for e in events if e["kind"] == "node_restarted"]
+
+
+def test_thrusters_made_safe_when_the_session_manager_ends_mid_procedure(tmp_path: Path, endpoint: str) -> None:
+    # The session manager is the node that aborts: gone mid-procedure, nothing commanded the thrusters off, and an
+    # EM whose control law was on kept firing until the testbed stopped. Now the supervisor makes the abort's
+    # safing itself (control law off, every thruster to 0, HV off) until the EM's telemetry reads them off.
+    out = tmp_path / "s.mcap"
+    run = subprocess.Popen(hil_argv("run", "rate-nulling", "--fast", "--no-camera", "--fixes", "testbed_mask_torque",
+                                    "--param", "initial_rate_deg_s=1.0", "--param", "null_timeout_s=60",
+                                    "--rendezvous", endpoint, "--recordings", str(tmp_path), "--out", str(out)),
+                           cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        while "null rate" not in (line := run.stdout.readline()):
+            assert line, run.stderr.read()
+        time.sleep(0.3)  # a few testbed seconds of braking
+        children = subprocess.run(["ps", "-o", "pid=,args=", "--ppid", str(run.pid)], capture_output=True,
+                                  text=True).stdout.splitlines()
+        os.kill(next(int(c.split()[0]) for c in children if "bridge.cli session-manager " in c), signal.SIGKILL)
+        said, err = run.communicate(timeout=120)
+    finally:
+        run.kill()
+        run.wait()
+    assert run.returncode == 1 and "verdict: none (node session ended" in said, said + err
+    topics = read_session(out)
+    events = topics["tsat/rig1/session/event"]
+    lost = next(e for e in events if e["kind"] == "procedure_lost")
+    assert lost["severity"] == "critical" and lost["node"] == "supervisor"
+    assert any(e["kind"] == "thrusters_safe" and e["node"] == "supervisor" and e["t"] > lost["t"] for e in events)
+    states = topics["tsat/rig1/actuator/thrusters"]
+    assert any(any(s["commanded"]) for s in states if s["t"] < lost["t"])  # it was firing
+    after = [s for s in states if s["t"] > lost["t"] + 1.0]  # the EM's next two cycles executed the commands
+    assert after and not any(any(s["commanded"]) for s in after), after[:3]

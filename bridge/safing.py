@@ -10,6 +10,9 @@ Why HV off only on an abort: a procedure's opening safing and the end of a run t
 as it was, so the next procedure can fire; an aborted run leaves it off until an operator switches it on again
 (PpuCommand). The HV is confirmed off by the routed PPU telemetry (actuator/ppu); a testbed whose PPU has never
 reported (no PPU telemetry heard at all) is confirmed by the thrusters alone, and the event says so.
+
+In the base because two nodes make the EM safe: the session manager on every abort, and the supervisor when the
+session manager itself ends mid-procedure (bridge/testbed_cli.py), an abort nobody else would make.
 """
 
 from __future__ import annotations
