@@ -421,12 +421,12 @@ class SimClockMaster:
     def _settle(self, only: tuple[str, ...] = ()) -> None:
         """Block until every node (or those of `only`) has handled everything put so far (or the clock is stopped).
         A member whose ledger did not come back this round (busy in a long handler) counts as owing."""
-        waited = time.monotonic()
+        since = waited = time.monotonic()
         pause = 0.0  # between rounds: none at first (the nodes hold their answers until caught up), then up to 8 ms
         while not self._stopped and (owed := self._owed_or_silent(self._reports(only), only)):
             if time.monotonic() - waited > self._stall_warn_s:
-                log.warning("fast clock held at t=%.3f s: not yet handled %s", self._t,
-                            ", ".join(f"{k} from {p} by {s}" for s, p, k in owed[:5]))
+                self._held(since, "not yet handled " + ", ".join(f"{k} from {p} by {s}" for s, p, k in owed[:5]),
+                           sorted({s for s, _p, _k in owed}))
                 waited = time.monotonic()
             time.sleep(pause)
             pause = min(2 * pause or 0.0005, 0.008)
@@ -478,11 +478,18 @@ class SimClockMaster:
         return any(self._sent_asked.get(n) is None or self._sent_asked[n] != self._sent_settled.get(n)
                    for n in ran)
 
+    def _held(self, since: float, what: str, nodes: list[str]) -> None:
+        """Say, every `stall_warn_s` while it lasts, that testbed time is not moving: a `clock_held` event (recorded;
+        `hil run` and `hil demo` print it), put at once, since nothing else goes out while the clock is held."""
+        self._node.event("warning", "clock_held", f"fast clock held at t = {self._t:.3f} s for "
+                         f"{time.monotonic() - since:.0f} s, {what}", t_held=self._t, nodes=nodes)
+        self._node.flush()
+
     def now(self) -> float:
         return self._t
 
     def wait_until(self, t: float) -> bool:
-        waited = time.monotonic()
+        since = waited = time.monotonic()
         with self._cond:
             # Someone ran since the last settle (woken by the last step): what it put must be handled before the
             # clock passes, even if its next request came in before this step looked (then nobody blocks it); a
@@ -491,7 +498,7 @@ class SimClockMaster:
             while not self._stopped and self._blocking(t):
                 self._cond.wait(0.5)
                 if time.monotonic() - waited > self._stall_warn_s:
-                    log.warning("fast clock held at t=%.3f s waiting for %s", self._t, ", ".join(self._blocking(t)))
+                    self._held(since, "waiting for " + ", ".join(self._blocking(t)), self._blocking(t))
                     waited = time.monotonic()
             busy = self._put_since_settled(ran)
             first = self._waking(t, 0)

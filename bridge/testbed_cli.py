@@ -122,6 +122,8 @@ def run_testbed(cfg: TestbedConfig, out: Path | None, procedure: str | None, par
     def on_event(msg: m.SessionEvent, _k: str) -> None:
         if msg.kind == "operator_command" and msg.data.get("action") == "start_procedure":
             acked.set()
+        elif msg.kind == "clock_held":  # a fast run that does not move says why, not only in the rig's log
+            print(f"hil: {msg.text}", file=sys.stderr, flush=True)
 
     def on_status(msg: m.ProcedureStatus, _k: str) -> None:
         print(f"[{msg.t:8.2f}] {msg.procedure}: {msg.step} {msg.state}"

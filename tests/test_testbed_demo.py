@@ -7,6 +7,7 @@ import json
 import os
 import signal
 import subprocess
+import threading
 import time
 from collections import defaultdict
 from pathlib import Path
@@ -194,6 +195,13 @@ def start_run(tmp_path: Path, endpoint: str, duration_s: float) -> tuple[subproc
     return run, out
 
 
+def child_pid(run: subprocess.Popen, command: str) -> int:
+    """The pid of the run's node started as `hil COMMAND ...` (its supervisor's child)."""
+    children = subprocess.run(["ps", "-o", "pid=,args=", "--ppid", str(run.pid)], capture_output=True,
+                              text=True).stdout.splitlines()
+    return next(int(c.split()[0]) for c in children if f"bridge.cli {command} " in c)
+
+
 def observing(run: subprocess.Popen) -> None:
     """Read the run's output until its procedure observes (its nodes all up, the procedure under way)."""
     while "observe" not in (line := run.stdout.readline()):
@@ -251,10 +259,7 @@ def test_a_node_the_run_cannot_outlive_ends_it(tmp_path: Path, endpoint: str, no
     run, out = start_run(tmp_path, endpoint, 300)
     try:
         observing(run)
-        children = subprocess.run(["ps", "-o", "pid=,args=", "--ppid", str(run.pid)], capture_output=True,
-                                  text=True).stdout.splitlines()
-        victim = next(int(c.split()[0]) for c in children if f"bridge.cli {command} " in c)
-        os.kill(victim, signal.SIGKILL)
+        os.kill(child_pid(run, command), signal.SIGKILL)
         said, err = run.communicate(timeout=120)
     finally:
         run.kill()
@@ -279,9 +284,7 @@ def test_thrusters_made_safe_when_the_session_manager_ends_mid_procedure(tmp_pat
         while "null rate" not in (line := run.stdout.readline()):
             assert line, run.stderr.read()
         time.sleep(0.3)  # a few testbed seconds of braking
-        children = subprocess.run(["ps", "-o", "pid=,args=", "--ppid", str(run.pid)], capture_output=True,
-                                  text=True).stdout.splitlines()
-        os.kill(next(int(c.split()[0]) for c in children if "bridge.cli session-manager " in c), signal.SIGKILL)
+        os.kill(child_pid(run, "session-manager"), signal.SIGKILL)
         said, err = run.communicate(timeout=120)
     finally:
         run.kill()
@@ -296,3 +299,22 @@ def test_thrusters_made_safe_when_the_session_manager_ends_mid_procedure(tmp_pat
     assert any(any(s["commanded"]) for s in states if s["t"] < lost["t"])  # it was firing
     after = [s for s in states if s["t"] > lost["t"] + 1.0]  # the EM's next two cycles executed the commands
     assert after and not any(any(s["commanded"]) for s in after), after[:3]
+
+
+def test_a_fast_run_held_by_a_hung_node_says_so(tmp_path: Path, endpoint: str) -> None:
+    # A participant that stops answering (here SIGSTOP: hung, its Zenoh session not yet timed out) holds testbed
+    # time. That was said every 5 s in the rig's log only: on the console the run just stopped moving.
+    run, _out = start_run(tmp_path, endpoint, 300)
+    said: list[str] = []
+    em = None
+    try:
+        observing(run)
+        threading.Thread(target=lambda: said.extend(run.stderr), daemon=True).start()
+        em = child_pid(run, "em")
+        os.kill(em, signal.SIGSTOP)
+        wait_for(lambda: any("hil: fast clock held at t = " in line and "em" in line for line in said), timeout=30)
+    finally:
+        if em is not None:
+            os.kill(em, signal.SIGCONT)
+        run.kill()
+        run.wait()
