@@ -178,8 +178,9 @@ def run_testbed(cfg: TestbedConfig, out: Path | None, procedure: str | None, par
             # The manager's token is up before its subscription is: ask until the procedure reports (a repeat
             # while it runs is refused as busy, never started twice).
             deadline = time.monotonic() + 60
+            lost = None
             while not (any(s.procedure == procedure for s in statuses) or (held and acked.is_set())
-                       or stop.is_set()):
+                       or stop.is_set() or (lost := _vital_lost(sup, vital))):
                 if time.monotonic() > deadline:
                     print(f"hil: the session manager never started {procedure}", file=sys.stderr)
                     return 1
@@ -189,8 +190,7 @@ def run_testbed(cfg: TestbedConfig, out: Path | None, procedure: str | None, par
                     log_sent(node, hazard, sent, sent.operator, node.keys.session("operator"))
                     hazard = None  # logged once, however often the request is repeated
                 acked.wait(2.0)
-            lost = None
-            while not (done.is_set() or stop.is_set() or (lost := _vital_lost(sup, vital))):
+            while not (lost or done.is_set() or stop.is_set() or (lost := _vital_lost(sup, vital))):
                 done.wait(0.2)
                 _report_strangers(node, strangers)
             final = next((s for s in reversed(statuses) if s.state in FINAL_STATES), None)
