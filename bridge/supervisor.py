@@ -22,6 +22,7 @@ import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Callable
 
 from bridge.deployment import Deployment
 from bridge.lifecycle import die_with_parent
@@ -115,9 +116,12 @@ class Supervisor:
     BACKOFF_MAX_S = 10.0
     STABLE_S = 30.0
 
-    def __init__(self, node: Node, log_dir: Path) -> None:
+    def __init__(self, node: Node, log_dir: Path, on_death: Callable[[str], None] | None = None) -> None:
+        """`on_death(name)`: called (from the watch thread, so quick) as a node is found dead, before any restart:
+        what a node held may have to be made good at once (the session manager's procedure, its abort)."""
         self.node = node
         self.log_dir = log_dir
+        self._on_death = on_death
         self.log_dir.mkdir(parents=True, exist_ok=True)
         self._children: dict[str, _Child] = {}
         self._stop = threading.Event()
@@ -177,6 +181,8 @@ class Supervisor:
                 return
             child.proc = None
             how = f"signal {signal.Signals(-code).name}" if code < 0 else f"exit code {code}"
+            if self._on_death is not None and not self._stop.is_set():
+                self._on_death(child.spec.name)
             if not child.spec.restart:
                 child.ended = how
                 self.node.event("info" if code == 0 else "error", "node_exited",

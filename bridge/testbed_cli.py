@@ -135,7 +135,9 @@ def run_testbed(cfg: TestbedConfig, out: Path | None, procedure: str | None, par
     node.subscribe(node.keys.session("procedure"), on_status, m.ProcedureStatus)
     node.subscribe(node.keys.session("event"), on_event, m.SessionEvent)
     node.start()
-    sup = Supervisor(node, log_dir or (session_file.parent if session_file else Path("recordings")) / "logs")
+    manager_lost = threading.Event()  # the session manager found dead (restarted or not): its abort went with it
+    sup = Supervisor(node, log_dir or (session_file.parent if session_file else Path("recordings")) / "logs",
+                     on_death=lambda name: manager_lost.set() if name == "session" else None)
     specs = {s.name: s for s in cfg.specs(session_file)}
     # Fast mode with a procedure: the manager takes part in the clock only once it holds the start request, so the
     # procedure begins at t = 0 whatever the machine's load, while the rig starts beside the other nodes.
@@ -194,7 +196,7 @@ def run_testbed(cfg: TestbedConfig, out: Path | None, procedure: str | None, par
                 done.wait(0.2)
                 _report_strangers(node, strangers)
             final = next((s for s in reversed(statuses) if s.state in FINAL_STATES), None)
-            if final is None and sup.ended("session") is not None:
+            if final is None and manager_lost.is_set():
                 _make_safe(node, em, stop)
             print(f"verdict: {final.verdict if final else 'none (' + (lost or 'stopped') + ')'}", flush=True)
             code = 0 if final and final.verdict == "pass" else 1
@@ -203,6 +205,10 @@ def run_testbed(cfg: TestbedConfig, out: Path | None, procedure: str | None, par
         else:
             start = None
             while not (stop.is_set() or _vital_lost(sup, vital)):
+                if manager_lost.is_set():  # restarted: a procedure it ran (from the dashboard) is lost
+                    manager_lost.clear()
+                    if statuses and statuses[-1].state not in FINAL_STATES:
+                        _make_safe(node, em, stop)
                 now = node.now()
                 start = now if start is None else start
                 if duration is not None and now - start >= duration:
@@ -221,7 +227,10 @@ def run_testbed(cfg: TestbedConfig, out: Path | None, procedure: str | None, par
 def _make_safe(node: Node, em: EMConfig, stop: threading.Event) -> None:
     """The session manager ended mid-procedure, and with it the abort that would have made the EM safe: make it
     here, as it would (control law off, every thruster of the model to 0, HV off, again until the EM's telemetry
-    reads them off), for at most SAFE_WAIT_S of testbed time, then VERDICT_TAIL_S more before the nodes stop."""
+    reads them off), for at most SAFE_WAIT_S of testbed time, then VERDICT_TAIL_S more, so that the recording
+    shows them off before the nodes stop (or the testbed goes on, the manager restarted)."""
+    print("hil: the session manager ended mid-procedure: making the EM safe (control law off, every thruster to 0, "
+          "HV off)", file=sys.stderr, flush=True)
     node.event("critical", "procedure_lost", "the session manager ended mid-procedure: the supervisor commands the "
                "EM safe (control law off, every thruster to 0, HV off) until its telemetry reads so")
     safing = Safing(node, node.clock, em)
@@ -231,7 +240,7 @@ def _make_safe(node: Node, em: EMConfig, stop: threading.Event) -> None:
         stop.wait(0.05)
         safing.tick()
     safing.close()
-    _run_on(node, node.now() + VERDICT_TAIL_S, stop)  # as after a verdict: the recording shows the thrusters off
+    _run_on(node, node.now() + VERDICT_TAIL_S, stop)
 
 
 def _vital_lost(sup: Supervisor, vital: dict[str, str]) -> str | None:

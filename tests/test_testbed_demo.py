@@ -318,3 +318,34 @@ def test_a_fast_run_held_by_a_hung_node_says_so(tmp_path: Path, endpoint: str) -
             os.kill(em, signal.SIGCONT)
         run.kill()
         run.wait()
+
+
+def test_a_dashboard_procedure_whose_manager_dies_is_made_safe(tmp_path: Path, endpoint: str) -> None:
+    # In a plain `hil demo` the manager runs what the dashboard starts and is restarted when it dies; the abort of
+    # the procedure it held used to die with it. Now the supervisor makes the EM safe, and the testbed goes on.
+    demo = start_demo(tmp_path, endpoint, "--fast", "--no-camera", "--no-dashboard")
+    lines: list[str] = []
+    reader = threading.Thread(target=lambda: lines.extend(demo.stdout), daemon=True)
+    said = lambda text: any(text in line for line in lines)  # noqa: E731
+    try:
+        up = next(line for line in demo.stdout if " up in fast " in line)
+        reader.start()
+        instance = up.split("(instance ")[1].split(")")[0]
+        start = m.OperatorCommand(t=0.0, source="sim", action="start_procedure", operator="test",
+                                  args={"name": "ad-static", "params": {"duration_s": "300"}})
+        with Node("dashboard", Deployment(rendezvous=endpoint, instance=instance)) as dashboard:
+            # as the dashboard's Start button: asked until the manager has heard it
+            wait_for(lambda: dashboard.publish(dashboard.keys.session("operator"), start) or
+                     (time.sleep(0.5) or said("ad-static: observe")), timeout=60)
+        os.kill(child_pid(demo, "session-manager"), signal.SIGKILL)
+        wait_for(lambda: said("node session restarted"), timeout=60)
+        assert said("hil: the session manager ended mid-procedure: making the EM safe")
+    finally:
+        demo.send_signal(signal.SIGINT)
+        demo.wait(120)
+        reader.join(10)
+    events = read_session(session_path("".join(lines)))["tsat/rig1/session/event"]
+    lost = next(e for e in events if e["kind"] == "procedure_lost")
+    assert lost["node"] == "supervisor" and lost["severity"] == "critical"
+    assert any(e["kind"] == "thrusters_safe" and e["node"] == "supervisor" and e["t"] >= lost["t"] for e in events)
+    assert any(e["kind"] == "node_restarted" and e["data"]["node_name"] == "session" for e in events)
