@@ -1,7 +1,7 @@
-"""Process lifetime for node commands: one stop event set by SIGINT/SIGTERM, so every node shuts down the same
-clean way (close the recording, undeclare the liveliness token) whether stopped by Ctrl-C or by the supervisor;
-children that die with the process that started them, however it dies; and a standard output whose reader may
-go away (`hil echo ... | head`) without taking the command, or a testbed's recording, down with it."""
+"""Process lifetime for node commands: one stop event set by SIGINT, SIGTERM or SIGHUP, so every node shuts down the
+same clean way (close the recording, undeclare the liveliness token) whether stopped by Ctrl-C or by the supervisor;
+children that die with the process that started them, however it dies; and a standard output whose reader may go
+away (`hil echo ... | head`) without taking the command, or a testbed's recording, down with it."""
 
 from __future__ import annotations
 
