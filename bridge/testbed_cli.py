@@ -40,8 +40,8 @@ FINAL_STATES = ("passed", "failed", "aborted", "error")
 # verdict caused (after an abort, the EM's next two 2 Hz cycles commanding every thruster off), the same in every
 # run, however fast the machine stops the nodes.
 VERDICT_TAIL_S = 1.0
-# Testbed seconds the supervisor keeps making the EM safe, when the session manager ended mid-procedure, before it
-# stops the nodes unconfirmed: five sends (bridge.safing.RESEND_S), ten of the EM's 2 Hz cycles.
+# Seconds (of testbed and of wall time) the supervisor keeps making the EM safe, when the session manager ended
+# mid-procedure, before it goes on unconfirmed: five sends (bridge.safing.RESEND_S), ten of the EM's 2 Hz cycles.
 SAFE_WAIT_S = 5.0
 
 
@@ -227,7 +227,7 @@ def run_testbed(cfg: TestbedConfig, out: Path | None, procedure: str | None, par
 def _make_safe(node: Node, em: EMConfig, stop: threading.Event) -> None:
     """The session manager ended mid-procedure, and with it the abort that would have made the EM safe: make it
     here, as it would (control law off, every thruster of the model to 0, HV off, again until the EM's telemetry
-    reads them off), for at most SAFE_WAIT_S of testbed time, then VERDICT_TAIL_S more, so that the recording
+    reads them off), for at most SAFE_WAIT_S (see below), then VERDICT_TAIL_S more, so that the recording
     shows them off before the nodes stop (or the testbed goes on, the manager restarted)."""
     print("hil: the session manager ended mid-procedure: making the EM safe (control law off, every thruster to 0, "
           "HV off)", file=sys.stderr, flush=True)
@@ -235,8 +235,14 @@ def _make_safe(node: Node, em: EMConfig, stop: threading.Event) -> None:
                "EM safe (control law off, every thruster to 0, HV off) until its telemetry reads so")
     safing = Safing(node, node.clock, em)
     safing.command_off("the session manager ended mid-procedure")
-    until, wall_until = node.now() + SAFE_WAIT_S, time.monotonic() + SAFE_WAIT_S + 5.0
-    while not (safing.confirmed.is_set() or stop.is_set()) and node.now() < until and time.monotonic() < wall_until:
+    # SAFE_WAIT_S of testbed time and of wall time alike: the supervisor is no clock participant, so in fast mode
+    # its commands reach the EM whenever the machine lets them, however far the clock has run meanwhile (and a
+    # clock that no longer moves holds it for twice that at most).
+    until, wall = node.now() + SAFE_WAIT_S, time.monotonic()
+    while not (safing.confirmed.is_set() or stop.is_set()):
+        waited = time.monotonic() - wall
+        if (node.now() >= until and waited >= SAFE_WAIT_S) or waited >= 2 * SAFE_WAIT_S:
+            break
         stop.wait(0.05)
         safing.tick()
     safing.close()
