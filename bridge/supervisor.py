@@ -6,8 +6,8 @@ because the GIL would otherwise make the truth simulator's deadline hostage to t
 `<log_dir>/<name>.log`. Each child runs in its own session (a Ctrl-C in the terminal reaches the supervisor, which
 stops the nodes in order) and dies with the supervisor however the supervisor dies (PR_SET_PDEATHSIG). A child that
 exits while the testbed runs is restarted after a back-off that doubles per crash (0.5 s up to 10 s) and resets
-once it has stayed up for 30 s, unless its spec says `restart=False` (a node the run cannot outlive: `ended` then
-says how it ended); each death and restart is a SessionEvent, so it is in the recording. A child writes
+once it has stayed up for 30 s, unless its spec says `restart=False` (a node the run cannot outlive); each death
+(also told to `on_death`, as it is found) and restart is a SessionEvent, so it is in the recording. A child writes
 its output into a pipe, copied into its log by the supervisor (`_LogSink`): a log on a full disk never fails the
 node, and its lines then go to the supervisor's stderr, which a `log_fault` event says.
 """
@@ -105,7 +105,6 @@ class _Child:
     started: float = 0.0
     backoff_s: float = 0.5
     restarts: int = 0
-    ended: str | None = None  # how a child that is not restarted ended ("signal SIGKILL", "exit code 1")
     next_start: float = 0.0
     log: object = None
 
@@ -116,9 +115,10 @@ class Supervisor:
     BACKOFF_MAX_S = 10.0
     STABLE_S = 30.0
 
-    def __init__(self, node: Node, log_dir: Path, on_death: Callable[[str], None] | None = None) -> None:
-        """`on_death(name)`: called (from the watch thread, so quick) as a node is found dead, before any restart:
-        what a node held may have to be made good at once (the session manager's procedure, its abort)."""
+    def __init__(self, node: Node, log_dir: Path, on_death: Callable[[str, str], None] | None = None) -> None:
+        """`on_death(name, how)` ("signal SIGKILL", "exit code 1"): called from the watch thread (so quick) as a
+        node is found dead, before any restart: what a node held may have to be made good at once (the session
+        manager's procedure, its abort), or the run ended (a node it cannot outlive)."""
         self.node = node
         self.log_dir = log_dir
         self._on_death = on_death
@@ -182,9 +182,8 @@ class Supervisor:
             child.proc = None
             how = f"signal {signal.Signals(-code).name}" if code < 0 else f"exit code {code}"
             if self._on_death is not None and not self._stop.is_set():
-                self._on_death(child.spec.name)
+                self._on_death(child.spec.name, how)
             if not child.spec.restart:
-                child.ended = how
                 self.node.event("info" if code == 0 else "error", "node_exited",
                                 f"node {child.spec.name} ended ({how})", node_name=child.spec.name, code=code)
                 return
@@ -200,13 +199,6 @@ class Supervisor:
             self._spawn(child)
             self.node.event("warning", "node_restarted", f"node {child.spec.name} restarted "
                             f"(restart {child.restarts})", node_name=child.spec.name, restarts=child.restarts)
-
-    def ended(self, name: str) -> str | None:
-        """How a node that is not restarted ended ("signal SIGKILL", "exit code 1"); None while it runs (or if
-        this supervisor has no such node)."""
-        with self._lock:
-            child = self._children.get(name)
-            return child.ended if child is not None else None
 
     def stop(self, stages: list[list[str]] | None = None) -> None:
         """Stop every node with SIGTERM (SIGKILL after its timeout): stage by stage, the nodes of one stage all at

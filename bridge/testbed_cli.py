@@ -135,9 +135,9 @@ def run_testbed(cfg: TestbedConfig, out: Path | None, procedure: str | None, par
     node.subscribe(node.keys.session("procedure"), on_status, m.ProcedureStatus)
     node.subscribe(node.keys.session("event"), on_event, m.SessionEvent)
     node.start()
-    manager_lost = threading.Event()  # the session manager found dead (restarted or not): its abort went with it
+    deaths: dict[str, str] = {}  # node -> how it was found dead (restarted or not); the session manager's abort
     sup = Supervisor(node, log_dir or (session_file.parent if session_file else Path("recordings")) / "logs",
-                     on_death=lambda name: manager_lost.set() if name == "session" else None)
+                     on_death=deaths.__setitem__)
     specs = {s.name: s for s in cfg.specs(session_file)}
     # Fast mode with a procedure: the manager takes part in the clock only once it holds the start request, so the
     # procedure begins at t = 0 whatever the machine's load, while the rig starts beside the other nodes.
@@ -182,7 +182,7 @@ def run_testbed(cfg: TestbedConfig, out: Path | None, procedure: str | None, par
             deadline = time.monotonic() + 60
             lost = None
             while not (any(s.procedure == procedure for s in statuses) or (held and acked.is_set())
-                       or stop.is_set() or (lost := _vital_lost(sup, vital))):
+                       or stop.is_set() or (lost := _vital_lost(deaths, vital))):
                 if time.monotonic() > deadline:
                     print(f"hil: the session manager never started {procedure}", file=sys.stderr)
                     return 1
@@ -192,11 +192,11 @@ def run_testbed(cfg: TestbedConfig, out: Path | None, procedure: str | None, par
                     log_sent(node, hazard, sent, sent.operator, node.keys.session("operator"))
                     hazard = None  # logged once, however often the request is repeated
                 acked.wait(2.0)
-            while not (lost or done.is_set() or stop.is_set() or (lost := _vital_lost(sup, vital))):
+            while not (lost or done.is_set() or stop.is_set() or (lost := _vital_lost(deaths, vital))):
                 done.wait(0.2)
                 _report_strangers(node, strangers)
             final = next((s for s in reversed(statuses) if s.state in FINAL_STATES), None)
-            if final is None and manager_lost.is_set():
+            if final is None and "session" in deaths:
                 _make_safe(node, em, stop)
             print(f"verdict: {final.verdict if final else 'none (' + (lost or 'stopped') + ')'}", flush=True)
             code = 0 if final and final.verdict == "pass" else 1
@@ -204,9 +204,8 @@ def run_testbed(cfg: TestbedConfig, out: Path | None, procedure: str | None, par
                 _run_on(node, final.t + VERDICT_TAIL_S, stop)
         else:
             start = None
-            while not (stop.is_set() or _vital_lost(sup, vital)):
-                if manager_lost.is_set():  # restarted: a procedure it ran (from the dashboard) is lost
-                    manager_lost.clear()
+            while not (stop.is_set() or _vital_lost(deaths, vital)):
+                if deaths.pop("session", None):  # restarted: a procedure it ran (from the dashboard) is lost
                     if statuses and statuses[-1].state not in FINAL_STATES:
                         _make_safe(node, em, stop)
                 now = node.now()
@@ -249,10 +248,10 @@ def _make_safe(node: Node, em: EMConfig, stop: threading.Event) -> None:
     _run_on(node, node.now() + VERDICT_TAIL_S, stop)
 
 
-def _vital_lost(sup: Supervisor, vital: dict[str, str]) -> str | None:
+def _vital_lost(deaths: dict[str, str], vital: dict[str, str]) -> str | None:
     """Whether a node the run cannot outlive has ended: then said on stderr (its event is already recorded)."""
     for name, why in vital.items():
-        if (how := sup.ended(name)) is not None:
+        if (how := deaths.get(name)) is not None:
             lost = f"node {name} ended ({how}) mid-run, {why}"
             print(f"hil: {lost}; the testbed stops", file=sys.stderr, flush=True)
             return lost

@@ -184,15 +184,18 @@ def test_vision_killed_restarted_truth_falls_back(tmp_path: Path, endpoint: str)
     assert len(sim_t) >= 0.95 * (sim_t[-1] - sim_t[0]) * 100
 
 
-def start_run(tmp_path: Path, endpoint: str, duration_s: float) -> tuple[subprocess.Popen, Path]:
-    """`hil run ad-static --fast --no-camera` for `duration_s` of testbed time, its output and errors piped, and
-    where it records."""
+def start_run(tmp_path: Path, endpoint: str, *args: str) -> tuple[subprocess.Popen, Path]:
+    """`hil run ARGS --fast --no-camera` on this test's bus, its output and errors piped, and where it records."""
     out = tmp_path / "s.mcap"
-    run = subprocess.Popen(hil_argv("run", "ad-static", "--fast", "--no-camera", "--param", f"duration_s={duration_s}",
-                                    "--param", f"converge_by_s={duration_s}", "--rendezvous", endpoint,
+    run = subprocess.Popen(hil_argv("run", *args, "--fast", "--no-camera", "--rendezvous", endpoint,
                                     "--recordings", str(tmp_path), "--out", str(out)),
                            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     return run, out
+
+
+def ad_static(duration_s: float) -> tuple[str, ...]:
+    """`hil run` arguments of ad-static for `duration_s` of testbed time."""
+    return "ad-static", "--param", f"duration_s={duration_s}", "--param", f"converge_by_s={duration_s}"
 
 
 def child_pid(run: subprocess.Popen, command: str) -> int:
@@ -212,7 +215,7 @@ def test_run_whose_reader_goes_away_still_reaches_its_verdict(tmp_path: Path, en
     # `hil run ... | head -2`: the output's reader leaves after two lines. A progress line written after that
     # raised BrokenPipeError inside the status handler, so the verdict was never seen and the fast testbed
     # stepped on for ever. Now the output ends there and the run goes on to its verdict and a whole recording.
-    run, out = start_run(tmp_path, endpoint, 3)
+    run, out = start_run(tmp_path, endpoint, *ad_static(3))
     for _ in range(2):
         run.stdout.readline()
     run.stdout.close()
@@ -232,7 +235,7 @@ def test_a_hangup_stops_the_testbed_cleanly(tmp_path: Path, endpoint: str) -> No
     # The operator's terminal or SSH session goes away mid-run: SIGHUP. By default it killed the supervisor at
     # once, its nodes with it (their death signal), and the recording ended mid-chunk without its summary. Now a
     # hangup is a stop like Ctrl-C: the procedure's node first, the recorder last, the recording whole.
-    run, out = start_run(tmp_path, endpoint, 300)
+    run, out = start_run(tmp_path, endpoint, *ad_static(300))
     try:
         observing(run)
         nodes = [int(p) for p in subprocess.run(["ps", "-o", "pid=", "--ppid", str(run.pid)], capture_output=True,
@@ -256,7 +259,7 @@ def test_a_node_the_run_cannot_outlive_ends_it(tmp_path: Path, endpoint: str, no
     # The session manager holds the procedure and, in fast mode, the rig owns testbed time: restarted, the first
     # knew nothing of the procedure (the run waited for ever for its verdict) and the second started the
     # simulation again at t = 0 under nodes already past it. Now either's death ends the run, said and recorded.
-    run, out = start_run(tmp_path, endpoint, 300)
+    run, out = start_run(tmp_path, endpoint, *ad_static(300))
     try:
         observing(run)
         os.kill(child_pid(run, command), signal.SIGKILL)
@@ -275,11 +278,8 @@ def test_thrusters_made_safe_when_the_session_manager_ends_mid_procedure(tmp_pat
     # The session manager is the node that aborts: gone mid-procedure, nothing commanded the thrusters off, and an
     # EM whose control law was on kept firing until the testbed stopped. Now the supervisor makes the abort's
     # safing itself (control law off, every thruster to 0, HV off) until the EM's telemetry reads them off.
-    out = tmp_path / "s.mcap"
-    run = subprocess.Popen(hil_argv("run", "rate-nulling", "--fast", "--no-camera", "--fixes", "testbed_mask_torque",
-                                    "--param", "initial_rate_deg_s=1.0", "--param", "null_timeout_s=60",
-                                    "--rendezvous", endpoint, "--recordings", str(tmp_path), "--out", str(out)),
-                           cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    run, out = start_run(tmp_path, endpoint, "rate-nulling", "--fixes", "testbed_mask_torque",
+                         "--param", "initial_rate_deg_s=1.0", "--param", "null_timeout_s=60")
     try:
         while "null rate" not in (line := run.stdout.readline()):
             assert line, run.stderr.read()
@@ -308,7 +308,7 @@ def test_thrusters_made_safe_when_the_session_manager_ends_mid_procedure(tmp_pat
 def test_a_fast_run_held_by_a_hung_node_says_so(tmp_path: Path, endpoint: str) -> None:
     # A participant that stops answering (here SIGSTOP: hung, its Zenoh session not yet timed out) holds testbed
     # time. That was said every 5 s in the rig's log only: on the console the run just stopped moving.
-    run, _out = start_run(tmp_path, endpoint, 300)
+    run, _out = start_run(tmp_path, endpoint, *ad_static(300))
     said: list[str] = []
     em = None
     try:
