@@ -6,6 +6,7 @@ from __future__ import annotations
 import time
 
 from bridge import messages as m
+from bridge.node import Node
 from bridge.routing import Router, RoutingConfig
 from conftest import wait_for
 
@@ -18,6 +19,15 @@ class StampClock:
 
     def now(self) -> float:
         return self.t
+
+
+def caught_up(receiver: Node, sender: Node, keys: list[str]) -> None:
+    """Wait until `receiver` has handled everything `sender` has put on `keys` (its delivery ledger): a test that
+    drives a StampClock moves time on only then, as a real-time run's 0.1 s ticks would find a router that keeps
+    up. Without it a loaded machine's late delivery (the test compresses 0.1 s into 5 ms) reads as the hardware
+    falling silent."""
+    wait_for(lambda: all(receiver.ledger()[0].get(key, {}).get(sender.name, 0) >= sender.published[key]
+                         for key in keys))
 
 
 def test_auto_failover_and_recovery(make_node) -> None:
@@ -39,7 +49,7 @@ def test_auto_failover_and_recovery(make_node) -> None:
         if hw is not None:
             src.publish(k.sun(3, "hw"), m.SunSensor(t=t, source="hw", face=3, voltage_mv=hw))
         src.publish(k.sun(3, "sim"), m.SunSensor(t=t, source="sim", face=3, voltage_mv=40.0))
-        time.sleep(0.005)
+        caught_up(route_node, src, [k.sun(3, "hw"), k.sun(3, "sim")])
 
     t = 0.0
     for _ in range(10):            # hardware healthy: after 0.25 s of good samples the channel is on hw
@@ -88,7 +98,7 @@ def test_truth_follows_camera_and_falls_back(make_node) -> None:
                                                   reason="black frame" if lost else ""))
         src.publish(k.truth("sim"), m.TruthAttitude(t=t, source="sim", q=(0, 0, 0, 1), w=(0, 0, 0),
                                                     angle_deg=10.02, rate_deg_s=0.0))
-        time.sleep(0.005)
+        caught_up(route_node, src, [k.vision_angle, k.truth("sim")])
     wait_for(lambda: truth and truth[-1].t >= 1.0 - 1e-9)
     by_t = {round(x.t, 3): x.source for x in truth}
     assert by_t[0.3] == "vision" and by_t[0.6] == "sim" and by_t[1.0] == "vision"
