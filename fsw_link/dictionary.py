@@ -62,6 +62,7 @@ class RecordSpec:
     frames: int
     frame_signals: list[tuple[str, ...]]  # signal names carried by each frame index, without seq/frame
     limits: list[tuple[str, float, float]] = field(default_factory=list)  # signals whose raw range exceeds [min|max]
+    bounds: dict[str, tuple[float, float, frozenset[int]]] = field(default_factory=dict)  # what encode accepts
     name: str = field(init=False)
     length: int = field(init=False)
     is_telemetry: bool = field(init=False)
@@ -124,26 +125,39 @@ class Dictionary:
         missing = [s for s in self.signals(name) if s not in values]
         if missing:
             raise DictionaryError(f"record {name} lacks signals: {', '.join(missing)}")
-        checked: dict[str, float] = {}
-        for signal in self.signals(name):
-            value = values[signal]
-            if not isinstance(value, numbers.Real) or not math.isfinite(value):  # numpy scalars are Real too
-                raise DictionaryError(f"record {name}: signal {signal} must be a finite number, got {value!r}")
-            checked[signal] = float(value)  # cantools takes anything but int and float for a named choice
         message = spec.message
         frames = []
         for index, names in enumerate(spec.frame_signals):
-            data: dict[str, float] = {s: checked[s] for s in names}
+            data: dict[str, float] = {}
+            for signal in names:
+                data[signal] = self._checked(spec, signal, values[signal])
             data[SEQ] = seq % SEQ_MODULO
             if spec.frames > 1:
                 data[FRAME] = index
-            try:
-                payload = message.encode(data, strict=True, padding=True)
-            except (cantools.database.EncodeError, ValueError) as exc:  # out of the DBC range
+            try:  # the range is checked by _checked; cantools' strict check would repeat it
+                payload = message.encode(data, strict=False, padding=True)
+            except (cantools.database.EncodeError, ValueError) as exc:
                 raise DictionaryError(f"record {name} frame {index}: {exc}") from exc
             frames.append(can.Message(arbitration_id=message.frame_id, is_extended_id=message.is_extended_frame,
                                       data=payload, is_fd=len(payload) > 8))
         return frames
+
+    @staticmethod
+    def _checked(spec: RecordSpec, signal: str, value: object) -> float:
+        """`value` as cantools encodes it, if the DBC can carry it (its range, or a raw value its table names)."""
+        if type(value) is not float:  # the common case first: an isinstance against the ABC costs more than it
+            if not isinstance(value, numbers.Real):  # numpy scalars are Real too
+                raise DictionaryError(f"record {spec.name}: signal {signal} must be a finite number, got {value!r}")
+            value = float(value)  # cantools takes anything but int and float for a named choice
+        lo, hi, named = spec.bounds[signal]
+        if not lo <= value <= hi:
+            if not math.isfinite(value):
+                raise DictionaryError(f"record {spec.name}: signal {signal} must be a finite number, got {value!r}")
+            if spec.message.get_signal_by_name(signal).conversion.numeric_scaled_to_raw(value) not in named:
+                side = f"greater than or equal to {lo}" if value < lo else f"smaller than or equal to {hi}"
+                raise DictionaryError(f"record {spec.name}: signal {signal} must be {side} (the DBC range), "
+                                      f"got {value!r}")
+        return value
 
     def sample(self, name: str, rng: random.Random) -> dict[str, float]:
         """Random values that every signal of `name` carries exactly, to exercise a link end to end."""
@@ -190,7 +204,22 @@ def _spec(message: DbcMessage, path: Path) -> RecordSpec:
     flat = [n for group in frame_signals for n in group]
     if len(flat) != len(set(flat)):
         raise DictionaryError(f"{where}: a signal name appears in two frames")
-    return RecordSpec(message, len(frame_signals), frame_signals, _limits(message))
+    return RecordSpec(message, len(frame_signals), frame_signals, _limits(message), _bounds(message))
+
+
+def _bounds(message: DbcMessage) -> dict[str, tuple[float, float, frozenset[int]]]:
+    """Per signal, the range `Dictionary.encode` accepts and the raw values named in its value table (accepted
+    whatever the range): cantools' strict check, worked out once at load instead of on every frame (3x the cost
+    of the encode itself)."""
+    out = {}
+    for s in message.signals:
+        if s.name in (SEQ, FRAME):
+            continue
+        tol = abs(s.conversion.scale) * 1e-6  # cantools' own tolerance
+        out[s.name] = (-math.inf if s.minimum is None else s.minimum - tol,
+                       math.inf if s.maximum is None else s.maximum + tol,
+                       frozenset(s.conversion.choices or ()))
+    return out
 
 
 def _limits(message: DbcMessage) -> list[tuple[str, float, float]]:

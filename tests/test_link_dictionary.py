@@ -64,6 +64,43 @@ def test_encode_names_missing_non_finite_and_out_of_range_signals(dictionary):
         dictionary.encode("NOPE", {})
 
 
+def test_encode_accepts_exactly_what_cantools_strict_check_accepts(dictionary):
+    """The encoder checks each signal's range itself (cantools' strict check costs twice the encode): at every
+    signal's limits and one step beyond, and at a named raw value, it agrees with cantools' strict encode, and the
+    bytes are the same."""
+    import cantools
+
+    rng = random.Random(3)
+    tried = 0
+    for name, spec in dictionary.specs.items():
+        base = dictionary.sample(name, rng)
+        for sig in spec.message.signals:
+            if sig.name not in base or sig.minimum is None:
+                continue
+            step = abs(sig.scale) if not sig.is_float else abs(sig.maximum) * 1e-3 + 1e-3
+            for value in (sig.minimum, sig.maximum, sig.minimum - step, sig.maximum + step,
+                          *(sig.conversion.raw_to_scaled(raw, False) for raw in (sig.conversion.choices or {}))):
+                values = {**base, sig.name: value}
+                frame = next(i for i, names in enumerate(spec.frame_signals) if sig.name in names)
+                data = {s: values[s] for s in spec.frame_signals[frame]} | {"seq": 1}
+                if spec.frames > 1:
+                    data["frame"] = frame
+                try:
+                    want = spec.message.encode(data, strict=True, padding=True)
+                except (cantools.database.EncodeError, ValueError):
+                    want = None
+                try:
+                    got = dictionary.encode(name, values, 1)[frame].data
+                except DictionaryError as exc:
+                    assert want is None, f"{name}.{sig.name} = {value!r} refused: {exc}"
+                    assert sig.name in str(exc)
+                else:
+                    assert want is not None, f"{name}.{sig.name} = {value!r} accepted beyond cantools' range"
+                    assert bytes(got) == bytes(want)
+                tried += 1
+    assert tried > 400
+
+
 def test_frames_out_of_order_or_mixed_between_records_never_make_a_record(dictionary):
     rng = random.Random(2)
     a = dictionary.encode("TLM_SENSORS", dictionary.sample("TLM_SENSORS", rng), 1)
