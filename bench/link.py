@@ -1,5 +1,6 @@
 """Decoded telemetry records per second: the link over the virtual bus and a pty, against the peer,
-cantools' bare decode of the same frames (no transport, no sequencing, no checks), in one run.
+cantools' bare decode of the same frames (no transport, no sequencing, no checks), in one run; and encoded
+records per second of every kind, the link's encode against cantools' strict encode of the same frames.
 
     .venv/bin/python -m bench.link [--records N] [--repeat K]
 
@@ -20,6 +21,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # the packages, not bench/'s scripts of the same names
 
 from fsw_link import Dictionary, Link, encode_frame, open_pty, open_transport  # noqa: E402
+from fsw_link.dictionary import SEQ_MODULO  # noqa: E402
 
 
 def telemetry_frames(dictionary: Dictionary, records: int):
@@ -78,6 +80,35 @@ def over_pty(dictionary: Dictionary, frames, records: int) -> float:
         receiver.close()
 
 
+def encode_work(dictionary: Dictionary, records: int) -> list[tuple[str, dict[str, float], int]]:
+    """Records of every kind in turn (telemetry, commands, injections), as the two ends send them."""
+    rng = random.Random(1)
+    names = itertools.islice(itertools.cycle(dictionary.specs), records)
+    return [(name, dictionary.sample(name, rng), seq % SEQ_MODULO) for seq, name in enumerate(names)]
+
+
+def cantools_strict_encode(dictionary: Dictionary, work) -> float:
+    """cantools' strict encode of each frame's signals, laid out beforehand (so only the encode is timed)."""
+    jobs = []
+    for name, values, seq in work:
+        spec = dictionary.spec(name)
+        for index, names in enumerate(spec.frame_signals):
+            data = {s: values[s] for s in names} | {"seq": seq} | ({"frame": index} if spec.frames > 1 else {})
+            jobs.append((spec.message.encode, data))
+    start = time.perf_counter()
+    for encode, data in jobs:
+        encode(data, strict=True, padding=True)
+    return time.perf_counter() - start
+
+
+def link_encode(dictionary: Dictionary, work) -> float:
+    encode = dictionary.encode
+    start = time.perf_counter()
+    for name, values, seq in work:
+        encode(name, values, seq)
+    return time.perf_counter() - start
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--records", type=int, default=20_000)
@@ -95,6 +126,12 @@ def main() -> None:
     for label, run in runs:
         rate = records / min(run(dictionary, frames, records) for _ in range(args.repeat))
         print(f"{label:34s} {rate:10.0f} records/s   ratio to peer {rate / peer:5.2f}")
+    work = encode_work(dictionary, records)
+    print(f"{records} records of all {len(dictionary.specs)} kinds encoded")
+    peer = records / min(cantools_strict_encode(dictionary, work) for _ in range(args.repeat))
+    print(f"{'cantools strict encode (peer)':34s} {peer:10.0f} records/s")
+    rate = records / min(link_encode(dictionary, work) for _ in range(args.repeat))
+    print(f"{'link encode (checks, frames)':34s} {rate:10.0f} records/s   ratio to peer {rate / peer:5.2f}")
 
 
 if __name__ == "__main__":
