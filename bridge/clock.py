@@ -30,6 +30,7 @@ import math
 import queue
 import threading
 import time
+from concurrent.futures import Future, ThreadPoolExecutor
 from typing import Callable, Iterable, Protocol
 
 import msgspec
@@ -60,9 +61,9 @@ def _counted(key: str) -> bool:
     return hit
 
 
-def sent(published: dict[str, int]) -> int:
-    """How many messages the ledgers count in a node's per-key `published` counts."""
-    return sum(n for key, n in published.items() if _counted(key))
+def counted(published: dict[str, int]) -> dict[str, int]:
+    """The entries of a node's per-key `published` counts that the ledgers count."""
+    return {key: n for key, n in list(published.items()) if _counted(key)}
 
 
 class Clock(Protocol):
@@ -184,7 +185,7 @@ class SimClock:
         self._t_next = t
         self._node.publish(self._node.keys.clock_request,
                            m.ClockRequest(t=self.now(), source="sim", node=self._node.name, t_next=t,
-                                          phase=self._phase, sent=sent(self._node.published)))
+                                          phase=self._phase, published=counted(self._node.published)))
 
     def _reached(self, t: float) -> bool:
         return self._t > t + EPS or (self._t >= t - EPS and self._t_phase >= self._phase)
@@ -228,6 +229,7 @@ class SimClockMaster:
     WRITE_OFF_S = 2.0  # a node that has never had a single message of a publisher on a key: sent before it listened
     LOST_S = 30.0  # a message owed this long was lost (a dropped link record): written off so the run goes on
     QUERY_TIMEOUT_S = 2.0
+    DEFER_WAIT_S = 0.05  # longest the master waits for a run's messages to itself before it settles instead
 
     def __init__(self, node: Node, participants: Iterable[str], t0: float = 0.0, stall_warn_s: float = 5.0,
                  members: Iterable[str] = ()) -> None:
@@ -251,10 +253,14 @@ class SimClockMaster:
         self._stopped = False
         self._stall_warn_s = stall_warn_s
         self._ran: set[str] = set()  # the participants woken since the last settle
-        self._sent_asked: dict[str, int | None] = {}  # participant -> `sent` of its latest request
+        self._asked: dict[str, dict[str, int] | None] = {}  # participant -> `published` of its latest request
         self._sent_settled: dict[str, int] = {}  # node -> what the ledgers count of its puts, at the last round
         self.rounds = 0
         self.settled_t = -math.inf  # the latest instant before which everything published has been handled
+        self._on_wake: Callable[[], None] | None = None  # see overlap()
+        self._pool: ThreadPoolExecutor | None = None
+        self._deferred: tuple[float, Future[None]] | None = None  # (instant, its settle running beside the steps)
+        self.fence: frozenset[str] | None = None  # while one runs: the keys the runners sent this node (see overlap)
         node.attach_clock(self)
         if self._declared:
             node.expect_senders(node.keys.clock_request, tuple(sorted(self._declared)))
@@ -272,7 +278,7 @@ class SimClockMaster:
             if msg.phase == 0:
                 self._commanders.add(msg.node)
             self._requests[msg.node] = max(msg.t_next, self._requests.get(msg.node, -math.inf))
-            self._sent_asked[msg.node] = msg.sent
+            self._asked[msg.node] = msg.published
             behind = msg.t_next <= self._t + EPS
             self._cond.notify_all()
         if behind:  # a late joiner may have missed the clock message that already satisfies it
@@ -475,7 +481,7 @@ class SimClockMaster:
         """Whether a participant woken at the last instant put anything the ledgers count while it ran (then it must
         be handled before the clock passes; a run that put nothing, a procedure's quiet tick, leaves the testbed
         settled). Called with the condition held, once the woken have asked again."""
-        return any(self._sent_asked.get(n) is None or self._sent_asked[n] != self._sent_settled.get(n)
+        return any((asked := self._asked.get(n)) is None or sum(asked.values()) != self._sent_settled.get(n)
                    for n in ran)
 
     def _held(self, since: float, what: str, nodes: list[str]) -> None:
@@ -509,7 +515,12 @@ class SimClockMaster:
             if self._stopped:
                 return False
             waking = first if phase == 0 else both
-            if busy or (waking and stepped):
+            if busy and not waking and self._pool is not None:  # see overlap()
+                if not self._defer(ran, t):  # what the run sent this node is late: settle it now, the same way
+                    self._settle()
+                    self.settled_t = max(self.settled_t, t)
+                busy = False  # the steps' batch goes out with the next one
+            elif busy or (waking and stepped):
                 self.settle()  # the steps since the last instant, and what was sent before, handled before anyone runs
                 self.settled_t = max(self.settled_t, t)
             with self._cond:
@@ -518,6 +529,8 @@ class SimClockMaster:
                     self._step += 1
             self._publish()
             if busy or waking:
+                if waking and self._on_wake is not None:
+                    self._on_wake()
                 self._node.flush()  # the clock message that wakes them, at once
             self._ran |= waking
             if phase == 0:  # the commanders finish t (and ask for more) before the others run at t
@@ -529,11 +542,75 @@ class SimClockMaster:
                 stepped = False
         return not self._stopped
 
+    # --- a settle beside the steps ----------------------------------------------------------------------------
+
+    def overlap(self, on_wake: Callable[[], None]) -> None:
+        """Let the settle after a participant's run go on beside the steps that follow it (the rig's loop).
+
+        When no one wakes at the next step, the master waits only until its own node has handled what the runners
+        sent it (their requests carry their per-key counts), then settles in the background while the stepping
+        thread goes on. That thread's batch (the steps' messages and clock) is held back until the settle is over
+        (Node.guard_flush; the caller ends it with `end_overlap` before anything goes out), so no other node sees
+        time pass before it has handled the run, as if the master had waited. Meanwhile `fence` names the keys the
+        runners sent: of what arrives after a wake the caller takes only those; if anything else arrived by the
+        settle's end (another node's reaction to the run: an abort's HV off), the caller goes back to the step
+        after the run (`rewind`, Node.rewind_batch) and computes on from there with it, so it acts at the step it
+        would have had the master waited. `on_wake()` is called just before a wake goes out: where "after a wake"
+        begins."""
+        self._on_wake = on_wake
+        self._pool = ThreadPoolExecutor(1, thread_name_prefix=f"{self._node.name}-settle")
+
+    def _defer(self, ran: set[str], t: float) -> bool:
+        """Start the settle after `ran`'s run in the background (see overlap); False if what the runners sent this
+        node did not come within DEFER_WAIT_S (the caller settles at once instead, its batch held all the same)."""
+        assert self._pool is not None
+        with self._cond:
+            asked = [(n, self._asked.get(n)) for n in ran]
+        expect: dict[str, dict[str, int]] = {}
+        for name, puts in asked:
+            if puts is None:
+                return False
+            for key, n in puts.items():
+                expect.setdefault(key, {})[name] = n
+        if not self._node.wait_handled(expect, self.DEFER_WAIT_S, unheard=True):
+            return False
+        self.fence = frozenset(expect)
+        self._deferred = t, self._pool.submit(self._settle)
+        self._node.guard_flush(self.end_overlap)
+        return True
+
+    def end_overlap(self) -> None:
+        """Wait for the settle running beside the steps (see overlap) to end; the stepping thread calls it before
+        anything it put goes out (at the latest its batch's guard does)."""
+        if self._deferred is None:
+            return
+        (t, settling), self._deferred = self._deferred, None
+        self._node.guard_flush(None)
+        settling.result()
+        self.settled_t = max(self.settled_t, t)
+        self.fence = None
+
+    def wakes_at(self, t: float) -> bool:
+        """Whether `wait_until(t)` would wake a participant (and so put the stepping thread's batch)."""
+        with self._cond:
+            return bool(self._waking(t, 1) or self._blocking(t))
+
+    def position(self) -> tuple[float, int, int]:
+        """Where the clock stands, for `rewind` (the rig going back over steps it computed ahead, unsent)."""
+        return self._t, self._phase, self._step
+
+    def rewind(self, position: tuple[float, int, int]) -> None:
+        """Go back to a `position` whose later clock messages were never put (they were in a rewound batch)."""
+        with self._cond:
+            self._t, self._phase, self._step = position
+
     def stop(self) -> None:
         with self._cond:
             self._stopped = True
             self._cond.notify_all()
         self._node.unsubscribe(self._live)
+        if self._pool is not None:
+            self._pool.shutdown(wait=False)
 
 
 def clock_factory(fast: bool, participant: bool = True, phase: int = 1,

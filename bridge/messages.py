@@ -407,7 +407,8 @@ class ClockRequest(Msg, tag="clock.request"):
     node: Name
     t_next: Time
     phase: Annotated[int, Meta(ge=0, le=16)] = 1  # 0: a commander, run before the others at an instant they share (bridge/clock.py)
-    sent: Count | None = None  # the messages the ledger counts that this node had put when it asked (bridge/clock.py)
+    # per key, the messages the ledgers count that this node had put when it asked (bridge/clock.py)
+    published: Annotated[dict[str, Count], Meta(max_length=4096)] | None = None
 
 
 class ClockReport(Msg, tag="clock.report"):

@@ -237,11 +237,31 @@ class Node:
             self.flush()
             self._local.batch = None
 
+    def batch_length(self) -> int:
+        """How many messages this thread's open batch holds (0 if none is open)."""
+        return len(getattr(self._local, "batch", None) or ())
+
+    def rewind_batch(self, length: int) -> None:
+        """Drop what this thread's open batch took after its first `length` messages (the fast rig undoing steps
+        it had computed ahead, bridge/clock.py): they were never put."""
+        entries = getattr(self._local, "batch", None)
+        if entries is not None and len(entries) > length:
+            self.counters["msgs_out"] -= len(entries) - length
+            del entries[length:]
+
+    def guard_flush(self, guard: Callable[[], None] | None) -> None:
+        """Call `guard()` before this thread's open batch is next put (None: no longer): the fast clock master's
+        settle still running beside the rig's steps ends before they go out."""
+        self._local.guard = guard
+
     def flush(self) -> None:
         """Put this thread's open batch now (the clock master does before it waits for the ledgers)."""
         entries = getattr(self._local, "batch", None)
         if not entries:
             return
+        guard = getattr(self._local, "guard", None)
+        if guard is not None:
+            guard()
         self._local.batch = []
         try:
             pub = self.publisher(self.keys.batch(self.name))
@@ -420,19 +440,22 @@ class Node:
             with self._progress:
                 self._progress.notify_all()
 
-    def _owes(self, expect: dict[str, dict[str, int]]) -> bool:
+    def _owes(self, expect: dict[str, dict[str, int]], unheard: bool) -> bool:
         """Whether a message in `expect` (key -> publisher -> how many it has put) on a key this node subscribes
-        to is not yet handled. Only publishers already heard on that key count: what one put before this node
-        listened never comes (the clock master writes it off)."""
+        to is not yet handled. With `unheard` False only publishers already heard on that key count: what one put
+        before this node listened never comes (the clock master writes it off)."""
         for key, pubs in expect.items():
             extra = self._extra_handled.get(key)
             if extra is not None:
-                if any(extra.get(p, n) < n for p, n in pubs.items()):
+                if any(extra.get(p, 0 if unheard else n) < n for p, n in pubs.items()):
                     return True
                 continue
             for sid in self._sids(key):
                 seen = self._handled.get((sid, key))
-                if seen is not None and any(seen.get(p, n) < n for p, n in pubs.items()):
+                if seen is None:
+                    if unheard and any(n > 0 for n in pubs.values()):
+                        return True
+                elif any(seen.get(p, 0 if unheard else n) < n for p, n in pubs.items()):
                     return True
         return False
 
@@ -448,13 +471,13 @@ class Node:
                 cache[key] = sids
         return sids
 
-    def wait_handled(self, expect: dict[str, dict[str, int]], timeout_s: float) -> bool:
+    def wait_handled(self, expect: dict[str, dict[str, int]], timeout_s: float, unheard: bool = False) -> bool:
         """Block until this node has handled `expect` (see _owes), at most `timeout_s`; False on time-out."""
         end = time.monotonic() + timeout_s
         with self._progress:
             self._progress_waiters += 1
             try:
-                while self._owes(expect):
+                while self._owes(expect, unheard):
                     left = end - time.monotonic()
                     if left <= 0:
                         return False

@@ -33,10 +33,11 @@ from __future__ import annotations
 import logging
 import math
 import os
+import pickle
 import queue
 import threading
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, Callable
 
 import numpy as np
@@ -56,7 +57,29 @@ log = logging.getLogger(__name__)
 # publisher on its first publish. So in fast mode the rig lets its t = 0 messages (one per key) settle before it
 # first advances the clock, or a follower could wake at t = 0 without them.
 _FIRST_PUT_SETTLE_S = 0.2
-BATCH_STEPS = 10  # fast mode: at most this many steps (0.1 s) in one batch
+# Fast mode: the longest span of steps in one batch. The EM's 0.5 s cycle, so the steps between two control instants
+# go out as one put: each put wakes every node, and one put a cycle ran ~10 % faster than one every 0.1 s (the
+# pipelining that smaller batches allow costs more than it gains). At most half the receivers' time guard: a node
+# may take another's batch before the rig's clock steps in it have reached it.
+BATCH_MAX_S = 0.5
+
+
+@dataclass
+class _Ahead:
+    """The rig as it stood at the step after a participant's run, kept while the fast clock settles that run beside
+    the steps computed on from it (SimClockMaster.overlap): if a command other than the run's own arrives
+    meanwhile (another node's reaction to the run), those steps are undone and computed again with it, so it acts
+    at the step it would have had the rig waited."""
+
+    sim: bytes  # the TruthSim, pickled (five times cheaper than a deep copy; unpickled only to undo)
+    verdict: m.Interlock | None  # the gate's last verdict
+    held: bool
+    steps: int
+    batch: int  # the open batch's length
+    clock: tuple[float, int, int]  # SimClockMaster.position()
+    fence: frozenset[str]
+    taken: list[tuple[float, int, str, Callable[[], None]]] = field(default_factory=list)  # commands applied since
+    permits: list[m.Interlock] = field(default_factory=list)  # permits taken since
 
 
 @dataclass
@@ -146,9 +169,11 @@ class RigNode:
         self.sim = TruthSim(cfg, seed)
         self.t0 = 0.0                   # testbed time of sim time 0 (Unix time in real-time mode)
         self.camera = CameraFeed(node, cfg, threaded=not fast) if (camera and cfg.camera is not None) else None
-        self._pending: list[tuple[float, int, Callable[[], None]]] = []
+        self._pending: list[tuple[float, int, str, Callable[[], None]]] = []  # (stamp, arrival, key, action)
         self._lock = threading.Lock()
         self._seq = 0
+        self._woken_seq = 0  # fast mode: the arrival count when participants were last woken (see _apply_pending)
+        self._ahead: _Ahead | None = None  # fast mode: steps computed beside a settle (see _Ahead)
         keys = node.keys
         self._sun = [keys.sun(f, "sim") for f in range(6)]
         self._gyro = [keys.gyro(f, "sim") for f in range(6)]
@@ -167,17 +192,28 @@ class RigNode:
 
     # --- commands: queued from Zenoh's threads, applied by the loop between steps ----------------------------
 
-    def _enqueue(self, t: float, action: Callable[[], None]) -> None:
+    def _enqueue(self, t: float, key: str, action: Callable[[], None]) -> None:
         with self._lock:
-            self._pending.append((t, self._seq, action))
+            self._pending.append((t, self._seq, key, action))
             self._seq += 1
 
-    def _apply_pending(self, before: float) -> None:
-        """Apply, in stamp order, the commands stamped before testbed time ``before``."""
+    def _mark_woken(self) -> None:
         with self._lock:
-            due = sorted(p for p in self._pending if p[0] < before)
-            self._pending = [p for p in self._pending if p[0] >= before]
-        for _t, _seq, action in due:
+            self._woken_seq = self._seq
+
+    def _apply_pending(self, before: float, fence: frozenset[str] | None = None) -> None:
+        """Apply, in stamp order, the commands stamped before testbed time ``before``. While the fast clock's
+        settle of a participant's run goes on beside the steps (`fence`, SimClockMaster.overlap), of what came
+        after the wake only the run's own messages (on the keys in `fence`) are taken; anything else makes the rig
+        undo those steps once the settle is over (_end_ahead)."""
+        with self._lock:
+            due = [p for p in self._pending if p[0] < before
+                   and (fence is None or p[1] < self._woken_seq or p[2] in fence)]
+            taken = {p[1] for p in due}
+            self._pending = [p for p in self._pending if p[1] not in taken]
+            if self._ahead is not None:
+                self._ahead.taken += due
+        for _t, _seq, _key, action in sorted(due, key=lambda p: p[:2]):
             try:
                 action()
             except Exception:   # a bug in one command's handling must not stop the rig
@@ -188,13 +224,13 @@ class RigNode:
         self.node.count("commands_rejected")
         self.node.event("error", "command_rejected", f"rig refused {what}: {error}", **data)
 
-    def _on_thrusters(self, msg: m.ThrusterCommand, _key: str) -> None:
+    def _on_thrusters(self, msg: m.ThrusterCommand, key: str) -> None:
         def apply() -> None:
             try:
                 self.sim.command_thrusters(msg.levels)
             except ValueError as e:
                 self._refuse("thruster command", e, levels=list(msg.levels))
-        self._enqueue(msg.t, apply)
+        self._enqueue(msg.t, key, apply)
 
     def _on_interlock(self, msg: m.Interlock, _key: str) -> None:
         if not self.fast:
@@ -208,6 +244,8 @@ class RigNode:
         with self._lock:
             due = sorted((p for p in self._permits if p.t <= settled_t + EPS), key=lambda p: p.t)
             self._permits = [p for p in self._permits if p.t > settled_t + EPS]
+            if self._ahead is not None:
+                self._ahead.permits += due
         for p in due:
             self.gate.update(p)
 
@@ -225,7 +263,7 @@ class RigNode:
                 self._held = True
                 self.node.event("critical", "interlock", f"rig thrusters held at 0: {why}", reason=why, t=now)
 
-    def _on_hv(self, msg: m.PpuCommand, _key: str) -> None:
+    def _on_hv(self, msg: m.PpuCommand, key: str) -> None:
         def apply() -> None:
             why = self.gate.closed_because(self.t0 + self.sim.t) if msg.hv_on else ""
             if why:  # HV on is thrust-making: only with the interlock's permit (HV off always passes)
@@ -237,9 +275,9 @@ class RigNode:
                 self.node.event("info", "ppu_hv", f"rig PPU: HV {'on' if msg.hv_on else 'off'} "
                                 f"({msg.operator or 'no operator named'})", hv_on=msg.hv_on, operator=msg.operator)
             self.sim.command_hv(msg.hv_on)
-        self._enqueue(msg.t, apply)
+        self._enqueue(msg.t, key, apply)
 
-    def _on_lamp(self, msg: m.LampCommand, _key: str) -> None:
+    def _on_lamp(self, msg: m.LampCommand, key: str) -> None:
         def apply() -> None:
             try:
                 state = self.sim.command_lamp(on=msg.on, intensity=msg.intensity, azimuth_deg=msg.azimuth_deg,
@@ -250,9 +288,9 @@ class RigNode:
                 return
             self.node.event("info", "lamp", f"lamp {'on' if state.on else 'off'} at {state.azimuth_deg:.1f} deg, "
                             f"{state.path_rate_deg_s:.2f} deg/s, intensity {state.intensity:g}")
-        self._enqueue(msg.t, apply)
+        self._enqueue(msg.t, key, apply)
 
-    def _on_fault(self, msg: m.FaultInjection, _key: str) -> None:
+    def _on_fault(self, msg: m.FaultInjection, key: str) -> None:
         def apply() -> None:
             if msg.kind == "clear":
                 self.sim.clear_faults(msg.target)
@@ -267,7 +305,36 @@ class RigNode:
             self.node.event("info", "fault_scheduled", f"fault {msg.kind} on {msg.target} scheduled",
                             target=msg.target, fault_kind=msg.kind, value=msg.value, t_start=msg.t_start,
                             t_end=msg.t_end)
-        self._enqueue(msg.t, apply)
+        self._enqueue(msg.t, key, apply)
+
+    # --- fast mode: steps computed beside a settle -------------------------------------------------------------
+
+    def _begin_ahead(self, master: SimClockMaster, stats: PaceStats, fence: frozenset[str]) -> None:
+        """Keep the rig's state at this step (right after the clock reached it, before its commands are applied)."""
+        with self._lock:
+            self._ahead = _Ahead(pickle.dumps(self.sim, pickle.HIGHEST_PROTOCOL), self.gate.last, self._held, stats.steps,
+                                 self.node.batch_length(), master.position(), fence)
+
+    def _end_ahead(self, master: SimClockMaster, stats: PaceStats) -> bool:
+        """Wait for the settle beside the steps to end; True if the steps since `_begin_ahead` had to be undone
+        (a command other than the run's own, or a permit the settle completed, arrived meanwhile): the rig then
+        stands at that step again, to apply its commands and step on."""
+        master.end_overlap()
+        with self._lock:
+            ahead, self._ahead = self._ahead, None
+            if ahead is None:
+                return False
+            late = any(p[1] >= self._woken_seq and p[2] not in ahead.fence for p in self._pending)
+            late = late or any(p.t <= master.settled_t + EPS for p in self._permits)
+            if not late:
+                return False
+            self._pending += ahead.taken
+            self._permits += ahead.permits
+        self.sim, self.gate.last, self._held, stats.steps = pickle.loads(ahead.sim), ahead.verdict, ahead.held, ahead.steps
+        self.node.rewind_batch(ahead.batch)
+        master.rewind(ahead.clock)
+        self.node.count("steps_redone")
+        return True
 
     # --- publishing -----------------------------------------------------------------------------------------------
 
@@ -331,7 +398,7 @@ class RigNode:
 
     def _run_fast(self, duration_s: float | None, stop: threading.Event, participants: tuple[str, ...],
                   members: tuple[str, ...]) -> PaceStats:
-        sim, stats = self.sim, PaceStats()
+        stats = PaceStats()
         master = self.node.clock or rig_clock(True, participants, members)(self.node)
         assert isinstance(master, SimClockMaster), "a fast rig's node is constructed with rig_clock(True, ...)"
         self.node.start()
@@ -350,24 +417,36 @@ class RigNode:
         watcher = threading.Thread(target=watch, name="rig-stop-watch", daemon=True)
         watcher.start()
         try:
+            if self.camera is None:  # with a camera, frames settle every few steps: nothing to overlap
+                master.overlap(self._mark_woken)
             master.join()
             # What the steps between two control instants publish goes out as one batch (bridge.node): the master
-            # puts it before it waits for the ledgers, or after BATCH_STEPS steps (well inside the receivers'
-            # time guard).
+            # puts it before it waits for the ledgers, or after `batch_steps` steps (BATCH_MAX_S).
+            skew_s = self.node.max_skew_s
+            batch_steps = max(1, int(min(BATCH_MAX_S, math.inf if skew_s is None else skew_s / 2) / self.sim.dt + EPS))
             with self.node.batch():
-                while not stop.is_set() and (duration_s is None or sim.t < duration_s - 1e-9):
-                    self.publish(sim.observe())
-                    if stats.steps == 0:
-                        self.node.flush()
-                        time.sleep(_FIRST_PUT_SETTLE_S)
-                    elif stats.steps % BATCH_STEPS == 0:
-                        self.node.flush()
-                    if not master.wait_until(sim.t):
-                        break
+                redone = False  # back at a step whose clock had been reached (_end_ahead)
+                while not stop.is_set() and (duration_s is None or self.sim.t < duration_s - 1e-9):
+                    if not redone:
+                        self.publish(self.sim.observe())
+                        boundary = stats.steps % batch_steps == 0
+                        if self._ahead is not None and (boundary or master.wakes_at(self.sim.t)):
+                            if redone := self._end_ahead(master, stats):  # before anything goes out
+                                continue
+                        if stats.steps == 0:
+                            self.node.flush()
+                            time.sleep(_FIRST_PUT_SETTLE_S)
+                        elif boundary:
+                            self.node.flush()
+                        if not master.wait_until(self.sim.t):
+                            break
+                        if master.fence is not None and self._ahead is None:  # a run's settle has begun
+                            self._begin_ahead(master, stats, master.fence)
+                    redone = False
                     self._take_permits(master.settled_t)
-                    self._apply_pending(sim.t)
-                    self._gate_thrusters(sim.t)
-                    sim.advance()
+                    self._apply_pending(self.sim.t, master.fence)
+                    self._gate_thrusters(self.sim.t)
+                    self.sim.advance()
                     stats.steps += 1
         finally:
             finished.set()

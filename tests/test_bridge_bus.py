@@ -189,6 +189,50 @@ def test_fast_clock_is_lockstep(make_node) -> None:
     assert [round(x, 6) for x in seen["vision"]] == [round(0.1 * i, 6) for i in range(1, 21)]
 
 
+def test_fast_clock_settles_a_run_beside_the_steps_after_it(make_node) -> None:
+    """After a participant's run the master steps on as soon as it has itself handled what the run sent it
+    (SimClockMaster.overlap), but what those steps put, their clock included, goes out only once every node has
+    handled the run: a slow handler of the run's message still sees the run's own instant when it is done."""
+    rig, em, slow = make_node("rig"), make_node("em"), make_node("record")
+    master = SimClockMaster(rig, participants=["em"])
+    master.overlap(lambda: None)
+    commands: list[float] = []
+    rig.subscribe(rig.keys.thruster_cmd, lambda msg, _k: commands.append(msg.t), m.ThrusterCommand)
+    slow_clock = SimClock(slow, participant=False)
+    finished_at: list[tuple[float, float]] = []
+
+    def handle(msg: m.SunSensor, _key: str) -> None:
+        time.sleep(0.3)
+        finished_at.append((msg.t, slow_clock.now()))
+
+    slow.subscribe(slow.keys.sun(2, "hw"), handle, m.SunSensor)
+    slow.start()
+    em_clock = SimClock(em)
+    time.sleep(0.3)  # let the sessions learn each other's subscribers, or early puts may be dropped
+
+    def run() -> None:
+        for t in (0.0, 0.5, 1.0):
+            assert em_clock.wait_until(t)
+            em.publish(em.keys.thruster_cmd, m.ThrusterCommand(t=t, levels=[0.0, 0.0]))
+            em.publish(em.keys.sun(2, "hw"), m.SunSensor(t=t, source="hw", face=2, voltage_mv=1.0))
+        em_clock.wait_until(9.0)
+
+    th = threading.Thread(target=run, daemon=True)
+    th.start()
+    after_run: dict[float, tuple[frozenset[str] | None, list[float]]] = {}
+    with rig.batch():
+        for t in [round(0.01 * i, 9) for i in range(0, 121)]:
+            assert master.wait_until(t)
+            if t in (0.51, 1.01):
+                after_run[t] = master.fence, list(commands)
+    th.join(10)
+    master.stop()
+    for t, (fence, heard) in after_run.items():
+        assert fence is not None and rig.keys.thruster_cmd in fence, (t, fence)
+        assert heard[-1] == round(t - 0.01, 9)  # the run's command handled before the step after it
+    assert finished_at == [(0.0, 0.0), (0.5, 0.5), (1.0, 1.0)]
+
+
 def test_two_rigs_share_a_bus_without_crosstalk(deployment: Deployment) -> None:
     a, b = Node("rig", deployment, rig="chamberA"), Node("rig", deployment, rig="chamberB")
     try:

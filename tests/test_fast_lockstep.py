@@ -1,6 +1,8 @@
 """Fast mode is lockstep end to end: the same procedure with the same seed gives the same session, message for
 message on every topic that carries physics, estimates or commands, and the same `hil analyze` figures, whether
-the machine is idle or has more busy processes than cores. Camera and vision are on (the embedded default)."""
+the machine is idle or has more busy processes than cores. With camera and vision on (the embedded default), and
+without them, where the rig steps on beside the settle of each EM cycle and redoes those steps if a reaction to the
+cycle comes (SimClockMaster.overlap)."""
 
 from __future__ import annotations
 
@@ -27,11 +29,12 @@ DURATION_S = 3.0
 HOG = "while True: pass"
 
 
-def _run(tmp: Path, name: str) -> tuple[dict[str, list[str]], dict]:
+def _run(tmp: Path, name: str, camera: bool) -> tuple[dict[str, list[str]], dict]:
     out = tmp / f"{name}.mcap"
     done = run_hil("run", "ad-static", "--fast", "--seed", "5", "--param", f"duration_s={DURATION_S}",
                    "--param", f"converge_by_s={DURATION_S}", "--out", str(out), "--recordings", str(tmp / name),
-                   "--rendezvous", f"tcp/127.0.0.1:{free_loopback_port()}", timeout=240)
+                   "--rendezvous", f"tcp/127.0.0.1:{free_loopback_port()}", *([] if camera else ["--no-camera"]),
+                   timeout=240)
     assert "verdict:" in done.stdout, done.stdout + done.stderr
     sf = SessionFile.open(out)
     rel = lambda topic: topic.split("/", 2)[2]  # noqa: E731
@@ -53,17 +56,18 @@ def _run(tmp: Path, name: str) -> tuple[dict[str, list[str]], dict]:
 
 
 @pytest.mark.timeout(900)  # two whole testbeds, one beside three busy loops on a shared 2-core machine
-def test_same_seed_same_session_idle_and_loaded(tmp_path: Path) -> None:
-    quiet, quiet_figures = _run(tmp_path, "idle")
+@pytest.mark.parametrize("camera", [True, False], ids=["camera", "no-camera"])
+def test_same_seed_same_session_idle_and_loaded(tmp_path: Path, camera: bool) -> None:
+    quiet, quiet_figures = _run(tmp_path, "idle", camera)
     hogs = [subprocess.Popen([sys.executable, "-c", HOG], cwd=ROOT) for _ in range(3)]  # more hogs than cores
     try:
-        loaded, loaded_figures = _run(tmp_path, "loaded")
+        loaded, loaded_figures = _run(tmp_path, "loaded", camera)
     finally:
         for h in hogs:
             h.kill()
             h.wait()
-    assert {"truth/attitude", "sensor/mag", "vision/angle", "camera/frame", "em/telemetry/attitude",
-            "em/cmd", "actuator/thrusters/cmd"} <= quiet.keys()
+    assert {"truth/attitude", "sensor/mag", "em/telemetry/attitude", "em/cmd", "actuator/thrusters/cmd",
+            *(("vision/angle", "camera/frame") if camera else ())} <= quiet.keys()
     assert sorted(quiet) == sorted(loaded)
     for topic in quiet:
         assert quiet[topic] == loaded[topic], f"{topic}: {len(quiet[topic])} vs {len(loaded[topic])} messages differ"

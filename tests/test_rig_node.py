@@ -122,3 +122,50 @@ def test_fast_mode_stops_on_request_while_waiting_for_a_participant(make_node):
     t0 = time.monotonic()
     stats = rig.run(None, stop, participants=("nobody",))
     assert stats.steps == 0 and time.monotonic() - t0 < 3.0
+
+
+def _reaction_session(make_node, suffix: str, delay_s: float) -> list[m.Lamp]:
+    """The rig in fast mode with a 2 Hz participant that pings at t = 0.5 and a node that answers the ping, after
+    `delay_s` of wall time, with a lamp command: a reaction to a run, as an abort's HV off is to the EM's."""
+    rig_node, probe, other = (make_node(n, rig=f"x{suffix}") for n in ("rig", "probe", "limits"))
+    lamps: list[m.Lamp] = []
+    probe.subscribe(probe.keys.lamp, lambda msg, _k: lamps.append(msg), m.Lamp)
+    rig = RigNode(rig_node, RigConfig.from_dict({"disturbances": {"vacuum": False}}), seed=1, fast=True,
+                  camera=False)  # (with a camera, frames settle every 0.1 s: no steps beside a settle)
+    SimClock(other, participant=False)
+
+    def react(msg: m.SunSensor, _key: str) -> None:
+        time.sleep(delay_s)
+        other.publish(other.keys.lamp_cmd, m.LampCommand(t=msg.t, azimuth_deg=90.0))
+
+    other.subscribe(other.keys.sun(2, "hw"), react, m.SunSensor)
+    other.start()
+    clock = SimClock(probe, participant=True)
+    time.sleep(0.3)   # let the sessions learn each other's subscribers, or early puts may be dropped
+
+    def participant():
+        for t in (0.0, 0.5, 1.0, 1.5):
+            clock.wait_until(t)
+            probe.publish(probe.keys.interlock, m.Interlock(t=t, permit=True, reason="test", limit_pa=0.01))
+            if t == 0.5:
+                probe.publish(probe.keys.sun(2, "hw"), m.SunSensor(t=t, source="hw", face=2, voltage_mv=1.0))
+        probe.publish(probe.keys.clock_request, m.ClockRequest(t=2.0, node=probe.name, t_next=1e9))
+
+    th = threading.Thread(target=participant, daemon=True)
+    th.start()
+    rig.run(2.0, threading.Event(), participants=(probe.name,))
+    th.join(5)
+    wait_for(lambda: lamps and lamps[-1].t >= 1.9)
+    clock.stop()
+    return lamps
+
+
+def test_a_reaction_to_a_run_acts_at_the_same_step_however_long_it_takes(make_node):
+    """While the fast clock settles a participant's run beside the rig's next steps, a command another node sent in
+    reaction to the run makes the rig redo those steps: it acts from the step after the run (0.51; the lamp's
+    10 Hz state shows it at 0.6), as if the rig had waited, whether it came at once or 0.3 s of wall time later."""
+    moved = []
+    for suffix, delay_s in (("now", 0.0), ("late", 0.3)):
+        lamps = _reaction_session(make_node, suffix, delay_s)
+        moved.append(round(min(x.t for x in lamps if x.azimuth_deg == 90.0), 6))
+    assert moved == [0.6, 0.6]
