@@ -17,6 +17,10 @@ a message still in flight anywhere in a chain shows as unhandled somewhere. Betw
 sensor stream, nobody waiting) the master steps without asking, so the round trips are per control instant, not
 per simulation step.
 
+The settle after a participant's run need not stop the master: with `SimClockMaster.overlap` the master steps on
+once its own node has what the run sent it, holds what those steps put until the settle is over, and its caller
+redoes them if a reaction to the run came meanwhile (the rig, rig/node.py), so nothing differs but the speed.
+
 Two kinds of participant can wake at one instant: a procedure that sends the EM a command at t, and the EM whose
 cycle at t reads its commands. So an instant has two phases: phase 0 wakes the commanders (SimClock(phase=0)); once
 they have finished t and what they sent has been handled, phase 1 wakes everyone else. Then a run is the same for
@@ -589,6 +593,10 @@ class SimClockMaster:
         settling.result()
         self.settled_t = max(self.settled_t, t)
         self.fence = None
+
+    def overlap_over(self) -> bool:
+        """Whether the settle running beside the steps has ended (`end_overlap` then returns at once)."""
+        return self._deferred is None or self._deferred[1].done()
 
     def wakes_at(self, t: float) -> bool:
         """Whether `wait_until(t)` would wake a participant (and so put the stepping thread's batch)."""

@@ -430,9 +430,11 @@ class RigNode:
                     if not redone:
                         self.publish(self.sim.observe())
                         boundary = stats.steps % batch_steps == 0
-                        if self._ahead is not None and (boundary or master.wakes_at(self.sim.t)):
+                        if self._ahead is not None and (boundary or master.wakes_at(self.sim.t)
+                                                        or master.overlap_over()):
                             if redone := self._end_ahead(master, stats):  # before anything goes out
                                 continue
+                            boundary = True  # what waited for the settle goes out now: the router starts on it
                         if stats.steps == 0:
                             self.node.flush()
                             time.sleep(_FIRST_PUT_SETTLE_S)
