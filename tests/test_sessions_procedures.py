@@ -54,6 +54,7 @@ def sim_testbed(tmp_path: Path, deployment, procedure: str, params: dict, seed: 
     nodes: list[Node] = []
     stop = threading.Event()
     threads: list[threading.Thread] = []
+    links: list = []  # the EM's and the link node's ends of the virtual bus, shut down at the end
     try:
         operator = Node("operator", deployment)
         nodes.append(operator)
@@ -72,6 +73,7 @@ def sim_testbed(tmp_path: Path, deployment, procedure: str, params: dict, seed: 
         em_clock, session_clock = em_node.clock, session_node.clock
         em_link = fsw_link.Link(fsw_link.open_transport(channel), clock=em_clock.now)
         link = fsw_link.LinkNode(link_node, fsw_link.open_transport(channel), source="sim")
+        links += [em_link, link]
         link_node.start()
         computer = EmComputer(load_fswparam(em_args[1]), RigConfig.load(rig_toml).em)
         manager = SessionManager(session_node, session_clock, bus, echo=print)
@@ -93,6 +95,8 @@ def sim_testbed(tmp_path: Path, deployment, procedure: str, params: dict, seed: 
             clock.stop()
         for th in threads:
             th.join(timeout=10)
+        for end in links:
+            end.close()
         for n in reversed(nodes):
             n.close()
         for p in reversed(procs):  # rig, router, then the recorder, once what was in flight has landed
