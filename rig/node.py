@@ -312,8 +312,8 @@ class RigNode:
     def _begin_ahead(self, master: SimClockMaster, stats: PaceStats, fence: frozenset[str]) -> None:
         """Keep the rig's state at this step (right after the clock reached it, before its commands are applied)."""
         with self._lock:
-            self._ahead = _Ahead(pickle.dumps(self.sim, pickle.HIGHEST_PROTOCOL), self.gate.last, self._held, stats.steps,
-                                 self.node.batch_length(), master.position(), fence)
+            self._ahead = _Ahead(pickle.dumps(self.sim, pickle.HIGHEST_PROTOCOL), self.gate.last, self._held,
+                                 stats.steps, self.node.batch_length(), master.position(), fence)
 
     def _end_ahead(self, master: SimClockMaster, stats: PaceStats) -> bool:
         """Wait for the settle beside the steps to end; True if the steps since `_begin_ahead` had to be undone
@@ -330,7 +330,8 @@ class RigNode:
                 return False
             self._pending += ahead.taken
             self._permits += ahead.permits
-        self.sim, self.gate.last, self._held, stats.steps = pickle.loads(ahead.sim), ahead.verdict, ahead.held, ahead.steps
+        self.sim, self.gate.last = pickle.loads(ahead.sim), ahead.verdict
+        self._held, stats.steps = ahead.held, ahead.steps
         self.node.rewind_batch(ahead.batch)
         master.rewind(ahead.clock)
         self.node.count("steps_redone")
