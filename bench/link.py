@@ -21,7 +21,6 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # the packages, not bench/'s scripts of the same names
 
 from fsw_link import Dictionary, Link, encode_frame, open_pty, open_transport  # noqa: E402
-from fsw_link.dictionary import SEQ_MODULO  # noqa: E402
 
 
 def telemetry_frames(dictionary: Dictionary, records: int):
@@ -84,7 +83,7 @@ def encode_work(dictionary: Dictionary, records: int) -> list[tuple[str, dict[st
     """Records of every kind in turn (telemetry, commands, injections), as the two ends send them."""
     rng = random.Random(1)
     names = itertools.islice(itertools.cycle(dictionary.specs), records)
-    return [(name, dictionary.sample(name, rng), seq % SEQ_MODULO) for seq, name in enumerate(names)]
+    return [(name, dictionary.sample(name, rng), seq) for seq, name in enumerate(names)]
 
 
 def cantools_strict_encode(dictionary: Dictionary, work) -> float:
@@ -92,9 +91,7 @@ def cantools_strict_encode(dictionary: Dictionary, work) -> float:
     jobs = []
     for name, values, seq in work:
         spec = dictionary.spec(name)
-        for index, names in enumerate(spec.frame_signals):
-            data = {s: values[s] for s in names} | {"seq": seq} | ({"frame": index} if spec.frames > 1 else {})
-            jobs.append((spec.message.encode, data))
+        jobs += [(spec.message.encode, spec.frame_data(index, values, seq)) for index in range(spec.frames)]
     start = time.perf_counter()
     for encode, data in jobs:
         encode(data, strict=True, padding=True)

@@ -2,7 +2,7 @@
 process on the bus, lockstep), with the synthetic camera and vision (10 fps) and without them, against the peer
 measured in the same run: the in-process closed loop of the same FSW and rig (`rig.em.sim_loop.fly`, no bus).
 
-    .venv/bin/python bench/testbed.py [--duration S] [--seed N]
+    .venv/bin/python bench/testbed.py [--duration S] [--seed N] [--no-camera]
 
 Two figures per testbed run: "run" is the procedure's testbed seconds over the wall seconds between its start and
 its verdict (what lockstep costs per simulated second); "end to end" divides by the whole command's wall time,
@@ -128,10 +128,11 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--duration", type=float, default=30.0, help="procedure length, testbed seconds (default 30)")
     ap.add_argument("--seed", type=int, default=7)
+    ap.add_argument("--no-camera", action="store_true", help="only the run without the camera (A/B of the sim path)")
     args = ap.parse_args()
     peer = in_process(args.duration)
     print(f"in-process closed loop (rig.em.sim_loop.fly, no bus): {peer:8.1f}x real time")
-    for camera in (True, False):
+    for camera in (False,) if args.no_camera else (True, False):
         r = testbed(args.duration, args.seed, camera)
         what = "with camera + vision (10 fps)" if camera else "without camera"
         print(f"hil run ad-static --fast, {what:<30}: run {r.run:6.2f}x real time, end to end {r.end_to_end:6.2f}x "

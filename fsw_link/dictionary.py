@@ -71,6 +71,15 @@ class RecordSpec:
         self.name, self.length = self.message.name, self.message.length
         self.is_telemetry = EM_NODE in self.message.senders
 
+    def frame_data(self, index: int, values: Mapping[str, float], seq: int) -> dict[str, float]:
+        """The signals cantools encodes into frame `index` of this record: its share of `values`, the sequence
+        number and, for a record of several frames, the frame's multiplexer."""
+        data = {s: values[s] for s in self.frame_signals[index]}
+        data[SEQ] = seq % SEQ_MODULO
+        if self.frames > 1:
+            data[FRAME] = index
+        return data
+
 
 class Dictionary:
     """The link dictionary read from a DBC file with cantools."""
@@ -126,14 +135,10 @@ class Dictionary:
         if missing:
             raise DictionaryError(f"record {name} lacks signals: {', '.join(missing)}")
         message = spec.message
+        checked = {s: self._checked(spec, s, values[s]) for s in self.signals(name)}
         frames = []
-        for index, names in enumerate(spec.frame_signals):
-            data: dict[str, float] = {}
-            for signal in names:
-                data[signal] = self._checked(spec, signal, values[signal])
-            data[SEQ] = seq % SEQ_MODULO
-            if spec.frames > 1:
-                data[FRAME] = index
+        for index in range(spec.frames):
+            data = spec.frame_data(index, checked, seq)
             try:  # the range is checked by _checked; cantools' strict check would repeat it
                 payload = message.encode(data, strict=False, padding=True)
             except (cantools.database.EncodeError, ValueError) as exc:

@@ -309,11 +309,12 @@ class RigNode:
 
     # --- fast mode: steps computed beside a settle -------------------------------------------------------------
 
-    def _begin_ahead(self, master: SimClockMaster, stats: PaceStats, fence: frozenset[str]) -> None:
+    def _begin_ahead(self, master: SimClockMaster, stats: PaceStats) -> None:
         """Keep the rig's state at this step (right after the clock reached it, before its commands are applied)."""
+        assert master.fence is not None
         with self._lock:
             self._ahead = _Ahead(pickle.dumps(self.sim, pickle.HIGHEST_PROTOCOL), self.gate.last, self._held,
-                                 stats.steps, self.node.batch_length(), master.position(), fence)
+                                 stats.steps, self.node.batch_length(), master.position(), master.fence)
 
     def _end_ahead(self, master: SimClockMaster, stats: PaceStats) -> bool:
         """Wait for the settle beside the steps to end; True if the steps since `_begin_ahead` had to be undone
@@ -444,7 +445,7 @@ class RigNode:
                         if not master.wait_until(self.sim.t):
                             break
                         if master.fence is not None and self._ahead is None:  # a run's settle has begun
-                            self._begin_ahead(master, stats, master.fence)
+                            self._begin_ahead(master, stats)
                     redone = False
                     self._take_permits(master.settled_t)
                     self._apply_pending(self.sim.t, master.fence)

@@ -82,9 +82,7 @@ def test_encode_accepts_exactly_what_cantools_strict_check_accepts(dictionary):
                           *(sig.conversion.raw_to_scaled(raw, False) for raw in (sig.conversion.choices or {}))):
                 values = {**base, sig.name: value}
                 frame = next(i for i, names in enumerate(spec.frame_signals) if sig.name in names)
-                data = {s: values[s] for s in spec.frame_signals[frame]} | {"seq": 1}
-                if spec.frames > 1:
-                    data["frame"] = frame
+                data = spec.frame_data(frame, values, 1)
                 try:
                     want = spec.message.encode(data, strict=True, padding=True)
                 except (cantools.database.EncodeError, ValueError):
