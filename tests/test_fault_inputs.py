@@ -10,6 +10,7 @@ import time
 
 import msgspec
 import pytest
+import zenoh
 
 from bridge import messages as m
 from bridge.clock import WallClock
@@ -51,9 +52,8 @@ def test_no_single_message_can_kill_a_node(make_node):
            b'{"type":"session.event","t":NaN}',       # NaN is not JSON
            event(2.5) + b" " * m.SessionEvent.max_bytes]  # beyond the type's max_bytes
     before = receiver.counters["decode_errors"]
-    for payload in bad:
-        sender.session.put("tsat/rig1/probe", payload)
-    sender.session.put("tsat/rig1/probe", event(3.0))
+    for payload in bad + [event(3.0)]:  # blocking, as a node's publishers are: zenoh's default drops under load
+        sender.session.put("tsat/rig1/probe", payload, congestion_control=zenoh.CongestionControl.BLOCK)
     wait_for(lambda: any(e.t == 3.0 for e in got), timeout=30)
     assert receiver.counters["decode_errors"] - before == len(bad)
     assert receiver.counters["callback_errors"] == 0

@@ -249,9 +249,12 @@ def test_a_hangup_stops_the_testbed_cleanly(tmp_path: Path, endpoint: str) -> No
     assert "verdict: none (stopped)" in said and run.returncode == 1, said[-2000:]
     assert "Traceback" not in err, err
     assert not [p for p in nodes if os.path.exists(f"/proc/{p}")]  # each stopped, and reaped by the supervisor
-    with out.open("rb") as f:
-        summary = make_reader(f).get_summary()
-    assert summary is not None and summary.statistics.message_count > 1000  # closed whole: summary and index
+    with out.open("rb") as f:  # closed whole: summary and index, every message in it (however far the run got)
+        reader = make_reader(f)
+        summary, held = reader.get_summary(), sum(1 for _ in reader.iter_messages())
+    assert summary is not None and summary.chunk_indexes and summary.statistics.message_count == held
+    ends = [s for s in read_session(out)["tsat/rig1/session/procedure"] if s["step"] == "done"]
+    assert ends and ends[-1]["state"] == "aborted"  # the procedure's node stopped first, the recorder after it
 
 
 @pytest.mark.parametrize("node, command", [("session", "session-manager"), ("rig", "rig run")])
