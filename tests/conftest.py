@@ -10,6 +10,7 @@ from pathlib import Path
 from typing import Callable
 
 import pytest
+import zenoh
 
 from bridge import Deployment, Node, free_loopback_port
 
@@ -85,6 +86,19 @@ def wait_for(pred: Callable[[], object], timeout: float = 10.0, every: float = 0
             return v
         time.sleep(every)
     raise AssertionError(f"condition not met within {timeout} s")
+
+
+def put_raw(node: Node | zenoh.Session, key: str, payload: bytes, **kw) -> None:
+    """Raw bytes on the bus, as any client can put them, but reliable as the testbed's publishers are: a bare
+    put's default congestion control drops what a busy machine cannot send at once."""
+    session = node.session if isinstance(node, Node) else node
+    session.put(key, payload, congestion_control=zenoh.CongestionControl.BLOCK, **kw)
+
+
+def linked(node: Node, *keys: str, timeout: float = 10.0) -> None:
+    """Until a subscriber of each of `keys` has reached `node`'s session: a message put before then is gone
+    (declared after both sessions opened, a subscription reaches the other side some time later)."""
+    wait_for(lambda: all(node.publisher(k).matching_status.matching for k in keys), timeout=timeout)
 
 
 @pytest.fixture(scope="session")

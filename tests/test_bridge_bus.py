@@ -15,7 +15,7 @@ import zenoh
 
 from bridge import Deployment, Node, SimClock, SimClockMaster
 from bridge import messages as m
-from conftest import ROOT, run_hil, spawn_hil, wait_for
+from conftest import ROOT, linked, put_raw, run_hil, spawn_hil, wait_for
 from msg_examples import all_examples
 
 
@@ -23,7 +23,7 @@ def test_every_message_type_round_trips_over_zenoh(make_node) -> None:
     pub, sub = make_node("pub"), make_node("sub")
     got: list[tuple[str, m.Msg]] = []
     sub.subscribe(sub.keys.all, lambda msg, k: got.append((k, msg)))
-    time.sleep(0.3)
+    linked(pub, pub.keys.session("probe0"))
     sent = all_examples()
     for i, msg in enumerate(sent):
         pub.publish(pub.keys.session(f"probe{i}"), msg)
@@ -43,11 +43,11 @@ def test_malformed_payload_counted_and_next_delivered(make_node) -> None:
     watcher.subscribe(watcher.keys.session("event"), lambda e, _k: events.append(e), m.SessionEvent)
     raw = zenoh.open(Deployment(connect=[node.deployment.rendezvous], mode="peer").zenoh_config())
     try:
-        time.sleep(0.3)
-        raw.put(node.keys.sun(1), b"\x00\xffnot json")
-        raw.put(node.keys.sun(1), m.encode(m.Gyro(t=1.0, face=1, rate_rad_s=0.1)))  # right JSON, wrong type
+        linked(node, node.keys.session("event"))  # its one decode_error event (throttled) must reach the watcher
+        put_raw(raw, node.keys.sun(1), b"\x00\xffnot json")  # the raw session opened after the subscription
+        put_raw(raw, node.keys.sun(1), m.encode(m.Gyro(t=1.0, face=1, rate_rad_s=0.1)))  # right JSON, wrong type
         good = m.SunSensor(t=2.0, face=1, voltage_mv=41.5)
-        raw.put(node.keys.sun(1), m.encode(good))
+        put_raw(raw, node.keys.sun(1), m.encode(good))
         wait_for(lambda: got)
     finally:
         raw.close()
@@ -85,10 +85,10 @@ def test_a_batch_arrives_as_its_messages_on_their_own_keys(make_node) -> None:
     session = zenoh.open(Deployment(connect=[sub.deployment.rendezvous], mode="peer").zenoh_config())
     try:
         time.sleep(0.3)
-        session.put(sub.keys.batch("evil"), b"[[1,2", attachment=b"|evil|0")
-        session.put(sub.keys.batch("evil"), b'[["elsewhere/sensor/sun/1", 1, {}]]', attachment=b"|evil|0")
+        put_raw(session, sub.keys.batch("evil"), b"[[1,2", attachment=b"|evil|0")
+        put_raw(session, sub.keys.batch("evil"), b'[["elsewhere/sensor/sun/1", 1, {}]]', attachment=b"|evil|0")
         deep = 20_000  # a batched message nested past the decoder's recursion: refused, the node carries on
-        session.put(sub.keys.batch("evil"), b'[["' + sub.keys.sun(1).encode() + b'", 9, ' + b"[" * deep
+        put_raw(session, sub.keys.batch("evil"), b'[["' + sub.keys.sun(1).encode() + b'", 9, ' + b"[" * deep
                     + b"]" * deep + b"]]", attachment=b"|evil|0")
         wait_for(lambda: sub.counters["decode_errors"] >= 3)
         pub.publish(pub.keys.sun(1), m.SunSensor(t=5.0, face=1, voltage_mv=1.0))
@@ -208,7 +208,7 @@ def test_fast_clock_settles_a_run_beside_the_steps_after_it(make_node) -> None:
     slow.subscribe(slow.keys.sun(2, "hw"), handle, m.SunSensor)
     slow.start()
     em_clock = SimClock(em)
-    time.sleep(0.3)  # let the sessions learn each other's subscribers, or early puts may be dropped
+    linked(em, em.keys.thruster_cmd, em.keys.sun(2, "hw"))  # or early puts are gone
 
     def run() -> None:
         for t in (0.0, 0.5, 1.0):

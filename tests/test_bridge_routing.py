@@ -3,12 +3,11 @@ limits, within one control cycle, injects the simulated value into the EM meanwh
 
 from __future__ import annotations
 
-import time
 
 from bridge import messages as m
 from bridge.node import Node
 from bridge.routing import Router, RoutingConfig
-from conftest import wait_for
+from conftest import linked, wait_for
 
 
 class StampClock:
@@ -42,7 +41,8 @@ def test_auto_failover_and_recovery(make_node) -> None:
     probe.subscribe(k.sun(3), lambda x, _k: selected.append(x), m.SunSensor)
     probe.subscribe(k.em_injections, lambda x, _k: injections.append(x), m.SensorInjection)
     probe.subscribe(k.session("event"), lambda x, _k: events.append(x), m.SessionEvent)
-    time.sleep(0.4)
+    linked(src, k.sun(3, "hw"), k.sun(3, "sim"))
+    linked(route_node, k.sun(3), k.session("event"))  # (the injections' subscription was declared between them)
 
     def tick(t: float, hw: float | None) -> None:
         clock.t = t
@@ -87,7 +87,8 @@ def test_truth_follows_camera_and_falls_back(make_node) -> None:
     k = src.keys
     truth: list[m.TruthAttitude] = []
     probe.subscribe(k.truth(), lambda x, _k: truth.append(x), m.TruthAttitude)
-    time.sleep(0.4)
+    linked(src, k.vision_angle, k.truth("sim"))
+    linked(route_node, k.truth())
     for i in range(1, 21):
         t = i * 0.05
         clock.t = t

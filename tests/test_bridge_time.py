@@ -18,7 +18,7 @@ from bridge import Deployment, Node
 from bridge import messages as m
 from bridge.routing import Router, RoutingConfig
 from bridge.supervisor import NodeSpec, Supervisor
-from conftest import run_hil, spawn_hil, wait_for
+from conftest import linked, run_hil, spawn_hil, wait_for
 from test_bridge_routing import StampClock
 from sessions.procedures import PROCEDURES
 from sessions.procedures.base import plausible_angle
@@ -28,13 +28,16 @@ def _gyro(t: float) -> m.Gyro:
     return m.Gyro(t=t, face=2, rate_rad_s=0.0)
 
 
-def _hear(taker: Node, witness: Node) -> tuple[list[m.Gyro], list[m.SessionEvent]]:
-    """The gyro/2 samples `taker` accepts and the events `witness` hears, once both subscriptions are up."""
+def _hear(taker: Node, witness: Node, *senders: Node) -> tuple[list[m.Gyro], list[m.SessionEvent]]:
+    """The gyro/2 samples `taker` accepts and the events `witness` hears, once both subscriptions have reached
+    the `senders` and the taker (each refusal's event goes out once)."""
     got: list[m.Gyro] = []
     events: list[m.SessionEvent] = []
     taker.subscribe(taker.keys.gyro(2), lambda x, _k: got.append(x), m.Gyro)
     witness.subscribe(witness.keys.session("event"), lambda x, _k: events.append(x), m.SessionEvent)
-    time.sleep(0.5)
+    for sender in senders:
+        linked(sender, sender.keys.gyro(2))
+    linked(taker, taker.keys.session("event"))
     return got, events
 
 
@@ -42,7 +45,7 @@ def test_stale_and_future_samples_refused_and_counted(endpoint: str) -> None:
     dep = Deployment(rendezvous=endpoint, instance="tb1")
     src, dst, probe = Node("src", dep), Node("dst", dep), Node("probe", dep, max_skew_s=None)
     try:
-        got, events = _hear(dst, probe)
+        got, events = _hear(dst, probe, src)
         now = time.time()
         for t in (now, now - 5.0, now + 5.0, now + 0.5):
             src.publish(src.keys.gyro(2), _gyro(t))
@@ -59,7 +62,7 @@ def test_messages_of_another_instance_refused_and_reported(endpoint: str) -> Non
     mine, stray = Deployment(rendezvous=endpoint, instance="mine"), Deployment(rendezvous=endpoint, instance="dead")
     node, other, tool = Node("route", mine), Node("rig", stray), Node("fault", Deployment(rendezvous=endpoint))
     try:
-        got, events = _hear(node, node)
+        got, events = _hear(node, node, other, tool)
         other.publish(other.keys.gyro(2), _gyro(time.time()))
         tool.publish(tool.keys.gyro(2), m.Gyro(t=time.time(), source="hw", face=2, rate_rad_s=0.0))
         wait_for(lambda: node.counters["foreign_refused"] == 1 and got)

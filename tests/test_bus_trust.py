@@ -18,7 +18,7 @@ from bridge import messages as m
 from bridge import trust
 from bridge.errors import InputError
 from bridge.testbed import TestbedConfig
-from conftest import run_hil, spawn_hil, wait_for
+from conftest import linked, put_raw, run_hil, spawn_hil, wait_for
 from trust_actors import make_certs
 
 
@@ -41,11 +41,14 @@ def test_forged_clock_verdict_and_operator_command_are_refused(deployment: Deplo
         for key in (sup.keys.clock, sup.keys.session("procedure"), sup.keys.session("operator")):
             sup.subscribe(key, lambda msg, k: got.append((k, msg)))
         nodes["rig"].subscribe(sup.keys.session("event"), lambda e, _k: events.append(e), m.SessionEvent)
-        time.sleep(0.5)
+        steering = [key for key, _msg in _steering(sup, "")]
+        for name in ("vision", "rig", "session", "dashboard"):
+            linked(nodes[name], *steering)
+        linked(sup, sup.keys.session("event"))
         forger = nodes["vision"]  # a real testbed node, of this instance, trusted for none of these keys
         for key, msg in _steering(forger, "forged"):
             forger.publish(key, msg)
-            forger.session.put(key, m.encode(msg))  # a bare Zenoh put: no sender at all
+            put_raw(forger, key, m.encode(msg))  # a bare Zenoh put: no sender at all
         for (key, msg), sender in zip(_steering(sup, "genuine"), ("rig", "session", "dashboard")):
             nodes[sender].publish(key, msg)
         wait_for(lambda: len(got) >= 3, timeout=15)

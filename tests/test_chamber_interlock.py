@@ -10,8 +10,7 @@ import threading
 
 from bridge import messages as m
 from bridge.interlock import InterlockAuthority, InterlockConfig, PermitGate, thrust_refusal
-from bridge.peers import wait_for_subscribers
-from conftest import wait_for
+from conftest import linked, wait_for
 from fsw_link import Dictionary, Link, open_transport
 from fsw_link.node import LinkNode
 from test_rig_node import _fast_session
@@ -27,7 +26,7 @@ def test_the_authority_judges_the_trusted_pressure_and_takes_overrides(make_node
     node, probe = make_node("route"), make_node("probe")
     events: list[m.SessionEvent] = []
     probe.subscribe(probe.keys.session("event"), lambda e, _k: events.append(e), m.SessionEvent)
-    assert wait_for_subscribers(node, [node.keys.session("event")])  # an event put before the probe is known is gone
+    linked(node, node.keys.session("event"))
     auth = InterlockAuthority(node, InterlockConfig(limit_pa=1e-2, fresh_s=1.0), lambda: "hw")
     auth.on_pressure("sim", p(10.0, 1e-4))  # the simulated chamber is not what counts on a rig with a gauge
     assert auth.judge(10.0) == (False, "no chamber pressure from the gauge yet")

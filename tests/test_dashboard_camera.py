@@ -13,7 +13,7 @@ import pytest
 from bridge import Deployment, Node, free_loopback_port
 from bridge import messages as m
 from dashboard import Dashboard, load_config
-from tests.conftest import wait_for
+from tests.conftest import put_raw, wait_for
 
 sync_api = pytest.importorskip("playwright.sync_api")
 from dashboard.browser import CHROMIUM, PageProbe, launch  # noqa: E402
@@ -62,7 +62,7 @@ def test_camera_pane_and_bad_input(deployment: Deployment):
         page.get_by_text("LOST").wait_for(timeout=10_000)
 
         # Garbage on a key the dashboard reads: counted as a decode error, nothing raised.
-        vision.session.put(k.truth(), b"\x00garbage")
+        put_raw(vision, k.truth(), b"\x00garbage")
         wait_for(lambda: dash.node.counters["decode_errors"] >= 1, timeout=10)
         assert dash.node.counters["refresh_errors"] == 0
         browser.close()

@@ -10,14 +10,13 @@ import time
 
 import msgspec
 import pytest
-import zenoh
 
 from bridge import messages as m
 from bridge.clock import WallClock
 from bridge.deployment import Deployment
 from bridge.em_model import EMConfig
 from bridge.testbed import DASHBOARD_TOKEN_ENV, TestbedConfig
-from conftest import ROOT, wait_for
+from conftest import ROOT, linked, put_raw, wait_for
 from rig.config import RigConfig
 from rig.node import RigNode
 from sessions.manager import SessionManager
@@ -52,8 +51,8 @@ def test_no_single_message_can_kill_a_node(make_node):
            b'{"type":"session.event","t":NaN}',       # NaN is not JSON
            event(2.5) + b" " * m.SessionEvent.max_bytes]  # beyond the type's max_bytes
     before = receiver.counters["decode_errors"]
-    for payload in bad + [event(3.0)]:  # blocking, as a node's publishers are: zenoh's default drops under load
-        sender.session.put("tsat/rig1/probe", payload, congestion_control=zenoh.CongestionControl.BLOCK)
+    for payload in bad + [event(3.0)]:
+        put_raw(sender, "tsat/rig1/probe", payload)
     wait_for(lambda: any(e.t == 3.0 for e in got), timeout=30)
     assert receiver.counters["decode_errors"] - before == len(bad)
     assert receiver.counters["callback_errors"] == 0
@@ -103,10 +102,11 @@ def test_absurd_lamp_and_fault_commands_are_refused_and_the_rig_runs_on(make_nod
     runner.start()
     try:
         wait_for(lambda: rig.sim.t > 0.2, timeout=20)
+        linked(operator, *ours)
         cmd = {"type": "lamp.cmd", "t": time.time(), "source": "sim", "mode": "circle"}
         for change in ({"intensity": 1e308}, {"distance_m": 1e-300}, {"rate_deg_s": 1e308}):
-            operator.session.put(operator.keys.lamp_cmd, m._encoder.encode({**cmd, **change}))
-        operator.session.put(operator.keys.fault, m._encoder.encode(
+            put_raw(operator, operator.keys.lamp_cmd, m._encoder.encode({**cmd, **change}))
+        put_raw(operator, operator.keys.fault, m._encoder.encode(
             {"type": "fault.inject", "t": time.time(), "target": "sun/3", "kind": "noise", "value": 1e308}))
         # Within the message's range, but no fault the rig knows: the rig's own check refuses it, with the reason.
         operator.publish(operator.keys.fault, m.FaultInjection(t=time.time(), target="sun/9", kind="dead"))

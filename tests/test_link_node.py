@@ -12,7 +12,7 @@ import can
 import pytest
 
 from bridge import messages as m
-from conftest import spawn_hil, wait_for
+from conftest import linked, put_raw, spawn_hil, wait_for
 from fsw_link import Dictionary, Link, Record, open_pty, open_transport
 from fsw_link.bridge_map import BridgeMap, MapError
 from fsw_link.node import LinkNode
@@ -98,6 +98,7 @@ def test_ppu_frames_round_trip_through_the_link(running, make_node):
     em, link_node, listener = running
     got: list[m.PpuTelemetry] = []
     listener.node.subscribe(listener.node.keys.ppu("hw"), lambda msg, _k: got.append(msg), m.PpuTelemetry)
+    linked(link_node.node, link_node.node.keys.ppu("hw"))  # one TLM_PPU: put before the listener is known, it is gone
     computer = EmComputer(load_fswparam(None))
     computer.inject_fault(Fault("thruster/0", "arc", 0.0, 10.0, 2.0e-3))
     for num, intarg, level in ((4, 0, 0.0), (1, 1, 0.6)):  # CONTROL off, THRUSTLEVEL thruster 1 at 0.6
@@ -182,8 +183,8 @@ def test_bad_commands_are_counted_and_reported_not_sent(running):
     wait_for(lambda: link_node.node.counters["link_commands_rejected"] == 1)
     wait_for(lambda: any("SELF_DESTRUCT" in e.text for e in listener.events))
     # A face beyond 0..5 is beyond what SensorInjection declares: no node publishes it, and the link refuses it raw.
-    pub.session.put(pub.keys.em_inject, b'{"type":"cmd.inject","t":1.0,"source":"sim","channel":"sun","face":9,'
-                                        b'"values":[10.0],"active":true}')
+    put_raw(pub, pub.keys.em_inject, b'{"type":"cmd.inject","t":1.0,"source":"sim","channel":"sun","face":9,'
+                                     b'"values":[10.0],"active":true}')
     wait_for(lambda: link_node.node.counters["decode_errors"] == 1)
     assert list(em.records(timeout=0.2)) == []
 

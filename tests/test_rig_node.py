@@ -9,7 +9,7 @@ from bridge.clock import SimClock
 from rig.config import RigConfig
 from rig.node import RigNode
 
-from conftest import wait_for
+from conftest import linked, put_raw, wait_for
 
 
 def _fast_session(make_node, name_suffix: str, seed: int, permit: bool = True):
@@ -69,7 +69,8 @@ def test_real_time_publishes_every_channel_and_refuses_bad_input(make_node):
     probe.subscribe(probe.keys.all, lambda msg, k: seen.__setitem__(k, seen.get(k, 0) + 1))
     probe.subscribe(probe.keys.session("event"), lambda msg, _k: events.append(msg), m.SessionEvent)
     rig = RigNode(rig_node, RigConfig(), seed=1)
-    time.sleep(0.3)   # let both sessions learn each other's subscribers, or early puts may be dropped
+    linked(probe, probe.keys.thruster_cmd, probe.keys.fault, probe.keys.lamp_cmd)  # or early puts are gone
+    linked(rig_node, rig_node.keys.session("event"))
     stop = threading.Event()
     result = {}
     th = threading.Thread(target=lambda: result.setdefault("stats", rig.run(1.5, stop)), daemon=True)
@@ -78,7 +79,7 @@ def test_real_time_publishes_every_channel_and_refuses_bad_input(make_node):
     probe.publish(probe.keys.thruster_cmd, m.ThrusterCommand(t=time.time(), levels=[0.5, 0.5, 0.5]))
     probe.publish(probe.keys.fault, m.FaultInjection(t=time.time(), target="gyro/9", kind="dead"))
     probe.publish(probe.keys.lamp_cmd, m.LampCommand(t=time.time(), mode="circle", azimuth_deg=90.0, rate_deg_s=5.0))
-    probe.session.put(probe.keys.thruster_cmd, b"\x00garbage")
+    put_raw(probe, probe.keys.thruster_cmd, b"\x00garbage")
     th.join(10)
     stats = result["stats"]
     assert stats.steps == 150
@@ -105,7 +106,7 @@ def test_fast_mode_camera_frames_at_the_camera_rate_and_blackout(make_node):
     cfg = RigConfig.from_dict({"camera": {"width": 64, "height": 48, "fps": 10.0},
                                "faults": [{"target": "camera", "kind": "blackout", "start_s": 0.5}]})
     rig = RigNode(rig_node, cfg, fast=True)
-    time.sleep(0.3)
+    linked(rig_node, rig_node.keys.camera_frame)  # ten frames, each put once
     rig.run(1.0, threading.Event())
     wait_for(lambda: len(frames) == 10)
     assert [f.frame_index for f in frames] == list(range(10))
@@ -141,7 +142,9 @@ def _reaction_session(make_node, suffix: str, delay_s: float) -> list[m.Lamp]:
     other.subscribe(other.keys.sun(2, "hw"), react, m.SunSensor)
     other.start()
     clock = SimClock(probe, participant=True)
-    time.sleep(0.3)   # let the sessions learn each other's subscribers, or early puts may be dropped
+    linked(probe, probe.keys.sun(2, "hw"), probe.keys.interlock)  # or early puts are gone
+    linked(other, other.keys.lamp_cmd)
+    linked(rig_node, rig_node.keys.lamp)
 
     def participant():
         for t in (0.0, 0.5, 1.0, 1.5):

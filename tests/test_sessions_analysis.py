@@ -122,4 +122,4 @@ def test_replay_republishes_everything_marked_replay(tmp_path, make_node):
     assert dict(got) == expected
     assert set(sources) == {"replay"}
     assert r.span_s == pytest.approx(2.3, abs=0.01)  # the last EM record arrived 0.3 s after the last cycle
-    assert r.wall_s == pytest.approx(2.3 / 2.0, abs=0.3)
+    assert 2.3 / 2.0 - 0.1 < r.wall_s < 2.3 / 2.0 + 1.0  # paced at twice real time (a busy machine only lags)

@@ -22,13 +22,12 @@ from collections import Counter
 from pathlib import Path
 
 import pytest
-import zenoh
 
 from bridge import messages as m
 from bridge.cli import main
 from bridge.clock import WallClock
 from bridge.supervisor import _LogSink
-from conftest import ROOT, hil_argv, run_hil, spawn_hil, wait_for
+from conftest import ROOT, hil_argv, put_raw, run_hil, spawn_hil, wait_for
 from sessions.manager import SessionManager
 from sessions.recorder import Recorder
 from sessions.replay import replayable
@@ -74,11 +73,6 @@ def gyros(node, n: int, sent: Counter, t0: float = 0.0) -> None:
         sent[node.keys.gyro(face)] += 1
 
 
-def put(node, key: str, payload: bytes) -> None:
-    """Raw bytes on the bus, as any client can put them (reliable, as the testbed's publishers are)."""
-    node.session.put(key, payload, congestion_control=zenoh.CongestionControl.BLOCK)
-
-
 def raw_event(t: float) -> bytes:
     """A SessionEvent as any bus client can put it (the encoder of a careful node would refuse it)."""
     return json.dumps({"type": m.tag_of(m.SessionEvent), "t": t, "source": "sim", "severity": "info", "node": "ghost",
@@ -113,7 +107,7 @@ def test_one_message_and_a_sigkill_lose_nothing(tmp_path, make_node, deployment,
         wait_recording(health)
         sent: Counter = Counter()
         gyros(node, 300, sent)
-        put(node, node.keys.session("event"), raw_event(2e10))  # int(t * 1e9) overflows uint64
+        put_raw(node, node.keys.session("event"), raw_event(2e10))  # int(t * 1e9) overflows uint64
         gyros(node, 300, sent, t0=3.0)
         wait_for(lambda: health.get("recorded", 0) >= 601 and health.get("refused", 0) >= 1, timeout=20)
         time.sleep(1.5)  # three flush periods: everything heard so far is in closed chunks on disk
@@ -264,7 +258,7 @@ def test_file_size_limit_rolls_over_to_new_segments(tmp_path, make_node, deploym
         for burst in range(12):  # about 700 kB of incompressible payload, at a pace the queue absorbs
             for i in range(200):
                 key, payload = _padded(burst * 200 + i, os.urandom(300))
-                put(node, key, payload)
+                put_raw(node, key, payload)
                 sent[key] += 1
             time.sleep(0.2)
         wait_for(lambda: health.get("recorded", 0) + health.get("dropped", 0) >= sum(sent.values()), timeout=30)

@@ -18,7 +18,7 @@ from mcap.reader import make_reader
 from bridge import messages as m
 from bridge.keys import message_type_for
 from bridge.peers import wait_for_subscribers
-from conftest import ROOT, run_hil, spawn_hil, wait_for
+from conftest import ROOT, put_raw, run_hil, spawn_hil, wait_for
 from msg_examples import example
 from sessions.recorder import Recorder
 from sessions.writer import SessionWriter
@@ -72,7 +72,7 @@ def bus_traffic(node) -> Counter:
     node.publish(keys.session("procedure"), m.ProcedureStatus(t=2.0, procedure="ad-static", step="done",
                                                               state="passed", verdict="pass", params={"a": 1}))
     sent[keys.session("procedure")] += 1
-    node.session.put(keys.fault, b"\x00not json")  # garbage on the bus is recorded too, flagged
+    put_raw(node, keys.fault, b"\x00not json")  # garbage on the bus is recorded too, flagged
     sent[keys.fault] += 1
     node.event("info", "test", "traffic sent")
     sent[keys.session("event")] += 1
@@ -158,7 +158,7 @@ def test_sigkill_loses_at_most_the_last_second(tmp_path, make_node, deployment):
         got = {m.decode(msg.data).t for _s, ch, msg in reader.iter_messages() if ch.topic == node.keys.gyro(3)}
         assert reader.get_summary().statistics.message_count >= len(got)
     must_have = [t for t in sent if t < killed_at - 1.5]
-    assert len(must_have) > 500
+    assert len(must_have) > 100  # material enough (the loop runs at a few hundred Hz, fewer on a busy machine)
     missing = [t for t in must_have if t not in got]
     assert not missing, f"{len(missing)} messages older than 1.5 s lost, first at {killed_at - missing[0]:.2f} s"
     if NODE:

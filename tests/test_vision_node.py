@@ -13,7 +13,7 @@ import zenoh
 
 from bridge import Deployment
 from bridge import messages as m
-from conftest import wait_for
+from conftest import linked, put_raw, wait_for
 from rig.camera import CameraConfig, SyntheticCamera
 from vision.node import EncoderNode
 
@@ -34,7 +34,8 @@ def test_encoder_node_answers_every_frame_and_survives_bad_ones(make_node):
     watcher.subscribe(watcher.keys.vision_frame, lambda msg, _k: jpegs.append(msg), m.CameraFrame)
     EncoderNode(vision, jpeg_hz=10.0).track_bus_in_lockstep()  # every frame answered, none dropped
     raw = zenoh.open(Deployment(connect=[vision.deployment.rendezvous]).zenoh_config())
-    time.sleep(0.5)  # let the sessions meet
+    linked(rig, rig.keys.camera_frame)  # each frame is put once: put before the encoder is known, it is gone
+    linked(vision, vision.keys.vision_angle, vision.keys.vision_frame)
     theta = lambda i: 0.2 + math.radians(10.0) * i / 30  # noqa: E731
     sent = []
     for i in range(4):
@@ -47,7 +48,7 @@ def test_encoder_node_answers_every_frame_and_survives_bad_ones(make_node):
         for i, msg in enumerate(sent):
             rig.publish(rig.keys.camera_frame, msg)
             if i == 5:
-                raw.put(rig.keys.camera_frame, b"{not a frame")
+                put_raw(raw, rig.keys.camera_frame, b"{not a frame")
         wait_for(lambda: len(angles) >= len(sent), timeout=20)
         wait_for(lambda: vision.counters["decode_errors"] == 1)
     finally:
@@ -105,7 +106,8 @@ def test_fast_mode_encoder_is_in_lockstep(make_node):
                 return
             seen.append(len(answered))
 
-    time.sleep(0.3)
+    linked(rig, rig.keys.camera_frame)
+    linked(vision, vision.keys.vision_angle)
     master = SimClockMaster(rig, participants=("em",), members=("vision",))
     worker = threading.Thread(target=participant, daemon=True)
     worker.start()
