@@ -91,8 +91,9 @@ class PaceStats:
 
 
 class CameraFeed:
-    """Renders and publishes synthetic camera frames; in real time on its own thread, dropping a frame (counted)
-    rather than holding up the 100 Hz loop, in fast mode inline so the frames are part of the deterministic run."""
+    """Renders and publishes synthetic camera frames: in real time on its own thread (`offer`), dropping a frame
+    (counted) rather than holding up the 100 Hz loop; in fast mode inline (`render`, then `put` once the clock
+    master allows), so the frames are part of the deterministic run."""
 
     def __init__(self, node: Node, cfg: RigConfig, threaded: bool):
         import cv2
@@ -115,21 +116,23 @@ class CameraFeed:
             self._thread.start()
 
     def offer(self, t_msg: float, t_sim: float, theta: float, omega: float, blackout: bool) -> None:
-        job = (self._index, t_msg, t_sim, theta, omega, blackout)
-        self._index += 1
-        if self._thread is None:
-            self._publish(*job)
-            return
+        """Real time: the camera thread renders and puts the frame, unless it is still on the last one."""
         try:
-            self._jobs.put_nowait(job)
+            self._jobs.put_nowait((t_msg, t_sim, theta, omega, blackout, self.next_index()))
         except queue.Full:
-            self._node.count("camera_frames_dropped")
+            self._node.count("camera_frames_dropped")  # its index is taken: the indices count camera frames
 
     def _work(self) -> None:
         while (job := self._jobs.get()) is not None:
-            self._publish(*job)
+            self.put(self.render(*job))
 
-    def _publish(self, index: int, t_msg: float, t_sim: float, theta: float, omega: float, blackout: bool) -> None:
+    def next_index(self) -> int:
+        index, self._index = self._index, self._index + 1
+        return index
+
+    def render(self, t_msg: float, t_sim: float, theta: float, omega: float, blackout: bool,
+               index: int) -> m.CameraFrame | None:
+        """Frame `index` as it goes on the bus (None, counted, if it would not encode)."""
         import cv2
 
         from rig.camera import JPEG_QUALITY
@@ -143,11 +146,14 @@ class CameraFeed:
             ok, buf = cv2.imencode(".jpg" if jpeg else ".png", img, params)
             if not ok:
                 self._node.count("camera_encode_errors")
-                return
+                return None
             data = buf.tobytes()
-        self._node.publish(self._node.keys.camera_frame, m.CameraFrame(
-            t=t_msg, source="sim", frame_index=index, width=img.shape[1], height=img.shape[0],
-            encoding=self._encoding, data=data))
+        return m.CameraFrame(t=t_msg, source="sim", frame_index=index, width=img.shape[1], height=img.shape[0],
+                             encoding=self._encoding, data=data)
+
+    def put(self, frame: m.CameraFrame | None) -> None:
+        if frame is not None:
+            self._node.publish(self._node.keys.camera_frame, frame)
 
     def close(self) -> None:
         if self._thread:
@@ -377,13 +383,19 @@ class RigNode:
                        f"fault {fault.kind} on {fault.target} {'begins' if phase == 'start' else 'ends'}",
                        target=fault.target, fault_kind=fault.kind, value=fault.value)
         if self.camera is not None and round(tick.t / self.sim.dt) % self.camera.every == 0:
-            if isinstance(node.clock, SimClockMaster):
-                # The previous frame's angle handled before the next frame: the router's camera-vs-simulation
-                # staleness (0.3 s) then never depends on how fast the encoder ran (bridge/routing.py).
-                node.clock.settle(self.frame_chain)
-            node.flush()  # fast mode: the frame in a batch of its own, the encoder starts on it at once
-            self.camera.offer(t0 + tick.t, tick.t, self.sim.body.angle, self.sim.body.w[2],
-                              self.sim.faults.camera_blackout(tick.t))
+            sim = self.sim
+            shot = (t0 + tick.t, tick.t, sim.body.angle, sim.body.w[2], sim.faults.camera_blackout(tick.t))
+            if not isinstance(node.clock, SimClockMaster):
+                self.camera.offer(*shot)
+                return
+            # Fast mode: the steps go out, the frame renders while the router works on them and the encoder on the
+            # last frame, and it goes out (in a batch of its own, so the encoder starts on it at once) only when
+            # the last frame's angle has been handled: the router's camera-vs-simulation staleness (0.3 s) then
+            # never depends on how fast the encoder ran (bridge/routing.py).
+            node.flush()
+            frame = self.camera.render(*shot, self.camera.next_index())
+            node.clock.settle(self.frame_chain)
+            self.camera.put(frame)
             node.flush()
 
     # --- loops ----------------------------------------------------------------------------------------------------
