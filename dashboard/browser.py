@@ -139,6 +139,18 @@ def field(page: Any, label: str) -> Any:
     return row.locator("input, textarea").first
 
 
+GUI_SEND_MS = 50  # viser's client: one sender for all of a panel's GUI messages, throttled, keeping only the latest
+
+
+def fill(page: Any, label: str, text: str) -> None:
+    """Type `text` into the field `label` names, and give the change time to leave the page before anything else is
+    sent: viser's client sends a panel's GUI messages through one sender throttled to GUI_SEND_MS that keeps only
+    the latest (client/src/WebsocketUtils.ts), so a click within that window can replace the field's change, and
+    the server then reads the field's old value (a token typed, Sign in clicked at once: "wrong token")."""
+    field(page, label).fill(text)
+    page.wait_for_timeout(6 * GUI_SEND_MS)  # a few periods: a busy page runs its timers late
+
+
 def choose(page: Any, label: str, option: str, timeout_s: float = 120.0) -> None:
     """Pick `option` in the viser dropdown that `label` names, until the dropdown shows it. A starved page (software
     rendering on a busy machine) answers each round trip through its main thread late: the clicks wait for no

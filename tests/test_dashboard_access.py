@@ -15,7 +15,7 @@ from dashboard import Dashboard, load_config
 from tests.conftest import wait_for
 
 sync_api = pytest.importorskip("playwright.sync_api")
-from dashboard.browser import CHROMIUM, dismiss_notifications, field, launch  # noqa: E402
+from dashboard.browser import CHROMIUM, dismiss_notifications, field, fill, launch  # noqa: E402
 
 pytestmark = pytest.mark.skipif(not Path(CHROMIUM).exists(), reason="Debian chromium missing (.ci/setup installs it)")
 COMMAND_TYPES = (m.OperatorCommand, m.LampCommand, m.FaultInjection)
@@ -86,16 +86,17 @@ def test_a_viewer_without_the_token_cannot_command_anything(deployment: Deployme
         viewer.get_by_role("tab", name="Controls").click()
 
         # A wrong token changes nothing.
-        field(viewer, "Operator name").fill("ana")
-        field(viewer, "Operator token").fill("not-the-token")
+        fill(viewer, "Operator name", "ana")
+        fill(viewer, "Operator token", "not-the-token")
         viewer.get_by_role("button", name="Sign in").click()
         wait_for(lambda: any(isinstance(msg, m.SessionEvent) and "wrong token" in msg.text for _k, msg in bus))
+        wait_for(lambda: field(viewer, "Operator token").input_value() == "")  # cleared by the dashboard, before the next
         viewer.get_by_role("button", name="ABORT (thrusters off)").click()
         wait_for(lambda: refusals() >= tried + 1, timeout=10)
         assert commands() == []
 
         # The token makes this page an operator, and the command is logged with her name.
-        field(viewer, "Operator token").fill(dash.access.token)
+        fill(viewer, "Operator token", dash.access.token)
         viewer.get_by_role("button", name="Sign in").click()
         viewer.get_by_text("Signed in as operator").wait_for()
         viewer.get_by_role("button", name="ABORT (thrusters off)").click()

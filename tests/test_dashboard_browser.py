@@ -16,7 +16,7 @@ from bridge import messages as m
 from tests.conftest import wait_for
 
 sync_api = pytest.importorskip("playwright.sync_api")
-from dashboard.browser import (CHROMIUM, DemoTestbed, PageProbe, choose, dismiss_notifications, field,  # noqa: E402
+from dashboard.browser import (CHROMIUM, DemoTestbed, PageProbe, choose, dismiss_notifications, fill,  # noqa: E402
                                launch)
 
 pytestmark = pytest.mark.skipif(not Path(CHROMIUM).exists(), reason="Debian chromium missing (.ci/setup installs it)")
@@ -124,7 +124,7 @@ def test_live_page_starts_and_aborts_a_procedure_on_the_bus(testbed, endpoint, a
 
         # A hazardous command asks first (bridge/hazards.toml): rate-nulling closes the loop and fires the
         # thrusters. The dialog names it, its arguments and who sends it; Cancel sends nothing ...
-        field(page, "Operator name").fill("Ana Tester")
+        fill(page, "Operator name", "Ana Tester")
         choose(page, "Procedure", "rate-nulling")
         # Start pressed at once: the chosen procedure's parameters go, not the last one's (viser would run a plain
         # on_update callback on a thread pool, beside the click's)
