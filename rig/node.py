@@ -127,6 +127,7 @@ class CameraFeed:
             self.put(self.render(*job))
 
     def next_index(self) -> int:
+        """The next frame's index: each frame offered or rendered takes one, a dropped one too."""
         index, self._index = self._index, self._index + 1
         return index
 
@@ -152,6 +153,7 @@ class CameraFeed:
                              encoding=self._encoding, data=data)
 
     def put(self, frame: m.CameraFrame | None) -> None:
+        """Publish a rendered frame (nothing for one that would not encode: counted by `render`)."""
         if frame is not None:
             self._node.publish(self._node.keys.camera_frame, frame)
 
