@@ -351,6 +351,15 @@ class SyntheticCamera:
         return any(a <= t < b for a, b in self.cfg.blackouts)
 
     # --- rendering ------------------------------------------------------------------------
+    @property
+    def rng_state(self) -> dict[str, Any]:
+        """The read noise's generator: all a frame changes (the rest is caches of what the config fixes)."""
+        return self._rng.bit_generator.state
+
+    @rng_state.setter
+    def rng_state(self, state: dict[str, Any]) -> None:
+        self._rng.bit_generator.state = state
+
     def render(self, theta_rad: float, omega_rad_s: float = 0.0, t: float = 0.0) -> np.ndarray:
         """One HxWx3 uint8 BGR frame; theta is the truth angle about SBF-Z at mid-exposure."""
         cfg = self.cfg

@@ -78,6 +78,7 @@ class _Ahead:
     batch: int  # the open batch's length
     clock: tuple[float, int, int]  # SimClockMaster.position()
     fence: frozenset[str]
+    camera: tuple[int, dict[str, Any]] | None  # CameraFeed.state()
     taken: list[tuple[float, int, str, Callable[[], None]]] = field(default_factory=list)  # commands applied since
     permits: list[m.Interlock] = field(default_factory=list)  # permits taken since
 
@@ -125,6 +126,13 @@ class CameraFeed:
     def _work(self) -> None:
         while (job := self._jobs.get()) is not None:
             self.put(self.render(*job))
+
+    def state(self) -> tuple[int, dict[str, Any]]:
+        """What a frame changes (the next index, the read noise's generator): kept by a fast rig stepping ahead."""
+        return self._index, self.camera.rng_state
+
+    def restore(self, state: tuple[int, dict[str, Any]]) -> None:
+        self._index, self.camera.rng_state = state
 
     def next_index(self) -> int:
         """The next frame's index: each frame offered or rendered takes one, a dropped one too."""
@@ -322,7 +330,8 @@ class RigNode:
         assert master.fence is not None
         with self._lock:
             self._ahead = _Ahead(pickle.dumps(self.sim, pickle.HIGHEST_PROTOCOL), self.gate.last, self._held,
-                                 stats.steps, self.node.batch_length(), master.position(), master.fence)
+                                 stats.steps, self.node.batch_length(), master.position(), master.fence,
+                                 self.camera.state() if self.camera is not None else None)
 
     def _end_ahead(self, master: SimClockMaster, stats: PaceStats) -> bool:
         """Wait for the settle beside the steps to end; True if the steps since `_begin_ahead` had to be undone
@@ -341,6 +350,8 @@ class RigNode:
             self._permits += ahead.permits
         self.sim, self.gate.last = pickle.loads(ahead.sim), ahead.verdict
         self._held, stats.steps = ahead.held, ahead.steps
+        if self.camera is not None and ahead.camera is not None:
+            self.camera.restore(ahead.camera)
         self.node.rewind_batch(ahead.batch)
         master.rewind(ahead.clock)
         self.node.count("steps_redone")
@@ -384,21 +395,13 @@ class RigNode:
             node.event("warning" if phase == "start" else "info", f"fault_{phase}",
                        f"fault {fault.kind} on {fault.target} {'begins' if phase == 'start' else 'ends'}",
                        target=fault.target, fault_kind=fault.kind, value=fault.value)
-        if self.camera is not None and round(tick.t / self.sim.dt) % self.camera.every == 0:
-            sim = self.sim
-            shot = (t0 + tick.t, tick.t, sim.body.angle, sim.body.w[2], sim.faults.camera_blackout(tick.t))
-            if not isinstance(node.clock, SimClockMaster):
-                self.camera.offer(*shot)
-                return
-            # Fast mode: the steps go out, the frame renders while the router works on them and the encoder on the
-            # last frame, and it goes out (in a batch of its own, so the encoder starts on it at once) only when
-            # the last frame's angle has been handled: the router's camera-vs-simulation staleness (0.3 s) then
-            # never depends on how fast the encoder ran (bridge/routing.py).
-            node.flush()
-            frame = self.camera.render(*shot, self.camera.next_index())
-            node.clock.settle(self.frame_chain)
-            self.camera.put(frame)
-            node.flush()
+
+    def _shot(self, tick: Tick) -> tuple[float, float, float, float, bool] | None:
+        """What the camera sees at this step, if a frame is due (CameraFeed.offer's and render's arguments)."""
+        if self.camera is None or round(tick.t / self.sim.dt) % self.camera.every:
+            return None
+        sim = self.sim
+        return self.t0 + tick.t, tick.t, sim.body.angle, sim.body.w[2], sim.faults.camera_blackout(tick.t)
 
     # --- loops ----------------------------------------------------------------------------------------------------
 
@@ -433,8 +436,7 @@ class RigNode:
         watcher = threading.Thread(target=watch, name="rig-stop-watch", daemon=True)
         watcher.start()
         try:
-            if self.camera is None:  # with a camera, frames settle every few steps: nothing to overlap
-                master.overlap(self._mark_woken)
+            master.overlap(self._mark_woken)
             master.join()
             # What the steps between two control instants publish goes out as one batch (bridge.node): the master
             # puts it before it waits for the ledgers, or after `batch_steps` steps (BATCH_MAX_S).
@@ -444,13 +446,29 @@ class RigNode:
                 redone = False  # back at a step whose clock had been reached (_end_ahead)
                 while not stop.is_set() and (duration_s is None or self.sim.t < duration_s - 1e-9):
                     if not redone:
-                        self.publish(self.sim.observe())
+                        tick = self.sim.observe()
+                        self.publish(tick)
+                        shot = self._shot(tick)
+                        frame = None
+                        if shot is not None:
+                            # The frame renders beside the encoder's work on the last one and the router's on the
+                            # steps (put first, unless a run's settle holds them), or beside that settle.
+                            if self._ahead is None:
+                                self.node.flush()
+                            frame = self.camera.render(*shot, self.camera.next_index())
                         boundary = stats.steps % batch_steps == 0
-                        if self._ahead is not None and (boundary or master.wakes_at(self.sim.t)
+                        if self._ahead is not None and (boundary or shot is not None or master.wakes_at(self.sim.t)
                                                         or master.overlap_over()):
                             if redone := self._end_ahead(master, stats):  # before anything goes out
                                 continue
                             boundary = True  # what waited for the settle goes out now: the router starts on it
+                        if shot is not None:
+                            # Put once the last frame's angle has been handled (in a batch of its own, so the
+                            # encoder starts on it at once): the router's camera-vs-simulation staleness (0.3 s)
+                            # then never depends on how fast the encoder ran (bridge/routing.py).
+                            master.settle(self.frame_chain)
+                            self.camera.put(frame)
+                            self.node.flush()
                         if stats.steps == 0:
                             self.node.flush()
                             time.sleep(_FIRST_PUT_SETTLE_S)
@@ -488,7 +506,10 @@ class RigNode:
                 break
             self._apply_pending(math.inf)
             self._gate_thrusters(slot)
-            self.publish(sim.observe())
+            tick = sim.observe()
+            self.publish(tick)
+            if (shot := self._shot(tick)) is not None:
+                self.camera.offer(*shot)
             sim.advance()
             stats.steps += 1
             late = time.time() - (slot + dt)

@@ -4,6 +4,8 @@ import math
 import threading
 import time
 
+import pytest
+
 from bridge import messages as m
 from bridge.clock import SimClock
 from rig.config import RigConfig
@@ -125,14 +127,18 @@ def test_fast_mode_stops_on_request_while_waiting_for_a_participant(make_node):
     assert stats.steps == 0 and time.monotonic() - t0 < 3.0
 
 
-def _reaction_session(make_node, suffix: str, delay_s: float) -> list[m.Lamp]:
+def _reaction_session(make_node, suffix: str, delay_s: float, camera: bool
+                      ) -> tuple[list[m.Lamp], list[m.CameraFrame], int]:
     """The rig in fast mode with a 2 Hz participant that pings at t = 0.5 and a node that answers the ping, after
-    `delay_s` of wall time, with a lamp command: a reaction to a run, as an abort's HV off is to the EM's."""
+    `delay_s` of wall time, with a lamp command: a reaction to a run, as an abort's HV off is to the EM's. Returns
+    the lamp states, the camera frames and how many steps the rig redid."""
     rig_node, probe, other = (make_node(n, rig=f"x{suffix}") for n in ("rig", "probe", "limits"))
     lamps: list[m.Lamp] = []
+    frames: list[m.CameraFrame] = []
     probe.subscribe(probe.keys.lamp, lambda msg, _k: lamps.append(msg), m.Lamp)
-    rig = RigNode(rig_node, RigConfig.from_dict({"disturbances": {"vacuum": False}}), seed=1, fast=True,
-                  camera=False)  # (with a camera, frames settle every 0.1 s: no steps beside a settle)
+    probe.subscribe(probe.keys.camera_frame, lambda msg, _k: frames.append(msg), m.CameraFrame)
+    cfg = {"disturbances": {"vacuum": False}, "camera": {"width": 64, "height": 48, "fps": 10.0}}
+    rig = RigNode(rig_node, RigConfig.from_dict(cfg), seed=1, fast=True, camera=camera)
     SimClock(other, participant=False)
 
     def react(msg: m.SunSensor, _key: str) -> None:
@@ -158,17 +164,23 @@ def _reaction_session(make_node, suffix: str, delay_s: float) -> list[m.Lamp]:
     th.start()
     rig.run(2.0, threading.Event(), participants=(probe.name,))
     th.join(5)
-    wait_for(lambda: lamps and lamps[-1].t >= 1.9)
+    wait_for(lambda: lamps and lamps[-1].t >= 1.9 and len(frames) == (20 if camera else 0))
     clock.stop()
-    return lamps
+    return lamps, frames, rig_node.counters["steps_redone"]
 
 
-def test_a_reaction_to_a_run_acts_at_the_same_step_however_long_it_takes(make_node):
+@pytest.mark.parametrize("camera", [False, True], ids=["no-camera", "camera"])
+def test_a_reaction_to_a_run_acts_at_the_same_step_however_long_it_takes(make_node, camera: bool):
     """While the fast clock settles a participant's run beside the rig's next steps, a command another node sent in
     reaction to the run makes the rig redo those steps: it acts from the step after the run (0.51; the lamp's
-    10 Hz state shows it at 0.6), as if the rig had waited, whether it came at once or 0.3 s of wall time later."""
-    moved = []
+    10 Hz state shows it at 0.6), as if the rig had waited, whether it came at once or 0.3 s of wall time later.
+    A camera frame rendered among the undone steps is rendered again: the frames, read noise and all, are the same."""
+    moved, shots, redone = [], [], 0
     for suffix, delay_s in (("now", 0.0), ("late", 0.3)):
-        lamps = _reaction_session(make_node, suffix, delay_s)
+        lamps, frames, n = _reaction_session(make_node, f"{suffix}{int(camera)}", delay_s, camera)
         moved.append(round(min(x.t for x in lamps if x.azimuth_deg == 90.0), 6))
+        shots.append([(f.frame_index, round(f.t, 6), f.data) for f in frames])
+        redone += n
     assert moved == [0.6, 0.6]
+    assert redone > 0  # the late reaction came after steps had been computed ahead
+    assert shots[0] == shots[1] and [i for i, _t, _d in shots[0]] == list(range(20 if camera else 0))
