@@ -351,6 +351,7 @@ class SyntheticCamera:
         return any(a <= t < b for a, b in self.cfg.blackouts)
 
     # --- rendering ------------------------------------------------------------------------
+
     @property
     def rng_state(self) -> dict[str, Any]:
         """The read noise's generator: all a frame changes (the rest is caches of what the config fixes)."""

@@ -403,6 +403,23 @@ class RigNode:
         sim = self.sim
         return self.t0 + tick.t, tick.t, sim.body.angle, sim.body.w[2], sim.faults.camera_blackout(tick.t)
 
+    def _render(self, shot: tuple[float, float, float, float, bool]) -> m.CameraFrame | None:
+        """Fast mode: the due frame, rendered beside the encoder's work on the last one and the router's on the
+        steps (put first, unless a run's settle holds them back), or beside that settle."""
+        assert self.camera is not None
+        if self._ahead is None:
+            self.node.flush()
+        return self.camera.render(*shot, self.camera.next_index())
+
+    def _put_frame(self, master: SimClockMaster, frame: m.CameraFrame | None) -> None:
+        """Fast mode: put the frame once the last frame's angle has been handled (in a batch of its own, so the
+        encoder starts on it at once): the router's camera-vs-simulation staleness (0.3 s) then never depends on
+        how fast the encoder ran (bridge/routing.py)."""
+        assert self.camera is not None
+        master.settle(self.frame_chain)
+        self.camera.put(frame)
+        self.node.flush()
+
     # --- loops ----------------------------------------------------------------------------------------------------
 
     def run(self, duration_s: float | None, stop: threading.Event, participants: tuple[str, ...] = (),
@@ -449,13 +466,7 @@ class RigNode:
                         tick = self.sim.observe()
                         self.publish(tick)
                         shot = self._shot(tick)
-                        frame = None
-                        if shot is not None:
-                            # The frame renders beside the encoder's work on the last one and the router's on the
-                            # steps (put first, unless a run's settle holds them), or beside that settle.
-                            if self._ahead is None:
-                                self.node.flush()
-                            frame = self.camera.render(*shot, self.camera.next_index())
+                        frame = self._render(shot) if shot is not None else None
                         boundary = stats.steps % batch_steps == 0
                         if self._ahead is not None and (boundary or shot is not None or master.wakes_at(self.sim.t)
                                                         or master.overlap_over()):
@@ -463,12 +474,7 @@ class RigNode:
                                 continue
                             boundary = True  # what waited for the settle goes out now: the router starts on it
                         if shot is not None:
-                            # Put once the last frame's angle has been handled (in a batch of its own, so the
-                            # encoder starts on it at once): the router's camera-vs-simulation staleness (0.3 s)
-                            # then never depends on how fast the encoder ran (bridge/routing.py).
-                            master.settle(self.frame_chain)
-                            self.camera.put(frame)
-                            self.node.flush()
+                            self._put_frame(master, frame)
                         if stats.steps == 0:
                             self.node.flush()
                             time.sleep(_FIRST_PUT_SETTLE_S)
@@ -508,7 +514,7 @@ class RigNode:
             self._gate_thrusters(slot)
             tick = sim.observe()
             self.publish(tick)
-            if (shot := self._shot(tick)) is not None:
+            if self.camera is not None and (shot := self._shot(tick)) is not None:
                 self.camera.offer(*shot)
             sim.advance()
             stats.steps += 1
